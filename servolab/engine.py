@@ -1,0 +1,272 @@
+"""The fast engine: the kernels composed into one compiled closed-loop right-hand side.
+
+The state vector of the closed loop is laid out as (p parameters, n_p plant states)::
+
+    [plant (q, qdot[, Ia]) | x2f | Psi_f (p) | P1 (p*p, row major) | Q1 (p) | Theta_hat (p) | e_int]
+
+``e_int`` is the PID's integral of the error (its rate is zero for the adaptive
+controllers). The loop is integrated with the classical fixed-step fourth-order
+Runge-Kutta method (step ``Scenario.rk4_step``, chosen by refinement: see
+``benchmarks/convergence.py``). A fixed step suits this problem: the plant's sgn(q_dot)
+friction and the held measurement noise are discontinuous, where adaptive solvers
+crawl, and the stiffest linear mode (the filter pole -1/k = -1000 1/s in sim-a) is well
+inside RK4's stability region at 1e-4 s. Only the output samples are stored.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from servolab._jit import kernel
+from servolab.kernels import controllers as ck
+from servolab.kernels import laws as lk
+from servolab.kernels import loop as lp
+from servolab.kernels import plant as pk
+from servolab.kernels import reference as rk
+from servolab.kernels import regressor as xk
+from servolab.params import Scenario
+
+# integer settings
+I_LAW, I_CTRL, I_BASIS, I_FRICTION, I_PROJECTION, I_NPLANT, I_P = range(7)
+# estimator and run settings
+E_K, E_L, E_KAPPA, E_DELTA, E_THMIN, E_TJUMP, E_NOISE_DT, E_REF_A, E_REF_W, E_REF_OFF = range(10)
+N_EPAR = 10
+#: Columns of the per-sample signal array returned by :func:`integrate`.
+SIGNALS = ("q_ref", "q_meas", "e1", "s", "u")
+
+
+def state_layout(n_plant: int, p: int) -> dict[str, slice]:
+    """Slices of the named groups in the closed-loop state vector."""
+    o = n_plant
+    return {
+        "plant": slice(0, n_plant),
+        "x2f": slice(o, o + 1),
+        "psi_f": slice(o + 1, o + 1 + p),
+        "P1": slice(o + 1 + p, o + 1 + p + p * p),
+        "Q1": slice(o + 1 + p + p * p, o + 1 + 2 * p + p * p),
+        "theta_hat": slice(o + 1 + 2 * p + p * p, o + 1 + 3 * p + p * p),
+        "e_int": slice(o + 1 + 3 * p + p * p, o + 2 + 3 * p + p * p),
+    }
+
+
+def state_names(n_plant: int, p: int) -> list[str]:
+    """Names of every entry of the closed-loop state vector."""
+    names = ["q", "qdot", "i_a"][:n_plant] + ["x2f"]
+    names += [f"psi_f[{i}]" for i in range(p)]
+    names += [f"P1[{i},{j}]" for i in range(p) for j in range(p)]
+    names += [f"Q1[{i}]" for i in range(p)] + [f"theta_hat[{i}]" for i in range(p)]
+    return names + ["e_int"]
+
+
+@dataclass(frozen=True)
+class Packed:
+    """A scenario flattened into the arrays the compiled right-hand side takes."""
+
+    ints: np.ndarray
+    cpar: np.ndarray
+    epar: np.ndarray
+    pp0: np.ndarray
+    pp1: np.ndarray
+    fp0: np.ndarray
+    fp1: np.ndarray
+    beta: np.ndarray
+    centers: np.ndarray
+    widths: np.ndarray
+    gamma: np.ndarray
+    target: np.ndarray
+    noise: np.ndarray
+
+    def args(self) -> tuple:
+        """Positional arguments of the compiled functions after ``(t, x, ...)``."""
+        return (self.ints, self.cpar, self.epar, self.pp0, self.pp1, self.fp0, self.fp1, self.beta,
+                self.centers, self.widths, self.gamma, self.target, self.noise)
+
+
+def noise_samples(sc: Scenario) -> np.ndarray:
+    """The held measurement-noise sequence of ``sc`` (uniform, amplitude, from ``seed``)."""
+    if sc.noise_amplitude == 0.0:
+        return np.zeros(0)
+    n = int(math.ceil(sc.t_final / sc.noise_dt)) + 1
+    rng = np.random.default_rng(sc.seed)
+    return rng.uniform(-sc.noise_amplitude, sc.noise_amplitude, n)
+
+
+def pack(sc: Scenario) -> Packed:
+    """Flatten ``sc`` for the compiled engine."""
+    ints = np.array([
+        lk.CODES[sc.law], ck.CODES[sc.controller_name], xk.CODES[sc.basis],
+        _friction_code(sc), int(sc.projection), 3 if sc.has_armature else 2, sc.n_params,
+    ], dtype=np.int64)
+    ep = np.zeros(N_EPAR)
+    ep[E_K], ep[E_L], ep[E_KAPPA], ep[E_DELTA] = sc.k, sc.l, sc.kappa, sc.ft_delta
+    ep[E_THMIN], ep[E_TJUMP], ep[E_NOISE_DT] = sc.theta_min, sc.jump_time, sc.noise_dt
+    ep[E_REF_A], ep[E_REF_W], ep[E_REF_OFF] = sc.ref_amplitude, sc.ref_omega, sc.ref_offset
+    centers = np.asarray(sc.rbf_centers, dtype=float).reshape(-1, 2)
+    return Packed(
+        ints=ints, cpar=controller_array(sc), epar=ep, pp0=sc.plant_array(), pp1=sc.plant_array(after_jump=True),
+        fp0=sc.friction_array(), fp1=sc.friction_array(after_jump=True),
+        beta=np.asarray(sc.beta, dtype=float), centers=centers,
+        widths=np.asarray(sc.rbf_widths, dtype=float), gamma=sc.gamma_matrix,
+        target=sc.leakage_target, noise=noise_samples(sc),
+    )
+
+
+def controller_array(sc: Scenario) -> np.ndarray:
+    """The ``cpar`` array of :mod:`servolab.kernels.loop` for ``sc``."""
+    c = np.zeros(lp.N_CPAR)
+    c[lp.C_LAMBDA], c[lp.C_K1], c[lp.C_K2] = sc.Lambda, sc.k1, sc.k2
+    c[lp.C_WIDTH], c[lp.C_FLOOR], c[lp.C_KP] = sc.switch_width, sc.theta_floor, sc.kp
+    c[lp.C_KI], c[lp.C_KD], c[lp.C_ULIM] = sc.ki, sc.kd, sc.u_limit
+    return c
+
+
+def _friction_code(sc: Scenario) -> int:
+    from servolab.kernels.friction import CODES
+
+    return CODES[sc.friction]
+
+
+def initial_state(sc: Scenario) -> np.ndarray:
+    """Closed-loop initial state: plant at (q0, qdot0[, 0]), filters, P1, Q1 at zero."""
+    n_plant, p = (3 if sc.has_armature else 2), sc.n_params
+    x0 = np.zeros(n_plant + 2 + 3 * p + p * p)
+    x0[0], x0[1] = sc.q0, sc.qdot0
+    x0[state_layout(n_plant, p)["theta_hat"]] = sc.theta0
+    return x0
+
+
+@kernel
+def loop_signals(t, t_hold, x, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths,
+                 gamma, target, noise, psi):
+    """Reference, measured position (with held noise) and the controller's output.
+
+    Held (piecewise-constant) inputs, the measurement noise and the parameter jump,
+    are read at ``t_hold``: the start of the integration step, so that every stage of
+    a step sees the same held value (steps are aligned with the hold grid). Fills
+    ``psi`` with the regressor at the applied input and returns ``(xd, q_meas, e1, s, u)``.
+    """
+    n_plant, p = ints[I_NPLANT], ints[I_P]
+    o_th = n_plant + 1 + 2 * p + p * p
+    xd, xd_dot, xd_ddot = rk.sine_reference(t, epar[E_REF_A], epar[E_REF_W], epar[E_REF_OFF])
+    q_meas = x[0] + pk.held_sample(t_hold, noise, epar[E_NOISE_DT])
+    e1, e2, s, u = lp.control_output(ints[I_CTRL], q_meas, x[1], xd, xd_dot, xd_ddot,
+                                     x[o_th:o_th + p], x[o_th + p], ints[I_BASIS], beta,
+                                     centers, widths, cpar, psi)
+    return xd, q_meas, e1, s, u
+
+
+@kernel
+def closed_loop_rate(t, t_hold, x, dx, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers,
+                     widths, gamma, target, noise, psi, H1):
+    """Closed-loop derivative: controller, plant (1)-(3), filter bank (13)-(14), law.
+
+    ``t_hold`` is the time at which held inputs are read (see :func:`loop_signals`).
+    """
+    n_plant, p = ints[I_NPLANT], ints[I_P]
+    xd, q_meas, e1, s, u = loop_signals(t, t_hold, x, ints, cpar, epar, pp0, pp1, fp0, fp1,
+                                        beta, centers, widths, gamma, target, noise, psi)
+    jumped = t_hold >= epar[E_TJUMP]
+    pk.plant_rate(x[:n_plant], u, pp1 if jumped else pp0, ints[I_FRICTION],
+                  fp1 if jumped else fp0, dx[:n_plant])
+    o = n_plant
+    i_p1, i_q1, i_th = o + 1 + p, o + 1 + p + p * p, o + 1 + 2 * p + p * p
+    P1 = x[i_p1:i_q1].reshape((p, p))
+    Q1 = x[i_q1:i_th]
+    dx[o] = lp.filter_bank_rates(x[1], psi, x[o], x[o + 1:i_p1], P1, Q1, epar[E_K],
+                                 epar[E_L], dx[o + 1:i_p1], dx[i_p1:i_q1].reshape((p, p)),
+                                 dx[i_q1:i_th])
+    lp.estimator_rate(ints[I_LAW], gamma, psi, s, epar[E_KAPPA], x[i_th:i_th + p], target,
+                      P1, Q1, epar[E_DELTA], ints[I_PROJECTION] != 0, epar[E_THMIN], H1,
+                      dx[i_th:i_th + p])
+    dx[i_th + p] = -e1 if ints[I_CTRL] == ck.PID else 0.0
+
+
+@kernel
+def rk4_step(t, x, h, xnew, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma,
+             target, noise, psi, H1, k1, k2, k3, k4, xs):
+    """One classical Runge-Kutta step of :func:`closed_loop_rate` from ``x`` into ``xnew``."""
+    n = x.shape[0]
+    closed_loop_rate(t, t, x, k1, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma,
+                     target, noise, psi, H1)
+    for i in range(n):
+        xs[i] = x[i] + 0.5 * h * k1[i]
+    closed_loop_rate(t + 0.5 * h, t, xs, k2, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers,
+                     widths, gamma, target, noise, psi, H1)
+    for i in range(n):
+        xs[i] = x[i] + 0.5 * h * k2[i]
+    closed_loop_rate(t + 0.5 * h, t, xs, k3, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers,
+                     widths, gamma, target, noise, psi, H1)
+    for i in range(n):
+        xs[i] = x[i] + h * k3[i]
+    closed_loop_rate(t + h, t, xs, k4, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths,
+                     gamma, target, noise, psi, H1)
+    for i in range(n):
+        xnew[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@kernel
+def integrate(x0, t_final, h, every, bound, band, n_sub, ints, cpar, epar, pp0, pp1, fp0, fp1,
+              beta, centers, widths, gamma, target, noise):
+    """Fixed-step RK4 of :func:`closed_loop_rate`, storing every ``every``-th step.
+
+    A step that starts or ends with |q_dot| < ``band``, or across which q_dot changes
+    sign, is redone as ``n_sub`` sub-steps: that is where the plant's sgn(q_dot)
+    friction jumps and tanh(b3 q_dot) of the regressor is steep, and where a plain
+    fixed step loses its accuracy (see ``benchmarks/convergence.py``).
+
+    Returns
+    -------
+    tuple
+        ``(X, S, PSI, status, t_bad, i_bad)``: sampled states (n_out, n), signals
+        (n_out, len(SIGNALS)), regressors (n_out, p); ``status`` 0 (ok), 1 (non-finite),
+        2 (a state beyond ``bound``) with the time and state index where it happened.
+    """
+    n = x0.shape[0]
+    p = ints[I_P]
+    n_steps = int(round(t_final / h))
+    n_out = n_steps // every + 1
+    X = np.empty((n_out, n))
+    S = np.empty((n_out, 5))
+    PSI = np.empty((n_out, p))
+    psi = np.empty(p)
+    H1 = np.empty(p)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    xs = np.empty(n)
+    xn = np.empty(n)
+    xm = np.empty(n)
+    x = x0.copy()
+    hs = h / n_sub
+    j = 0
+    for step in range(n_steps + 1):
+        t = step * h
+        if step % every == 0:
+            xd, q_meas, e1, s, u = loop_signals(t, t, x, ints, cpar, epar, pp0, pp1, fp0, fp1, beta,
+                                                centers, widths, gamma, target, noise, psi)
+            X[j] = x
+            S[j, 0], S[j, 1], S[j, 2], S[j, 3], S[j, 4] = xd, q_meas, e1, s, u
+            PSI[j] = psi
+            j += 1
+        if step == n_steps:
+            break
+        rk4_step(t, x, h, xn, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma,
+                 target, noise, psi, H1, k1, k2, k3, k4, xs)
+        if n_sub > 1 and (abs(x[1]) < band or abs(xn[1]) < band or x[1] * xn[1] < 0.0):
+            xm[:] = x
+            for m in range(n_sub):
+                rk4_step(t + m * hs, xm, hs, xn, ints, cpar, epar, pp0, pp1, fp0, fp1, beta,
+                         centers, widths, gamma, target, noise, psi, H1, k1, k2, k3, k4, xs)
+                xm[:] = xn
+        for i in range(n):
+            v = xn[i]
+            x[i] = v
+            if not math.isfinite(v):
+                return X[:j], S[:j], PSI[:j], 1, t + h, i
+            if abs(v) > bound:
+                return X[:j], S[:j], PSI[:j], 2, t + h, i
+    return X, S, PSI, 0, t_final, -1

@@ -1,0 +1,122 @@
+"""The result of one closed-loop run, the same for every engine."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from servolab.kernels import excitation, filters
+from servolab.params import Scenario
+
+
+@dataclass(eq=False)
+class Result:
+    """Sampled signals of one run (SI units); arrays share the time axis ``t``.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        What was simulated.
+    engine : str
+        ``"fast"``, ``"blocks"`` or ``"discrete"``.
+    t, q, qdot, q_ref, q_meas, u, s : ndarray, shape (n,)
+        Time [s], true position [rad] and speed [rad/s], reference, measured position,
+        control voltage [V] and the control error s (5) as the controller saw it.
+    theta_hat, psi, psi_f, Q1 : ndarray, shape (n, p)
+        Estimates, regressor (12), filtered regressor (13) and Q1 (14).
+    x2f : ndarray, shape (n,)
+        Filtered speed (13).
+    P1 : ndarray, shape (n, p, p)
+        The matrix P1 of (14).
+    """
+
+    scenario: Scenario
+    engine: str
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    q_ref: np.ndarray
+    q_meas: np.ndarray
+    u: np.ndarray
+    s: np.ndarray
+    theta_hat: np.ndarray
+    psi: np.ndarray
+    psi_f: np.ndarray
+    x2f: np.ndarray
+    P1: np.ndarray
+    Q1: np.ndarray
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def e1(self) -> np.ndarray:
+        """True tracking error e1 = q - x_d [rad] (eq. 5)."""
+        return self.q - self.q_ref
+
+    @property
+    def param_names(self) -> list[str]:
+        """Names of the columns of ``theta_hat`` in the paper's order."""
+        return self.scenario.param_names
+
+    @cached_property
+    def theta_true(self) -> np.ndarray:
+        """True Theta at each sample (it changes at the scenario's jump time)."""
+        sc = self.scenario
+        before, after = sc.true_theta(), sc.true_theta(after_jump=True)
+        return np.where((self.t >= sc.jump_time)[:, None], after, before)
+
+    @cached_property
+    def H1(self) -> np.ndarray:
+        """Leakage H1 = P1 Theta_hat - Q1 (15) at each sample."""
+        out = np.empty_like(self.Q1)
+        for i in range(self.t.size):
+            filters.leakage(self.P1[i], self.Q1[i], self.theta_hat[i], out[i])
+        return out
+
+    @cached_property
+    def pe_margin(self) -> np.ndarray:
+        """lambda_min(P1) at each sample, the excitation test of Lemma 2."""
+        return np.array([excitation.pe_margin(P) for P in self.P1])
+
+    def at(self, time: float) -> int:
+        """Index of the sample nearest to ``time``."""
+        return int(np.clip(np.rint((time - self.t[0]) / (self.t[1] - self.t[0])), 0,
+                           self.t.size - 1))
+
+    def e1_rms(self, after: float = 1.0) -> float:
+        """RMS of the true tracking error over ``t >= after``."""
+        e = self.e1[self.t >= after]
+        return float(np.sqrt(np.mean(e * e))) if e.size else float("nan")
+
+    def summary(self) -> dict[str, Any]:
+        """The run in a few numbers (what ``servolab simulate --json`` writes)."""
+        return {
+            "scenario": self.scenario.name,
+            "law": self.scenario.law,
+            "controller": self.scenario.controller_name,
+            "engine": self.engine,
+            "param_names": self.param_names,
+            "theta_hat_final": self.theta_hat[-1].tolist(),
+            "theta_true_final": [None if np.isnan(v) else float(v)
+                                 for v in self.theta_true[-1]],
+            "t_final": float(self.t[-1]),
+            "e1_rms": self.e1_rms(1.0),
+            "e1_max_after_1s": float(np.max(np.abs(self.e1[self.t >= 1.0]), initial=0.0)),
+            "pe_margin_final": float(self.pe_margin[-1]),
+            "samples": int(self.t.size),
+        }
+
+    def to_pandas(self):
+        """A ``pandas.DataFrame`` indexed by time with every scalar signal and estimate."""
+        import pandas as pd
+
+        data = {
+            "q": self.q, "qdot": self.qdot, "q_ref": self.q_ref, "q_meas": self.q_meas,
+            "e1": self.e1, "s": self.s, "u": self.u, "pe_margin": self.pe_margin,
+        }
+        for j, name in enumerate(self.param_names):
+            data[f"theta_hat[{name}]"] = self.theta_hat[:, j]
+            data[f"theta_true[{name}]"] = self.theta_true[:, j]
+        return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
