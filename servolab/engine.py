@@ -81,8 +81,21 @@ class Packed:
 
     def args(self) -> tuple:
         """Positional arguments of the compiled functions after ``(t, x, ...)``."""
-        return (self.ints, self.cpar, self.epar, self.pp0, self.pp1, self.fp0, self.fp1, self.beta,
-                self.centers, self.widths, self.gamma, self.target, self.noise)
+        return (
+            self.ints,
+            self.cpar,
+            self.epar,
+            self.pp0,
+            self.pp1,
+            self.fp0,
+            self.fp1,
+            self.beta,
+            self.centers,
+            self.widths,
+            self.gamma,
+            self.target,
+            self.noise,
+        )
 
 
 def noise_samples(sc: Scenario) -> np.ndarray:
@@ -96,21 +109,37 @@ def noise_samples(sc: Scenario) -> np.ndarray:
 
 def pack(sc: Scenario) -> Packed:
     """Flatten ``sc`` for the compiled engine."""
-    ints = np.array([
-        lk.CODES[sc.law], ck.CODES[sc.controller_name], xk.CODES[sc.basis],
-        _friction_code(sc), int(sc.projection), 3 if sc.has_armature else 2, sc.n_params,
-    ], dtype=np.int64)
+    ints = np.array(
+        [
+            lk.CODES[sc.law],
+            ck.CODES[sc.controller_name],
+            xk.CODES[sc.basis],
+            _friction_code(sc),
+            int(sc.projection),
+            3 if sc.has_armature else 2,
+            sc.n_params,
+        ],
+        dtype=np.int64,
+    )
     ep = np.zeros(N_EPAR)
     ep[E_K], ep[E_L], ep[E_KAPPA], ep[E_DELTA] = sc.k, sc.l, sc.kappa, sc.ft_delta
     ep[E_THMIN], ep[E_TJUMP], ep[E_NOISE_DT] = sc.theta_min, sc.jump_time, sc.noise_dt
     ep[E_REF_A], ep[E_REF_W], ep[E_REF_OFF] = sc.ref_amplitude, sc.ref_omega, sc.ref_offset
     centers = np.asarray(sc.rbf_centers, dtype=float).reshape(-1, 2)
     return Packed(
-        ints=ints, cpar=controller_array(sc), epar=ep, pp0=sc.plant_array(), pp1=sc.plant_array(after_jump=True),
-        fp0=sc.friction_array(), fp1=sc.friction_array(after_jump=True),
-        beta=np.asarray(sc.beta, dtype=float), centers=centers,
-        widths=np.asarray(sc.rbf_widths, dtype=float), gamma=sc.gamma_matrix,
-        target=sc.leakage_target, noise=noise_samples(sc),
+        ints=ints,
+        cpar=controller_array(sc),
+        epar=ep,
+        pp0=sc.plant_array(),
+        pp1=sc.plant_array(after_jump=True),
+        fp0=sc.friction_array(),
+        fp1=sc.friction_array(after_jump=True),
+        beta=np.asarray(sc.beta, dtype=float),
+        centers=centers,
+        widths=np.asarray(sc.rbf_widths, dtype=float),
+        gamma=sc.gamma_matrix,
+        target=sc.leakage_target,
+        noise=noise_samples(sc),
     )
 
 
@@ -139,8 +168,25 @@ def initial_state(sc: Scenario) -> np.ndarray:
 
 
 @kernel
-def loop_signals(t, t_hold, x, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths,
-                 gamma, target, noise, psi):
+def loop_signals(
+    t,
+    t_hold,
+    x,
+    ints,
+    cpar,
+    epar,
+    pp0,
+    pp1,
+    fp0,
+    fp1,
+    beta,
+    centers,
+    widths,
+    gamma,
+    target,
+    noise,
+    psi,
+):
     """Reference, measured position (with held noise) and the controller's output.
 
     Held (piecewise-constant) inputs, the measurement noise and the parameter jump,
@@ -152,64 +198,264 @@ def loop_signals(t, t_hold, x, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, cente
     o_th = n_plant + 1 + 2 * p + p * p
     xd, xd_dot, xd_ddot = rk.sine_reference(t, epar[E_REF_A], epar[E_REF_W], epar[E_REF_OFF])
     q_meas = x[0] + pk.held_sample(t_hold, noise, epar[E_NOISE_DT])
-    e1, e2, s, u = lp.control_output(ints[I_CTRL], q_meas, x[1], xd, xd_dot, xd_ddot,
-                                     x[o_th:o_th + p], x[o_th + p], ints[I_BASIS], beta,
-                                     centers, widths, cpar, psi)
+    e1, e2, s, u = lp.control_output(
+        ints[I_CTRL],
+        q_meas,
+        x[1],
+        xd,
+        xd_dot,
+        xd_ddot,
+        x[o_th : o_th + p],
+        x[o_th + p],
+        ints[I_BASIS],
+        beta,
+        centers,
+        widths,
+        cpar,
+        psi,
+    )
     return xd, q_meas, e1, s, u
 
 
 @kernel
-def closed_loop_rate(t, t_hold, x, dx, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers,
-                     widths, gamma, target, noise, psi, H1):
+def closed_loop_rate(
+    t,
+    t_hold,
+    x,
+    dx,
+    ints,
+    cpar,
+    epar,
+    pp0,
+    pp1,
+    fp0,
+    fp1,
+    beta,
+    centers,
+    widths,
+    gamma,
+    target,
+    noise,
+    psi,
+    H1,
+):
     """Closed-loop derivative: controller, plant (1)-(3), filter bank (13)-(14), law.
 
     ``t_hold`` is the time at which held inputs are read (see :func:`loop_signals`).
     """
     n_plant, p = ints[I_NPLANT], ints[I_P]
-    xd, q_meas, e1, s, u = loop_signals(t, t_hold, x, ints, cpar, epar, pp0, pp1, fp0, fp1,
-                                        beta, centers, widths, gamma, target, noise, psi)
+    xd, q_meas, e1, s, u = loop_signals(
+        t,
+        t_hold,
+        x,
+        ints,
+        cpar,
+        epar,
+        pp0,
+        pp1,
+        fp0,
+        fp1,
+        beta,
+        centers,
+        widths,
+        gamma,
+        target,
+        noise,
+        psi,
+    )
     jumped = t_hold >= epar[E_TJUMP]
-    pk.plant_rate(x[:n_plant], u, pp1 if jumped else pp0, ints[I_FRICTION],
-                  fp1 if jumped else fp0, dx[:n_plant])
+    pk.plant_rate(
+        x[:n_plant],
+        u,
+        pp1 if jumped else pp0,
+        ints[I_FRICTION],
+        fp1 if jumped else fp0,
+        dx[:n_plant],
+    )
     o = n_plant
     i_p1, i_q1, i_th = o + 1 + p, o + 1 + p + p * p, o + 1 + 2 * p + p * p
     P1 = x[i_p1:i_q1].reshape((p, p))
     Q1 = x[i_q1:i_th]
-    dx[o] = lp.filter_bank_rates(x[1], psi, x[o], x[o + 1:i_p1], P1, Q1, epar[E_K],
-                                 epar[E_L], dx[o + 1:i_p1], dx[i_p1:i_q1].reshape((p, p)),
-                                 dx[i_q1:i_th])
-    lp.estimator_rate(ints[I_LAW], gamma, psi, s, epar[E_KAPPA], x[i_th:i_th + p], target,
-                      P1, Q1, epar[E_DELTA], ints[I_PROJECTION] != 0, epar[E_THMIN], H1,
-                      dx[i_th:i_th + p])
+    dx[o] = lp.filter_bank_rates(
+        x[1],
+        psi,
+        x[o],
+        x[o + 1 : i_p1],
+        P1,
+        Q1,
+        epar[E_K],
+        epar[E_L],
+        dx[o + 1 : i_p1],
+        dx[i_p1:i_q1].reshape((p, p)),
+        dx[i_q1:i_th],
+    )
+    lp.estimator_rate(
+        ints[I_LAW],
+        gamma,
+        psi,
+        s,
+        epar[E_KAPPA],
+        x[i_th : i_th + p],
+        target,
+        P1,
+        Q1,
+        x[o + 1 : i_p1],
+        dx[o],
+        epar[E_DELTA],
+        ints[I_PROJECTION] != 0,
+        epar[E_THMIN],
+        H1,
+        dx[i_th : i_th + p],
+    )
     dx[i_th + p] = -e1 if ints[I_CTRL] == ck.PID else 0.0
 
 
 @kernel
-def rk4_step(t, x, h, xnew, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma,
-             target, noise, psi, H1, k1, k2, k3, k4, xs):
+def rk4_step(
+    t,
+    x,
+    h,
+    xnew,
+    ints,
+    cpar,
+    epar,
+    pp0,
+    pp1,
+    fp0,
+    fp1,
+    beta,
+    centers,
+    widths,
+    gamma,
+    target,
+    noise,
+    psi,
+    H1,
+    k1,
+    k2,
+    k3,
+    k4,
+    xs,
+):
     """One classical Runge-Kutta step of :func:`closed_loop_rate` from ``x`` into ``xnew``."""
     n = x.shape[0]
-    closed_loop_rate(t, t, x, k1, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma,
-                     target, noise, psi, H1)
+    closed_loop_rate(
+        t,
+        t,
+        x,
+        k1,
+        ints,
+        cpar,
+        epar,
+        pp0,
+        pp1,
+        fp0,
+        fp1,
+        beta,
+        centers,
+        widths,
+        gamma,
+        target,
+        noise,
+        psi,
+        H1,
+    )
     for i in range(n):
         xs[i] = x[i] + 0.5 * h * k1[i]
-    closed_loop_rate(t + 0.5 * h, t, xs, k2, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers,
-                     widths, gamma, target, noise, psi, H1)
+    closed_loop_rate(
+        t + 0.5 * h,
+        t,
+        xs,
+        k2,
+        ints,
+        cpar,
+        epar,
+        pp0,
+        pp1,
+        fp0,
+        fp1,
+        beta,
+        centers,
+        widths,
+        gamma,
+        target,
+        noise,
+        psi,
+        H1,
+    )
     for i in range(n):
         xs[i] = x[i] + 0.5 * h * k2[i]
-    closed_loop_rate(t + 0.5 * h, t, xs, k3, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers,
-                     widths, gamma, target, noise, psi, H1)
+    closed_loop_rate(
+        t + 0.5 * h,
+        t,
+        xs,
+        k3,
+        ints,
+        cpar,
+        epar,
+        pp0,
+        pp1,
+        fp0,
+        fp1,
+        beta,
+        centers,
+        widths,
+        gamma,
+        target,
+        noise,
+        psi,
+        H1,
+    )
     for i in range(n):
         xs[i] = x[i] + h * k3[i]
-    closed_loop_rate(t + h, t, xs, k4, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths,
-                     gamma, target, noise, psi, H1)
+    closed_loop_rate(
+        t + h,
+        t,
+        xs,
+        k4,
+        ints,
+        cpar,
+        epar,
+        pp0,
+        pp1,
+        fp0,
+        fp1,
+        beta,
+        centers,
+        widths,
+        gamma,
+        target,
+        noise,
+        psi,
+        H1,
+    )
     for i in range(n):
         xnew[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @kernel
-def integrate(x0, t_final, h, every, bound, band, n_sub, ints, cpar, epar, pp0, pp1, fp0, fp1,
-              beta, centers, widths, gamma, target, noise):
+def integrate(
+    x0,
+    t_final,
+    h,
+    every,
+    bound,
+    band,
+    n_sub,
+    ints,
+    cpar,
+    epar,
+    pp0,
+    pp1,
+    fp0,
+    fp1,
+    beta,
+    centers,
+    widths,
+    gamma,
+    target,
+    noise,
+):
     """Fixed-step RK4 of :func:`closed_loop_rate`, storing every ``every``-th step.
 
     A step that starts or ends with |q_dot| < ``band``, or across which q_dot changes
@@ -220,9 +466,9 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, ints, cpar, epar, pp0, 
     Returns
     -------
     tuple
-        ``(X, S, PSI, status, t_bad, i_bad)``: sampled states (n_out, n), signals
+        ``(X, S, PSI, status, t_bad, i_bad, v_bad)``: sampled states (n_out, n), signals
         (n_out, len(SIGNALS)), regressors (n_out, p); ``status`` 0 (ok), 1 (non-finite),
-        2 (a state beyond ``bound``) with the time and state index where it happened.
+        2 (a state beyond ``bound``) with the time, state index and value where it happened.
     """
     n = x0.shape[0]
     p = ints[I_P]
@@ -246,27 +492,92 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, ints, cpar, epar, pp0, 
     for step in range(n_steps + 1):
         t = step * h
         if step % every == 0:
-            xd, q_meas, e1, s, u = loop_signals(t, t, x, ints, cpar, epar, pp0, pp1, fp0, fp1, beta,
-                                                centers, widths, gamma, target, noise, psi)
+            xd, q_meas, e1, s, u = loop_signals(
+                t,
+                t,
+                x,
+                ints,
+                cpar,
+                epar,
+                pp0,
+                pp1,
+                fp0,
+                fp1,
+                beta,
+                centers,
+                widths,
+                gamma,
+                target,
+                noise,
+                psi,
+            )
             X[j] = x
             S[j, 0], S[j, 1], S[j, 2], S[j, 3], S[j, 4] = xd, q_meas, e1, s, u
             PSI[j] = psi
             j += 1
         if step == n_steps:
             break
-        rk4_step(t, x, h, xn, ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma,
-                 target, noise, psi, H1, k1, k2, k3, k4, xs)
+        rk4_step(
+            t,
+            x,
+            h,
+            xn,
+            ints,
+            cpar,
+            epar,
+            pp0,
+            pp1,
+            fp0,
+            fp1,
+            beta,
+            centers,
+            widths,
+            gamma,
+            target,
+            noise,
+            psi,
+            H1,
+            k1,
+            k2,
+            k3,
+            k4,
+            xs,
+        )
         if n_sub > 1 and (abs(x[1]) < band or abs(xn[1]) < band or x[1] * xn[1] < 0.0):
             xm[:] = x
             for m in range(n_sub):
-                rk4_step(t + m * hs, xm, hs, xn, ints, cpar, epar, pp0, pp1, fp0, fp1, beta,
-                         centers, widths, gamma, target, noise, psi, H1, k1, k2, k3, k4, xs)
+                rk4_step(
+                    t + m * hs,
+                    xm,
+                    hs,
+                    xn,
+                    ints,
+                    cpar,
+                    epar,
+                    pp0,
+                    pp1,
+                    fp0,
+                    fp1,
+                    beta,
+                    centers,
+                    widths,
+                    gamma,
+                    target,
+                    noise,
+                    psi,
+                    H1,
+                    k1,
+                    k2,
+                    k3,
+                    k4,
+                    xs,
+                )
                 xm[:] = xn
         for i in range(n):
             v = xn[i]
             x[i] = v
             if not math.isfinite(v):
-                return X[:j], S[:j], PSI[:j], 1, t + h, i
+                return X[:j], S[:j], PSI[:j], 1, t + h, i, v
             if abs(v) > bound:
-                return X[:j], S[:j], PSI[:j], 2, t + h, i
-    return X, S, PSI, 0, t_final, -1
+                return X[:j], S[:j], PSI[:j], 2, t + h, i, v
+    return X, S, PSI, 0, t_final, -1, 0.0

@@ -24,4 +24,6 @@ class SimulationDiverged(ArithmeticError):
         self.time = float(time)
         self.signal = signal
         self.value = float(value)
-        super().__init__(f"simulation diverged at t = {time:.6g} s: {signal} = {value:.6g} ({reason})")
+        super().__init__(
+            f"simulation diverged at t = {time:.6g} s: {signal} = {value:.6g} ({reason})"
+        )

@@ -79,8 +79,8 @@ class Scenario:
     Run
         ``q0``, ``qdot0`` initial state, ``t_final`` [s], ``sample_dt`` output period [s],
         ``rk4_step`` step of the fast engine, which redoes a step as ``refine_substeps``
-        sub-steps where |q_dot| < ``refine_band`` (the friction discontinuity), ``rtol``/``atol``/``max_step`` of the
-        blocks engine's solver, ``divergence_bound`` on any state's magnitude;
+        sub-steps where |q_dot| < ``refine_band`` (the friction discontinuity);
+        ``rtol``/``atol``/``max_step`` of the blocks engine's solver; ``divergence_bound`` on any state's magnitude;
         ``sample_period`` (> 0: sampled-data controller), ``encoder_resolution``
         [rad/count] (0: exact), ``delay_samples`` of the command.
     """
@@ -118,7 +118,7 @@ class Scenario:
     Lambda: float = 50.0
     k1: float = 50.0
     k2: float = 1.0
-    switch_width: float = 0.0
+    switch_width: float = 0.01
     kp: float = 4.0
     ki: float = 1.0
     kd: float = 0.1
@@ -175,13 +175,47 @@ class Scenario:
         _choice("sigma_target", self.sigma_target, SIGMA_TARGETS)
         if self.controller is not None:
             _choice("controller", self.controller, CONTROLLERS)
-        for name in ("J", "KE", "KT", "Ra", "Lambda", "k1", "k2", "k", "l", "kappa", "vs",
-                     "t_final", "sample_dt", "noise_dt", "rk4_step", "rtol", "atol",
-                     "max_step", "divergence_bound", "theta_floor"):
+        for name in (
+            "J",
+            "KE",
+            "KT",
+            "Ra",
+            "Lambda",
+            "k1",
+            "k2",
+            "k",
+            "l",
+            "kappa",
+            "vs",
+            "t_final",
+            "sample_dt",
+            "noise_dt",
+            "rk4_step",
+            "rtol",
+            "atol",
+            "max_step",
+            "divergence_bound",
+            "theta_floor",
+        ):
             _positive(name, getattr(self, name))
-        for name in ("La", "Tl", "Tc", "B", "Ts", "friction_width", "switch_width", "kp",
-                     "ki", "kd", "noise_amplitude", "ft_delta", "sample_period",
-                     "encoder_resolution", "ripple_periods", "theta_min"):
+        for name in (
+            "La",
+            "Tl",
+            "Tc",
+            "B",
+            "Ts",
+            "friction_width",
+            "switch_width",
+            "kp",
+            "ki",
+            "kd",
+            "noise_amplitude",
+            "ft_delta",
+            "sample_period",
+            "encoder_resolution",
+            "ripple_periods",
+            "theta_min",
+        ):
             _nonnegative(name, getattr(self, name))
         _nonnegative("jump_time", self.jump_time, allow_inf=True)
         _nonnegative("u_limit", self.u_limit, allow_inf=True)
@@ -230,8 +264,10 @@ class Scenario:
                 f"gamma has shape {np.shape(self.gamma)}; expected {p} diagonal entries or "
                 f"a {p}x{p} matrix"
             )
-        if not np.all(np.isfinite(gm)) or not np.allclose(gm, gm.T) or (
-            np.linalg.eigvalsh(gm)[0] <= 0
+        if (
+            not np.all(np.isfinite(gm))
+            or not np.allclose(gm, gm.T)
+            or (np.linalg.eigvalsh(gm)[0] <= 0)
         ):
             raise ScenarioError(
                 f"gamma={self.gamma!r} is not symmetric positive definite "

@@ -82,8 +82,9 @@ class Result:
 
     def at(self, time: float) -> int:
         """Index of the sample nearest to ``time``."""
-        return int(np.clip(np.rint((time - self.t[0]) / (self.t[1] - self.t[0])), 0,
-                           self.t.size - 1))
+        return int(
+            np.clip(np.rint((time - self.t[0]) / (self.t[1] - self.t[0])), 0, self.t.size - 1)
+        )
 
     def e1_rms(self, after: float = 1.0) -> float:
         """RMS of the true tracking error over ``t >= after``."""
@@ -99,8 +100,7 @@ class Result:
             "engine": self.engine,
             "param_names": self.param_names,
             "theta_hat_final": self.theta_hat[-1].tolist(),
-            "theta_true_final": [None if np.isnan(v) else float(v)
-                                 for v in self.theta_true[-1]],
+            "theta_true_final": [None if np.isnan(v) else float(v) for v in self.theta_true[-1]],
             "t_final": float(self.t[-1]),
             "e1_rms": self.e1_rms(1.0),
             "e1_max_after_1s": float(np.max(np.abs(self.e1[self.t >= 1.0]), initial=0.0)),
@@ -113,8 +113,14 @@ class Result:
         import pandas as pd
 
         data = {
-            "q": self.q, "qdot": self.qdot, "q_ref": self.q_ref, "q_meas": self.q_meas,
-            "e1": self.e1, "s": self.s, "u": self.u, "pe_margin": self.pe_margin,
+            "q": self.q,
+            "qdot": self.qdot,
+            "q_ref": self.q_ref,
+            "q_meas": self.q_meas,
+            "e1": self.e1,
+            "s": self.s,
+            "u": self.u,
+            "pe_margin": self.pe_margin,
         }
         for j, name in enumerate(self.param_names):
             data[f"theta_hat[{name}]"] = self.theta_hat[:, j]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import warnings
 
 import control as ct
@@ -56,10 +55,20 @@ def _from_states(sc: Scenario, eng: str, t, X, sig, psi) -> Result:
     lay = fast.state_layout(_n_plant(sc), p)
     n = t.size
     return Result(
-        scenario=sc, engine=eng, t=t, q=X[:, 0].copy(), qdot=X[:, 1].copy(),
-        q_ref=sig["q_ref"], q_meas=sig["q_meas"], u=sig["u"], s=sig["s"],
-        theta_hat=X[:, lay["theta_hat"]].copy(), psi=psi, psi_f=X[:, lay["psi_f"]].copy(),
-        x2f=X[:, lay["x2f"]][:, 0].copy(), P1=X[:, lay["P1"]].reshape(n, p, p).copy(),
+        scenario=sc,
+        engine=eng,
+        t=t,
+        q=X[:, 0].copy(),
+        qdot=X[:, 1].copy(),
+        q_ref=sig["q_ref"],
+        q_meas=sig["q_meas"],
+        u=sig["u"],
+        s=sig["s"],
+        theta_hat=X[:, lay["theta_hat"]].copy(),
+        psi=psi,
+        psi_f=X[:, lay["psi_f"]].copy(),
+        x2f=X[:, lay["x2f"]][:, 0].copy(),
+        P1=X[:, lay["P1"]].reshape(n, p, p).copy(),
         Q1=X[:, lay["Q1"]].copy(),
         extra={"i_a": X[:, 2].copy()} if sc.has_armature else {},
     )
@@ -74,40 +83,32 @@ def _simulate_fast(sc: Scenario) -> Result:
     packed = fast.pack(sc)
     x0 = fast.initial_state(sc)
     every = int(round(sc.sample_dt / sc.rk4_step))
-    X, S, PSI, status, t_bad, i_bad = fast.integrate(
-        x0, sc.t_final, sc.rk4_step, every, sc.divergence_bound, sc.refine_band,
-        sc.refine_substeps, *packed.args()
+    X, S, PSI, status, t_bad, i_bad, v_bad = fast.integrate(
+        x0,
+        sc.t_final,
+        sc.rk4_step,
+        every,
+        sc.divergence_bound,
+        sc.refine_band,
+        sc.refine_substeps,
+        *packed.args(),
     )
     if status:
-        # re-run the last step's value for the message: X holds samples only
-        reason = ("became non-finite" if status == 1
-                  else f"exceeded divergence_bound={sc.divergence_bound:g}")
-        value = X[-1, i_bad] if X.shape[0] else math.nan
-        _raise_diverged(sc, t_bad, i_bad, value if status == 2 else math.nan, reason)
+        reason = (
+            "became non-finite"
+            if status == 1
+            else f"exceeded divergence_bound={sc.divergence_bound:g}"
+        )
+        _raise_diverged(sc, t_bad, i_bad, v_bad, reason)
     t = np.arange(X.shape[0]) * sc.sample_dt
     sig = {name: S[:, j].copy() for j, name in enumerate(fast.SIGNALS)}
     return _from_states(sc, "fast", t, X, sig, PSI)
 
 
-def _blocks_order(sc: Scenario, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Permutation between the interconnect's state order and the fast layout."""
-    p, n_plant = sc.n_params, _n_plant(sc)
-    lay = fast.state_layout(n_plant, p)
-    idx = np.arange(x0.size)
-    # interconnect order: reference (0), plant, filters (x2f, psi_f, P1, Q1), estimator,
-    # controller (e_int for the PID only)
-    order = [idx[lay["plant"]], idx[lay["x2f"]], idx[lay["psi_f"]], idx[lay["P1"]],
-             idx[lay["Q1"]], idx[lay["theta_hat"]]]
-    if sc.controller_name == "pid":
-        order.append(idx[lay["e_int"]])
-    perm = np.concatenate(order)
-    return perm, x0[perm]
-
-
 def _simulate_blocks(sc: Scenario) -> Result:
     sys = blocks.closed_loop(sc)
-    x0 = fast.initial_state(sc)
-    perm, x0_blocks = _blocks_order(sc, x0)
+    perm = blocks.state_permutation(sc)
+    x0_blocks = blocks.initial_state(sc)
     n_out = int(round(sc.t_final / sc.sample_dt)) + 1
     t = np.linspace(0.0, sc.t_final, n_out)
     bound = sc.divergence_bound
@@ -120,9 +121,17 @@ def _simulate_blocks(sc: Scenario) -> Result:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # solve_ivp stopped by the event
         resp = ct.input_output_response(
-            sys, t, 0.0, x0_blocks, solve_ivp_method="RK45",
-            solve_ivp_kwargs={"rtol": sc.rtol, "atol": sc.atol, "max_step": sc.max_step,
-                              "events": blow_up},
+            sys,
+            t,
+            0.0,
+            x0_blocks,
+            solve_ivp_method="RK45",
+            solve_ivp_kwargs={
+                "rtol": sc.rtol,
+                "atol": sc.atol,
+                "max_step": sc.max_step,
+                "events": blow_up,
+            },
             return_x=True,
         )
     Xb = np.atleast_2d(resp.states).T
@@ -131,11 +140,16 @@ def _simulate_blocks(sc: Scenario) -> Result:
         bad = np.flatnonzero(~np.isfinite(Xb).all(axis=1) | (np.abs(Xb) > bound).any(axis=1))
         k = int(bad[0]) if bad.size else Xb.shape[0] - 1
         j = int(np.argmax(np.where(np.isfinite(Xb[k]), np.abs(Xb[k]), np.inf)))
-        X = np.empty_like(Xb[k:k + 1])
+        X = np.empty_like(Xb[k : k + 1])
         X[0, perm] = Xb[k]
         jj = int(perm[j])
-        _raise_diverged(sc, float(resp.time[min(k, resp.time.size - 1)]), jj, X[0, jj],
-                        "non-finite or beyond divergence_bound (blocks engine)")
+        _raise_diverged(
+            sc,
+            float(resp.time[min(k, resp.time.size - 1)]),
+            jj,
+            X[0, jj],
+            "non-finite or beyond divergence_bound (blocks engine)",
+        )
     X = np.empty_like(Xb)
     X[:, perm] = Xb
     out = {name: resp.outputs[i] for i, name in enumerate(resp.output_labels)}

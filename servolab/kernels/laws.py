@@ -134,11 +134,19 @@ def adaptation_rate(
     theta_hat: np.ndarray,
     target: np.ndarray,
     P1: np.ndarray,
+    Q1: np.ndarray,
     H1: np.ndarray,
+    psif: np.ndarray,
+    yf: float,
     delta: float,
     out: np.ndarray,
 ) -> None:
-    """Dispatch to the law with code ``law`` (see ``CODES``); writes into ``out``."""
+    """Dispatch to the law with code ``law`` (see ``CODES``); writes into ``out``.
+
+    Every law sees the same signals: ``psi`` (12), ``s`` (5), the filtered regression
+    ``psif`` = Psi_f and ``yf`` = (x2 - x2f)/k = x2f' of (13), ``P1``, ``Q1`` (14) and
+    ``H1`` (15), so that a new law needs no change to any engine.
+    """
     if law == GRADIENT:
         gradient_law(gamma, psi, s, out)
     elif law == SIGMA:

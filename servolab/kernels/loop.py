@@ -56,8 +56,16 @@ def control_output(
             )
         else:
             u = ck.finite_time_control(
-                s, e2, xd_ddot, psi, theta_hat, cpar[C_K1], cpar[C_K2], cpar[C_LAMBDA],
-                cpar[C_WIDTH], cpar[C_FLOOR],
+                s,
+                e2,
+                xd_ddot,
+                psi,
+                theta_hat,
+                cpar[C_K1],
+                cpar[C_K2],
+                cpar[C_LAMBDA],
+                cpar[C_WIDTH],
+                cpar[C_FLOOR],
             )
     u = ck.saturate(u, cpar[C_ULIM])
     xk.regressor(q, qdot, u, basis, beta, centers, widths, psi)
@@ -95,6 +103,8 @@ def estimator_rate(
     target: np.ndarray,
     P1: np.ndarray,
     Q1: np.ndarray,
+    psif: np.ndarray,
+    yf: float,
     delta: float,
     projection: bool,
     theta_min: float,
@@ -103,6 +113,8 @@ def estimator_rate(
 ) -> None:
     """Leakage (15), the selected law, then the projection of theta_hat; into ``out``."""
     fk.leakage(P1, Q1, theta_hat, H1)
-    lk.adaptation_rate(law, gamma, psi, s, kappa, theta_hat, target, P1, H1, delta, out)
+    lk.adaptation_rate(
+        law, gamma, psi, s, kappa, theta_hat, target, P1, Q1, H1, psif, yf, delta, out
+    )
     if projection:
         lk.project_lower(theta_hat, out, theta_hat.shape[0] - 1, theta_min)

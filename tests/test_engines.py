@@ -1,0 +1,139 @@
+"""The engines agree, their default solver settings are converged, blocks can be swapped."""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+import pytest
+
+import servolab as sl
+
+LAWS = ["gradient", "sigma", "emod", "proposed", "finite-time"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", LAWS)
+def test_blocks_and_fast_engines_agree_on_sim_a(law):
+    sc = sl.scenarios.get("sim-a", law=law, t_final=1.0)
+    fast, blocks = sl.simulate(sc, "fast"), sl.simulate(sc, "blocks")
+    assert fast.t.shape == blocks.t.shape
+    assert np.max(np.abs(fast.theta_hat - blocks.theta_hat)) < 1e-3
+    assert np.max(np.abs(fast.q - blocks.q)) < 1e-5
+    np.testing.assert_allclose(fast.pe_margin, blocks.pe_margin, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_blocks_and_fast_engines_agree_across_the_jump_with_noise():
+    sc = sl.scenarios.get("sim-b", law="proposed", t_final=3.2)
+    fast, blocks = sl.simulate(sc, "fast"), sl.simulate(sc, "blocks")
+    np.testing.assert_allclose(fast.q_meas - fast.q, blocks.q_meas - blocks.q, atol=1e-15)
+    assert np.max(np.abs(fast.theta_hat - blocks.theta_hat)) < 1e-3
+
+
+@pytest.mark.parametrize(
+    ("name", "law"), [("sim-a", "proposed"), ("sim-a", "finite-time"), ("sim-b", "proposed")]
+)
+def test_default_rk4_step_is_converged(cached_run, name, law):
+    """Halving the default step moves Theta_hat(15) by less than 1e-4."""
+    sc = sl.scenarios.get(name, law=law)
+    coarse = cached_run(name, law=law)
+    fine = cached_run(name, law=law, rk4_step=sc.rk4_step / 2)
+    assert np.max(np.abs(coarse.theta_hat[-1] - fine.theta_hat[-1])) < 1e-4
+
+
+def test_substeps_at_velocity_reversals_matter(cached_run):
+    """Without the refinement at q_dot = 0 the same step is visibly less accurate."""
+    ref = cached_run("sim-a", law="proposed", rk4_step=5e-5)
+    plain = cached_run("sim-a", law="proposed", refine_substeps=1)
+    refined = cached_run("sim-a", law="proposed")
+    err_plain = np.max(np.abs(plain.theta_hat[-1] - ref.theta_hat[-1]))
+    err_refined = np.max(np.abs(refined.theta_hat[-1] - ref.theta_hat[-1]))
+    assert err_refined < 0.1 * err_plain
+
+
+@pytest.mark.slow
+def test_default_blocks_tolerances_are_converged():
+    sc = sl.scenarios.get("sim-a", law="proposed", t_final=1.0)
+    base = sl.simulate(sc, "blocks")
+    tight = sl.simulate(sc.replace(rtol=sc.rtol / 10, atol=sc.atol / 10), "blocks")
+    assert np.max(np.abs(base.theta_hat[-1] - tight.theta_hat[-1])) < 1e-4
+
+
+def test_python_control_default_solver_is_not_accurate_enough():
+    """The DESIGN trap: RK45 at its default tolerances is off in the slow directions.
+
+    The friction weights are weakly excited (near-collinear columns); after 2 s the
+    default-tolerance answer is off by more than 1e-3 (the converged engines agree to 1e-5).
+    """
+    sc = sl.scenarios.get("sim-a", law="proposed", t_final=2.0)
+    sys = sl.blocks.closed_loop(sc)
+    t = np.linspace(0, 2.0, 2001)
+    resp = ct.input_output_response(sys, t, 0.0, sl.blocks.initial_state(sc))
+    naive = resp.outputs[-6:, -1]
+    assert np.max(np.abs(naive - sl.simulate(sc).theta_hat[-1])) > 1e-3
+
+
+def test_closed_loop_names_its_subsystems():
+    sys = sl.blocks.closed_loop(sl.scenarios.get("sim-a"))
+    assert [s.name for s in sys.syslist] == list(sl.blocks.SUBSYSTEMS)
+    assert sys.nstates == 2 + 1 + 6 + 36 + 6 + 6
+
+
+def test_plant_block_can_be_driven_by_a_users_own_controller():
+    """Swap the whole adaptive loop for a PD controller built by the user."""
+    sc = sl.scenarios.get("sim-a", friction_width=1e-3)  # smooth sgn: RK45 crawls at stiction
+    pd = ct.nlsys(
+        None,
+        lambda t, x, u, p: [p["kp"] * (u[2] - u[0]) - p["kd"] * u[1]],
+        inputs=["q", "qdot", "q_ref"],
+        outputs=["u"],
+        name="pd",
+        params={"kp": 20.0, "kd": 1.0},
+    )
+    loop = ct.interconnect(
+        [
+            sl.blocks.reference(sc.replace(ref_amplitude=0.0, ref_offset=0.5)),
+            sl.blocks.plant(sc),
+            pd,
+        ],
+        inplist=[],
+        outlist=["q", "u"],
+    )
+    resp = ct.input_output_response(loop, np.linspace(0, 3, 301), 0.0, [0.0, 0.0])
+    q_end = resp.outputs[0][-1]
+    # static balance of the PD against the load: K1 * 20 (0.5 - q) = Tl (friction is
+    # zero at rest with the smoothed sgn), K1 = KT/Ra = 1
+    assert abs(q_end - (0.5 - 0.1 / 20.0)) < 1e-3
+
+
+def test_closed_loop_accepts_a_replacement_block():
+    sc = sl.scenarios.get("sim-a", t_final=0.3)
+    loop = sl.blocks.closed_loop(sc, controller=sl.blocks.controller(sc.replace(k1=80.0)))
+    assert loop.syslist[4].params["cpar"][1] == 80.0
+    with pytest.raises(ValueError, match="unknown block"):
+        sl.blocks.closed_loop(sc, motor=sl.blocks.plant(sc))
+
+
+@pytest.mark.parametrize("engine", ["fast", "blocks"])
+def test_a_destabilised_loop_raises_with_time_and_signal(engine):
+    """theta_hat(0) of the wrong sign, frozen estimates: the loop is unstable."""
+    sc = sl.scenarios.get(
+        "sim-a",
+        law="gradient",
+        gamma=(1e-9,) * 6,
+        projection=False,
+        theta0=(0, 0, 0, 0, 0, -5.0),
+        t_final=2.0,
+    )
+    with pytest.raises(sl.SimulationDiverged, match=r"diverged at t = [0-9.]+ s: \w+") as info:
+        sl.simulate(sc, engine)
+    assert 0 < info.value.time < 2.0
+
+
+def test_armature_model_approaches_the_reduced_one():
+    """Model (1) with a small La tends to the reduced model (2)."""
+    red = sl.simulate(sl.scenarios.get("sim-a", t_final=1.0))
+    full = sl.simulate(sl.scenarios.get("sim-a", t_final=1.0, La=1e-4, rk4_step=2e-5))
+    assert "i_a" in full.extra
+    assert np.max(np.abs(red.q - full.q)) < 1e-3
+    assert abs(red.theta_hat[-1, -1] - full.theta_hat[-1, -1]) < 0.05

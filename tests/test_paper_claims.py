@@ -1,0 +1,100 @@
+"""The quantitative claims of section V (Fig. 1 and Fig. 2), each able to fail."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import servolab as sl
+
+THETA, TL = 5, 1  # columns of theta = K1/J and Tl/J
+
+
+def _rel(value, true):
+    return abs(value - true) / abs(true)
+
+
+@pytest.mark.parametrize("law", ["proposed", "finite-time"])
+def test_fig1_proposed_laws_converge_by_two_seconds(cached_run, law):
+    res = cached_run("sim-a", law=law)
+    i2 = res.at(2.0)
+    assert _rel(res.theta_hat[i2, THETA], 10.0) < 0.005
+    assert _rel(res.theta_hat[i2, TL], 1.0) < 0.005
+    # and they stay there
+    assert np.all(np.abs(res.theta_hat[i2:, THETA] - 10.0) < 0.05)
+    assert np.max(np.abs(res.e1[res.t >= 0.5])) < 1e-3
+
+
+def _settle(res, column, true, band=0.01):
+    """First time after which the estimate stays within ``band`` (relative) of ``true``."""
+    bad = np.flatnonzero(np.abs(res.theta_hat[:, column] - true) > band * abs(true))
+    return res.t[bad[-1] + 1] if bad.size else res.t[0]
+
+
+def test_fig1_finite_time_law_is_faster_than_proposed(cached_run):
+    """Section V-A: "the FT adaptive law (31) ... achieves the best convergence speed".
+
+    It holds for Tl/J and for ||H1|| (= ||P1 Theta_tilde|| up to Delta, Lemma 1); theta_hat
+    itself settles within about 50 ms under both laws (docs/reproduction.md).
+    """
+    ft, pr = cached_run("sim-a", law="finite-time"), cached_run("sim-a", law="proposed")
+    assert _settle(ft, TL, 1.0) < _settle(pr, TL, 1.0)
+    for t in (0.5, 1.0):
+        assert np.linalg.norm(ft.H1[ft.at(t)]) < 0.5 * np.linalg.norm(pr.H1[pr.at(t)])
+    assert max(_settle(ft, THETA, 10.0), _settle(pr, THETA, 10.0)) < 0.1
+
+
+def test_fig1_gradient_is_inaccurate(cached_run):
+    res = cached_run("sim-a", law="gradient")
+    assert _rel(res.theta_hat[-1, THETA], 10.0) > 0.30
+
+
+def test_fig2_proposed_tracks_the_jump(cached_run):
+    res = cached_run("sim-b", law="proposed")
+    i8 = res.at(8.0)
+    assert _rel(res.theta_hat[i8, THETA], 8.0) < 0.02
+    assert _rel(res.theta_hat[i8, TL], 1.5) < 0.03
+    # before the jump it had learnt the old values
+    assert _rel(res.theta_hat[res.at(2.9), THETA], 10.0) < 0.02
+
+
+def test_fig2_sigma_modification_is_bounded_but_does_not_converge(cached_run):
+    res = cached_run("sim-b", law="sigma")
+    assert np.all(np.isfinite(res.theta_hat)) and np.max(np.abs(res.theta_hat)) < 20
+    after = res.t >= 8.0
+    assert np.min(np.abs(res.theta_hat[after, THETA] - 8.0)) > 0.2 * 8.0
+    assert np.min(np.abs(res.theta_hat[after, TL] - 1.5)) > 0.2 * 1.5
+
+
+def test_sigma_modification_as_printed_diverges_without_projection():
+    """(27) pulls theta_hat to zero; (10) divides by it. The error says when and where."""
+    sc = sl.scenarios.get("sim-a", law="sigma", sigma_target="zero", projection=False)
+    with pytest.raises(sl.SimulationDiverged) as info:
+        sl.simulate(sc)
+    err = info.value
+    assert 0.0 < err.time < 2.0
+    assert err.signal in sl.engine.state_names(2, 6) and abs(err.value) > sc.divergence_bound
+    assert f"t = {err.time:.6g} s" in str(err) and err.signal in str(err)
+
+
+def test_sigma_modification_as_printed_with_projection_sits_on_the_bound(cached_run):
+    res = cached_run("sim-a", law="sigma", sigma_target="zero")
+    sc = res.scenario
+    # the projection acts on the rate, so an RK4 step may undershoot the bound a little
+    assert np.min(res.theta_hat[:, THETA]) >= 0.99 * sc.theta_min
+    assert np.median(res.theta_hat[res.t > 5, THETA]) < 2 * sc.theta_min
+
+
+def test_only_the_sum_of_the_two_x2_weights_is_learnt(cached_run):
+    """Psi holds -x2 twice: P1 is singular (Lemma 2 says not PE) and Gamma sets the split."""
+    res = cached_run("sim-a", law="proposed")
+    lam_max = np.array([np.linalg.eigvalsh(P)[-1] for P in res.P1[res.t > 0.5]])
+    assert np.all(np.abs(res.pe_margin[res.t > 0.5]) < 1e-9 * lam_max)
+    equal = cached_run("sim-a", law="proposed", gamma=(10, 5, 5, 5, 10, 5))
+    for r, ratio in ((res, 25 / 10), (equal, 1.0)):
+        th = r.theta_hat[-1]
+        assert abs(th[0] / th[4] - ratio) < 1e-6  # the split is Gamma's, not the data's
+    # ... while the sum is close to K2/J + B/J = 2.8 whichever the split (not exactly: the
+    # near-collinear friction column tanh(100 x2) - tanh(x2) takes a share of the -x2 signal)
+    for r in (res, equal):
+        assert _rel(r.theta_hat[-1, [0, 4]].sum(), 2.8) < 0.05
