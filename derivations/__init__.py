@@ -1,0 +1,24 @@
+"""SymPy checks of the mathematics of Na et al. (2020), step by step from its definitions.
+
+Run ``python -m derivations`` for the table.  Each module restates one part of the paper:
+
+* :mod:`derivations.error_dynamics` -- (6), (9), (11), (12), (32)
+* :mod:`derivations.filtered_regression` -- (13), (14), (16), (17)
+* :mod:`derivations.lemma1` -- Lemma 1, (18)
+* :mod:`derivations.lemma2` -- Lemma 2, (19), (20), the excitation assumption
+* :mod:`derivations.theorem1` -- (22)-(24), mu~, gamma, Omega
+* :mod:`derivations.laws` -- (26), (28), (29)
+* :mod:`derivations.theorem2` -- (33)-(36), the settling time
+* :mod:`derivations.crosscheck` -- numerical checks along a simulated sim-a run
+* :mod:`derivations.falsify` -- the numerical falsification search
+* :mod:`derivations.report` -- table, JSON, Markdown, LaTeX
+
+Every check is a function whose definitions are an overridable argument, so a test can
+pass mutated definitions and see the verdict change.
+"""
+
+from .core import CORRECTED, ERROR, FALSIFIED, STATUSES, UNVERIFIABLE, VERIFIED, Row
+from .report import run_all
+
+__all__ = ["Row", "run_all", "STATUSES", "VERIFIED", "CORRECTED", "FALSIFIED", "UNVERIFIABLE",
+           "ERROR"]

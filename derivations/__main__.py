@@ -1,0 +1,39 @@
+"""``python -m derivations [--json FILE] [--markdown FILE] [--latex FILE] [--no-numeric]``.
+
+Prints the table of checks; exits 1 if a check raised an exception, 0 otherwise (a
+``falsified`` row about the paper is a finding, not an error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .report import has_errors, run_all, to_text, write
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point; returns the exit status."""
+    parser = argparse.ArgumentParser(prog="python -m derivations", description=__doc__)
+    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+    parser.add_argument("--markdown", metavar="FILE", help="write a Markdown table")
+    parser.add_argument("--latex", metavar="FILE", help="write a LaTeX longtable")
+    parser.add_argument("--no-numeric", action="store_true",
+                        help="skip the cross-checks that simulate with servolab")
+    parser.add_argument("--timings", action="store_true", help="print seconds per section")
+    args = parser.parse_args(argv)
+    timings: dict[str, float] = {}
+    rows = run_all(include_numeric=not args.no_numeric, timings=timings)
+    print(to_text(rows))
+    if args.timings:
+        for name, sec in timings.items():
+            print(f"{sec:7.2f} s  {name}")
+    for fmt in ("json", "markdown", "latex"):
+        path = getattr(args, fmt)
+        if path:
+            write(rows, path, fmt)
+    return 1 if has_errors(rows) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

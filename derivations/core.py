@@ -1,0 +1,458 @@
+"""Shared machinery: symbols, generic functions of time, zero tests, verdicts.
+
+Every check in :mod:`derivations` is a function that takes its *definitions* as an
+overridable argument and returns :class:`Row` objects.  The verdict of a row comes from
+SymPy (an expression that simplifies to zero, a solved ODE, an explicit certificate) or
+from a numerical falsification search (:mod:`derivations.falsify`) -- never from a
+hard-coded answer.  The paper's printed result enters only as the *claim* that the
+derived expression is compared against.
+"""
+
+from __future__ import annotations
+
+import functools
+import random
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import sympy as sp
+from sympy.core.function import AppliedUndef
+
+__all__ = [
+    "VERIFIED",
+    "CORRECTED",
+    "FALSIFIED",
+    "UNVERIFIABLE",
+    "ERROR",
+    "STATUSES",
+    "Row",
+    "Term",
+    "t",
+    "r",
+    "fvec",
+    "fmat",
+    "svec",
+    "smat",
+    "fn",
+    "freeze",
+    "is_zero",
+    "numeric_residual",
+    "judge_equal",
+    "ddt",
+    "solve_linear_ode",
+    "certificate_residual",
+    "short",
+]
+
+VERIFIED = "verified"
+CORRECTED = "corrected"
+FALSIFIED = "falsified"
+UNVERIFIABLE = "unverifiable"
+ERROR = "error"
+STATUSES = (VERIFIED, CORRECTED, FALSIFIED, UNVERIFIABLE, ERROR)
+
+#: time and a dummy integration variable
+t = sp.Symbol("t", real=True)
+r = sp.Symbol("r", real=True)
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of the report.
+
+    Parameters
+    ----------
+    equation : str
+        Where in the paper, e.g. ``"(11)"`` or ``"Lemma 1 (18)"``.
+    claim : str
+        What the paper states, in words or plain-text formulae.
+    status : str
+        One of :data:`STATUSES`.
+    note : str
+        The correction, counterexample or evidence.
+    """
+
+    equation: str
+    claim: str
+    status: str
+    note: str = ""
+
+    def as_dict(self) -> dict[str, str]:
+        """Return the row as a JSON-ready dictionary."""
+        return {
+            "equation": self.equation,
+            "claim": self.claim,
+            "status": self.status,
+            "note": self.note,
+        }
+
+
+# ---------------------------------------------------------------------------------------
+# generic objects
+# ---------------------------------------------------------------------------------------
+
+
+def fn(name: str, arg: sp.Expr = t) -> sp.Expr:
+    """A generic real scalar function of time, ``name(arg)``."""
+    return sp.Function(name, real=True)(arg)
+
+
+def fvec(name: str, n: int, arg: sp.Expr = t) -> sp.Matrix:
+    """Column vector of ``n`` generic real functions ``name_i(arg)``."""
+    return sp.Matrix([fn(f"{name}_{i}", arg) for i in range(n)])
+
+
+def fmat(name: str, n: int, symmetric: bool = False, arg: sp.Expr = t) -> sp.Matrix:
+    """``n``-by-``n`` matrix of generic real functions of time (optionally symmetric)."""
+
+    def entry(i: int, j: int) -> sp.Expr:
+        if symmetric and j < i:
+            i, j = j, i
+        return fn(f"{name}_{i}{j}", arg)
+
+    return sp.Matrix(n, n, entry)
+
+
+def svec(name: str, n: int, **assumptions: bool) -> sp.Matrix:
+    """Column vector of ``n`` real constant symbols."""
+    assumptions.setdefault("real", True)
+    return sp.Matrix([sp.Symbol(f"{name}_{i}", **assumptions) for i in range(n)])
+
+
+def smat(name: str, n: int, symmetric: bool = False, diagonal: bool = False) -> sp.Matrix:
+    """``n``-by-``n`` matrix of real constant symbols (optionally symmetric or diagonal)."""
+    if diagonal:
+        return sp.diag(*[sp.Symbol(f"{name}_{i}{i}", positive=True) for i in range(n)])
+
+    def entry(i: int, j: int) -> sp.Expr:
+        if symmetric and j < i:
+            i, j = j, i
+        return sp.Symbol(f"{name}_{i}{j}", real=True)
+
+    return sp.Matrix(n, n, entry)
+
+
+def short(expr: object, limit: int = 160) -> str:
+    """Plain-text form of an expression, cut to ``limit`` characters."""
+    text = sp.sstr(expr)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+# ---------------------------------------------------------------------------------------
+# differentiation along the definitions
+# ---------------------------------------------------------------------------------------
+
+
+def _derivative_key(expr: sp.Expr) -> sp.Expr:
+    return sp.Derivative(expr, t)
+
+
+def ddt(expr: sp.Expr | sp.Matrix, rules: Mapping[sp.Expr, sp.Expr]) -> sp.Expr | sp.Matrix:
+    """Differentiate with respect to ``t`` and replace first derivatives by ``rules``.
+
+    Parameters
+    ----------
+    expr : sympy expression or Matrix
+        Expression in generic functions of time.
+    rules : mapping
+        ``{f(t): rhs}``: the right-hand side of the ODE that defines ``f``.  Functions
+        not in ``rules`` keep their derivative ``Derivative(f(t), t)``.
+
+    Returns
+    -------
+    sympy expression or Matrix
+        ``d expr / dt`` along the definitions.
+    """
+    repl = {_derivative_key(k): v for k, v in rules.items()}
+    d = sp.diff(expr, t)
+    return d.xreplace(repl)
+
+
+# ---------------------------------------------------------------------------------------
+# zero tests
+# ---------------------------------------------------------------------------------------
+
+
+def _as_list(expr: sp.Expr | sp.MatrixBase | Sequence[sp.Expr]) -> list[sp.Expr]:
+    if isinstance(expr, sp.MatrixBase):
+        return list(expr)
+    if isinstance(expr, list | tuple):
+        return [sp.sympify(e) for e in expr]
+    return [sp.sympify(expr)]
+
+
+def freeze(expr: sp.Expr | sp.MatrixBase) -> tuple[sp.Expr | sp.MatrixBase, dict]:
+    """Replace derivatives and applied generic functions by plain real symbols.
+
+    A pointwise identity in functions of time holds iff it holds with every function value
+    and every derivative value replaced by an independent symbol (they can be prescribed
+    independently at any instant).  The result is a rational (or algebraic) expression in
+    ordinary symbols that :func:`sympy.cancel` can decide.
+
+    Returns
+    -------
+    frozen, mapping
+        The frozen expression and the mapping ``{symbol: original}``.
+    """
+    atoms: set[sp.Expr] = set()
+    for e in _as_list(expr):
+        atoms |= e.atoms(sp.Derivative)
+    repl: dict[sp.Expr, sp.Symbol] = {}
+    for i, d in enumerate(sorted(atoms, key=sp.default_sort_key)):
+        repl[d] = sp.Symbol(f"_d{i}_{_name(d)}", real=True)
+    out = expr.xreplace(repl) if repl else expr
+    funcs: set[sp.Expr] = set()
+    for e in _as_list(out):
+        funcs |= e.atoms(AppliedUndef)
+    frepl = {
+        f: sp.Symbol(f"_f{i}_{_name(f)}", real=True)
+        for i, f in enumerate(sorted(funcs, key=sp.default_sort_key))
+    }
+    out = out.xreplace(frepl) if frepl else out
+    back = {v: k for k, v in {**repl, **frepl}.items()}
+    return out, back
+
+
+def _name(e: sp.Expr) -> str:
+    if isinstance(e, sp.Derivative):
+        return "D" + _name(e.expr)
+    if isinstance(e, AppliedUndef):
+        return e.func.__name__
+    return "x"
+
+
+@functools.lru_cache(maxsize=4096)
+def _is_zero_scalar(e: sp.Expr) -> bool | None:
+    if e == 0:
+        return True
+    try:
+        c = sp.cancel(sp.together(sp.expand(e)))
+        if c == 0:
+            return True
+    except (sp.PolynomialError, TypeError, ValueError):
+        pass
+    s = sp.simplify(e)
+    if s == 0:
+        return True
+    return None
+
+
+def is_zero(expr: sp.Expr | sp.MatrixBase | Sequence[sp.Expr]) -> bool | None:
+    """Decide whether ``expr`` (scalar or every matrix entry) is identically zero.
+
+    Returns
+    -------
+    True if SymPy proves it zero; ``None`` if SymPy could not decide.  (Non-zero is decided
+    numerically by :func:`numeric_residual`.)
+    """
+    entries = _as_list(expr)
+    frozen, _ = freeze(sp.Matrix(entries))
+    for e, orig in zip(frozen, entries, strict=True):
+        if _is_zero_scalar(e) is True:
+            continue
+        if orig.has(sp.Integral) and _is_zero_integral(orig):
+            continue
+        return None
+    return True
+
+
+def _is_zero_integral(e: sp.Expr) -> bool:
+    """Zero test for expressions holding integrals: pull factors free of the integration
+    variable out of each integrand, then simplify."""
+
+    def pull(integral: sp.Integral) -> sp.Expr:
+        var = integral.limits[0][0]
+        body = sp.expand(sp.powsimp(sp.expand(integral.function), combine="exp"))
+        terms = sp.Add.make_args(sp.expand(sp.expand_power_exp(body)))
+        total = sp.S.Zero
+        for term in terms:
+            indep, dep = term.as_independent(var, as_Add=False)
+            total += indep * sp.Integral(dep, *integral.limits)
+        return total
+
+    x = e.replace(lambda a: isinstance(a, sp.Integral), pull)
+    x = sp.expand(sp.expand_power_exp(sp.expand(x)))
+    return x == 0 or sp.simplify(x) == 0
+
+
+def numeric_residual(
+    expr: sp.Expr | sp.MatrixBase | Sequence[sp.Expr],
+    seed: int = 0,
+    trials: int = 8,
+    positive: Iterable[sp.Symbol] = (),
+) -> tuple[float, dict[str, float]]:
+    """Largest absolute value of ``expr`` at random points.
+
+    Symbols declared positive (or listed in ``positive``) get values in ``[0.5, 2]``; the
+    others in ``[-2, 2]``.  Returns the worst magnitude and the point where it occurred.
+    """
+    frozen, back = freeze(sp.Matrix(_as_list(expr)))
+    syms = sorted(frozen.free_symbols, key=sp.default_sort_key)
+    pos = set(positive)
+    rng = random.Random(seed)
+    worst, where = 0.0, {}
+    for _ in range(trials):
+        point = {}
+        for s in syms:
+            if s.is_positive or s in pos:
+                point[s] = sp.Rational(rng.randint(50, 200), 100)
+            else:
+                point[s] = sp.Rational(rng.randint(-200, 200), 100)
+        vals = []
+        for e in frozen:
+            try:
+                v = complex(sp.N(e.subs(point), 20))
+            except (TypeError, ValueError, ZeroDivisionError):
+                continue
+            vals.append(abs(v))
+        if vals and max(vals) > worst:
+            worst = max(vals)
+            where = {sp.sstr(back.get(s, s)): float(point[s]) for s in syms}
+    return worst, where
+
+
+def judge_equal(
+    derived: sp.Expr | sp.MatrixBase,
+    printed: sp.Expr | sp.MatrixBase,
+    corrections: Sequence[tuple[str, sp.Expr | sp.MatrixBase]] = (),
+) -> tuple[str, str]:
+    """Compare a derived expression with the printed one (and candidate corrections).
+
+    Parameters
+    ----------
+    derived : expression or Matrix
+        What follows from the definitions.
+    printed : expression or Matrix
+        The paper's claim.
+    corrections : sequence of (description, expression)
+        Candidate corrected forms; each is *checked*, not trusted.
+
+    Returns
+    -------
+    status, note
+        ``verified`` if ``derived - printed`` is identically zero; ``corrected`` if it is
+        not but a candidate correction is; ``falsified`` (with a numerical counterexample)
+        if neither is; ``unverifiable`` if SymPy cannot decide and no counterexample is
+        found.
+    """
+    d = sp.Matrix(_as_list(derived))
+    p = sp.Matrix(_as_list(printed))
+    if d.shape != p.shape:
+        return FALSIFIED, f"shape mismatch: derived {d.shape}, printed {p.shape}"
+    if is_zero(d - p):
+        return VERIFIED, "derived - printed simplifies to 0"
+    worst, where = numeric_residual(d - p)
+    for desc, corr in corrections:
+        c = sp.Matrix(_as_list(corr))
+        if c.shape == d.shape and is_zero(d - c):
+            note = f"printed form is wrong (|derived - printed| = {worst:.3g} at {where}); "
+            return CORRECTED, note + f"corrected: {desc} (derived - corrected simplifies to 0)"
+    if worst > 1e-9:
+        return FALSIFIED, f"derived - printed = {short(d - p)}; = {worst:.3g} at {where}"
+    return UNVERIFIABLE, "SymPy could not simplify derived - printed to 0; no numeric witness"
+
+
+# ---------------------------------------------------------------------------------------
+# linear first-order ODEs, solved once with dsolve
+# ---------------------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=1)
+def _generic_linear_solution() -> tuple[sp.Expr, sp.Symbol, sp.Symbol, sp.Function]:
+    """Solve ``y' = -a y + g(t), y(0) = y0`` with :func:`sympy.dsolve` (hint 1st_linear)."""
+    a = sp.Symbol("_a", positive=True)
+    y0 = sp.Symbol("_y0", real=True)
+    g = sp.Function("_g", real=True)
+    y = sp.Function("_y", real=True)
+    sol = sp.dsolve(sp.Eq(y(t).diff(t), -a * y(t) + g(t)), y(t), hint="1st_linear").rhs
+    # dsolve returns an antiderivative; fix it as the integral from 0 (the constant is C1)
+    sol = sol.replace(
+        lambda e: isinstance(e, sp.Integral) and len(e.limits[0]) == 1,
+        lambda e: sp.Integral(e.function.subs(t, r), (r, 0, t)),
+    )
+    (c1,) = sol.free_symbols - {t, a}
+    c1_val = sp.solve(sp.Eq(sol.subs(t, 0).doit(), y0), c1)[0]
+    sol = sp.expand(sol.subs(c1, c1_val))
+    return sol, a, y0, g
+
+
+def solve_linear_ode(a: sp.Expr, forcing: sp.Expr, y0: sp.Expr) -> sp.Expr:
+    """Solution of ``y' = -a y + forcing(t)``, ``y(0) = y0`` (``a`` constant).
+
+    The generic solution is obtained once from :func:`sympy.dsolve` and the forcing is
+    substituted into it; ``forcing`` may contain generic functions of ``t``.
+    """
+    sol, a_s, y0_s, g = _generic_linear_solution()
+    forcing = sp.sympify(forcing)
+    out = sol.subs({a_s: a, y0_s: y0})
+    return out.replace(
+        lambda e: isinstance(e, AppliedUndef) and e.func == g,
+        lambda e: forcing.subs(t, e.args[0]),
+    ).doit() if forcing == 0 else out.replace(
+        lambda e: isinstance(e, AppliedUndef) and e.func == g,
+        lambda e: forcing.subs(t, e.args[0]),
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# inequality certificates
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Term:
+    """A term of a non-negativity certificate.
+
+    Parameters
+    ----------
+    expr : expression
+        The term itself.
+    reason : str
+        Why it is non-negative: ``"square"`` (checked: ``weight * base**2`` with SymPy
+        proving ``weight >= 0``), or an assumption of the paper, stated in words.
+    weight, base : expression, optional
+        For squares only.
+    """
+
+    expr: sp.Expr
+    reason: str
+    weight: sp.Expr | None = None
+    base: sp.Expr | None = None
+    label: str = ""
+
+    @staticmethod
+    def square(weight: sp.Expr, base: sp.Expr | sp.MatrixBase, label: str = "") -> Term:
+        """``weight * |base|^2`` for a scalar or a vector ``base``."""
+        b = sp.Matrix(_as_list(base))
+        return Term(weight * (b.T * b)[0, 0], "square", weight, b, label)
+
+
+def certificate_residual(slack: sp.Expr, terms: Sequence[Term]) -> tuple[bool, str]:
+    """Check ``slack == sum(terms)`` identically and that every square has weight >= 0.
+
+    Returns
+    -------
+    ok, note
+        ``ok`` is True when the identity is proved and every square weight is provably
+        non-negative; ``note`` lists the terms.
+    """
+    for term in terms:
+        if term.reason == "square" and not sp.sympify(term.weight).is_nonnegative:
+            return False, f"weight {term.weight} not provably >= 0"
+    total = sp.Add(*[term.expr for term in terms])
+    ok = is_zero(slack - total) is True
+    parts = "; ".join(
+        f"{short(term.weight)}*|{term.label or short(list(term.base), 60)}|^2"
+        if term.reason == "square"
+        else f"[{term.reason}]"
+        for term in terms
+    )
+    return ok, parts
+
+
+def call_safely(func: Callable[[], list[Row]], equation: str) -> list[Row]:
+    """Run a check, turning an exception into an ``error`` row."""
+    try:
+        return func()
+    except Exception as exc:  # noqa: BLE001 - a check that errors is reported, not raised
+        return [Row(equation, "check raised an exception", ERROR, f"{type(exc).__name__}: {exc}")]

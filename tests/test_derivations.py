@@ -1,0 +1,215 @@
+"""Tests for ``derivations``: the report, the CLI, the machinery, and the paper's verdicts.
+
+Mutation tests live in ``test_derivations_mutations.py``; the numerical cross-checks in
+``test_derivations_crosscheck.py``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from derivations import STATUSES, report
+from derivations import __main__ as cli
+from derivations.core import (
+    CORRECTED,
+    ERROR,
+    FALSIFIED,
+    VERIFIED,
+    Row,
+    Term,
+    certificate_residual,
+    ddt,
+    fn,
+    is_zero,
+    judge_equal,
+    solve_linear_ode,
+    t,
+)
+from derivations.falsify import search
+
+
+@pytest.fixture(scope="module")
+def rows() -> list[Row]:
+    """Every symbolic row (the numeric cross-checks are tested separately)."""
+    return report.run_all(include_numeric=False)
+
+
+def _row(rows: list[Row], equation: str) -> Row:
+    found = [r for r in rows if r.equation == equation]
+    assert found, f"no row {equation!r}; rows: {[r.equation for r in rows]}"
+    return found[0]
+
+
+# ---------------------------------------------------------------------------------------
+# the report as a whole
+# ---------------------------------------------------------------------------------------
+
+
+def test_no_check_errors(rows):
+    assert not report.has_errors(rows), [r for r in rows if r.status == ERROR]
+
+
+def test_every_status_is_known_and_every_row_has_a_note(rows):
+    for r in rows:
+        assert r.status in STATUSES
+        assert r.note.strip(), r
+
+
+def test_required_equations_are_covered(rows):
+    eqs = {r.equation for r in rows}
+    for needed in ("(6) line 1", "(9)", "(11) line 2", "(11) line 3", "(16)", "(17)",
+                   "Lemma 1 (18)", "(23) line 1", "(23) line 2", "(24) line 1", "(24) line 2",
+                   "(26)", "(28)", "(29)", "(32)", "(33)", "(35) line 1", "(35) line 2",
+                   "(35) line 3", "(36)", "(36) settling time", "(19)", "(20)"):
+        assert needed in eqs, needed
+
+
+# ---------------------------------------------------------------------------------------
+# verdicts about the paper (each is a finding the checks must reproduce)
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("equation", [
+    "(6) line 1", "(6) line 2", "(9)", "(12)", "(11) line 1", "(11) line 3", "(32)", "(16)",
+    "P1 symmetry", "(23) line 1", "(23) line 2", "(24) line 1", "(24) line 2",
+    "Theorem 1, Omega", "Theorem 1, eps = 0", "(26)", "(28)", "(29)", "(33)", "(35) line 1",
+    "(35) line 2", "(35) line 3", "(19)", "(20)", "Lemma 2, last step", "Lemma 1 bound",
+])
+def test_steps_that_hold(rows, equation):
+    assert _row(rows, equation).status == VERIFIED, _row(rows, equation)
+
+
+def test_eq11_line2_sign_and_missing_eps(rows):
+    r = _row(rows, "(11) line 2")
+    assert r.status == CORRECTED
+    assert "- W2~'phi2" in r.note and "+ eps" in r.note
+
+
+def test_eq17_and_lemma1_need_zero_initial_velocity(rows):
+    for eq in ("(17)", "Lemma 1 (18)"):
+        r = _row(rows, eq)
+        assert r.status == CORRECTED
+        assert "x2(0) = 0" in r.note
+
+
+def test_eq36_constant_needs_square_root(rows):
+    r = _row(rows, "(36)")
+    assert r.status == CORRECTED
+    assert "counterexample" in r.note and "sqrt(lambda_max" in r.note
+
+
+def test_section5_regressor_is_not_pe(rows):
+    r = _row(rows, "V (sim-a regressor)")
+    assert r.status == FALSIFIED
+    assert "[1, 0, 0, 0, -1, 0]" in r.note
+
+
+def test_lemma2_integrand_and_p1_at_zero(rows):
+    assert _row(rows, "Lemma 2 proof, (19), (20)").status == CORRECTED
+    assert _row(rows, "Lemma 2 / Thm 1-2").status == CORRECTED
+
+
+def test_settling_time_formula_and_name_clash(rows):
+    r = _row(rows, "(36) settling time")
+    assert r.status == CORRECTED
+    assert "T = 2*sqrt(V0)/mu" in r.note and "T_d" in r.note
+
+
+# ---------------------------------------------------------------------------------------
+# command line and renderers
+# ---------------------------------------------------------------------------------------
+
+
+def _fake_sections(monkeypatch, funcs):
+    monkeypatch.setattr(report, "SECTIONS", tuple((f"s{i}", f) for i, f in enumerate(funcs)))
+
+
+def test_cli_writes_json_markdown_latex(tmp_path, monkeypatch, capsys):
+    fake = [Row("(1)", "a | b", VERIFIED, "ok_1 & 50%"), Row("(2)", "c", FALSIFIED, "x = -1")]
+    _fake_sections(monkeypatch, [lambda: fake])
+    js, md, tex = tmp_path / "r.json", tmp_path / "r.md", tmp_path / "r.tex"
+    code = cli.main(["--json", str(js), "--markdown", str(md), "--latex", str(tex)])
+    assert code == 0  # a falsified row is a finding, not an error
+    data = json.loads(js.read_text())
+    assert data == [r.as_dict() for r in fake]
+    assert set(data[0]) == {"equation", "claim", "status", "note"}
+    assert "a \\| b" in md.read_text()
+    assert r"ok\_1 \& 50\%" in tex.read_text()
+    out = capsys.readouterr().out
+    assert "(2)" in out and "falsified" in out
+
+
+def test_cli_exit_status_nonzero_when_a_check_raises(monkeypatch, capsys):
+    def broken() -> list[Row]:
+        raise RuntimeError("boom")
+
+    _fake_sections(monkeypatch, [lambda: [Row("(1)", "c", VERIFIED, "n")], broken])
+    assert cli.main([]) == 1
+    assert "RuntimeError: boom" in capsys.readouterr().out
+
+
+def test_json_of_real_rows_round_trips(rows):
+    data = json.loads(report.to_json(rows))
+    assert len(data) == len(rows) and all(d["status"] in STATUSES for d in data)
+
+
+# ---------------------------------------------------------------------------------------
+# machinery
+# ---------------------------------------------------------------------------------------
+
+
+def test_is_zero_and_judge_equal():
+    x = fn("x")
+    assert is_zero(sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1)
+    assert is_zero(x + 1) is None
+    assert judge_equal(2 * x, x + x)[0] == VERIFIED
+    st, note = judge_equal(2 * x, 3 * x)
+    assert st == FALSIFIED and "at" in note
+    assert judge_equal(2 * x, 3 * x, [("fixed", 2 * x)])[0] == CORRECTED
+
+
+def test_ddt_uses_rules():
+    x, y = fn("x"), fn("y")
+    assert is_zero(ddt(x * y, {x: y, y: -x}) - (y**2 - x**2))
+
+
+def test_solve_linear_ode_satisfies_its_ode():
+    a = sp.Symbol("a", positive=True)
+    y0 = sp.Symbol("y0", real=True)
+    g = fn("g")
+    sol = solve_linear_ode(a, g, y0)
+    assert is_zero(sp.diff(sol, t) - (-a * sol + g))
+    assert sp.simplify(sol.subs(t, 0).doit() - y0) == 0
+    # and a concrete forcing against the closed form
+    conc = solve_linear_ode(2, sp.Integer(4), 1).doit()
+    assert sp.simplify(conc - (2 - sp.exp(-2 * t))) == 0
+
+
+def test_certificate_rejects_wrong_identity_and_negative_weight():
+    x = sp.Symbol("x", real=True)
+    ok, _ = certificate_residual(x**2 + 1, [Term.square(1, x), Term(sp.Integer(1), "const")])
+    assert ok
+    bad, _ = certificate_residual(x**2 + 2, [Term.square(1, x), Term(sp.Integer(1), "const")])
+    assert not bad
+    neg, _ = certificate_residual(-(x**2), [Term.square(-1, x)])
+    assert not neg
+
+
+def test_falsify_finds_counterexample_and_reports_count():
+    def sampler(z):
+        return {"x": float(z[0])}
+
+    res = search(lambda p: p["x"] ** 2 - 1.0, sampler, dim=1, n_random=50, seed=1)
+    assert res.found and res.margin < 0 and abs(res.counterexample["x"]) < 1
+    ok = search(lambda p: p["x"] ** 2, sampler, dim=1, n_random=50, n_optimize=1, seed=1)
+    assert not ok.found and ok.tried >= 50 and "no counterexample" in ok.describe()
+
+
+def test_falsify_adversarial_points_are_tried_first():
+    res = search(lambda p: p["x"] - 10.0, lambda z: {"x": 100.0}, dim=1, n_random=5,
+                 adversarial=[{"x": 0.0}])
+    assert res.found and res.tried == 1 and np.isclose(res.counterexample["x"], 0.0)

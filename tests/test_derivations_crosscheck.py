@@ -1,0 +1,70 @@
+"""Numerical cross-checks along sim-a (skipped only when servolab is not importable)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from derivations import crosscheck as cc
+from derivations.core import FALSIFIED, UNVERIFIABLE, VERIFIED
+
+pytest.importorskip("servolab.simulate")
+
+
+@pytest.fixture(scope="module")
+def trajectories():
+    return tuple(cc.load_trajectory(h) for h in cc.PERIODS)
+
+
+def test_lemma1_numeric_holds(trajectories):
+    row = cc.check_lemma1_numeric(trajectories)[0]
+    assert row.status == VERIFIED, row.note
+
+
+def test_eq23_numeric_holds(trajectories):
+    row = cc.check_eq23_numeric(trajectories)[0]
+    assert row.status == VERIFIED, row.note
+
+
+def test_lemma1_numeric_detects_wrong_sign(trajectories):
+    bad = tuple(cc.mutate(tr, theta_true=2 * tr.theta_hat - tr.theta_true) for tr in trajectories)
+    assert cc.check_lemma1_numeric(bad)[0].status == FALSIFIED
+
+
+def test_lemma1_numeric_detects_wrong_forgetting_factor(trajectories):
+    bad = tuple(cc.mutate(tr, P1=tr.P1 * 1.05) for tr in trajectories)
+    assert cc.check_lemma1_numeric(bad)[0].status == FALSIFIED
+
+
+def test_eq23_numeric_detects_wrong_gain(trajectories):
+    bad = tuple(cc.mutate(tr, kappa=0.9 * tr.kappa) for tr in trajectories)
+    assert cc.check_eq23_numeric(bad)[0].status == FALSIFIED
+    bad_g = tuple(cc.mutate(tr, Gamma=np.diag(np.diag(tr.Gamma))[::-1, ::-1])
+                  for tr in trajectories)
+    assert cc.check_eq23_numeric(bad_g)[0].status == FALSIFIED
+
+
+def test_discrete_filter_and_integral_are_exact_on_known_inputs():
+    h, k, ell = 1e-3, 0.01, 2.0
+    tt = np.arange(0, 1 + h / 2, h)
+    y = cc.first_order_filter(tt.copy(), h, k)  # ramp through k y' + y = t
+    exact = tt - k * (1 - np.exp(-tt / k))
+    assert np.max(np.abs(y - exact)) < 1e-12
+    g = np.ones((tt.size, 1))
+    integ = cc.forgetting_integral(g, h, ell)[:, 0]
+    assert np.max(np.abs(integ - (1 - np.exp(-ell * tt)) / ell)) < 1e-6
+
+
+def test_unavailable_servolab_gives_unverifiable(monkeypatch):
+    monkeypatch.setattr(cc, "servolab_available", lambda: False)
+    rows = cc.checks()
+    assert all(r.status == UNVERIFIABLE and r.note == "servolab not available" for r in rows)
+
+
+def test_excitation_numeric_finds_null_direction(trajectories):
+    row = cc.check_excitation_numeric(trajectories[0])[0]
+    assert row.status == FALSIFIED, row.note
+    # with a well-excited (identity-shifted) P1 the same check passes
+    tr = trajectories[0]
+    shifted = cc.mutate(tr, P1=tr.P1 + np.eye(tr.P1.shape[1])[None])
+    assert cc.check_excitation_numeric(shifted)[0].status == VERIFIED

@@ -1,0 +1,246 @@
+"""Mutation tests: each check must stop reporting success when a definition is wrong.
+
+Every test passes mutated definitions (a flipped sign, a dropped term) to a check and
+asserts that the verdict is no longer the one the correct definitions give.  Small
+dimensions keep them fast; the unmutated verdict is asserted alongside as a control.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from derivations import error_dynamics as ed
+from derivations import filtered_regression as fr
+from derivations import laws, lemma1, lemma2, theorem1, theorem2
+from derivations.core import CORRECTED, FALSIFIED, VERIFIED, t
+
+OK = (VERIFIED, CORRECTED)
+
+
+def _status(rows, equation):
+    return next(r.status for r in rows if r.equation == equation)
+
+
+# ---------------------------------------------------------------------------------------
+# (6), (9), (11), (12), (32)
+# ---------------------------------------------------------------------------------------
+
+
+def test_eq6_detects_wrong_error_definition():
+    d = ed.default_defs(1, 1)
+    assert _status(ed.check_eq6(d), "(6) line 2") == VERIFIED
+    bad = ed.mutate(d, s=-d.Lam * d.e1 + d.e2)  # flipped sign of Lambda e1 in (5)
+    assert _status(ed.check_eq6(bad), "(6) line 2") == FALSIFIED
+
+
+def test_eq9_detects_wrong_friction_sign():
+    d = ed.default_defs(1, 1)
+    assert _status(ed.check_eq9(d), "(9)") == VERIFIED
+    bad = ed.mutate(d, x2dot=(d.K1 * d.u - d.K2 * d.x2 - d.f - d.Tl - d.Td + d.Tf) / d.J)
+    assert _status(ed.check_eq9(bad), "(9)") == FALSIFIED
+
+
+def test_eq11_detects_wrong_control_sign():
+    d = ed.default_defs(2, 3)
+    assert _status(ed.check_eq11(d), "(11) line 3") == VERIFIED
+    bracket = d.control * d.thh
+    bad = ed.mutate(d, control=(bracket + 2 * d.k1 * d.s) / d.thh)  # +k1 s instead of -k1 s
+    rows = ed.check_eq11(bad)
+    assert _status(rows, "(11) line 3") == FALSIFIED
+    assert _status(rows, "(11) line 2") == FALSIFIED
+
+
+def test_eq11_detects_dropped_friction_compensation():
+    d = ed.default_defs(1, 1)
+    bracket = d.control * d.thh - (d.W2h.T * d.phi2)[0, 0]  # drop +W2^'phi2 from (10)
+    bad = ed.mutate(d, control=bracket / d.thh)
+    assert _status(ed.check_eq11(bad), "(11) line 3") == FALSIFIED
+
+
+def test_eq12_detects_wrong_regressor_sign():
+    d = ed.default_defs(1, 1)
+    assert _status(ed.check_eq12(d), "(12)") == VERIFIED
+    bad = ed.mutate(d, friction=-(d.W2.T * d.phi2)[0, 0])
+    assert _status(ed.check_eq12(bad), "(12)") == FALSIFIED
+
+
+def test_eq32_detects_dropped_sliding_term():
+    d = ed.default_defs(1, 1)
+    assert _status(ed.check_eq32(d), "(32)") == VERIFIED
+    bad = ed.mutate(d, control_ft=d.control)
+    assert _status(ed.check_eq32(bad), "(32)") == FALSIFIED
+
+
+# ---------------------------------------------------------------------------------------
+# (16), (17), Lemma 1
+# ---------------------------------------------------------------------------------------
+
+
+def test_eq17_exact_when_filter_starts_at_x2():
+    d = fr.default_defs(2)
+    assert _status(fr.check_eq17(d), "(17)") == CORRECTED
+    good = fr.mutate(d, x2f0=d.x20)
+    assert _status(fr.check_eq17(good), "(17)") == VERIFIED
+
+
+def test_eq17_detects_wrong_filter():
+    d = fr.default_defs(2)
+    bad = fr.mutate(d, Psif_dot=(d.Psi + d.Psif) / d.k)
+    assert _status(fr.check_eq17(bad), "(17)") == FALSIFIED
+
+
+def test_eq16_detects_wrong_forgetting_sign():
+    d = fr.default_defs(1)
+    assert _status(fr.check_eq16(d), "(16)") == VERIFIED
+    bad = fr.mutate(d, P1_dot=d.ell * d.P1 + d.Psif * d.Psif.T)
+    assert _status(fr.check_eq16(bad), "(16)") == FALSIFIED
+
+
+def test_p1_symmetry_detects_nonsymmetric_forcing():
+    d = fr.default_defs(2)
+    bad = fr.mutate(d, P1_dot=-d.ell * d.P1 + d.Psif * d.Psi.T)
+    assert _status(fr.check_eq16(bad), "P1 symmetry") == FALSIFIED
+
+
+def test_lemma1_verified_when_exact_and_detects_mutations():
+    d = lemma1.default_defs(2)
+    assert _status(lemma1.check_lemma1(d), "Lemma 1 (18)") == CORRECTED
+    exact = lemma1.mutate(d, filt=fr.mutate(d.filt, x2f0=d.filt.x20))
+    assert _status(lemma1.check_lemma1(exact), "Lemma 1 (18)") == VERIFIED
+    flipped = lemma1.mutate(exact, Delta_integrand=-d.Delta_integrand)
+    assert _status(lemma1.check_lemma1(flipped), "Lemma 1 (18)") == FALSIFIED
+    wrong_h1 = lemma1.mutate(exact, H1=d.filt.P1 * d.Theta_hat + d.filt.Q1)
+    assert _status(lemma1.check_lemma1(wrong_h1), "Lemma 1 (18)") == FALSIFIED
+    no_l = lemma1.mutate(exact, filt=fr.mutate(exact.filt, Q1_dot=exact.filt.Psif * (
+        exact.filt.x2 - exact.filt.x2f) / exact.filt.k))
+    assert _status(lemma1.check_lemma1(no_l), "Lemma 1 (18)") == FALSIFIED
+
+
+# ---------------------------------------------------------------------------------------
+# Theorem 1
+# ---------------------------------------------------------------------------------------
+
+
+def test_eq23_detects_wrong_law_sign_and_nonsymmetric_gamma():
+    d = theorem1.default_defs(2)
+    assert _status(theorem1.check_eq23(d), "(23) line 2") == VERIFIED
+    bad = theorem1.mutate(d, law=d.Gamma * (-d.Psi * d.s - d.kappa * d.H1))
+    assert _status(theorem1.check_eq23(bad), "(23) line 1") == FALSIFIED
+    ns = theorem1.default_defs(2, "nonsymmetric")
+    assert _status(theorem1.check_eq23(ns), "(23) line 2") == FALSIFIED
+
+
+def test_eq23_detects_dropped_delta():
+    d = theorem1.default_defs(1)
+    h1 = -d.P1 * d.Theta_t  # Lemma 1 without Delta, used consistently in (21)
+    bad = theorem1.mutate(d, H1=h1, law=d.Gamma * (d.Psi * d.s - d.kappa * h1))
+    assert _status(theorem1.check_eq23(bad), "(23) line 2") == FALSIFIED
+
+
+def test_eq24_detects_wrong_law_sign():
+    d = theorem1.default_defs(1)
+    bad = theorem1.mutate(d, law=d.Gamma * (-d.Psi * d.s - d.kappa * d.H1))
+    rows = theorem1.check_eq24(bad, n_random=300)
+    assert _status(rows, "(24) line 1") == FALSIFIED
+    assert _status(rows, "(24) line 2") == FALSIFIED
+
+
+def test_eq24_detects_missing_half_in_v():
+    d = theorem1.default_defs(1)
+    bad = theorem1.mutate(d, V=d.s**2 + (d.Theta_t.T * d.Gamma.inv() * d.Theta_t)[0, 0])
+    rows = theorem1.check_eq24(bad, n_random=300)
+    assert _status(rows, "(24) line 1") not in OK
+
+
+def test_ideal_case_detects_wrong_sign():
+    d = theorem1.default_defs(1)
+    assert _status(theorem1.check_ideal(d), "Theorem 1, eps = 0") == VERIFIED
+    bad = theorem1.mutate(d, sdot=d.k1 * d.s + (d.Theta_t.T * d.Psi)[0, 0] + d.eps)
+    assert _status(theorem1.check_ideal(bad), "Theorem 1, eps = 0") == FALSIFIED
+
+
+# ---------------------------------------------------------------------------------------
+# laws
+# ---------------------------------------------------------------------------------------
+
+
+def test_laws_detect_mutations():
+    d = laws.default_defs(2)
+    assert all(r.status == VERIFIED for r in laws.check_laws(d))
+    bad = laws.mutate(d, sigma=d.Gamma * (d.Psi * d.s + d.kappa * d.Theta_hat),
+                      proposed=d.Gamma * d.Psi * d.s, gradient=-d.Gamma * d.Psi * d.s)
+    assert all(r.status == FALSIFIED for r in laws.check_laws(bad))
+
+
+# ---------------------------------------------------------------------------------------
+# Theorem 2
+# ---------------------------------------------------------------------------------------
+
+
+def test_eq33_detects_wrong_sign():
+    d = theorem2.default_defs(1)
+    assert theorem2.check_eq33(d)[0].status == VERIFIED
+
+    class Flipped(theorem2.Thm2Defs):
+        @property
+        def Delta_star(self):  # sign of the P1' term flipped
+            Pi = self.P1.inv()
+            return Pi * sp.diff(self.P1, t) * Pi * self.Delta + Pi * sp.diff(self.Delta, t)
+
+    bad = Flipped(**{f: getattr(d, f) for f in d.__dataclass_fields__})
+    assert theorem2.check_eq33(bad)[0].status == FALSIFIED
+
+
+def test_eq35_detects_law_without_p1_transpose():
+    d = theorem2.default_defs(2)
+    rows = theorem2.check_eq35(d)
+    assert all(r.status == VERIFIED for r in rows)
+    bad = theorem2.mutate(d, law=d.Gamma * (d.Psi * d.s - d.kappa * d.H1 / d.normH1))
+    assert _status(theorem2.check_eq35(bad), "(35) line 2") == FALSIFIED
+
+
+def test_eq35_detects_dropped_sliding_term():
+    d = theorem2.default_defs(1)
+    bad = theorem2.mutate(d, sdot=-d.k1 * d.s + (d.Theta_t.T * d.Psi)[0, 0] + d.eps)
+    rows = theorem2.check_eq35(bad)
+    assert _status(rows, "(35) line 1") == FALSIFIED
+    assert _status(rows, "(35) line 2") == FALSIFIED
+
+
+def test_eq36_detects_doubled_lyapunov_function():
+    d = theorem2.default_defs(2)
+    assert theorem2.check_eq36(d)[0].status == CORRECTED
+    bad = theorem2.mutate(d, V=2 * d.V)
+    assert theorem2.check_eq36(bad)[0].status == FALSIFIED
+
+
+# ---------------------------------------------------------------------------------------
+# Lemma 2
+# ---------------------------------------------------------------------------------------
+
+
+def test_eq19_detects_dropped_head_term():
+    rows = lemma2.check_eq19_20(n_random=200, head_weight=0.0)
+    assert _status(rows, "(19)") == FALSIFIED
+
+
+def test_p1_at_zero_depends_on_initial_value():
+    d = fr.default_defs(2)
+    assert lemma2.check_p1_at_zero(d)[0].status == CORRECTED
+    pd = fr.mutate(d, P10=sp.eye(2))
+    assert lemma2.check_p1_at_zero(pd)[0].status == VERIFIED
+
+
+def test_integrand_check_detects_wrong_filter():
+    d = fr.default_defs(2)
+    assert lemma2.check_integrand(d)[0].status == CORRECTED
+    bad = fr.mutate(d, P1_dot=-d.ell * d.P1 + 2 * d.Psif * d.Psif.T)
+    assert lemma2.check_integrand(bad)[0].status == FALSIFIED
+
+
+def test_sim_regressor_with_distinct_columns_is_not_flagged():
+    psi = lemma2.section5_regressor()
+    assert lemma2.check_sim_regressor(psi)[0].status == FALSIFIED
+    fixed = psi.copy()
+    fixed[4] = psi[4] ** 3  # a distinct fifth column
+    assert lemma2.check_sim_regressor(fixed)[0].status != FALSIFIED
