@@ -13,6 +13,7 @@ from servolab.errors import ScenarioError, SimulationDiverged
 from servolab.params import Scenario
 from servolab.result import Result
 from servolab.simulate import simulate
+from servolab.sweep import sweep
 
 __version__ = "0.1.0"
 __all__ = [
@@ -24,4 +25,5 @@ __all__ = [
     "kernels",
     "scenarios",
     "simulate",
+    "sweep",
 ]

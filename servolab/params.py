@@ -80,7 +80,8 @@ class Scenario:
         ``q0``, ``qdot0`` initial state, ``t_final`` [s], ``sample_dt`` output period [s],
         ``rk4_step`` step of the fast engine, which redoes a step as ``refine_substeps``
         sub-steps where |q_dot| < ``refine_band`` (the friction discontinuity);
-        ``rtol``/``atol``/``max_step`` of the blocks engine's solver; ``divergence_bound`` on any state's magnitude;
+        ``rtol``/``atol``/``max_step`` of the blocks engine's solver;
+        ``divergence_bound`` on any state's magnitude;
         ``sample_period`` (> 0: sampled-data controller), ``encoder_resolution``
         [rad/count] (0: exact), ``delay_samples`` of the command.
     """
