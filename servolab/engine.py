@@ -10,7 +10,7 @@ Runge-Kutta method (step ``Scenario.rk4_step``, chosen by refinement: see
 ``benchmarks/convergence.py``). A fixed step suits this problem: the plant's sgn(q_dot)
 friction and the held measurement noise are discontinuous, where adaptive solvers
 crawl, and the stiffest linear mode (the filter pole -1/k = -1000 1/s in sim-a) is well
-inside RK4's stability region at 1e-4 s. Only the output samples are stored.
+inside RK4's stability region at 2e-4 s. Only the output samples are stored.
 """
 
 from __future__ import annotations

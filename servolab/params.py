@@ -136,7 +136,7 @@ class Scenario:
     gamma: tuple = (25.0, 5.0, 5.0, 5.0, 10.0, 5.0)
     theta0: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 5.0)
     sigma_target: str = "initial"
-    ft_delta: float = 0.02
+    ft_delta: float = 0.05
     projection: bool = True
     theta_min: float = 0.1
     # run
@@ -144,7 +144,7 @@ class Scenario:
     qdot0: float = 0.0
     t_final: float = 15.0
     sample_dt: float = 1e-3
-    rk4_step: float = 1e-4
+    rk4_step: float = 2e-4
     refine_band: float = 5e-3
     refine_substeps: int = 20
     rtol: float = 1e-7

@@ -24,7 +24,8 @@ def test_blocks_and_fast_engines_agree_on_sim_a(law):
 
 @pytest.mark.slow
 def test_blocks_and_fast_engines_agree_across_the_jump_with_noise():
-    sc = sl.scenarios.get("sim-b", law="proposed", t_final=3.2)
+    # sim-b's jump moved to 0.3 s: held noise makes RK45 restart every millisecond
+    sc = sl.scenarios.get("sim-b", law="proposed", jump_time=0.3, t_final=0.6)
     fast, blocks = sl.simulate(sc, "fast"), sl.simulate(sc, "blocks")
     np.testing.assert_allclose(fast.q_meas - fast.q, blocks.q_meas - blocks.q, atol=1e-15)
     assert np.max(np.abs(fast.theta_hat - blocks.theta_hat)) < 1e-3
