@@ -19,3 +19,8 @@ F = TypeVar("F", bound=Callable)
 def kernel(fn: F) -> F:
     """Compile ``fn`` as a servolab kernel (numba ``njit``, cached, no fastmath)."""
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+def engine_function(fn: F) -> F:
+    """Compile an engine-level function that composes kernels (numba ``njit``, cached)."""
+    return numba.njit(cache=True, nogil=True)(fn)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servolab._jit import kernel
+from servolab._jit import engine_function
 from servolab.kernels import controllers as ck
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
@@ -167,7 +167,7 @@ def initial_state(sc: Scenario) -> np.ndarray:
     return x0
 
 
-@kernel
+@engine_function
 def loop_signals(
     t,
     t_hold,
@@ -217,7 +217,7 @@ def loop_signals(
     return xd, q_meas, e1, s, u
 
 
-@kernel
+@engine_function
 def closed_loop_rate(
     t,
     t_hold,
@@ -310,7 +310,7 @@ def closed_loop_rate(
     dx[i_th + p] = -e1 if ints[I_CTRL] == ck.PID else 0.0
 
 
-@kernel
+@engine_function
 def rk4_step(
     t,
     x,
@@ -433,7 +433,7 @@ def rk4_step(
         xnew[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@kernel
+@engine_function
 def integrate(
     x0,
     t_final,

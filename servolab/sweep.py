@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from servolab.errors import SimulationDiverged
+from servolab.kernels.excitation import pe_margin
 from servolab.params import Scenario
 
 #: Fields never reported as "varying" (they do not describe the study).
@@ -58,7 +59,7 @@ def run_row(sc: Scenario, engine: str = "fast") -> dict[str, Any]:
         row[f"theta_hat[{name}]"] = float(res.theta_hat[-1, j])
         row[f"theta_true[{name}]"] = float(res.theta_true[-1, j])
         row[f"settle[{name}]"] = settling_time(res.t, res.theta_hat[:, j], res.theta_true[:, j])
-    row["pe_margin_final"] = float(res.pe_margin[-1])
+    row["pe_margin_final"] = float(pe_margin(res.P1[-1]))
     return row
 
 

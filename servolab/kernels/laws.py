@@ -29,7 +29,7 @@ CODES = {
 
 @kernel
 def _gain(gamma: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
-    """out = Gamma v (the common last step of every law)."""
+    """out = Gamma v (``v`` and ``out`` distinct)."""
     p = v.shape[0]
     for i in range(p):
         acc = 0.0
@@ -39,9 +39,28 @@ def _gain(gamma: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
 
 
 @kernel
+def _apply_gain(gamma: np.ndarray, out: np.ndarray) -> None:
+    """out <- Gamma out, the common last step of every law.
+
+    Elementwise when Gamma is diagonal (the paper's choice: no temporary array in the
+    right-hand side), a matrix product otherwise.
+    """
+    p = out.shape[0]
+    for i in range(p):
+        for j in range(p):
+            if i != j and gamma[i, j] != 0.0:
+                out[:] = gamma @ out.copy()
+                return
+    for i in range(p):
+        out[i] *= gamma[i, i]
+
+
+@kernel
 def gradient_law(gamma: np.ndarray, psi: np.ndarray, s: float, out: np.ndarray) -> None:
     """Gradient law, eq. (25): Theta_hat' = Gamma Psi s."""
-    _gain(gamma, psi * s, out)
+    for i in range(psi.shape[0]):
+        out[i] = psi[i] * s
+    _apply_gain(gamma, out)
 
 
 @kernel
@@ -59,7 +78,9 @@ def sigma_law(
     ``target = 0`` is (27) as printed; ``target = Theta_hat(0)`` leaks towards the
     preset values, the behaviour the paper's text describes.
     """
-    _gain(gamma, psi * s - kappa * (theta_hat - target), out)
+    for i in range(psi.shape[0]):
+        out[i] = psi[i] * s - kappa * (theta_hat[i] - target[i])
+    _apply_gain(gamma, out)
 
 
 @kernel
@@ -76,7 +97,10 @@ def emod_law(
 
     Theta_hat' = Gamma (Psi s - kappa |s| (Theta_hat - target)).
     """
-    _gain(gamma, psi * s - kappa * abs(s) * (theta_hat - target), out)
+    leak = kappa * abs(s)
+    for i in range(psi.shape[0]):
+        out[i] = psi[i] * s - leak * (theta_hat[i] - target[i])
+    _apply_gain(gamma, out)
 
 
 @kernel
@@ -84,7 +108,9 @@ def proposed_law(
     gamma: np.ndarray, psi: np.ndarray, s: float, kappa: float, H1: np.ndarray, out: np.ndarray
 ) -> None:
     """The estimation-error leakage law, eq. (21): Theta_hat' = Gamma (Psi s - kappa H1)."""
-    _gain(gamma, psi * s - kappa * H1, out)
+    for i in range(psi.shape[0]):
+        out[i] = psi[i] * s - kappa * H1[i]
+    _apply_gain(gamma, out)
 
 
 @kernel
@@ -105,11 +131,15 @@ def finite_time_law(
     into a smooth saturation that is linear for ||H1|| << delta, which removes the
     discontinuity at H1 = 0 that a numerical integrator cannot follow.
     """
+    p = psi.shape[0]
     norm = math.sqrt(np.dot(H1, H1) + delta * delta)
-    if norm > 0.0:
-        _gain(gamma, psi * s - (kappa / norm) * (P1.T @ H1), out)
-    else:
-        _gain(gamma, psi * s, out)
+    c = kappa / norm if norm > 0.0 else 0.0
+    for j in range(p):
+        acc = 0.0
+        for k in range(p):
+            acc += P1[k, j] * H1[k]
+        out[j] = psi[j] * s - c * acc
+    _apply_gain(gamma, out)
 
 
 @kernel
