@@ -79,6 +79,10 @@ class Packed:
     target: np.ndarray
     noise: np.ndarray
 
+    def model(self) -> tuple:
+        """The tuple the compiled engine functions take as ``model``."""
+        return self.args()
+
     def args(self) -> tuple:
         """Positional arguments of the compiled functions after ``(t, x, ...)``."""
         return (
@@ -168,294 +172,79 @@ def initial_state(sc: Scenario) -> np.ndarray:
 
 
 @engine_function
-def loop_signals(
-    t,
-    t_hold,
-    x,
-    ints,
-    cpar,
-    epar,
-    pp0,
-    pp1,
-    fp0,
-    fp1,
-    beta,
-    centers,
-    widths,
-    gamma,
-    target,
-    noise,
-    psi,
-):
+def loop_signals(t, t_hold, x, model, psi):
     """Reference, measured position (with held noise) and the controller's output.
 
-    Held (piecewise-constant) inputs, the measurement noise and the parameter jump,
-    are read at ``t_hold``: the start of the integration step, so that every stage of
-    a step sees the same held value (steps are aligned with the hold grid). Fills
-    ``psi`` with the regressor at the applied input and returns ``(xd, q_meas, e1, s, u)``.
+    ``model`` is :meth:`Packed.model`. Held (piecewise-constant) inputs, the measurement
+    noise and the parameter jump, are read at ``t_hold``: the start of the integration
+    step, so that every stage of a step sees the same held value (steps are aligned with
+    the hold grid). Fills ``psi`` with the regressor at the applied input and returns
+    ``(xd, q_meas, e1, s, u)``.
     """
+    ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma, target, noise = model
     n_plant, p = ints[I_NPLANT], ints[I_P]
     o_th = n_plant + 1 + 2 * p + p * p
     xd, xd_dot, xd_ddot = rk.sine_reference(t, epar[E_REF_A], epar[E_REF_W], epar[E_REF_OFF])
     q_meas = x[0] + pk.held_sample(t_hold, noise, epar[E_NOISE_DT])
     e1, e2, s, u = lp.control_output(
-        ints[I_CTRL],
-        q_meas,
-        x[1],
-        xd,
-        xd_dot,
-        xd_ddot,
-        x[o_th : o_th + p],
-        x[o_th + p],
-        ints[I_BASIS],
-        beta,
-        centers,
-        widths,
-        cpar,
-        psi,
-    )
+        ints[I_CTRL], q_meas, x[1], xd, xd_dot, xd_ddot, x[o_th : o_th + p], x[o_th + p],
+        ints[I_BASIS], beta, centers, widths, cpar, psi,
+    )  # fmt: skip
     return xd, q_meas, e1, s, u
 
 
 @engine_function
-def closed_loop_rate(
-    t,
-    t_hold,
-    x,
-    dx,
-    ints,
-    cpar,
-    epar,
-    pp0,
-    pp1,
-    fp0,
-    fp1,
-    beta,
-    centers,
-    widths,
-    gamma,
-    target,
-    noise,
-    psi,
-    H1,
-):
+def closed_loop_rate(t, t_hold, x, dx, model, psi, H1):
     """Closed-loop derivative: controller, plant (1)-(3), filter bank (13)-(14), law.
 
     ``t_hold`` is the time at which held inputs are read (see :func:`loop_signals`).
     """
+    ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma, target, noise = model
     n_plant, p = ints[I_NPLANT], ints[I_P]
-    xd, q_meas, e1, s, u = loop_signals(
-        t,
-        t_hold,
-        x,
-        ints,
-        cpar,
-        epar,
-        pp0,
-        pp1,
-        fp0,
-        fp1,
-        beta,
-        centers,
-        widths,
-        gamma,
-        target,
-        noise,
-        psi,
-    )
+    xd, q_meas, e1, s, u = loop_signals(t, t_hold, x, model, psi)
     jumped = t_hold >= epar[E_TJUMP]
-    pk.plant_rate(
-        x[:n_plant],
-        u,
-        pp1 if jumped else pp0,
-        ints[I_FRICTION],
-        fp1 if jumped else fp0,
-        dx[:n_plant],
-    )
+    pk.plant_rate(x[:n_plant], u, pp1 if jumped else pp0, ints[I_FRICTION],
+                  fp1 if jumped else fp0, dx[:n_plant])  # fmt: skip
     o = n_plant
     i_p1, i_q1, i_th = o + 1 + p, o + 1 + p + p * p, o + 1 + 2 * p + p * p
     P1 = x[i_p1:i_q1].reshape((p, p))
     Q1 = x[i_q1:i_th]
     dx[o] = lp.filter_bank_rates(
-        x[1],
-        psi,
-        x[o],
-        x[o + 1 : i_p1],
-        P1,
-        Q1,
-        epar[E_K],
-        epar[E_L],
-        dx[o + 1 : i_p1],
-        dx[i_p1:i_q1].reshape((p, p)),
-        dx[i_q1:i_th],
-    )
+        x[1], psi, x[o], x[o + 1 : i_p1], P1, Q1, epar[E_K], epar[E_L], dx[o + 1 : i_p1],
+        dx[i_p1:i_q1].reshape((p, p)), dx[i_q1:i_th],
+    )  # fmt: skip
     lp.estimator_rate(
-        ints[I_LAW],
-        gamma,
-        psi,
-        s,
-        epar[E_KAPPA],
-        x[i_th : i_th + p],
-        target,
-        P1,
-        Q1,
-        x[o + 1 : i_p1],
-        dx[o],
-        epar[E_DELTA],
-        ints[I_PROJECTION] != 0,
-        epar[E_THMIN],
-        H1,
+        ints[I_LAW], gamma, psi, s, epar[E_KAPPA], x[i_th : i_th + p], target, P1, Q1,
+        x[o + 1 : i_p1], dx[o], epar[E_DELTA], ints[I_PROJECTION] != 0, epar[E_THMIN], H1,
         dx[i_th : i_th + p],
-    )
+    )  # fmt: skip
     dx[i_th + p] = -e1 if ints[I_CTRL] == ck.PID else 0.0
 
 
 @engine_function
-def rk4_step(
-    t,
-    x,
-    h,
-    xnew,
-    ints,
-    cpar,
-    epar,
-    pp0,
-    pp1,
-    fp0,
-    fp1,
-    beta,
-    centers,
-    widths,
-    gamma,
-    target,
-    noise,
-    psi,
-    H1,
-    k1,
-    k2,
-    k3,
-    k4,
-    xs,
-):
-    """One classical Runge-Kutta step of :func:`closed_loop_rate` from ``x`` into ``xnew``."""
+def rk4_step(t, x, h, xnew, model, work):
+    """One classical Runge-Kutta step of :func:`closed_loop_rate` from ``x`` into ``xnew``.
+
+    ``work`` = (psi, H1, k1, k2, k3, k4, xs) are preallocated buffers.
+    """
+    psi, H1, k1, k2, k3, k4, xs = work
     n = x.shape[0]
-    closed_loop_rate(
-        t,
-        t,
-        x,
-        k1,
-        ints,
-        cpar,
-        epar,
-        pp0,
-        pp1,
-        fp0,
-        fp1,
-        beta,
-        centers,
-        widths,
-        gamma,
-        target,
-        noise,
-        psi,
-        H1,
-    )
+    closed_loop_rate(t, t, x, k1, model, psi, H1)
     for i in range(n):
         xs[i] = x[i] + 0.5 * h * k1[i]
-    closed_loop_rate(
-        t + 0.5 * h,
-        t,
-        xs,
-        k2,
-        ints,
-        cpar,
-        epar,
-        pp0,
-        pp1,
-        fp0,
-        fp1,
-        beta,
-        centers,
-        widths,
-        gamma,
-        target,
-        noise,
-        psi,
-        H1,
-    )
+    closed_loop_rate(t + 0.5 * h, t, xs, k2, model, psi, H1)
     for i in range(n):
         xs[i] = x[i] + 0.5 * h * k2[i]
-    closed_loop_rate(
-        t + 0.5 * h,
-        t,
-        xs,
-        k3,
-        ints,
-        cpar,
-        epar,
-        pp0,
-        pp1,
-        fp0,
-        fp1,
-        beta,
-        centers,
-        widths,
-        gamma,
-        target,
-        noise,
-        psi,
-        H1,
-    )
+    closed_loop_rate(t + 0.5 * h, t, xs, k3, model, psi, H1)
     for i in range(n):
         xs[i] = x[i] + h * k3[i]
-    closed_loop_rate(
-        t + h,
-        t,
-        xs,
-        k4,
-        ints,
-        cpar,
-        epar,
-        pp0,
-        pp1,
-        fp0,
-        fp1,
-        beta,
-        centers,
-        widths,
-        gamma,
-        target,
-        noise,
-        psi,
-        H1,
-    )
+    closed_loop_rate(t + h, t, xs, k4, model, psi, H1)
     for i in range(n):
         xnew[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @engine_function
-def integrate(
-    x0,
-    t_final,
-    h,
-    every,
-    bound,
-    band,
-    n_sub,
-    ints,
-    cpar,
-    epar,
-    pp0,
-    pp1,
-    fp0,
-    fp1,
-    beta,
-    centers,
-    widths,
-    gamma,
-    target,
-    noise,
-):
+def integrate(x0, t_final, h, every, bound, band, n_sub, model):
     """Fixed-step RK4 of :func:`closed_loop_rate`, storing every ``every``-th step.
 
     A step that starts or ends with |q_dot| < ``band``, or across which q_dot changes
@@ -471,19 +260,14 @@ def integrate(
         2 (a state beyond ``bound``) with the time, state index and value where it happened.
     """
     n = x0.shape[0]
-    p = ints[I_P]
+    p = model[0][I_P]
     n_steps = int(round(t_final / h))
     n_out = n_steps // every + 1
     X = np.empty((n_out, n))
     S = np.empty((n_out, 5))
     PSI = np.empty((n_out, p))
     psi = np.empty(p)
-    H1 = np.empty(p)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    xs = np.empty(n)
+    work = (psi, np.empty(p), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
     xn = np.empty(n)
     xm = np.empty(n)
     x = x0.copy()
@@ -492,86 +276,18 @@ def integrate(
     for step in range(n_steps + 1):
         t = step * h
         if step % every == 0:
-            xd, q_meas, e1, s, u = loop_signals(
-                t,
-                t,
-                x,
-                ints,
-                cpar,
-                epar,
-                pp0,
-                pp1,
-                fp0,
-                fp1,
-                beta,
-                centers,
-                widths,
-                gamma,
-                target,
-                noise,
-                psi,
-            )
+            xd, q_meas, e1, s, u = loop_signals(t, t, x, model, psi)
             X[j] = x
             S[j, 0], S[j, 1], S[j, 2], S[j, 3], S[j, 4] = xd, q_meas, e1, s, u
             PSI[j] = psi
             j += 1
         if step == n_steps:
             break
-        rk4_step(
-            t,
-            x,
-            h,
-            xn,
-            ints,
-            cpar,
-            epar,
-            pp0,
-            pp1,
-            fp0,
-            fp1,
-            beta,
-            centers,
-            widths,
-            gamma,
-            target,
-            noise,
-            psi,
-            H1,
-            k1,
-            k2,
-            k3,
-            k4,
-            xs,
-        )
+        rk4_step(t, x, h, xn, model, work)
         if n_sub > 1 and (abs(x[1]) < band or abs(xn[1]) < band or x[1] * xn[1] < 0.0):
             xm[:] = x
             for m in range(n_sub):
-                rk4_step(
-                    t + m * hs,
-                    xm,
-                    hs,
-                    xn,
-                    ints,
-                    cpar,
-                    epar,
-                    pp0,
-                    pp1,
-                    fp0,
-                    fp1,
-                    beta,
-                    centers,
-                    widths,
-                    gamma,
-                    target,
-                    noise,
-                    psi,
-                    H1,
-                    k1,
-                    k2,
-                    k3,
-                    k4,
-                    xs,
-                )
+                rk4_step(t + m * hs, xm, hs, xn, model, work)
                 xm[:] = xn
         for i in range(n):
             v = xn[i]

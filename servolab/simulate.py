@@ -91,7 +91,7 @@ def _simulate_fast(sc: Scenario) -> Result:
         sc.divergence_bound,
         sc.refine_band,
         sc.refine_substeps,
-        *packed.args(),
+        packed.model(),
     )
     if status:
         reason = (
