@@ -4,16 +4,44 @@ Every kernel is a plain function of floats and 1-D/2-D float64 arrays, compiled 
 numba in ``nopython`` mode and cached on disk (``cache=True``), so a second process
 loads the machine code instead of compiling again. Setting the environment variable
 ``NUMBA_DISABLE_JIT=1`` runs the same functions as plain Python (useful for debugging).
+
+numba's cache checks only the source file of the cached function, not the files of the
+functions it calls: after an edit of ``kernels/laws.py`` the cached ``engine.integrate``
+would still run the old law. servolab therefore keeps its cache in a directory named by
+a hash of every compiled source file, so any edit gives a fresh cache. A user's own
+``NUMBA_CACHE_DIR`` is respected as it is.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import TypeVar
 
 import numba
 
 F = TypeVar("F", bound=Callable)
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def source_hash(root: Path = _PACKAGE) -> str:
+    """Hash of every source file below ``root`` (all may hold compiled functions)."""
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _cache_dir() -> str:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "servolab", f"numba-{numba.__version__}-{source_hash()}")
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    numba.config.CACHE_DIR = _cache_dir()
 
 
 def kernel(fn: F) -> F:

@@ -69,7 +69,9 @@ class Scenario:
         every other law (10)); gains ``Lambda``, ``k1``, ``k2``,
         ``switch_width`` (0: sgn(s) in (30), > 0: sat(s/width)), PID ``kp, ki, kd``.
     Estimator
-        ``law`` in ``LAWS``; ``basis`` in ``BASES`` with ``beta`` = (b1, b2, b3) of (4),
+        ``law`` in ``LAWS`` (the paper's ``gradient``, ``sigma``, ``emod``, ``proposed``,
+        ``finite-time``; and ``drem``, ``drem-ft``, ``composite``); ``basis`` in
+        ``BASES`` with ``beta`` = (b1, b2, b3) of (4),
         ``rbf_centers`` ((x1, x2) pairs) and ``rbf_widths``; filter constant ``k`` (13),
         forgetting ``l`` (14), leakage gain ``kappa``; ``gamma`` the diagonal of Gamma
         (p values) or a p x p matrix; ``theta0`` = Theta_hat(0); ``sigma_target`` the
