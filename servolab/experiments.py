@@ -1,0 +1,298 @@
+"""Section VI as sampled-data simulations: the turntable experiments exp-1, exp-2, exp-3.
+
+:func:`simulate_sampled` runs one scenario the way the rig runs it (continuous plant,
+zero-order hold, quantised encoder, a sample of command delay, the voltage limit, the
+speed from Levant's differentiator, the controller at 100 Hz):
+:func:`servolab.discrete.sampled_loop`. :func:`reproduce_experiments` runs the three
+controllers of section VI (PID, (10) with the sigma-modification (27), (10) with the
+proposed law (21)) on the three experiments and draws the analogues of Fig. 4-6.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from servolab import discrete, engine, scenarios
+from servolab.errors import SimulationDiverged
+from servolab.params import Scenario
+from servolab.result import Result
+
+#: The experiments of section VI and the figure each one reproduces.
+EXPERIMENTS = (("exp-1", "fig4"), ("exp-2", "fig5"), ("exp-3", "fig6"))
+#: The controllers compared in section VI: label -> scenario overrides.
+CONTROLLERS = {
+    "PID": {"controller": "pid"},
+    "sigma-mod (27)": {"law": "sigma", "controller": "adaptive"},
+    "proposed (21)": {"law": "proposed", "controller": "adaptive"},
+}
+#: The window of the RMS error (the last seconds of a run) [s].
+RMS_WINDOW = 3.0
+
+
+def controller_overrides(law: str) -> dict[str, str]:
+    """Scenario overrides for a law name; ``"pid"`` selects the PID controller."""
+    if law == "pid":
+        return {"controller": "pid"}
+    return {"law": law}
+
+
+def simulate_sampled(
+    scenario: Scenario,
+    *,
+    period: float | None = None,
+    t_final: float | None = None,
+    substeps: int = 10,
+    velocity: str = "levant",
+    diff_gain: float = discrete.DEFAULT_DIFF_GAIN,
+    diff_order: int = discrete.DEFAULT_DIFF_ORDER,
+    diff_implicit: bool = True,
+) -> Result:
+    """Sampled-data simulation of ``scenario`` (engine name ``"discrete"``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Plant, controller, ``encoder_resolution``, ``delay_samples``, ``u_limit``.
+    period : float, optional
+        Controller period [s]; default ``scenario.sample_period`` or 0.01 s.
+    t_final : float, optional
+        Duration [s]; default ``scenario.t_final``.
+    substeps : int
+        RK4 sub-steps of the continuous plant per sample (10: 1 ms steps at 100 Hz;
+        the test suite checks that 40 changes nothing that matters).
+    velocity : {"levant", "exact", "difference"}
+        The speed the controller sees: Levant's differentiator of the encoder reading,
+        the true speed (for convergence checks), or the backward difference.
+    diff_gain, diff_order, diff_implicit : float, int, bool
+        L, order and discretisation of the differentiator
+        (:class:`servolab.discrete.Differentiator`).
+
+    Returns
+    -------
+    Result
+        One row per sample t_k: ``q``/``qdot`` the true plant, ``q_meas`` the encoder
+        reading, ``u`` the command computed at t_k, ``s``, and the controller's state
+        before its update at t_k (``theta_hat``, ``psi_f``, ``x2f``, ``P1``, ``Q1``);
+        ``psi`` is the regressor at the applied command. ``extra`` holds ``qdot_hat``
+        (the speed the controller used), ``u_applied`` (what the plant saw over the
+        sample) and ``period``.
+
+    Raises
+    ------
+    SimulationDiverged
+        If a state becomes non-finite or exceeds ``scenario.divergence_bound``.
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a servolab Scenario, not {type(scenario).__name__}")
+    if velocity not in discrete.VELOCITY:
+        raise ValueError(f"velocity={velocity!r}; choose one of {list(discrete.VELOCITY)}")
+    if not (isinstance(substeps, int) and substeps >= 1):
+        raise ValueError(f"substeps={substeps!r} must be an integer >= 1")
+    sc = scenario
+    T = discrete.period_of(sc, period)
+    t_end = sc.t_final if t_final is None else float(t_final)
+    n = int(math.floor(t_end / T + 1e-9)) + 1
+    pk = engine.pack(sc)
+    n_plant = 3 if sc.has_armature else 2
+    xp0 = np.zeros(n_plant)
+    xp0[0], xp0[1] = sc.q0, sc.qdot0
+    xc0 = discrete.initial_controller_state(sc)
+    XP, XC, S, PSI, status, k_bad = discrete.sampled_loop(
+        xp0,
+        xc0,
+        n,
+        T,
+        substeps,
+        sc.delay_samples,
+        sc.encoder_resolution,
+        discrete.VELOCITY[velocity],
+        float(diff_gain),
+        discrete.diff_lambdas(diff_order),
+        bool(diff_implicit) and diff_order == 1,
+        sc.divergence_bound,
+        pk.ints,
+        pk.cpar,
+        pk.epar,
+        pk.pp0,
+        pk.pp1,
+        pk.fp0,
+        pk.fp1,
+        pk.beta,
+        pk.centers,
+        pk.widths,
+        pk.gamma,
+        pk.target,
+        pk.noise,
+    )
+    if status:
+        names = ["q", "qdot", "i_a"][:n_plant]
+        bad = np.flatnonzero(~np.isfinite(XP[-1]) | (np.abs(XP[-1]) > sc.divergence_bound))
+        signal = names[int(bad[0])] if bad.size else "controller state"
+        reason = (
+            "became non-finite"
+            if status == 1
+            else f"exceeded divergence_bound={sc.divergence_bound:g}"
+        )
+        raise SimulationDiverged((k_bad + 1) * T, signal, math.nan, reason + " (discrete)")
+    lay = discrete.controller_layout(sc)
+    p = sc.n_params
+    m = XP.shape[0]
+    sig = {name: S[:, j].copy() for j, name in enumerate(discrete.LOOP_SIGNALS)}
+    return Result(
+        scenario=sc,
+        engine="discrete",
+        t=np.arange(m) * T,
+        q=XP[:, 0].copy(),
+        qdot=XP[:, 1].copy(),
+        q_ref=sig["q_ref"],
+        q_meas=sig["q_meas"],
+        u=sig["u"],
+        s=sig["s"],
+        theta_hat=XC[:, lay["theta_hat"]].copy(),
+        psi=PSI,
+        psi_f=XC[:, lay["psi_f"]].copy(),
+        x2f=XC[:, 0].copy(),
+        P1=XC[:, lay["P1"]].reshape(m, p, p).copy(),
+        Q1=XC[:, lay["Q1"]].copy(),
+        extra={
+            "qdot_hat": sig["qdot_hat"],
+            "u_applied": sig["u_applied"],
+            "period": T,
+            "velocity": velocity,
+            "diff_gain": float(diff_gain),
+            "diff_order": diff_order,
+            "substeps": substeps,
+        },
+    )
+
+
+def rms_last(res: Result, window: float = RMS_WINDOW) -> float:
+    """RMS of the true tracking error e1 over the last ``window`` seconds of ``res``."""
+    return res.e1_rms(after=float(res.t[-1]) - window + 1e-9)
+
+
+def _summary(res: Result) -> dict[str, Any]:
+    e1 = res.e1
+    return {
+        "rms_e1_last_3s": rms_last(res),
+        "max_abs_e1": float(np.max(np.abs(e1))),
+        "max_abs_e1_after_1s": float(np.max(np.abs(e1[res.t >= 1.0]), initial=0.0)),
+        "max_abs_u": float(np.max(np.abs(res.u))),
+        "theta_hat_final": res.theta_hat[-1].tolist(),
+        "param_names": res.param_names,
+        "theta_true": res.theta_true[-1].tolist(),
+        "pe_margin_final": float(res.pe_margin[-1]),
+        "samples": int(res.t.size),
+    }
+
+
+def run_experiment(name: str, **kwargs: Any) -> dict[str, Result]:
+    """The three section-VI controllers on the preset ``name``: label -> Result."""
+    return {
+        label: simulate_sampled(scenarios.get(name, **over), **kwargs)
+        for label, over in CONTROLLERS.items()
+    }
+
+
+def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any]:
+    """Fig. 4-6 analogues (PNG files in ``out_dir``) and a JSON-able summary.
+
+    Fig. 4: (a) tracking of (10)+(21), (b) tracking errors of PID, sigma-mod and
+    proposed, (c) estimates with (21) and (27). Fig. 5 and 6: (a) tracking errors,
+    (b) the control signal of (10)+(21).
+
+    Returns
+    -------
+    dict
+        ``{scenario: {controller: {rms_e1_last_3s, max_abs_e1, theta_hat_final, ...}}}``
+        plus ``"settings"`` (period, differentiator gain, what the plant includes).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary: dict[str, Any] = {
+        "settings": {
+            "engine": "discrete",
+            "diff_gain": discrete.DEFAULT_DIFF_GAIN,
+            "diff_order": discrete.DEFAULT_DIFF_ORDER,
+            "rms_window_s": RMS_WINDOW,
+            "note": "sampled-data: continuous plant (section V values, Stribeck friction, "
+            "position ripple), ZOH, quantised encoder, one sample of command delay, "
+            "voltage limit, speed from Levant's differentiator",
+        },
+    }
+    for name, fig in EXPERIMENTS:
+        t0 = time.perf_counter()
+        results = run_experiment(name)
+        sc = next(iter(results.values())).scenario
+        summary[name] = {label: _summary(r) for label, r in results.items()}
+        summary[name]["period"] = float(next(iter(results.values())).extra["period"])
+        if progress:
+            rms = ", ".join(f"{lab} {summary[name][lab]['rms_e1_last_3s']:.2e}" for lab in results)
+            print(
+                f"{fig}: {name} RMS e1 (last {RMS_WINDOW:g} s): {rms} "
+                f"({time.perf_counter() - t0:.1f} s)",
+                flush=True,
+            )
+        for panel, f in _figures(name, fig, sc, results, plt).items():
+            f.savefig(out_dir / f"{fig}{panel}.png", dpi=120)
+            plt.close(f)
+    return summary
+
+
+def _figures(name: str, fig: str, sc: Scenario, results: dict[str, Result], plt) -> dict:
+    prop = results["proposed (21)"]
+    title = (
+        f"{fig.replace('fig', 'Fig. ')} analogue ({name}: x_d = {sc.ref_amplitude:g} "
+        f"sin({sc.ref_omega / math.pi:g}πt), sampled at {prop.extra['period'] * 1e3:g} ms)"
+    )
+    figs = {}
+    panels = "abc" if fig == "fig4" else "ab"
+    i = iter(panels)
+    if fig == "fig4":
+        f, ax = plt.subplots(figsize=(7, 3.5))
+        ax.plot(prop.t, prop.q_ref, "k--", label="x_d (reference)")
+        ax.plot(prop.t, prop.q, label="x_1 with (10)+(21)")
+        ax.set(xlabel="time t [s]", ylabel="position [rad]", title=title)
+        ax.legend(loc="upper right")
+        f.tight_layout()
+        figs[next(i)] = f
+    f, ax = plt.subplots(figsize=(7, 3.5))
+    for label, r in results.items():
+        ax.plot(r.t, r.e1, label=f"{label}: RMS(last {RMS_WINDOW:g} s) {rms_last(r):.1e} rad")
+    ax.set(xlabel="time t [s]", ylabel="tracking error e_1 [rad]", title=title)
+    ax.legend(loc="upper right", fontsize=8)
+    f.tight_layout()
+    figs[next(i)] = f
+    if fig == "fig4":
+        sig = results["sigma-mod (27)"]
+        f, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+        for j, pname in enumerate(prop.param_names):
+            ax = axes[0] if pname == "theta" else axes[1]
+            (line,) = ax.plot(prop.t, prop.theta_hat[:, j], label=f"{pname} (21)")
+            ax.plot(sig.t, sig.theta_hat[:, j], "--", color=line.get_color(), label=f"{pname} (27)")
+            ax.axhline(prop.theta_true[-1, j], color=line.get_color(), lw=0.6, ls=":")
+        axes[0].set(xlabel="time t [s]", ylabel="estimate of θ = K1/J [1/(V s²)]")
+        axes[1].set(xlabel="time t [s]", ylabel="estimates of W1, W2 [SI]")
+        for ax in axes:
+            ax.legend(fontsize=7, ncol=2)
+        f.suptitle(title + "; dotted: nominal values", fontsize=9)
+        f.tight_layout()
+        figs[next(i)] = f
+    else:
+        f, ax = plt.subplots(figsize=(7, 3.5))
+        ax.plot(prop.t, prop.u, label=f"u with (10)+(21) (limit ±{sc.u_limit:g} V)")
+        ax.set(xlabel="time t [s]", ylabel="control voltage u [V]", title=title)
+        ax.legend(loc="upper right")
+        f.tight_layout()
+        figs[next(i)] = f
+    return figs

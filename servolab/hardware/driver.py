@@ -1,0 +1,496 @@
+"""The host side of ``docs/protocol.md``: a thin driver for the turntable.
+
+``Rig(url)`` opens any pyserial URL (``/dev/ttyUSB0``, ``socket://host:port``, a pty
+path) with ``serial.serial_for_url``, exchanges HELLO/INFO and then reads the device's
+telemetry in SI units (radians, rad/s from Levant's differentiator) and writes volts
+(clamped to the device's limit). As a context manager it stops safely (zero command,
+disarm, close) on exit, on an exception and on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import time
+from dataclasses import dataclass
+
+import serial
+
+from servolab import discrete
+from servolab.hardware import protocol as pr
+from servolab.hardware.errors import DeviceError, LinkLost, WatchdogTripped
+
+#: Default link timeout in sampling periods ("a few periods"; see ``docs/lab.md``).
+LINK_TIMEOUT_PERIODS = 20
+#: Baud rate for real serial ports (ignored by sockets and ptys).
+DEFAULT_BAUDRATE = 1_000_000
+
+
+def _no_delay(port) -> None:
+    """Switch Nagle's algorithm off on a ``socket://`` port.
+
+    pyserial leaves it on. With it, a command written while the previous one is not yet
+    acknowledged waits for the acknowledgement, which rides on the next telemetry frame:
+    after a single hiccup every command would then arrive one sample late.
+    """
+    sock = getattr(port, "_socket", None)  # pyserial's socket:// handler keeps it here
+    if sock is not None:
+        try:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        except OSError:
+            pass
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One telemetry sample in SI units.
+
+    Attributes
+    ----------
+    seq : int
+        The device's sample number (unwrapped).
+    t : float
+        Device time [s] since the first sample this driver received (unwrapped).
+    q : float
+        Position [rad] (encoder count times rad/count).
+    qdot : float
+        Speed [rad/s], Levant's differentiator of ``q`` at the device's period.
+    u_applied : float
+        The voltage the device applies from this sample on [V].
+    cmd_seq : int or None
+        The sample the applied command answered (None: no command is applied).
+    flags : int
+        Status flags (``protocol.FLAG_*``).
+    count : int
+        Raw encoder count.
+    received : float
+        ``time.perf_counter()`` on the host when the frame was read.
+    device_errors : dict
+        The device's counts of bad frames it received: ``cobs``, ``crc``, ``type``.
+    """
+
+    seq: int
+    t: float
+    q: float
+    qdot: float
+    u_applied: float
+    cmd_seq: int | None
+    flags: int
+    count: int
+    received: float
+    device_errors: dict[str, int]
+
+    @property
+    def armed(self) -> bool:
+        """The device is armed (it applies commands)."""
+        return bool(self.flags & pr.FLAG_ARMED)
+
+    @property
+    def tripped(self) -> bool:
+        """The device's watchdog tripped (zero output until re-armed)."""
+        return bool(self.flags & pr.FLAG_WATCHDOG_TRIPPED)
+
+    @property
+    def saturated(self) -> bool:
+        """The applied command was clamped to the device's limit."""
+        return bool(self.flags & pr.FLAG_SATURATED)
+
+
+class Rig:
+    """The turntable (or its emulator) behind a pyserial URL.
+
+    Parameters
+    ----------
+    url : str
+        Anything ``serial.serial_for_url`` opens: ``/dev/ttyUSB0``, ``socket://host:port``,
+        a pty path.
+    baudrate : int
+        For real serial ports.
+    link_timeout : float, optional
+        Raise :class:`LinkLost` when no telemetry arrived for this long [s]; default
+        ``LINK_TIMEOUT_PERIODS`` device periods.
+    hello_timeout : float
+        How long to wait for the device's INFO on connect [s].
+    diff_gain : float
+        L of the speed differentiator [rad/s^2].
+
+    Examples
+    --------
+    >>> with Rig("socket://127.0.0.1:7777") as rig:        # doctest: +SKIP
+    ...     rig.arm()
+    ...     for _ in range(100):
+    ...         s = rig.read()
+    ...         rig.write(-2.0 * s.q - 0.5 * s.qdot, s.seq)
+    """
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        baudrate: int = DEFAULT_BAUDRATE,
+        link_timeout: float | None = None,
+        hello_timeout: float = 2.0,
+        diff_gain: float = discrete.DEFAULT_DIFF_GAIN,
+    ):
+        self.url = url
+        self.baudrate = baudrate
+        self.hello_timeout = float(hello_timeout)
+        self.diff_gain = float(diff_gain)
+        self._link_timeout = link_timeout
+        self._port: serial.SerialBase | None = None
+        self.info: pr.Info | None = None
+        self.reader = pr.FrameReader(pr.DEVICE_TO_HOST)
+        self._armed = False
+        self._arm_acked = False
+        self._queue: list[pr.Telemetry] = []
+        self._reset_counters()
+
+    def _reset_counters(self) -> None:
+        self.samples = 0  # telemetry frames received
+        self.missed = 0  # gaps in seq (samples the device sent that never arrived intact)
+        self.skipped = 0  # samples not returned by read(latest=True): a newer one was there
+        self._last_seq: int | None = None
+        self._seq_full = 0
+        self._last_full: int | None = None
+        self._last_q = 0.0
+        self._last_time_us: int | None = None
+        self._t = 0.0
+        self._last_rx = time.perf_counter()
+        self._last_sample: Sample | None = None
+        self._diff: discrete.Differentiator | None = None
+
+    # -- connection ---------------------------------------------------------------
+    def open(self) -> Rig:
+        """Open the port, handshake (HELLO -> INFO, version check); returns ``self``."""
+        if self._port is not None:
+            return self
+        try:
+            port = serial.serial_for_url(
+                self.url, baudrate=self.baudrate, timeout=0, write_timeout=0.5
+            )
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise DeviceError(f"cannot open {self.url!r}: {exc}") from exc
+        self._port = port
+        _no_delay(port)
+        try:
+            self.handshake()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def handshake(self) -> None:
+        """(Re)start the session: HELLO, wait for INFO, check the version.
+
+        The device answers disarmed (and the emulator homes its table); the sample
+        counters and the speed differentiator start afresh.
+        """
+        port = self._port
+        if port is None:
+            raise DeviceError(f"{self.url!r} is not open: call open() or use `with Rig(...)`")
+        self._armed = False
+        try:
+            port.reset_input_buffer()
+        except (serial.SerialException, OSError):
+            pass
+        self.reader.resync()
+        self._reset_counters()
+        self._queue.clear()
+        deadline = time.perf_counter() + self.hello_timeout
+        next_hello = 0.0
+        while True:
+            now = time.perf_counter()
+            if now >= next_hello:
+                # a leading 0x00 ends any partial frame the device may hold
+                self._send(b"\x00" + pr.Hello().frame())
+                next_hello = now + 0.25
+            if now >= deadline:
+                raise DeviceError(
+                    f"no INFO answer from {self.url!r} within {self.hello_timeout:g} s: is it a "
+                    f"servolab turntable (protocol version {pr.PROTOCOL_VERSION}), powered and "
+                    "not in use by another host?"
+                )
+            try:
+                msgs = self._receive(min(deadline, next_hello) - time.perf_counter())
+            except LinkLost as exc:
+                raise DeviceError(
+                    f"{self.url!r} closed the connection during the handshake (is another "
+                    f"host connected to it?): {exc}"
+                ) from exc
+            for msg in msgs:
+                if isinstance(msg, pr.Info):
+                    if msg.version != pr.PROTOCOL_VERSION:
+                        raise DeviceError(
+                            f"{self.url!r} speaks protocol version {msg.version}; this host "
+                            f"speaks {pr.PROTOCOL_VERSION}"
+                        )
+                    self.info = msg
+                    self._diff = discrete.Differentiator(self.period, self.diff_gain)
+                    self._diff.update(0.0)  # compile (or load) it now, then start afresh
+                    self._diff.reset()
+                    self._queue.clear()  # telemetry from before the handshake
+                    self._last_rx = time.perf_counter()
+                    return
+
+    def close(self) -> None:
+        """Close the port (no safe stop: see :meth:`stop`)."""
+        port, self._port = self._port, None
+        self._armed = False
+        if port is not None:
+            try:
+                port.close()
+            except (serial.SerialException, OSError):
+                pass
+
+    @property
+    def is_open(self) -> bool:
+        """The port is open."""
+        return self._port is not None
+
+    def __enter__(self) -> Rig:
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # -- device facts -------------------------------------------------------------
+    def _need_info(self) -> pr.Info:
+        if self.info is None:
+            raise DeviceError(f"{self.url!r} is not open: call open() or use `with Rig(...)`")
+        return self.info
+
+    @property
+    def period(self) -> float:
+        """The device's sampling period [s]."""
+        return self._need_info().period_us * 1e-6
+
+    @property
+    def rad_per_count(self) -> float:
+        """Encoder resolution [rad/count]."""
+        return 2 * math.pi / self._need_info().counts_per_rev
+
+    @property
+    def u_limit(self) -> float:
+        """The device's voltage limit [V]."""
+        return self._need_info().u_limit_mv / 1000.0
+
+    @property
+    def watchdog_ms(self) -> int:
+        """The device's watchdog time [ms] (as reported at connect or set by :meth:`arm`)."""
+        return self._need_info().watchdog_ms
+
+    @property
+    def link_timeout(self) -> float:
+        """No telemetry for this long raises :class:`LinkLost` [s]."""
+        if self._link_timeout is not None:
+            return float(self._link_timeout)
+        return LINK_TIMEOUT_PERIODS * self.period
+
+    def describe(self) -> str:
+        """One line about the connected device."""
+        i = self._need_info()
+        return (
+            f"{i.device_name} at {self.url}: protocol v{i.version}, "
+            f"{1 / self.period:g} Hz, {i.counts_per_rev} counts/rev, "
+            f"|u| <= {self.u_limit:g} V, watchdog {i.watchdog_ms} ms"
+        )
+
+    # -- I/O ----------------------------------------------------------------------
+    def _send(self, data: bytes) -> None:
+        if self._port is None:
+            raise LinkLost(f"link lost: {self.url} is closed")
+        try:
+            self._port.write(data)
+        except (serial.SerialException, OSError) as exc:
+            raise LinkLost(f"link lost: cannot write to {self.url}: {exc}") from exc
+
+    def _receive(self, timeout: float) -> list[pr.Message]:
+        """Wait up to ``timeout`` for bytes; return the messages they complete."""
+        port = self._port
+        if port is None:
+            raise LinkLost(f"link lost: {self.url} is closed")
+        try:
+            data = port.read(4096)
+            if not data and timeout > 0:
+                try:
+                    fd = port.fileno()
+                except (AttributeError, OSError, serial.SerialException):
+                    fd = None  # URL handlers without a file descriptor: poll
+                if fd is None:
+                    time.sleep(min(timeout, 0.0005))
+                else:
+                    select.select([fd], [], [], timeout)
+                data = port.read(4096)
+        except (serial.SerialException, OSError) as exc:
+            raise LinkLost(
+                f"link lost: the device at {self.url} closed the connection ({exc})"
+            ) from exc
+        if not data:
+            return []
+        return self.reader.feed(data)
+
+    def _sample(self, m: pr.Telemetry, received: float) -> Sample:
+        if self._last_seq is None:
+            seq = m.seq
+        else:
+            step = (m.seq - self._last_seq) & 0xFFFFFFFF
+            if step > 0x7FFFFFFF:  # older than the last one: a duplicate, ignore its order
+                step = 0
+            seq = self._seq_full + step
+            self.missed += max(0, step - 1)
+        if self._last_time_us is not None:
+            self._t += ((m.time_us - self._last_time_us) & 0xFFFFFFFF) * 1e-6
+        self._last_seq, self._seq_full, self._last_time_us = m.seq, seq, m.time_us
+        q = m.count * self.rad_per_count
+        gap = seq - self._last_full if self._last_full is not None else 1
+        for j in range(1, min(gap, 1000)):  # missed samples: interpolate for the differentiator
+            self._diff.update(self._last_q + (q - self._last_q) * j / gap)
+        self._last_full, self._last_q = seq, q
+        qdot = self._diff.update(q)
+        return Sample(
+            seq=seq,
+            t=self._t,
+            q=q,
+            qdot=qdot,
+            u_applied=m.applied_mv / 1000.0,
+            cmd_seq=None if m.cmd_seq == pr.NO_COMMAND else m.cmd_seq,
+            flags=m.flags,
+            count=m.count,
+            received=received,
+            device_errors={"cobs": m.bad_cobs, "crc": m.bad_crc, "type": m.bad_type},
+        )
+
+    def read(self, latest: bool = True) -> Sample:
+        """The next telemetry sample (blocks until it arrives).
+
+        Parameters
+        ----------
+        latest : bool
+            If several samples are waiting, return the newest (the older ones still
+            feed the differentiator and are counted in ``skipped``).
+
+        Raises
+        ------
+        LinkLost
+            No telemetry for :attr:`link_timeout`, or the link closed.
+        WatchdogTripped
+            The device reports its watchdog tripped while this host had it armed.
+        """
+        self._need_info()
+        while not self._queue:
+            left = self._last_rx + self.link_timeout - time.perf_counter()
+            for msg in self._receive(max(0.0, left)):  # what is waiting counts, even late
+                if isinstance(msg, pr.Telemetry):
+                    self._queue.append(msg)
+            if self._queue:
+                self._last_rx = time.perf_counter()
+            elif left <= 0:
+                gap = time.perf_counter() - self._last_rx
+                self._armed = False
+                raise LinkLost(
+                    f"link lost: no telemetry from {self.url} for {gap * 1e3:.0f} ms (the "
+                    f"device sends a sample every {self.period * 1e3:g} ms; link timeout "
+                    f"{self.link_timeout * 1e3:.0f} ms)"
+                )
+        received = self._last_rx
+        msgs = self._queue[:] if latest else self._queue[:1]
+        del self._queue[: len(msgs)]
+        samples = [self._sample(m, received) for m in msgs]
+        self.samples += len(samples)
+        self.skipped += len(samples) - 1
+        s = samples[-1]
+        self._last_sample = s
+        if self._armed and s.tripped:
+            self._armed = False
+            raise WatchdogTripped(
+                f"watchdog tripped: the device at {self.url} received no valid command for "
+                f"more than {self.watchdog_ms} ms and set its output to zero (sample {s.seq}, "
+                f"device time {s.t:.3f} s); it stays at zero until re-armed"
+            )
+        if self._armed and not s.armed and self._arm_acked:
+            self._armed = False
+            raise DeviceError(f"the device at {self.url} is no longer armed (was it reset?)")
+        if s.armed:
+            self._arm_acked = True
+        return s
+
+    @property
+    def last(self) -> Sample | None:
+        """The last sample :meth:`read` returned."""
+        return self._last_sample
+
+    def write(self, volts: float, seq: int | None = None) -> float:
+        """Send the command ``volts`` [V] answering sample ``seq`` (default: the last read).
+
+        The value is clamped to the device's limit and rounded to the protocol's 1 mV;
+        returns the voltage sent. Raises ``ValueError`` for a non-finite value (nothing
+        is sent: the device holds its output until its watchdog trips).
+        """
+        info = self._need_info()
+        v = float(volts)
+        if not math.isfinite(v):
+            raise ValueError(f"command {volts!r} V is not a finite number")
+        mv = int(round(max(-self.u_limit, min(self.u_limit, v)) * 1000.0))
+        mv = max(-info.u_limit_mv, min(info.u_limit_mv, mv))
+        if seq is None:
+            seq = self._last_sample.seq if self._last_sample is not None else 0
+        self._send(pr.Command(seq & 0xFFFFFFFF, mv).frame())
+        return mv / 1000.0
+
+    def arm(self, watchdog_ms: int | None = None, timeout: float | None = None) -> None:
+        """Enable the output (clears a trip) and wait until the telemetry shows it armed.
+
+        ``watchdog_ms`` sets the device's watchdog (default: keep its own).
+        """
+        info = self._need_info()
+        wd = 0 if watchdog_ms is None else int(watchdog_ms)
+        if not 0 <= wd <= 0xFFFF:
+            raise ValueError(f"watchdog_ms={watchdog_ms!r} must be in 1..65535")
+        self._send(pr.Arm(wd).frame())
+        if wd:
+            self.info = pr.Info(
+                info.version, info.period_us, info.counts_per_rev, info.u_limit_mv, wd, info.name
+            )
+        self._armed, self._arm_acked = False, False
+        deadline = time.perf_counter() + (
+            timeout if timeout is not None else max(0.5, 20 * self.period)
+        )
+        while True:
+            s = self.read()
+            if s.armed:
+                self._armed = self._arm_acked = True
+                return
+            if time.perf_counter() > deadline:
+                raise DeviceError(f"the device at {self.url} did not arm (flags 0x{s.flags:02X})")
+            # keep the arm alive if the device missed it (e.g. a corrupted frame)
+            self._send(pr.Arm(wd).frame())
+
+    def disarm(self) -> None:
+        """Zero output, disarmed (not a fault)."""
+        self._armed = False
+        self._send(pr.Disarm().frame())
+
+    @property
+    def armed(self) -> bool:
+        """This host has armed the device (and no trip or loss has been seen since)."""
+        return self._armed
+
+    def stop(self) -> None:
+        """Safe stop: zero command, disarm, close. Never raises; safe to call twice."""
+        if self._port is not None and self.info is not None:
+            try:
+                self._send(b"\x00" + pr.Command(0, 0).frame() + pr.Disarm().frame())
+                self._port.flush()
+            except Exception:  # noqa: BLE001 - the link may be gone; closing is what matters
+                pass
+        self.close()
+
+    def counters(self) -> dict[str, int]:
+        """Host-side link counters: samples, missed, skipped, bad frames by kind."""
+        return {
+            "samples": self.samples,
+            "missed": self.missed,
+            "skipped": self.skipped,
+            **{f"bad_{k}": v for k, v in self.reader.errors.items()},
+        }

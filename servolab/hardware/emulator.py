@@ -1,0 +1,557 @@
+"""The emulated turntable: the firmware of ``docs/protocol.md`` over a realistic plant.
+
+Three layers, each usable alone:
+
+* :class:`Firmware`, the device's protocol state machine with explicit times (no clock,
+  no I/O): frames in, INFO replies and TELEMETRY frames out, the watchdog.
+* :class:`EmulatedPlant`, the section V servo with Stribeck friction, a position
+  ripple, the voltage limit and an incremental encoder (a scenario's plant, by default
+  exp-1's), integrated over each sample with the command held
+  (:func:`servolab.discrete.zoh_plant_step`).
+* :class:`Emulator`, both in real time over a TCP socket (one host at a time; it
+  outlives hosts that disconnect) or a pseudo-terminal, with fault injection for tests.
+
+``servolab emulate --listen HOST:PORT`` and ``--pty`` run :class:`Emulator`.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import os
+import random
+import select
+import socket
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from servolab import discrete, engine, scenarios
+from servolab.hardware import protocol as pr
+from servolab.params import Scenario
+
+#: Name the emulator reports in INFO.
+DEVICE_NAME = "servolab-emu"
+#: Largest voltage the protocol's millivolt field can carry [V].
+MAX_VOLTS = 32.767
+#: Samples an emulator that fell behind its clock sends late rather than skips.
+MAX_CATCH_UP = 50
+
+
+def _alive(sock: socket.socket) -> bool:
+    """A connected socket whose peer has not closed it (no data is consumed)."""
+    try:
+        return sock.recv(1, socket.MSG_PEEK) != b""
+    except BlockingIOError:
+        return True
+    except OSError:
+        return False
+
+
+# -- firmware ---------------------------------------------------------------------------
+class Firmware:
+    """The device side of the protocol, driven by explicit times ``now`` [s].
+
+    Parameters
+    ----------
+    period : float
+        Sampling period [s] (the device is the clock: one TELEMETRY per :meth:`tick`).
+    counts_per_rev : int
+        Encoder counts per revolution.
+    u_limit : float
+        Output voltage limit [V]; commands are clamped to it.
+    watchdog_ms : int
+        Default watchdog time [ms] (an ARM may set another).
+    name : str
+        Reported in INFO (at most 16 ASCII bytes).
+    """
+
+    def __init__(
+        self,
+        period: float = 0.01,
+        counts_per_rev: int = 10000,
+        u_limit: float = 10.0,
+        watchdog_ms: int = 50,
+        name: str = DEVICE_NAME,
+    ):
+        if not 1 <= watchdog_ms <= 0xFFFF:
+            raise ValueError(f"watchdog_ms={watchdog_ms!r} must be in 1..65535")
+        self.period = float(period)
+        self.counts_per_rev = int(counts_per_rev)
+        self.u_limit_mv = int(round(min(u_limit, MAX_VOLTS) * 1000))
+        self.default_watchdog_ms = int(watchdog_ms)
+        self.name = name.encode("ascii")[:16].ljust(16, b"\x00")
+        self.on_hello = None  # called on every HELLO (the emulator homes its plant)
+        self.new_session()
+
+    def new_session(self) -> None:
+        """Power-on state: disarmed, zero output, no handshake, counters and seq at zero."""
+        self.reader = pr.FrameReader(pr.HOST_TO_DEVICE)
+        self.seq = 0
+        self.handshake = False
+        self.armed = False
+        self.tripped = False
+        self.saturated = False
+        self.watchdog_ms = self.default_watchdog_ms
+        self.output_mv = 0
+        self.cmd_seq = pr.NO_COMMAND
+        self.pending: tuple[int, int] | None = None
+        self.last_command = -math.inf
+        self.trip_time: float | None = None
+
+    @property
+    def output(self) -> float:
+        """The output voltage applied now [V]."""
+        return self.output_mv / 1000.0
+
+    def info(self) -> pr.Info:
+        """The INFO message this device sends in answer to HELLO."""
+        return pr.Info(
+            pr.PROTOCOL_VERSION,
+            int(round(self.period * 1e6)),
+            self.counts_per_rev,
+            self.u_limit_mv,
+            self.watchdog_ms,
+            self.name,
+        )
+
+    def _zero(self) -> None:
+        self.armed = False
+        self.output_mv = 0
+        self.cmd_seq = pr.NO_COMMAND
+        self.pending = None
+
+    def receive(self, data: bytes, now: float) -> list[bytes]:
+        """Bytes from the host at time ``now``; returns frames to send back at once (INFO)."""
+        replies = []
+        for msg in self.reader.feed(data):
+            if isinstance(msg, pr.Hello):
+                self._zero()
+                self.tripped = False
+                self.handshake = msg.version == pr.PROTOCOL_VERSION
+                replies.append(self.info().frame())
+                if self.on_hello is not None:
+                    self.on_hello()
+            elif isinstance(msg, pr.Arm):
+                if self.handshake:
+                    if msg.watchdog_ms:
+                        self.watchdog_ms = msg.watchdog_ms
+                    self.armed, self.tripped, self.trip_time = True, False, None
+                    self.pending = None
+                    self.last_command = now
+            elif isinstance(msg, pr.Command):
+                if self.armed:
+                    self.pending = (msg.seq, msg.millivolts)
+                    self.last_command = now
+            elif isinstance(msg, pr.Disarm):
+                self._zero()
+        return replies
+
+    def excuse(self, seconds: float) -> None:
+        """Do not count ``seconds`` against the watchdog (the emulator itself stalled)."""
+        self.last_command += seconds
+
+    def tick(self, now: float, count: int) -> bytes:
+        """Sample at time ``now``: watchdog, apply the latest command, TELEMETRY frame."""
+        if self.armed and (now - self.last_command) * 1000.0 > self.watchdog_ms:
+            self._zero()
+            self.tripped = True
+            self.trip_time = now
+        if self.armed and self.pending is not None:
+            seq, mv = self.pending
+            self.pending = None
+            self.saturated = abs(mv) > self.u_limit_mv
+            self.output_mv = max(-self.u_limit_mv, min(self.u_limit_mv, mv))
+            self.cmd_seq = seq
+        flags = (
+            (pr.FLAG_ARMED if self.armed else 0)
+            | (pr.FLAG_WATCHDOG_TRIPPED if self.tripped else 0)
+            | (pr.FLAG_SATURATED if self.saturated and self.armed else 0)
+            | (pr.FLAG_HANDSHAKE if self.handshake else 0)
+        )
+        e = self.reader.errors
+        frame = pr.Telemetry(
+            self.seq,
+            int(round(now * 1e6)) & 0xFFFFFFFF,
+            int(count),
+            self.output_mv,
+            self.cmd_seq,
+            flags,
+            e["cobs"] & 0xFFFF,
+            e["crc"] & 0xFFFF,
+            e["type"] & 0xFFFF,
+        ).frame()
+        self.seq = (self.seq + 1) & 0xFFFFFFFF
+        return frame
+
+
+# -- plant ----------------------------------------------------------------------------
+class EmulatedPlant:
+    """A scenario's plant behind the device's output stage and encoder.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Plant (section V values, ``friction``, ``ripple_*``, ``u_limit``, ``La``),
+        ``encoder_resolution`` [rad/count] (0: 2^20 counts/rev) and ``q0``, ``qdot0``.
+    substeps : int
+        RK4 sub-steps per sample.
+    """
+
+    def __init__(self, scenario: Scenario, substeps: int = 10):
+        self.scenario = scenario
+        res = scenario.encoder_resolution or 2 * math.pi / 2**20
+        self.counts_per_rev = int(round(2 * math.pi / res))
+        self.resolution = 2 * math.pi / self.counts_per_rev
+        pk = engine.pack(scenario)
+        self._pp, self._fp, self._fcode = pk.pp0, pk.fp0, int(pk.ints[engine.I_FRICTION])
+        self.substeps = int(substeps)
+        n = 3 if scenario.has_armature else 2
+        self._work = [np.empty(n) for _ in range(5)]
+        self.x = np.zeros(n)
+        self.step(0.0, 1e-3)  # compile (or load) the kernel now, not in the first tick
+        self.reset()
+
+    def reset(self) -> None:
+        """Home the table: back to the scenario's initial state."""
+        self.x[:] = 0.0
+        self.x[0], self.x[1] = self.scenario.q0, self.scenario.qdot0
+
+    def count(self) -> int:
+        """The encoder count now (nearest count)."""
+        return int(math.floor(self.x[0] / self.resolution + 0.5))
+
+    def step(self, volts: float, period: float) -> None:
+        """Integrate over ``period`` with ``volts`` held (the plant sees at most u_limit)."""
+        u = max(-self.scenario.u_limit, min(self.scenario.u_limit, volts))
+        discrete.zoh_plant_step(
+            self.x, u, period, self.substeps, self._pp, self._fcode, self._fp, *self._work
+        )
+
+
+# -- the real-time emulator -----------------------------------------------------------
+@dataclass
+class Faults:
+    """Fault injection on the emulator's side of the link (all off by default).
+
+    ``mute``: stop sending telemetry (the link stays open). ``corrupt``, ``truncate``,
+    ``garbage``: probability per TELEMETRY frame of flipping one bit of it, cutting it
+    short, or sending random bytes before it. ``deaf``: ignore every received byte.
+    """
+
+    mute: bool = False
+    deaf: bool = False
+    corrupt: float = 0.0
+    truncate: float = 0.0
+    garbage: float = 0.0
+    seed: int = 0
+
+
+class Emulator:
+    """The firmware and plant in real time over TCP (``listen``) or a pseudo-terminal.
+
+    Parameters
+    ----------
+    scenario : str or Scenario
+        The plant (default ``"exp-1"``).
+    rate_hz : float
+        Sampling rate of the device [Hz].
+    watchdog_ms : int
+        Watchdog time [ms].
+    substeps : int
+        RK4 sub-steps of the plant per sample.
+    faults : Faults, optional
+        Fault injection (tests).
+    record : bool
+        Keep every TELEMETRY sent in ``sent`` (tests).
+
+    Notes
+    -----
+    A TCP connection is one session: the firmware starts afresh (disarmed, seq 0) and the
+    plant is homed. A second host that connects while one is served is disconnected at
+    once. Over a pty there is one session. Every HELLO homes the plant (the emulated table
+    goes back to the scenario's initial state, as if the rig had been homed). If the
+    process is descheduled for more than a period (a busy desktop), the samples it missed
+    are sent late, at once (up to ``MAX_CATCH_UP``; beyond that they are skipped), and the
+    stall is not counted against the watchdog.
+    """
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "exp-1",
+        rate_hz: float = 100.0,
+        watchdog_ms: int = 50,
+        substeps: int = 10,
+        faults: Faults | None = None,
+        record: bool = False,
+    ):
+        sc = scenarios.get(scenario) if isinstance(scenario, str) else scenario
+        if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 10000.0):
+            raise ValueError(f"rate_hz={rate_hz!r} must be in 1..10000")
+        self.scenario = sc
+        self.period = 1.0 / rate_hz
+        self.plant = EmulatedPlant(sc, substeps)
+        self.firmware = Firmware(self.period, self.plant.counts_per_rev, sc.u_limit, watchdog_ms)
+        self.firmware.on_hello = self._on_hello
+        self.faults = faults or Faults()
+        self._rng = random.Random(self.faults.seed)
+        self.record = record
+        self.sent: deque[pr.Telemetry] = deque(maxlen=100_000)  # telemetry as meant
+        self.lateness: deque[float] = deque(maxlen=100_000)  # tick run time - schedule [s]
+        self.injected = {"corrupt": 0, "truncate": 0, "garbage": 0}
+        self.sessions = 0
+        self.rejected = 0
+        self.stalls = 0
+        self._excused_until = -math.inf
+        self.address: tuple[str, int] | None = None
+        self.device_path: str | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._listener: socket.socket | None = None
+
+    # -- public -------------------------------------------------------------------
+    @property
+    def url(self) -> str:
+        """The pyserial URL a host opens (``socket://host:port`` or the pty path)."""
+        if self.device_path is not None:
+            return self.device_path
+        if self.address is None:
+            raise RuntimeError("the emulator is not listening yet")
+        return f"socket://{self.address[0]}:{self.address[1]}"
+
+    def listen(self, host: str = "127.0.0.1", port: int = 0) -> str:
+        """Bind the TCP listener (port 0: any free port); returns :attr:`url`."""
+        ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        ls.bind((host, port))
+        ls.listen(2)
+        ls.setblocking(False)
+        self._listener = ls
+        self.address = ls.getsockname()[:2]
+        return self.url
+
+    def open_pty(self) -> str:
+        """Create a pseudo-terminal; returns the device path a host opens."""
+        import tty
+
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        self.device_path = os.ttyname(slave)
+        return self.device_path
+
+    def serve_forever(self) -> None:
+        """Run until :meth:`stop` (or KeyboardInterrupt); call :meth:`listen` or
+        :meth:`open_pty` first."""
+        try:
+            if self.device_path is not None:
+                self._run_pty()
+            else:
+                if self._listener is None:
+                    self.listen()
+                self._run_socket()
+        finally:
+            self._close()
+
+    def start(self) -> Emulator:
+        """Serve in a background thread (listening on a free local port unless bound)."""
+        if self._listener is None and self.device_path is None:
+            self.listen()
+        self._thread = threading.Thread(
+            target=self.serve_forever, name="servolab-emulator", daemon=True
+        )
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop serving (and join the background thread)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def __enter__(self) -> Emulator:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # -- internals ----------------------------------------------------------------
+    def timing(self) -> str:
+        """How late the ticks ran (the emulator is not a real-time system)."""
+        if not self.lateness:
+            return "no ticks"
+        x = np.asarray(self.lateness) * 1e3
+        q = np.percentile(x, [50, 99])
+        return (
+            f"tick lateness median {q[0]:.3f} ms, p99 {q[1]:.3f} ms, max {x.max():.3f} ms "
+            f"over {x.size} ticks; {self.stalls} stall(s) longer than a period"
+        )
+
+    def _on_hello(self) -> None:
+        self.plant.reset()  # every session starts from the scenario's initial state
+
+    def _close(self) -> None:
+        if self._listener is not None:
+            self._listener.close()
+            self._listener = None
+        if self.device_path is not None:
+            for fd in (self._master, self._slave):
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+
+    def _outgoing(self, frame: bytes) -> bytes:
+        """The bytes that go on the wire for a TELEMETRY frame, after fault injection.
+
+        With ``record``, ``sent`` keeps every TELEMETRY as the firmware meant it (for
+        tests: whatever the host accepts must be one of these); ``injected`` counts the
+        faults by kind.
+        """
+        f, rng = self.faults, self._rng
+        if self.record:
+            self.sent.append(pr.decode(frame[:-1]))
+        out = frame
+        if f.corrupt and rng.random() < f.corrupt:
+            b = bytearray(frame)
+            b[rng.randrange(len(b) - 1)] ^= 1 << rng.randrange(8)
+            out = bytes(b)
+            self.injected["corrupt"] += 1
+        if f.truncate and rng.random() < f.truncate:
+            out = out[: rng.randrange(1, len(out) - 1)] + b"\x00"
+            self.injected["truncate"] += 1
+        if f.garbage and rng.random() < f.garbage:
+            out = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 12))) + out
+            self.injected["garbage"] += 1
+        return out
+
+    def _tick(self, now: float) -> bytes:
+        frame = self.firmware.tick(now, self.plant.count())
+        self.plant.step(self.firmware.output, self.period)
+        return frame
+
+    def _schedule(self, next_tick: float) -> tuple[float, int]:
+        """Handle a tick that is more than a period late (the process was descheduled).
+
+        Up to ``MAX_CATCH_UP`` missed samples are caught up: sent at once, each with its
+        own device time, so the host still sees every sample. Longer stalls skip the
+        samples (the host sees a gap in ``seq``). Either way the stall is not counted
+        against the watchdog: the host could not answer telemetry it did not get.
+        Returns the tick to run now and the number of samples skipped.
+        """
+        now = time.perf_counter()
+        late = now - next_tick
+        if late <= self.period:
+            return next_tick, 0
+        stall = now - max(next_tick, self._excused_until)
+        if stall > 0:
+            self.firmware.excuse(stall)
+            self._excused_until = now
+            self.stalls += 1
+        n = int(late / self.period) - MAX_CATCH_UP
+        if n <= 0:
+            return next_tick, 0
+        for _ in range(n):  # the physics goes on; these samples are lost
+            self.plant.step(self.firmware.output, self.period)
+        self.firmware.seq = (self.firmware.seq + n) & 0xFFFFFFFF
+        return next_tick + n * self.period, n
+
+    def _run_socket(self) -> None:
+        ls = self._listener
+        client: socket.socket | None = None
+        t0 = next_tick = time.perf_counter()
+        while not self._stop.is_set():
+            wait = max(0.0, min(next_tick - time.perf_counter(), 0.05))
+            rl = [ls] if client is None else [ls, client]
+            readable, _, _ = select.select(rl, [], [], wait)
+            if client is not None and client in readable:
+                try:
+                    data = client.recv(4096)
+                except OSError:
+                    data = b""
+                if not data:  # the host went away: safe state, wait for the next one
+                    client = self._drop(client)
+                elif not self.faults.deaf:
+                    for reply in self.firmware.receive(data, time.perf_counter() - t0):
+                        client = self._send(client, reply)
+            if ls in readable:
+                try:
+                    conn, _ = ls.accept()
+                except OSError:
+                    conn = None
+                if conn is not None and client is not None and not _alive(client):
+                    client = self._drop(client)  # it left without our noticing yet
+                if conn is not None and client is None:
+                    conn.setblocking(False)
+                    conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                    client = conn
+                    self.firmware.new_session()
+                    self.plant.reset()
+                    self.sessions += 1
+                    t0 = next_tick = time.perf_counter()
+                elif conn is not None:  # one host at a time
+                    self.rejected += 1
+                    conn.close()
+            if time.perf_counter() >= next_tick:
+                next_tick, _ = self._schedule(next_tick)
+                self.lateness.append(time.perf_counter() - next_tick)
+                frame = self._tick(next_tick - t0)
+                next_tick += self.period
+                if client is not None and not self.faults.mute:
+                    client = self._send(client, self._outgoing(frame))
+        if client is not None:
+            client.close()
+
+    def _drop(self, client: socket.socket) -> None:
+        client.close()
+        self.firmware.new_session()  # disarmed, zero output
+        return None
+
+    def _send(self, client: socket.socket | None, data: bytes) -> socket.socket | None:
+        if client is None:
+            return None
+        try:
+            client.send(data)  # a full buffer drops the frame, as a UART would
+        except BlockingIOError:
+            pass
+        except OSError:
+            client.close()
+            self.firmware.new_session()
+            return None
+        return client
+
+    def _run_pty(self) -> None:
+        master = self._master
+        self.sessions = 1
+        t0 = next_tick = time.perf_counter()
+        while not self._stop.is_set():
+            wait = max(0.0, min(next_tick - time.perf_counter(), 0.05))
+            readable, _, _ = select.select([master], [], [], wait)
+            if readable:
+                try:
+                    data = os.read(master, 4096)
+                except OSError as exc:
+                    if exc.errno not in (errno.EAGAIN, errno.EIO):
+                        raise
+                    data = b""
+                if data and not self.faults.deaf:
+                    for reply in self.firmware.receive(data, time.perf_counter() - t0):
+                        self._write_pty(reply)
+            if time.perf_counter() >= next_tick:
+                next_tick, _ = self._schedule(next_tick)
+                self.lateness.append(time.perf_counter() - next_tick)
+                frame = self._tick(next_tick - t0)
+                next_tick += self.period
+                if not self.faults.mute:
+                    self._write_pty(self._outgoing(frame))
+
+    def _write_pty(self, data: bytes) -> None:
+        try:
+            os.write(self._master, data)
+        except OSError as exc:  # nobody reading: the bytes are lost, as on a UART
+            if exc.errno not in (errno.EAGAIN, errno.EIO):
+                raise

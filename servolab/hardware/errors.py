@@ -1,0 +1,42 @@
+"""Exceptions of the hardware layer; each message says what happened and what to do."""
+
+from __future__ import annotations
+
+
+class HardwareError(RuntimeError):
+    """Base class of every error of :mod:`servolab.hardware`."""
+
+
+class ProtocolError(HardwareError):
+    """A frame or message that does not follow ``docs/protocol.md``.
+
+    Attributes
+    ----------
+    kind : str
+        ``"cobs"`` (framing: bad COBS, empty or overlong frame), ``"crc"`` (the CRC does
+        not match) or ``"type"`` (unknown message type, or a body of the wrong length).
+    """
+
+    KINDS = ("cobs", "crc", "type")
+
+    def __init__(self, kind: str, message: str):
+        if kind not in self.KINDS:
+            raise ValueError(f"unknown protocol error kind {kind!r}")
+        self.kind = kind
+        super().__init__(f"{kind} error: {message}")
+
+
+class DeviceError(HardwareError):
+    """The device could not be opened, did not answer HELLO, or speaks another version."""
+
+
+class LinkLost(HardwareError):
+    """No telemetry for longer than the link timeout, or the device closed the link."""
+
+
+class WatchdogTripped(HardwareError):
+    """The device reports that its watchdog tripped: it dropped its output to zero.
+
+    It saw no valid command for longer than its watchdog time; it stays at zero output
+    until re-armed (:meth:`servolab.hardware.Rig.arm`).
+    """
