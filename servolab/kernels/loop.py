@@ -68,7 +68,10 @@ def control_output(
                 cpar[C_FLOOR],
             )
     u = ck.saturate(u, cpar[C_ULIM])
-    xk.regressor(q, qdot, u, basis, beta, centers, widths, psi)
+    if ctrl == ck.PID:
+        xk.regressor(q, qdot, u, basis, beta, centers, widths, psi)
+    else:  # Psi at u = 0 is already there: only its input entry changes
+        xk.set_input(psi, u)
     return e1, e2, s, u
 
 

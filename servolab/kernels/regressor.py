@@ -53,6 +53,12 @@ def n_params(basis: int, n_centers: int) -> int:
 
 
 @kernel
+def set_input(psi: np.ndarray, u: float) -> None:
+    """Put the control input into Psi (12): its last entry is u (the theta column)."""
+    psi[psi.shape[0] - 1] = u
+
+
+@kernel
 def regressor(
     x1: float,
     x2: float,
@@ -80,4 +86,4 @@ def regressor(
     n2 = 2 if basis == REDUCED else 3
     for j in range(n2):
         out[n1 + j] = -out[n1 + j]
-    out[n1 + n2] = u
+    set_input(out, u)
