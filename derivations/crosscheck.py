@@ -70,7 +70,8 @@ def load_trajectory(sample_dt: float, t_final: float = T_FINAL) -> Trajectory:
     """Simulate sim-a (proposed law (21), control (10)) and collect the samples."""
     import servolab as sl
 
-    sc = sl.scenarios.get("sim-a", t_final=t_final, sample_dt=sample_dt)
+    sc = sl.scenarios.get("sim-a", t_final=t_final, sample_dt=sample_dt,
+                          rk4_step=min(sample_dt, 1e-4))
     res = sl.simulate(sc)
     return Trajectory(
         t=res.t, qdot=res.qdot, s=res.s, psi=res.psi, psi_f=res.psi_f, x2f=res.x2f,

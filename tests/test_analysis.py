@@ -227,3 +227,13 @@ def test_regulation_scenario_makes_the_model_exact():
     sc = la.regulation_scenario(sl.scenarios.get("sim-b"), q_ref=0.2)
     assert sc.ref_amplitude == 0 and sc.noise_amplitude == 0 and math.isinf(sc.jump_time)
     assert sc.friction_width == pytest.approx(1 / sc.beta[2])
+
+
+def test_describing_function_with_a_long_delay_finds_a_limit_cycle():
+    """A delayed PID loop crosses the friction's -1/N locus (the positive-delay code path)."""
+    from servolab.analysis import describing
+
+    sc = sl.scenarios.get("exp-1", controller="pid")
+    assert describing.limit_cycles(sc, delay=0.05) == []
+    cycles = describing.limit_cycles(sc, delay=0.2)
+    assert len(cycles) == 1 and 0.1 < cycles[0]["frequency_hz"] < 2.0

@@ -155,7 +155,7 @@ def limit_cycles(
         resp = ct.describing_function_response(H, F, A, omega=w)
     rows = []
     for a, om in resp.intersections or []:
-        if d > 0 and om * d > 2.0 * (ct.pade(d, 6)[0].size - 1) / 3:
+        if d > 0 and om * d > 2.0 * (len(ct.pade(d, 6)[0]) - 1) / 3:
             continue  # beyond the band where the Pade approximation follows the delay
         up = _equivalent_gain_stable(H, F.describing_function(a * 1.05))
         down = _equivalent_gain_stable(H, F.describing_function(a / 1.05))

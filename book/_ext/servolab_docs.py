@@ -1,0 +1,76 @@
+"""Sphinx extension of the book: servolab's docstrings as they are written.
+
+* The docstrings write norms and absolute values as ``|x|`` and ``||H1||``, which
+  reStructuredText would parse as substitution references. ``escape_bars`` escapes every
+  ``|`` outside inline literals, except on table rows, table borders and line blocks.
+* A package re-exports names (``servolab.hardware.Rig`` is
+  ``servolab.hardware.driver.Rig``); the API page documents each object once, where it is
+  defined. ``resolve_reexports`` resolves a cross-reference to a re-exported name to that
+  place.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+
+_LITERAL = re.compile(r"(``.*?``)")
+#: a line block or table row ("| text") or a table border ("+---", "+===")
+_TABLE = re.compile(r"^\s*(\|(\s|$)|\+[-=])")
+
+
+def _escape_line(line: str) -> str:
+    if _TABLE.match(line):
+        return line
+    parts = _LITERAL.split(line)
+    return "".join(p if p.startswith("``") else re.sub(r"(?<!\\)\|", r"\\|", p) for p in parts)
+
+
+def escape_bars(app, what, name, obj, options, lines):
+    """``autodoc-process-docstring`` handler: escape ``|`` in place."""
+    lines[:] = [_escape_line(line) for line in lines]
+
+
+def canonical_name(target: str) -> str | None:
+    """``package.Name.attr`` -> ``defining.module.Name.attr`` (None if not importable)."""
+    parts = target.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        rest = parts[i:]
+        break
+    else:
+        return None
+    owner, tail = None, []
+    for n, attr in enumerate(rest):
+        try:
+            obj = getattr(obj, attr)
+        except AttributeError:
+            return None
+        if hasattr(obj, "__module__") and hasattr(obj, "__qualname__"):
+            owner, tail = obj, rest[n + 1:]
+    if owner is None:
+        return None
+    name = ".".join([owner.__module__, owner.__qualname__, *tail])
+    return None if name == target else name
+
+
+def resolve_reexports(app, env, node, contnode):
+    """``missing-reference`` handler: retry a Python reference at the defining module."""
+    if node.get("refdomain") != "py":
+        return None
+    name = canonical_name(node.get("reftarget", ""))
+    if name is None:
+        return None
+    retry = node.deepcopy()
+    retry["reftarget"] = name
+    return env.get_domain("py").resolve_xref(env, node["refdoc"], app.builder,
+                                             node["reftype"], name, retry, contnode)
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", escape_bars)
+    app.connect("missing-reference", resolve_reexports)
+    return {"parallel_read_safe": True, "parallel_write_safe": True}
