@@ -45,10 +45,20 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 
 def kernel(fn: F) -> F:
-    """Compile ``fn`` as a servolab kernel (numba ``njit``, cached, no fastmath)."""
-    return numba.njit(cache=True, nogil=True)(fn)
+    """Compile ``fn`` as a servolab kernel (numba ``njit``, cached, no fastmath).
+
+    Kernels are inlined (numba IR) into the compiled functions that call them: a call
+    between compiled functions reference-counts every array argument, and the closed
+    loop passes about sixty per right-hand side. Inlining halves the fast engine's
+    time (``benchmarks/engines.py``); called from Python a kernel behaves as usual.
+    """
+    return numba.njit(cache=True, nogil=True, inline="always")(fn)
 
 
 def engine_function(fn: F) -> F:
-    """Compile an engine-level function that composes kernels (numba ``njit``, cached)."""
+    """Compile an engine-level function (numba ``njit``, cached, not inlined).
+
+    Used for the right-hand side and the integrator, which are called several times per
+    step: inlining them would multiply the compile time for no gain.
+    """
     return numba.njit(cache=True, nogil=True)(fn)
