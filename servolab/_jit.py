@@ -47,12 +47,11 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 def kernel(fn: F) -> F:
     """Compile ``fn`` as a servolab kernel (numba ``njit``, cached, no fastmath).
 
-    Kernels are inlined (numba IR) into the compiled functions that call them: a call
-    between compiled functions reference-counts every array argument, and the closed
-    loop passes about sixty per right-hand side. Inlining halves the fast engine's
-    time (``benchmarks/engines.py``); called from Python a kernel behaves as usual.
+    Not inlined: inlining every kernel (``inline="always"``) halves the fast engine's
+    time (a call between compiled functions reference-counts each array argument) but
+    doubles every first compile, which broke the lab notebook's cold start.
     """
-    return numba.njit(cache=True, nogil=True, inline="always")(fn)
+    return numba.njit(cache=True, nogil=True)(fn)
 
 
 def engine_function(fn: F) -> F:
