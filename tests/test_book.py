@@ -89,8 +89,12 @@ def test_book_builds_with_warnings_as_errors(book):
     proc, html = book
     log = proc.stdout + proc.stderr
     warnings = [line for line in log.splitlines() if "WARNING" in line or "ERROR" in line]
-    # the kernel's note about its local TCP transport is not a Sphinx warning
-    warnings = [w for w in warnings if "Kernel is running over TCP" not in w]
+    # kernel-process noise is not a Sphinx warning: its note about the local TCP transport,
+    # and the "KeyboardInterrupt caught" line an ipykernel prints when it is interrupted at
+    # shutdown (cell errors are still caught: nb_execution_raise_on_error, and the HTML is
+    # checked for error outputs below)
+    noise = ("Kernel is running over TCP", "[IPKernelApp] ERROR | KeyboardInterrupt caught")
+    warnings = [w for w in warnings if not any(n in w for n in noise)]
     assert proc.returncode == 0 and not warnings, "\n".join(warnings) or log[-5000:]
     assert (html / "index.html").exists()
     for line in log.splitlines():
