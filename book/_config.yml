@@ -12,6 +12,10 @@ exclude_patterns: [_build, "**.ipynb_checkpoints", "**/__pycache__"]
 
 execute:
   execute_notebooks: cache      # executed once, outputs kept in _build/.jupyter_cache
+  # The lab notebook runs the 100 Hz loop in real time against the emulated rig. Inside the
+  # book build it failed intermittently in fresh-clone CI runs, so the book shows it
+  # unexecuted; tests/test_notebooks.py still executes it on every run.
+  exclude_patterns: ["*08_turntable_lab*"]
   timeout: 120                  # seconds per cell
   allow_errors: false
   run_in_temp: false
