@@ -61,3 +61,12 @@ def engine_function(fn: F) -> F:
     step: inlining them would multiply the compile time for no gain.
     """
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+def inlined_engine_function(fn: F) -> F:
+    """Compile an engine-level function that is inlined into its compiled callers.
+
+    For ``engine.loop_signals``: called five times per RK4 step with fifteen array
+    arguments, whose reference counting a plain call would pay each time.
+    """
+    return numba.njit(cache=True, nogil=True, inline="always")(fn)

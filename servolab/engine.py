@@ -18,10 +18,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
-from servolab._jit import engine_function
+from servolab._jit import engine_function, inlined_engine_function
 from servolab.kernels import controllers as ck
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
@@ -172,7 +171,7 @@ def initial_state(sc: Scenario) -> np.ndarray:
     return x0
 
 
-@numba.njit(cache=True, nogil=True, inline="always")  # its 15 array arguments, 5x a step
+@inlined_engine_function
 def loop_signals(t, t_hold, x, model, psi):
     """Reference, measured position (with held noise) and the controller's output.
 
