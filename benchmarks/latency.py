@@ -7,6 +7,12 @@ out), the late commands the device reports and the missed samples.
 
 Targets (the turntable issue): median latency below 1 ms, no late command in 60 s.
 
+Two probes run first and say what the machine itself allows: a 100 Hz ``select`` loop
+(wake-up lateness) and a busy loop (time the CPU is taken away from a running process).
+On a virtual machine whose vCPUs are preempted for tens of milliseconds, no process can
+answer every 10 ms sample on time, whatever its priority; the emulator does not add its
+own stalls to that (it catches up paced by the host, see ``Emulator._tick_due``).
+
 Usage::
 
     python benchmarks/latency.py                  # 60 s, exp-1, proposed law
@@ -67,6 +73,19 @@ def scheduler_jitter(seconds: float = 3.0, period: float = 0.01) -> np.ndarray:
     return np.asarray(late) * 1e3
 
 
+def cpu_gaps(seconds: float = 3.0) -> np.ndarray:
+    """Gaps longer than 1 ms in a busy loop [ms]: time the machine took the CPU away
+    from a process that never sleeps (a virtual machine's vCPU preempted by its host).
+    No priority or scheduling class inside the machine can win that time back."""
+    gaps = []
+    t0 = last = time.perf_counter()
+    while (now := time.perf_counter()) - t0 < seconds:
+        if now - last > 1e-3:
+            gaps.append(now - last)
+        last = now
+    return np.asarray(gaps) * 1e3
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; returns 0 when both targets are met, 1 otherwise."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -86,6 +105,13 @@ def main(argv: list[str] | None = None) -> int:
             f"scheduler probe (plain 100 Hz select loop, 3 s): wake-up lateness median "
             f"{np.median(j):.3f} ms, p99 {np.percentile(j, 99):.3f} ms, max {j.max():.3f} ms, "
             f"{int((j > 10).sum())} of {j.size} more than 10 ms late",
+            flush=True,
+        )
+        g = cpu_gaps()
+        print(
+            f"CPU probe (a busy loop, 3 s): {g.size} gaps > 1 ms, {int((g > 10).sum())} "
+            f"> 10 ms, longest {g.max() if g.size else 0:.1f} ms, "
+            f"{g.sum() / 30:.1f} % of the time lost",
             flush=True,
         )
 
@@ -143,6 +169,13 @@ def main(argv: list[str] | None = None) -> int:
         + (f" at t = {[round(t, 2) for t in late_at[:20]]}" if late_at else "")
         + f"; missed samples {stats.missed_samples}"
     )
+    if late_at:
+        answered = frame["latency_ms"].shift(1)[frame["late"] == 1]  # of the sample answered
+        quick = int((answered < 1.0).sum())
+        print(
+            f"  of which {quick} answered within 1 ms of reading the sample: those samples "
+            f"waited for the host process to run, or the answer waited for the device"
+        )
     if emu_says:
         print(f"emulator: {emu_says.splitlines()[-1]}")
     ok_median = lat.size > 0 and float(np.median(lat)) < 1.0

@@ -283,3 +283,68 @@ def test_emulator_homes_the_table_on_hello():
 def test_emulator_validates_its_rate():
     with pytest.raises(ValueError, match="rate_hz"):
         Emulator(rate_hz=0.0)
+
+
+# -- catching up after the emulator's own stall (explicit times, no I/O) ---------------
+def _paced_emulator() -> Emulator:
+    emu = Emulator(rate_hz=1 / T)
+    emu.firmware.receive(pr.Hello().frame(), 0.0)
+    emu.firmware.receive(pr.Arm().frame(), 0.0)
+    return emu
+
+
+def _tick_at(emu: Emulator, now: float) -> pr.Telemetry:
+    assert emu._tick_due(now, now)
+    return _telemetry(emu.firmware.tick(now, 0))
+
+
+def test_on_schedule_an_unanswered_tick_runs_at_its_time():
+    emu = _paced_emulator()
+    _tick_at(emu, 0.0)
+    # a period later, no command yet: the host is late, the device does not wait for it
+    assert emu._tick_due(T, T + 0.1 * T)
+    m1 = _telemetry(emu.firmware.tick(T, 0))
+    assert m1.cmd_seq == pr.NO_COMMAND
+
+
+def test_after_a_stall_the_next_tick_waits_for_the_answer_then_the_gate():
+    from servolab.hardware.emulator import CATCH_UP_GATE
+
+    emu = _paced_emulator()
+    m0 = _tick_at(emu, 0.0)
+    now = T + 3 * T  # the emulator was descheduled for three periods
+    assert not emu._tick_due(T, now)  # sample 0 is not answered: wait
+    assert 0 < emu._wait(T, now) <= CATCH_UP_GATE * T
+    emu.firmware.receive(pr.Command(m0.seq, 1500).frame(), now + 1e-4)
+    assert emu._tick_due(T, now + 2e-4)  # answered: go at once
+    m1 = _telemetry(emu.firmware.tick(T, 0))
+    assert (m1.cmd_seq, m1.applied_mv) == (m0.seq, 1500)  # not late
+    # the next overdue tick comes right after: it waits again, but no longer than the gate
+    t = now + 3e-4
+    assert not emu._tick_due(2 * T, t)
+    assert not emu._tick_due(2 * T, t + 0.9 * CATCH_UP_GATE * T)
+    assert emu._tick_due(2 * T, t + 1.01 * CATCH_UP_GATE * T)  # a host that never answers
+
+
+def test_a_select_that_wakes_late_counts_as_a_stall(monkeypatch):
+    import select
+
+    from servolab.hardware.emulator import CATCH_UP_SLACK
+
+    emu = _paced_emulator()
+    _tick_at(emu, 0.0)
+    real = select.select
+    oversleep = {"s": 0.0}
+
+    def descheduled(r, w, x, timeout):
+        time.sleep(timeout + oversleep["s"])
+        return real(r, w, x, 0)
+
+    monkeypatch.setattr(select, "select", descheduled)
+    next_tick = time.perf_counter() + 0.2 * T
+    emu._select([], next_tick)  # woke in time
+    assert not emu._stalled
+    oversleep["s"] = 2 * CATCH_UP_SLACK * T
+    emu._select([], time.perf_counter() + 0.2 * T)
+    assert emu._stalled  # so the next tick waits for the answer, even if on time
+    assert not emu._tick_due(next_tick, next_tick)

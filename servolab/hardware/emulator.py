@@ -39,6 +39,12 @@ DEVICE_NAME = "servolab-emu"
 MAX_VOLTS = 32.767
 #: Samples an emulator that fell behind its clock sends late rather than skips.
 MAX_CATCH_UP = 50
+#: A tick more than this many periods overdue means the emulator itself was descheduled:
+#: it then catches up paced by the host (see :meth:`Emulator._tick_due`).
+CATCH_UP_SLACK = 0.25
+#: While catching up, a sample waits at most this many periods for the host's answer to
+#: the previous one.
+CATCH_UP_GATE = 0.5
 
 
 def _alive(sock: socket.socket) -> bool:
@@ -274,9 +280,12 @@ class Emulator:
     plant is homed. A second host that connects while one is served is disconnected at
     once. Over a pty there is one session. Every HELLO homes the plant (the emulated table
     goes back to the scenario's initial state, as if the rig had been homed). If the
-    process is descheduled for more than a period (a busy desktop), the samples it missed
-    are sent late, at once (up to ``MAX_CATCH_UP``; beyond that they are skipped), and the
-    stall is not counted against the watchdog.
+    process is descheduled (a busy desktop, or a virtual machine paused by its host), it
+    catches up without outrunning the host: each overdue sample is sent as soon as the
+    host has answered the previous one (or after ``CATCH_UP_GATE`` periods), each with its
+    own device time, so the device-clocked sequence of samples and commands is what a real
+    device would have seen. Beyond ``MAX_CATCH_UP`` samples behind, samples are skipped.
+    The stall is not counted against the watchdog.
     """
 
     def __init__(
@@ -306,6 +315,9 @@ class Emulator:
         self.rejected = 0
         self.stalls = 0
         self._excused_until = -math.inf
+        self._gate_since: float | None = None
+        self._stalled = False  # the process was descheduled since the last tick
+        self._last_tick_at = -math.inf  # when the last tick ran [perf_counter s]
         self.address: tuple[str, int] | None = None
         self.device_path: str | None = None
         self._stop = threading.Event()
@@ -434,6 +446,60 @@ class Emulator:
         self.plant.step(self.firmware.output, self.period)
         return frame
 
+    def _answered(self) -> bool:
+        """The host has answered the latest TELEMETRY (or there is nothing to answer)."""
+        fw = self.firmware
+        if not fw.armed or self.faults.mute:
+            return True
+        return fw.pending is not None and fw.pending[0] == (fw.seq - 1) & 0xFFFFFFFF
+
+    def _tick_due(self, next_tick: float, now: float) -> bool:
+        """Whether the tick scheduled at ``next_tick`` runs at ``now``.
+
+        On schedule a tick runs at its time, answered or not (a late command is the
+        host's). After a stall of this process (a tick more than ``CATCH_UP_SLACK``
+        periods overdue, or a ``select`` that woke that late), the host was probably
+        stalled too (a paused virtual machine stops every process): the tick then waits
+        until the host has answered the previous sample, at most ``CATCH_UP_GATE``
+        periods, so that catching up does not turn the emulator's stall into late
+        commands. So does a tick that would come less than ``1 - CATCH_UP_SLACK``
+        periods after the previous one ran (catching up): a real device leaves the host
+        a full period.
+        """
+        if now < next_tick:
+            return False
+        slack = CATCH_UP_SLACK * self.period
+        behind = (
+            self._stalled
+            or now - next_tick > slack
+            or now - self._last_tick_at < self.period - slack  # the host had less than a period
+        )
+        if behind and not self._answered():
+            if self._gate_since is None:
+                self._gate_since = now
+            if now - self._gate_since < CATCH_UP_GATE * self.period:
+                return False
+        self._gate_since = None
+        self._stalled = False
+        self._last_tick_at = now
+        return True
+
+    def _select(self, rlist: list, next_tick: float) -> list:
+        """``select`` for reading until the next tick (or the catch-up gate); notes a
+        wake-up more than ``CATCH_UP_SLACK`` periods late as a stall of this process."""
+        t = time.perf_counter()
+        wait = self._wait(next_tick, t)
+        readable, _, _ = select.select(rlist, [], [], wait)
+        if time.perf_counter() - t - wait > CATCH_UP_SLACK * self.period:
+            self._stalled = True
+        return readable
+
+    def _wait(self, next_tick: float, now: float) -> float:
+        """How long a ``select`` at ``now`` may block [s]."""
+        if self._gate_since is not None:  # waiting for the host's answer
+            return max(0.0, self._gate_since + CATCH_UP_GATE * self.period - now)
+        return max(0.0, min(next_tick - now, 0.05))
+
     def _schedule(self, next_tick: float) -> tuple[float, int]:
         """Handle a tick that is more than a period late (the process was descheduled).
 
@@ -465,9 +531,7 @@ class Emulator:
         client: socket.socket | None = None
         t0 = next_tick = time.perf_counter()
         while not self._stop.is_set():
-            wait = max(0.0, min(next_tick - time.perf_counter(), 0.05))
-            rl = [ls] if client is None else [ls, client]
-            readable, _, _ = select.select(rl, [], [], wait)
+            readable = self._select([ls] if client is None else [ls, client], next_tick)
             if client is not None and client in readable:
                 try:
                     data = client.recv(4096)
@@ -496,7 +560,7 @@ class Emulator:
                 elif conn is not None:  # one host at a time
                     self.rejected += 1
                     conn.close()
-            if time.perf_counter() >= next_tick:
+            if self._tick_due(next_tick, time.perf_counter()):
                 next_tick, _ = self._schedule(next_tick)
                 self.lateness.append(time.perf_counter() - next_tick)
                 frame = self._tick(next_tick - t0)
@@ -529,8 +593,7 @@ class Emulator:
         self.sessions = 1
         t0 = next_tick = time.perf_counter()
         while not self._stop.is_set():
-            wait = max(0.0, min(next_tick - time.perf_counter(), 0.05))
-            readable, _, _ = select.select([master], [], [], wait)
+            readable = self._select([master], next_tick)
             if readable:
                 try:
                     data = os.read(master, 4096)
@@ -541,7 +604,7 @@ class Emulator:
                 if data and not self.faults.deaf:
                     for reply in self.firmware.receive(data, time.perf_counter() - t0):
                         self._write_pty(reply)
-            if time.perf_counter() >= next_tick:
+            if self._tick_due(next_tick, time.perf_counter()):
                 next_tick, _ = self._schedule(next_tick)
                 self.lateness.append(time.perf_counter() - next_tick)
                 frame = self._tick(next_tick - t0)
