@@ -348,3 +348,16 @@ def test_a_select_that_wakes_late_counts_as_a_stall(monkeypatch):
     emu._select([], time.perf_counter() + 0.2 * T)
     assert emu._stalled  # so the next tick waits for the answer, even if on time
     assert not emu._tick_due(next_tick, next_tick)
+
+
+def test_the_device_clock_stands_still_while_the_emulator_stalls():
+    """Bytes are stamped in device time, so an emulator stall is not the host's fault."""
+    emu = _paced_emulator()
+    emu._tick(0.0)  # sample 0 at device time 0
+    time.sleep(0.08)  # the emulator is descheduled for 80 ms (> the 50 ms watchdog)
+    now = emu._device_now(t0=-1e9)
+    assert 0.0 < now < T  # not 80 ms: the device clock did not run
+    emu.firmware.receive(pr.Command(0, 900).frame(), now)  # the host's (prompt) answer
+    m1 = _telemetry(emu._tick(T))
+    m2 = _telemetry(emu._tick(2 * T))
+    assert not m2.flags & pr.FLAG_WATCHDOG_TRIPPED and m1.applied_mv == 900

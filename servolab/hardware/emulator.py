@@ -40,7 +40,7 @@ MAX_VOLTS = 32.767
 #: Samples an emulator that fell behind its clock sends late rather than skips.
 MAX_CATCH_UP = 50
 #: A tick more than this many periods overdue means the emulator itself was descheduled:
-#: it then catches up paced by the host (see :meth:`Emulator._tick_due`).
+#: it then catches up paced by the host (see ``Emulator._tick_due``).
 CATCH_UP_SLACK = 0.25
 #: While catching up, a sample waits at most this many periods for the host's answer to
 #: the previous one.
@@ -314,7 +314,8 @@ class Emulator:
         self.sessions = 0
         self.rejected = 0
         self.stalls = 0
-        self._excused_until = -math.inf
+        self._stall_until = -math.inf  # the stall counted last ends here [perf_counter s]
+        self._clock: tuple[float, float] | None = None  # last tick: device time, wall time
         self._gate_since: float | None = None
         self._stalled = False  # the process was descheduled since the last tick
         self._last_tick_at = -math.inf  # when the last tick ran [perf_counter s]
@@ -444,7 +445,22 @@ class Emulator:
     def _tick(self, now: float) -> bytes:
         frame = self.firmware.tick(now, self.plant.count())
         self.plant.step(self.firmware.output, self.period)
+        self._clock = (now, time.perf_counter())
         return frame
+
+    def _device_now(self, t0: float) -> float:
+        """The device's clock now [s]: the time of the last tick plus the wall time since
+        it ran, at most a period (before the first tick: the wall time since ``t0``).
+
+        Bytes from the host are stamped with it, so the watchdog compares device times:
+        a stall of the emulator, during which its clock stands still, is not counted
+        against the host, and a stall of the host, while the emulator ticks, is.
+        """
+        wall = time.perf_counter()
+        if self._clock is None:
+            return wall - t0
+        tick, ran = self._clock
+        return tick + min(wall - ran, 0.999 * self.period)
 
     def _answered(self) -> bool:
         """The host has answered the latest TELEMETRY (or there is nothing to answer)."""
@@ -505,25 +521,25 @@ class Emulator:
 
         Up to ``MAX_CATCH_UP`` missed samples are caught up: sent at once, each with its
         own device time, so the host still sees every sample. Longer stalls skip the
-        samples (the host sees a gap in ``seq``). Either way the stall is not counted
-        against the watchdog: the host could not answer telemetry it did not get.
+        samples (the host sees a gap in ``seq``), and their time is not counted against
+        the watchdog: the host could not answer telemetry it did not get (the caught-up
+        samples need no such excuse: the device clock, :meth:`_device_now`, stood still).
         Returns the tick to run now and the number of samples skipped.
         """
         now = time.perf_counter()
         late = now - next_tick
         if late <= self.period:
             return next_tick, 0
-        stall = now - max(next_tick, self._excused_until)
-        if stall > 0:
-            self.firmware.excuse(stall)
-            self._excused_until = now
+        if now > self._stall_until:
             self.stalls += 1
+            self._stall_until = now + late  # the catching up belongs to this stall
         n = int(late / self.period) - MAX_CATCH_UP
         if n <= 0:
             return next_tick, 0
         for _ in range(n):  # the physics goes on; these samples are lost
             self.plant.step(self.firmware.output, self.period)
         self.firmware.seq = (self.firmware.seq + n) & 0xFFFFFFFF
+        self.firmware.excuse(n * self.period)
         return next_tick + n * self.period, n
 
     def _run_socket(self) -> None:
@@ -540,7 +556,7 @@ class Emulator:
                 if not data:  # the host went away: safe state, wait for the next one
                     client = self._drop(client)
                 elif not self.faults.deaf:
-                    for reply in self.firmware.receive(data, time.perf_counter() - t0):
+                    for reply in self.firmware.receive(data, self._device_now(t0)):
                         client = self._send(client, reply)
             if ls in readable:
                 try:
@@ -557,6 +573,7 @@ class Emulator:
                     self.plant.reset()
                     self.sessions += 1
                     t0 = next_tick = time.perf_counter()
+                    self._clock = None
                 elif conn is not None:  # one host at a time
                     self.rejected += 1
                     conn.close()
@@ -602,7 +619,7 @@ class Emulator:
                         raise
                     data = b""
                 if data and not self.faults.deaf:
-                    for reply in self.firmware.receive(data, time.perf_counter() - t0):
+                    for reply in self.firmware.receive(data, self._device_now(t0)):
                         self._write_pty(reply)
             if self._tick_due(next_tick, time.perf_counter()):
                 next_tick, _ = self._schedule(next_tick)
