@@ -350,14 +350,30 @@ def test_a_select_that_wakes_late_counts_as_a_stall(monkeypatch):
     assert not emu._tick_due(next_tick, next_tick)
 
 
-def test_the_device_clock_stands_still_while_the_emulator_stalls():
-    """Bytes are stamped in device time, so an emulator stall is not the host's fault."""
+def test_the_watchdog_does_not_count_the_emulators_own_stall(monkeypatch):
+    """The watchdog's clock is wall time less the emulator's stalls: a host that answers
+    promptly once both run again is not tripped, one that stays silent is."""
+    import select
+
     emu = _paced_emulator()
-    emu._tick(0.0)  # sample 0 at device time 0
-    time.sleep(0.08)  # the emulator is descheduled for 80 ms (> the 50 ms watchdog)
-    now = emu._device_now(t0=-1e9)
-    assert 0.0 < now < T  # not 80 ms: the device clock did not run
-    emu.firmware.receive(pr.Command(0, 900).frame(), now)  # the host's (prompt) answer
-    m1 = _telemetry(emu._tick(T))
-    m2 = _telemetry(emu._tick(2 * T))
-    assert not m2.flags & pr.FLAG_WATCHDOG_TRIPPED and m1.applied_mv == 900
+    real = select.select
+
+    def descheduled(r, w, x, timeout):  # the emulator oversleeps by 80 ms (> 50 ms)
+        time.sleep(timeout + 0.08)
+        return real(r, w, x, 0)
+
+    t0 = time.perf_counter()
+    emu.firmware.receive(pr.Arm().frame(), emu._watchdog_clock(t0))
+    emu._tick(0.0, t0)
+    monkeypatch.setattr(select, "select", descheduled)
+    emu._select([], time.perf_counter())
+    monkeypatch.setattr(select, "select", real)
+    wall = time.perf_counter() - t0
+    assert 0.08 <= emu._stalled_for < wall
+    assert emu._watchdog_clock(t0) < wall - 0.075
+    emu.firmware.receive(pr.Command(0, 900).frame(), emu._watchdog_clock(t0))
+    m1 = _telemetry(emu._tick(T, t0))
+    assert m1.applied_mv == 900 and not m1.flags & pr.FLAG_WATCHDOG_TRIPPED
+    time.sleep(0.06)  # now the host is silent while the emulator runs: that counts
+    m2 = _telemetry(emu._tick(2 * T, t0))
+    assert m2.flags & pr.FLAG_WATCHDOG_TRIPPED

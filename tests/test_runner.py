@@ -77,15 +77,17 @@ def _stop(proc: subprocess.Popen) -> None:
 # -- the paper's claim on the emulated rig --------------------------------------------
 def test_exp1_proposed_tracks_better_than_pid_on_the_emulator(tmp_path):
     """8 s at 100 Hz each, both laws at once against two emulator processes. The
-    watchdog is armed at 500 ms here: this test is about tracking, and a host process
-    descheduled for more than 50 ms on a busy CI machine would trip the default (the
-    watchdog has its own tests)."""
+    watchdog is armed at 500 ms and the link timeout is 1 s here: this test is about
+    tracking, and a host process descheduled for more than 50 ms (or 200 ms: seen once)
+    on a busy CI machine would trip the defaults (both have their own tests)."""
     emus = [_emulator() for _ in range(2)]
     results, errors = {}, []
 
     def one(law, url):
         try:
-            results[law] = run("exp-1", law, url, 8.0, tmp_path / f"{law}.csv", watchdog_ms=500)
+            results[law] = run(
+                "exp-1", law, url, 8.0, tmp_path / f"{law}.csv", watchdog_ms=500, link_timeout=1.0
+            )
         except Exception as exc:  # noqa: BLE001 - reported below
             errors.append(exc)
 

@@ -45,6 +45,10 @@ CATCH_UP_SLACK = 0.25
 #: While catching up, a sample waits at most this many periods for the host's answer to
 #: the previous one.
 CATCH_UP_GATE = 0.5
+#: Time one pass of the emulator's loop may take working (a tick, a read) [s].
+LOOP_WORK = 1e-3
+#: Lost time above this is a stall of the emulator, not counted by the watchdog [s].
+STALL_NOTED = 1e-3
 
 
 def _alive(sock: socket.socket) -> bool:
@@ -156,13 +160,14 @@ class Firmware:
                 self._zero()
         return replies
 
-    def excuse(self, seconds: float) -> None:
-        """Do not count ``seconds`` against the watchdog (the emulator itself stalled)."""
-        self.last_command += seconds
+    def tick(self, now: float, count: int, watchdog_now: float | None = None) -> bytes:
+        """Sample at time ``now``: watchdog, apply the latest command, TELEMETRY frame.
 
-    def tick(self, now: float, count: int) -> bytes:
-        """Sample at time ``now``: watchdog, apply the latest command, TELEMETRY frame."""
-        if self.armed and (now - self.last_command) * 1000.0 > self.watchdog_ms:
+        ``watchdog_now`` is the time on the clock :meth:`receive` was given (default
+        ``now``; on a real device both are the one clock).
+        """
+        wd_now = now if watchdog_now is None else watchdog_now
+        if self.armed and (wd_now - self.last_command) * 1000.0 > self.watchdog_ms:
             self._zero()
             self.tripped = True
             self.trip_time = now
@@ -315,7 +320,8 @@ class Emulator:
         self.rejected = 0
         self.stalls = 0
         self._stall_until = -math.inf  # the stall counted last ends here [perf_counter s]
-        self._clock: tuple[float, float] | None = None  # last tick: device time, wall time
+        self._stalled_for = 0.0  # this session's stalls in all [s]
+        self._selected: float | None = None  # when the last select returned
         self._gate_since: float | None = None
         self._stalled = False  # the process was descheduled since the last tick
         self._last_tick_at = -math.inf  # when the last tick ran [perf_counter s]
@@ -442,25 +448,20 @@ class Emulator:
             self.injected["garbage"] += 1
         return out
 
-    def _tick(self, now: float) -> bytes:
-        frame = self.firmware.tick(now, self.plant.count())
+    def _tick(self, now: float, t0: float | None = None) -> bytes:
+        wd = None if t0 is None else self._watchdog_clock(t0)
+        frame = self.firmware.tick(now, self.plant.count(), wd)
         self.plant.step(self.firmware.output, self.period)
-        self._clock = (now, time.perf_counter())
         return frame
 
-    def _device_now(self, t0: float) -> float:
-        """The device's clock now [s]: the time of the last tick plus the wall time since
-        it ran, at most a period (before the first tick: the wall time since ``t0``).
+    def _watchdog_clock(self, t0: float) -> float:
+        """The watchdog's clock [s]: wall time since ``t0`` less this process's stalls.
 
-        Bytes from the host are stamped with it, so the watchdog compares device times:
-        a stall of the emulator, during which its clock stands still, is not counted
-        against the host, and a stall of the host, while the emulator ticks, is.
+        The host's commands are stamped with it and the watchdog compares it, so a stall
+        of the emulator (noted by :meth:`_select`) is not counted against the host, and
+        a silence of the host while the emulator runs, catching up or not, is.
         """
-        wall = time.perf_counter()
-        if self._clock is None:
-            return wall - t0
-        tick, ran = self._clock
-        return tick + min(wall - ran, 0.999 * self.period)
+        return time.perf_counter() - t0 - self._stalled_for
 
     def _answered(self) -> bool:
         """The host has answered the latest TELEMETRY (or there is nothing to answer)."""
@@ -506,7 +507,13 @@ class Emulator:
         t = time.perf_counter()
         wait = self._wait(next_tick, t)
         readable, _, _ = select.select(rlist, [], [], wait)
-        if time.perf_counter() - t - wait > CATCH_UP_SLACK * self.period:
+        done = time.perf_counter()
+        # not running when it should have been: woke late, or the loop's work took long
+        lost = max(0.0, done - t - wait) + max(0.0, t - (self._selected or t) - LOOP_WORK)
+        self._selected = done
+        if lost > STALL_NOTED:
+            self._stalled_for += lost
+        if lost > CATCH_UP_SLACK * self.period:
             self._stalled = True
         return readable
 
@@ -521,10 +528,9 @@ class Emulator:
 
         Up to ``MAX_CATCH_UP`` missed samples are caught up: sent at once, each with its
         own device time, so the host still sees every sample. Longer stalls skip the
-        samples (the host sees a gap in ``seq``), and their time is not counted against
-        the watchdog: the host could not answer telemetry it did not get (the caught-up
-        samples need no such excuse: the device clock, :meth:`_device_now`, stood still).
-        Returns the tick to run now and the number of samples skipped.
+        samples (the host sees a gap in ``seq``). The stall is not counted against the
+        watchdog (:meth:`_watchdog_clock`). Returns the tick to run now and the number of
+        samples skipped.
         """
         now = time.perf_counter()
         late = now - next_tick
@@ -539,7 +545,6 @@ class Emulator:
         for _ in range(n):  # the physics goes on; these samples are lost
             self.plant.step(self.firmware.output, self.period)
         self.firmware.seq = (self.firmware.seq + n) & 0xFFFFFFFF
-        self.firmware.excuse(n * self.period)
         return next_tick + n * self.period, n
 
     def _run_socket(self) -> None:
@@ -556,7 +561,7 @@ class Emulator:
                 if not data:  # the host went away: safe state, wait for the next one
                     client = self._drop(client)
                 elif not self.faults.deaf:
-                    for reply in self.firmware.receive(data, self._device_now(t0)):
+                    for reply in self.firmware.receive(data, self._watchdog_clock(t0)):
                         client = self._send(client, reply)
             if ls in readable:
                 try:
@@ -573,14 +578,14 @@ class Emulator:
                     self.plant.reset()
                     self.sessions += 1
                     t0 = next_tick = time.perf_counter()
-                    self._clock = None
+                    self._stalled_for = 0.0
                 elif conn is not None:  # one host at a time
                     self.rejected += 1
                     conn.close()
             if self._tick_due(next_tick, time.perf_counter()):
                 next_tick, _ = self._schedule(next_tick)
                 self.lateness.append(time.perf_counter() - next_tick)
-                frame = self._tick(next_tick - t0)
+                frame = self._tick(next_tick - t0, t0)
                 next_tick += self.period
                 if client is not None and not self.faults.mute:
                     client = self._send(client, self._outgoing(frame))
@@ -619,12 +624,12 @@ class Emulator:
                         raise
                     data = b""
                 if data and not self.faults.deaf:
-                    for reply in self.firmware.receive(data, self._device_now(t0)):
+                    for reply in self.firmware.receive(data, self._watchdog_clock(t0)):
                         self._write_pty(reply)
             if self._tick_due(next_tick, time.perf_counter()):
                 next_tick, _ = self._schedule(next_tick)
                 self.lateness.append(time.perf_counter() - next_tick)
-                frame = self._tick(next_tick - t0)
+                frame = self._tick(next_tick - t0, t0)
                 next_tick += self.period
                 if not self.faults.mute:
                     self._write_pty(self._outgoing(frame))
