@@ -74,7 +74,8 @@ def main() -> None:
           f"{os.cpu_count()} cores\n")
 
     print("1. sim-a, 15 s, proposed law")
-    sl.simulate(sc.replace(t_final=0.01))  # compile outside the timing
+    sl.simulate(sc.replace(t_final=0.01))  # compile both engines outside the timing
+    sl.simulate(sc.replace(t_final=0.01), "blocks")
     ref = sl.simulate(sc.replace(rk4_step=sc.rk4_step / 4)).theta_hat[-1]
     fast, t_fast = timed(sl.simulate, sc)
     fast_times = [timed(sl.simulate, sc)[1] for _ in range(3)]
@@ -122,14 +123,21 @@ def main() -> None:
     for name in ("sim-a", "sim-b"):
         for law in LAWS:
             s = sl.scenarios.get(name, law=law)
+            note = ""
             try:
-                f, tf = timed(sl.simulate, s)
+                try:
+                    f, tf = timed(sl.simulate, s)
+                except sl.SimulationDiverged as exc:  # numerical? the step halved says
+                    note = f"; fast diverged at h = {s.rk4_step:g} ({exc.time:.3g} s), "
+                    s = s.replace(rk4_step=s.rk4_step / 2)
+                    note += f"run at h = {s.rk4_step:g}"
+                    f, tf = timed(sl.simulate, s)
                 b, tb = timed(sl.simulate, s, "blocks")
                 diff = np.max(np.abs(f.theta_hat[-1] - b.theta_hat[-1]))
                 print(f"   {name} {law:12s} {diff:9.2e}   (fast {tf:.2f} s, blocks {tb:.1f} s, "
-                      f"{tb / tf:.0f}x)", flush=True)
+                      f"{tb / tf:.0f}x{note})", flush=True)
             except sl.SimulationDiverged as exc:
-                print(f"   {name} {law:12s} diverged: {exc}")
+                print(f"   {name} {law:12s} diverged: {exc}{note}")
 
 
 if __name__ == "__main__":

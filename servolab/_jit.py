@@ -44,14 +44,25 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = _cache_dir()
 
 
+#: Modules whose compiled functions get the kernels inlined (see :func:`kernel`).
+INLINE_KERNELS_INTO = frozenset({"servolab.engine"})
+
+
+def _into_the_engine(expr, caller_ir, callee_ir) -> bool:
+    """numba inlining cost model: inline a kernel only into the fast engine."""
+    return caller_ir.func_id.modname in INLINE_KERNELS_INTO
+
+
 def kernel(fn: F) -> F:
     """Compile ``fn`` as a servolab kernel (numba ``njit``, cached, no fastmath).
 
-    Not inlined: inlining every kernel (``inline="always"``) halves the fast engine's
-    time (a call between compiled functions reference-counts each array argument) but
-    doubles every first compile, which broke the lab notebook's cold start.
+    Inlined at numba-IR level into the fast engine (:data:`INLINE_KERNELS_INTO`), and
+    into nothing else. A call between compiled functions reference-counts each array
+    argument (about sixty per right-hand side); inlining halves the fast engine's time.
+    Everywhere else (the blocks, the discrete-time controller, the emulator) a kernel
+    stays a plain call, so their first compile is not lengthened by it.
     """
-    return numba.njit(cache=True, nogil=True)(fn)
+    return numba.njit(cache=True, nogil=True, inline=_into_the_engine)(fn)
 
 
 def engine_function(fn: F) -> F:

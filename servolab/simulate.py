@@ -4,17 +4,14 @@ from __future__ import annotations
 
 import warnings
 
-import control as ct
 import numpy as np
 
-from servolab import blocks
 from servolab import engine as fast
 from servolab.errors import ScenarioError, SimulationDiverged
 from servolab.params import Scenario
 from servolab.result import Result
 
 ENGINES = ("fast", "blocks")
-SUBSYSTEM_INDEX = {name: i for i, name in enumerate(blocks.SUBSYSTEMS)}
 
 
 def simulate(scenario: Scenario, engine: str = "fast") -> Result:
@@ -106,6 +103,10 @@ def _simulate_fast(sc: Scenario) -> Result:
 
 
 def _simulate_blocks(sc: Scenario) -> Result:
+    import control as ct  # python-control (and scipy.signal, matplotlib) load on first use
+
+    from servolab import blocks
+
     sys = blocks.closed_loop(sc)
     perm = blocks.state_permutation(sc)
     x0_blocks = blocks.initial_state(sc)
@@ -155,7 +156,7 @@ def _simulate_blocks(sc: Scenario) -> Result:
     out = {name: resp.outputs[i] for i, name in enumerate(resp.output_labels)}
     p = sc.n_params
     psi = np.empty((n_out, p))
-    params = sys.syslist[SUBSYSTEM_INDEX["filters"]].params
+    params = sys.syslist[blocks.SUBSYSTEMS.index("filters")].params
     for i in range(n_out):  # the regressor at the applied input, as the filters block sees it
         psi[i] = blocks.regressor_of(np.array([out["q"][i], X[i, 1], out["u"][i]]), params)
     sig = {"q_ref": out["q_ref"], "q_meas": out["q"], "s": out["s"], "u": out["u"]}
