@@ -12,10 +12,8 @@ exclude_patterns: [_build, "**.ipynb_checkpoints", "**/__pycache__"]
 
 execute:
   execute_notebooks: cache      # executed once, outputs kept in _build/.jupyter_cache
-  # The lab notebook runs the 100 Hz loop in real time against the emulated rig. Inside the
-  # book build it failed intermittently in fresh-clone CI runs, so the book shows it
-  # unexecuted; tests/test_notebooks.py still executes it on every run.
-  exclude_patterns: ["*08_turntable_lab*"]
+  # Every notebook is executed, the real-time lab (08) included: it runs its 100 Hz loops
+  # against the emulated rig, in real time, inside the build.
   timeout: 120                  # seconds per cell
   allow_errors: false
   run_in_temp: false

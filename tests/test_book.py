@@ -84,6 +84,13 @@ def book(tmp_path_factory):
     return proc, out / "_build" / "html"
 
 
+def execution_reports(html: Path) -> str:
+    """The tracebacks of notebooks that failed inside the build (myst-nb writes each to
+    ``reports/<name>.err.log``), so that a failed CI run says which cell failed and why."""
+    logs = sorted((html / "reports").rglob("*.err.log")) if (html / "reports").is_dir() else []
+    return "".join(f"\n--- {p.name}\n{p.read_text(errors='replace')[-4000:]}" for p in logs)
+
+
 @pytest.mark.slow
 def test_book_builds_with_warnings_as_errors(book):
     proc, html = book
@@ -95,7 +102,9 @@ def test_book_builds_with_warnings_as_errors(book):
     # checked for error outputs below)
     noise = ("Kernel is running over TCP", "[IPKernelApp] ERROR | KeyboardInterrupt caught")
     warnings = [w for w in warnings if not any(n in w for n in noise)]
-    assert proc.returncode == 0 and not warnings, "\n".join(warnings) or log[-5000:]
+    assert proc.returncode == 0 and not warnings, (
+        "\n".join(warnings) or log[-5000:]
+    ) + execution_reports(html)
     assert (html / "index.html").exists()
     for line in log.splitlines():
         if "Executed notebook in" in line or "Using cached notebook" in line:
