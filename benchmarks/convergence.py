@@ -25,22 +25,28 @@ def moved(a, b) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--blocks", action="store_true", help="also refine the blocks engine (slow)")
-    ap.add_argument("--substeps", action="store_true",
-                    help="also show the effect of the sub-steps at velocity reversals")
+    ap.add_argument(
+        "--substeps",
+        action="store_true",
+        help="also show the effect of the sub-steps at velocity reversals",
+    )
     args = ap.parse_args()
     print("fast engine: max |Theta_hat(15; h) - Theta_hat(15; h/2)|")
     steps = (4e-4, 2e-4, 1e-4, 5e-5)
     print(f"  {'case':22s}" + "".join(f"{f'{h:.0e}->{h / 2:.0e}':>16s}" for h in steps[:-1]))
     for name, law in CASES:
-        runs = [sl.simulate(sl.scenarios.get(name, law=law, rk4_step=h, sample_dt=2e-3))
-                for h in steps]
+        runs = [
+            sl.simulate(sl.scenarios.get(name, law=law, rk4_step=h, sample_dt=2e-3)) for h in steps
+        ]
         cols = "".join(f"{moved(a, b):16.1e}" for a, b in zip(runs, runs[1:], strict=False))
         print(f"  {name + ' ' + law:22s}{cols}", flush=True)
     print("  (sim-b gradient drifts under noise: its estimates are not a well-posed target)")
     if args.substeps:
         print("\nwithout sub-steps at q_dot = 0 (refine_substeps=1), same table for sim-a proposed")
-        runs = [sl.simulate(sl.scenarios.get("sim-a", rk4_step=h, refine_substeps=1,
-                                             sample_dt=2e-3)) for h in steps]
+        runs = [
+            sl.simulate(sl.scenarios.get("sim-a", rk4_step=h, refine_substeps=1, sample_dt=2e-3))
+            for h in steps
+        ]
         print("  " + "".join(f"{moved(a, b):16.1e}" for a, b in zip(runs, runs[1:], strict=False)))
     if args.blocks:
         print("\nblocks engine (t_final = 2 s): max |Theta_hat(rtol) - Theta_hat(rtol/10)|")

@@ -48,15 +48,18 @@ def naive_interconnect(sc):
     sys_ = sl.blocks.closed_loop(sc)
     t = np.linspace(0.0, sc.t_final, int(round(sc.t_final / sc.sample_dt)) + 1)
     resp = ct.input_output_response(sys_, t, 0.0, sl.blocks.initial_state(sc))
-    return resp.outputs[-sc.n_params:, -1]
+    return resp.outputs[-sc.n_params :, -1]
 
 
 def startup(cache_dir: str) -> float:
-    code = ("import time; t0 = time.perf_counter(); import servolab as sl; "
-            "sl.simulate(sl.scenarios.get('sim-a')); print(time.perf_counter() - t0)")
+    code = (
+        "import time; t0 = time.perf_counter(); import servolab as sl; "
+        "sl.simulate(sl.scenarios.get('sim-a')); print(time.perf_counter() - t0)"
+    )
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    out = subprocess.run([sys.executable, "-c", code], env=env, check=True,
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
+    )
     return float(out.stdout.strip().splitlines()[-1])
 
 
@@ -70,8 +73,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=200, help="Monte Carlo runs (default 200)")
     args = ap.parse_args()
     sc = sl.scenarios.get("sim-a", law="proposed")
-    print(f"servolab {sl.__version__}, python-control {ct.__version__}, "
-          f"{os.cpu_count()} cores\n")
+    print(f"servolab {sl.__version__}, python-control {ct.__version__}, {os.cpu_count()} cores\n")
 
     print("1. sim-a, 15 s, proposed law")
     sl.simulate(sc.replace(t_final=0.01))  # compile both engines outside the timing
@@ -82,10 +84,15 @@ def main() -> None:
     t_fast = min([t_fast, *fast_times])
     blocks, t_blocks = timed(sl.simulate, sc, "blocks")
     naive, t_naive = timed(naive_interconnect, sc)
-    rows = [("python-control, default RK45", t_naive, naive),
-            (f"blocks engine (RK45 rtol={sc.rtol:g}, max_step={sc.max_step:g})", t_blocks,
-             blocks.theta_hat[-1]),
-            (f"fast engine (RK4, h={sc.rk4_step:g})", t_fast, fast.theta_hat[-1])]
+    rows = [
+        ("python-control, default RK45", t_naive, naive),
+        (
+            f"blocks engine (RK45 rtol={sc.rtol:g}, max_step={sc.max_step:g})",
+            t_blocks,
+            blocks.theta_hat[-1],
+        ),
+        (f"fast engine (RK4, h={sc.rk4_step:g})", t_fast, fast.theta_hat[-1]),
+    ]
     print(f"   {'engine':44s} {'time [s]':>9s} {'vs fast':>8s} {'max |err| at 15 s':>18s}")
     for name, secs, est in rows:
         print(f"   {name:44s} {secs:9.2f} {secs / t_fast:7.1f}x {np.max(np.abs(est - ref)):18.2e}")
@@ -102,9 +109,11 @@ def main() -> None:
     scs = [sl.scenarios.get("sim-b", seed=i) for i in range(args.runs)]
     table, t_mc = timed(sl.sweep, scs, progress=False)
     th = table["theta_hat[theta]"]
-    print(f"   {t_mc:.1f} s on {os.cpu_count()} cores (target < 40 s); "
-          f"{int(table['diverged'].sum())} diverged; theta_hat(15) = {th.mean():.4f} "
-          f"+- {th.std():.4f} (true 8)\n")
+    print(
+        f"   {t_mc:.1f} s on {os.cpu_count()} cores (target < 40 s); "
+        f"{int(table['diverged'].sum())} diverged; theta_hat(15) = {th.mean():.4f} "
+        f"+- {th.std():.4f} (true 8)\n"
+    )
 
     print("4. memory: peak allocation of one run vs what its Result holds")
     for h in (sc.rk4_step, sc.rk4_step / 2):
@@ -112,9 +121,11 @@ def main() -> None:
         res = sl.simulate(sc.replace(rk4_step=h))
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-        print(f"   step {h:.1e} s ({int(round(sc.t_final / h))} steps): peak "
-              f"{peak / 1e6:.1f} MB, Result {result_bytes(res) / 1e6:.1f} MB, "
-              f"ratio {peak / result_bytes(res):.2f}")
+        print(
+            f"   step {h:.1e} s ({int(round(sc.t_final / h))} steps): peak "
+            f"{peak / 1e6:.1f} MB, Result {result_bytes(res) / 1e6:.1f} MB, "
+            f"ratio {peak / result_bytes(res):.2f}"
+        )
     print()
 
     if args.quick:
@@ -134,8 +145,11 @@ def main() -> None:
                     f, tf = timed(sl.simulate, s)
                 b, tb = timed(sl.simulate, s, "blocks")
                 diff = np.max(np.abs(f.theta_hat[-1] - b.theta_hat[-1]))
-                print(f"   {name} {law:12s} {diff:9.2e}   (fast {tf:.2f} s, blocks {tb:.1f} s, "
-                      f"{tb / tf:.0f}x{note})", flush=True)
+                print(
+                    f"   {name} {law:12s} {diff:9.2e}   (fast {tf:.2f} s, blocks {tb:.1f} s, "
+                    f"{tb / tf:.0f}x{note})",
+                    flush=True,
+                )
             except sl.SimulationDiverged as exc:
                 print(f"   {name} {law:12s} diverged: {exc}{note}")
 

@@ -24,8 +24,9 @@ from servolab.params import Scenario
 _QUIET_FIELDS = {"description"}
 
 
-def settling_time(t: np.ndarray, estimate: np.ndarray, true: np.ndarray,
-                  band: float = 0.01) -> float:
+def settling_time(
+    t: np.ndarray, estimate: np.ndarray, true: np.ndarray, band: float = 0.01
+) -> float:
     """First time after which ``estimate`` stays within ``band`` (relative) of ``true``.
 
     ``true`` may change with time (a parameter jump): the band follows it. Returns
@@ -82,8 +83,13 @@ def _progress_bar(total: int, enabled: bool):
     return tqdm(total=total, disable=not enabled or total < 2, desc="sweep", unit="run")
 
 
-def sweep(scenarios: Iterable[Scenario], engine: str = "fast", executor: Any = None,
-          progress: bool = True, max_workers: int | None = None):
+def sweep(
+    scenarios: Iterable[Scenario],
+    engine: str = "fast",
+    executor: Any = None,
+    progress: bool = True,
+    max_workers: int | None = None,
+):
     """Run every scenario and return a ``pandas.DataFrame`` with one row per run.
 
     Parameters

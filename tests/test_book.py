@@ -72,14 +72,28 @@ def book(tmp_path_factory):
     # paths become absolute since they are relative to the configuration file.
     config["execute"]["cache"] = str(nbtests.shared_cache_dir(tmp_path_factory))
     sphinx = config.setdefault("sphinx", {})
-    sphinx["local_extensions"] = {name: str(BOOK / path)
-                                  for name, path in sphinx.get("local_extensions", {}).items()}
+    sphinx["local_extensions"] = {
+        name: str(BOOK / path) for name, path in sphinx.get("local_extensions", {}).items()
+    }
     config_path = out / "_config.yml"
     config_path.write_text(yaml.safe_dump(config, sort_keys=False))
     proc = subprocess.run(
-        [jb, "build", str(BOOK), "--config", str(config_path), "--path-output", str(out),
-         "-W", "-n", "--keep-going"],
-        cwd=ROOT, capture_output=True, text=True, timeout=BUILD_TIMEOUT,
+        [
+            jb,
+            "build",
+            str(BOOK),
+            "--config",
+            str(config_path),
+            "--path-output",
+            str(out),
+            "-W",
+            "-n",
+            "--keep-going",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=BUILD_TIMEOUT,
     )
     return proc, out / "_build" / "html"
 
@@ -116,8 +130,12 @@ def test_html_has_no_error_outputs(book):
     _, html = book
     pages = sorted(html.rglob("*.html"))
     assert pages
-    bad = {str(p.relative_to(html)): marker for p in pages
-           for marker in HTML_ERROR_MARKERS if marker in p.read_text(encoding="utf-8")}
+    bad = {
+        str(p.relative_to(html)): marker
+        for p in pages
+        for marker in HTML_ERROR_MARKERS
+        if marker in p.read_text(encoding="utf-8")
+    }
     assert not bad, bad
 
 
@@ -141,8 +159,7 @@ def test_api_page_covers_every_module():
     for package in ("servolab", "derivations"):
         for path in (ROOT / package).rglob("*.py"):
             parts = path.relative_to(ROOT).with_suffix("").parts
-            if parts[-1] == "__main__" or any(p.startswith("_") and p != "__init__"
-                                               for p in parts):
+            if parts[-1] == "__main__" or any(p.startswith("_") and p != "__init__" for p in parts):
                 continue
             modules.add(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
     assert modules <= documented, f"add to book/api.md: {sorted(modules - documented)}"

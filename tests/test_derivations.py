@@ -61,10 +61,31 @@ def test_every_status_is_known_and_every_row_has_a_note(rows):
 
 def test_required_equations_are_covered(rows):
     eqs = {r.equation for r in rows}
-    for needed in ("(6) line 1", "(9)", "(11) line 2", "(11) line 3", "(16)", "(17)",
-                   "Lemma 1 (18)", "(23) line 1", "(23) line 2", "(24) line 1", "(24) line 2",
-                   "(26)", "(28)", "(29)", "(32)", "(33)", "(35) line 1", "(35) line 2",
-                   "(35) line 3", "(36)", "(36) settling time", "(19)", "(20)"):
+    for needed in (
+        "(6) line 1",
+        "(9)",
+        "(11) line 2",
+        "(11) line 3",
+        "(16)",
+        "(17)",
+        "Lemma 1 (18)",
+        "(23) line 1",
+        "(23) line 2",
+        "(24) line 1",
+        "(24) line 2",
+        "(26)",
+        "(28)",
+        "(29)",
+        "(32)",
+        "(33)",
+        "(35) line 1",
+        "(35) line 2",
+        "(35) line 3",
+        "(36)",
+        "(36) settling time",
+        "(19)",
+        "(20)",
+    ):
         assert needed in eqs, needed
 
 
@@ -73,12 +94,37 @@ def test_required_equations_are_covered(rows):
 # ---------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("equation", [
-    "(6) line 1", "(6) line 2", "(9)", "(12)", "(11) line 1", "(11) line 3", "(32)", "(16)",
-    "P1 symmetry", "(23) line 1", "(23) line 2", "(24) line 1", "(24) line 2",
-    "Theorem 1, Omega", "Theorem 1, eps = 0", "(26)", "(28)", "(29)", "(33)", "(35) line 1",
-    "(35) line 2", "(35) line 3", "(19)", "(20)", "Lemma 2, last step", "Lemma 1 bound",
-])
+@pytest.mark.parametrize(
+    "equation",
+    [
+        "(6) line 1",
+        "(6) line 2",
+        "(9)",
+        "(12)",
+        "(11) line 1",
+        "(11) line 3",
+        "(32)",
+        "(16)",
+        "P1 symmetry",
+        "(23) line 1",
+        "(23) line 2",
+        "(24) line 1",
+        "(24) line 2",
+        "Theorem 1, Omega",
+        "Theorem 1, eps = 0",
+        "(26)",
+        "(28)",
+        "(29)",
+        "(33)",
+        "(35) line 1",
+        "(35) line 2",
+        "(35) line 3",
+        "(19)",
+        "(20)",
+        "Lemma 2, last step",
+        "Lemma 1 bound",
+    ],
+)
 def test_steps_that_hold(rows, equation):
     assert _row(rows, equation).status == VERIFIED, _row(rows, equation)
 
@@ -210,6 +256,7 @@ def test_falsify_finds_counterexample_and_reports_count():
 
 
 def test_falsify_adversarial_points_are_tried_first():
-    res = search(lambda p: p["x"] - 10.0, lambda z: {"x": 100.0}, dim=1, n_random=5,
-                 adversarial=[{"x": 0.0}])
+    res = search(
+        lambda p: p["x"] - 10.0, lambda z: {"x": 100.0}, dim=1, n_random=5, adversarial=[{"x": 0.0}]
+    )
     assert res.found and res.tried == 1 and np.isclose(res.counterexample["x"], 0.0)

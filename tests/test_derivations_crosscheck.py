@@ -39,8 +39,9 @@ def test_lemma1_numeric_detects_wrong_forgetting_factor(trajectories):
 def test_eq23_numeric_detects_wrong_gain(trajectories):
     bad = tuple(cc.mutate(tr, kappa=0.9 * tr.kappa) for tr in trajectories)
     assert cc.check_eq23_numeric(bad)[0].status == FALSIFIED
-    bad_g = tuple(cc.mutate(tr, Gamma=np.diag(np.diag(tr.Gamma))[::-1, ::-1])
-                  for tr in trajectories)
+    bad_g = tuple(
+        cc.mutate(tr, Gamma=np.diag(np.diag(tr.Gamma))[::-1, ::-1]) for tr in trajectories
+    )
     assert cc.check_eq23_numeric(bad_g)[0].status == FALSIFIED
 
 

@@ -111,8 +111,12 @@ def test_lemma1_verified_when_exact_and_detects_mutations():
     assert _status(lemma1.check_lemma1(flipped), "Lemma 1 (18)") == FALSIFIED
     wrong_h1 = lemma1.mutate(exact, H1=d.filt.P1 * d.Theta_hat + d.filt.Q1)
     assert _status(lemma1.check_lemma1(wrong_h1), "Lemma 1 (18)") == FALSIFIED
-    no_l = lemma1.mutate(exact, filt=fr.mutate(exact.filt, Q1_dot=exact.filt.Psif * (
-        exact.filt.x2 - exact.filt.x2f) / exact.filt.k))
+    no_l = lemma1.mutate(
+        exact,
+        filt=fr.mutate(
+            exact.filt, Q1_dot=exact.filt.Psif * (exact.filt.x2 - exact.filt.x2f) / exact.filt.k
+        ),
+    )
     assert _status(lemma1.check_lemma1(no_l), "Lemma 1 (18)") == FALSIFIED
 
 
@@ -167,8 +171,12 @@ def test_ideal_case_detects_wrong_sign():
 def test_laws_detect_mutations():
     d = laws.default_defs(2)
     assert all(r.status == VERIFIED for r in laws.check_laws(d))
-    bad = laws.mutate(d, sigma=d.Gamma * (d.Psi * d.s + d.kappa * d.Theta_hat),
-                      proposed=d.Gamma * d.Psi * d.s, gradient=-d.Gamma * d.Psi * d.s)
+    bad = laws.mutate(
+        d,
+        sigma=d.Gamma * (d.Psi * d.s + d.kappa * d.Theta_hat),
+        proposed=d.Gamma * d.Psi * d.s,
+        gradient=-d.Gamma * d.Psi * d.s,
+    )
     assert all(r.status == FALSIFIED for r in laws.check_laws(bad))
 
 

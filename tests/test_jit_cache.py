@@ -21,8 +21,9 @@ def test_cache_dir_is_keyed_by_all_sources():
 def test_editing_a_callee_changes_the_cache_key(tmp_path):
     """Copy the package, change a law kernel only, and the key changes."""
     copy = tmp_path / "servolab"
-    shutil.copytree(Path(servolab.__file__).resolve().parent, copy,
-                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(
+        Path(servolab.__file__).resolve().parent, copy, ignore=shutil.ignore_patterns("__pycache__")
+    )
     before = _jit.source_hash(copy)
     assert before == _jit.source_hash()
     laws = copy / "kernels" / "laws.py"

@@ -56,8 +56,13 @@ for step in steps:
 
 def warm_up_kernels() -> None:
     """Compile the kernels once, in a subprocess started in ``notebooks/``."""
-    subprocess.run([sys.executable, "-c", WARM_UP], cwd=NOTEBOOK_DIR, check=True,
-                   capture_output=True, timeout=600)
+    subprocess.run(
+        [sys.executable, "-c", WARM_UP],
+        cwd=NOTEBOOK_DIR,
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
 
 
 def shared_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
@@ -99,14 +104,19 @@ def execute(path: Path, cache_dir: Path) -> tuple[nbformat.NotebookNode, float, 
     if record is not None:
         _, executed = cache.merge_match_into_notebook(nb)
         return executed, float(record.data.get("execution_seconds", float("nan"))), "cache"
-    client = NotebookClient(nb, timeout=int(TIMEOUT), kernel_name="python3",
-                            resources={"metadata": {"path": str(path.parent)}})
+    client = NotebookClient(
+        nb,
+        timeout=int(TIMEOUT),
+        kernel_name="python3",
+        resources={"metadata": {"path": str(path.parent)}},
+    )
     start = time.perf_counter()
     client.execute()
     seconds = time.perf_counter() - start
     cache.cache_notebook_bundle(
         CacheBundleIn(nb, str(path), data={"execution_seconds": seconds}),
-        check_validity=False, overwrite=True,
+        check_validity=False,
+        overwrite=True,
     )
     return nb, seconds, "nbclient"
 

@@ -13,9 +13,15 @@ CENTERS = tuple(itertools.product((-0.1, 0.0, 0.1), (-0.7, 0.0, 0.7)))
 
 def _scenario(law: str):
     n = len(CENTERS)
-    return sl.scenarios.get("sim-a", law=law, basis="rbf", rbf_centers=CENTERS,
-                            rbf_widths=(0.1, 0.7), gamma=(5.0,) * n + (5.0, 5.0, 10.0, 5.0),
-                            theta0=(0.0,) * (n + 3) + (5.0,))
+    return sl.scenarios.get(
+        "sim-a",
+        law=law,
+        basis="rbf",
+        rbf_centers=CENTERS,
+        rbf_widths=(0.1, 0.7),
+        gamma=(5.0,) * n + (5.0, 5.0, 10.0, 5.0),
+        theta0=(0.0,) * (n + 3) + (5.0,),
+    )
 
 
 def test_rbf_network_learns_theta_and_tracks():

@@ -55,9 +55,12 @@ def test_sweep_default_pool_and_thread_executor_agree():
 def test_sweep_on_a_local_dask_cluster():
     distributed = pytest.importorskip("distributed")
     scs = _study()
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         table = sl.sweep(scs, executor=client, progress=False)
     _check_table(table, scs)
 
