@@ -16,7 +16,9 @@ Measured:
 3. A 200-run Monte Carlo of sim-b (noise seeds 0..199) through ``sweep`` on the local cores.
 4. Memory: peak Python allocation of a run against the bytes its Result returns, for two
    solver steps (no growth with the number of steps).
-5. (unless --quick) fast vs blocks at t = 15 s for every law of sim-a and sim-b.
+5. (unless --quick) fast vs blocks at t = 15 s for every law of sim-a and sim-b
+   (``--jobs 2`` runs them on two processes; ``--agreement sim-b`` runs only this table,
+   for one scenario).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
+from concurrent.futures import ProcessPoolExecutor
 
 import control as ct
 import numpy as np
@@ -71,7 +74,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="skip the agreement table (5.)")
     ap.add_argument("--runs", type=int, default=200, help="Monte Carlo runs (default 200)")
+    ap.add_argument("--jobs", type=int, default=1, help="processes for table 5 (default 1)")
+    ap.add_argument(
+        "--agreement", choices=["sim-a", "sim-b"], help="only table 5, for this scenario"
+    )
     args = ap.parse_args()
+    if args.agreement:
+        agreement(args.jobs, (args.agreement,))
+        return
     sc = sl.scenarios.get("sim-a", law="proposed")
     print(f"servolab {sl.__version__}, python-control {ct.__version__}, {os.cpu_count()} cores\n")
 
@@ -130,28 +140,38 @@ def main() -> None:
 
     if args.quick:
         return
+    agreement(args.jobs)
+
+
+def agree(name: str, law: str) -> str:
+    """One row of table 5: fast against blocks at t = 15 s, same scenario and noise."""
+    s = sl.scenarios.get(name, law=law)
+    note = ""
+    try:
+        try:
+            f, tf = timed(sl.simulate, s)
+        except sl.SimulationDiverged as exc:  # numerical? the step halved says
+            note = f"; fast diverged at h = {s.rk4_step:g} ({exc.time:.3g} s), "
+            s = s.replace(rk4_step=s.rk4_step / 2)
+            note += f"run at h = {s.rk4_step:g}"
+            f, tf = timed(sl.simulate, s)
+        b, tb = timed(sl.simulate, s, "blocks")
+    except sl.SimulationDiverged as exc:
+        return f"   {name} {law:12s} diverged: {exc}{note}"
+    diff = np.max(np.abs(f.theta_hat[-1] - b.theta_hat[-1]))
+    return (
+        f"   {name} {law:12s} {diff:9.2e}   (fast {tf:.2f} s, blocks {tb:.1f} s, "
+        f"{tb / tf:.0f}x{note})"
+    )
+
+
+def agreement(jobs: int, names: tuple[str, ...] = ("sim-a", "sim-b")) -> None:
+    """Table 5 (each sim-b blocks run takes minutes: held noise restarts RK45 every ms)."""
     print("5. fast vs blocks, max |theta_hat_fast - theta_hat_blocks| at t = 15 s (target 1e-3)")
-    for name in ("sim-a", "sim-b"):
-        for law in LAWS:
-            s = sl.scenarios.get(name, law=law)
-            note = ""
-            try:
-                try:
-                    f, tf = timed(sl.simulate, s)
-                except sl.SimulationDiverged as exc:  # numerical? the step halved says
-                    note = f"; fast diverged at h = {s.rk4_step:g} ({exc.time:.3g} s), "
-                    s = s.replace(rk4_step=s.rk4_step / 2)
-                    note += f"run at h = {s.rk4_step:g}"
-                    f, tf = timed(sl.simulate, s)
-                b, tb = timed(sl.simulate, s, "blocks")
-                diff = np.max(np.abs(f.theta_hat[-1] - b.theta_hat[-1]))
-                print(
-                    f"   {name} {law:12s} {diff:9.2e}   (fast {tf:.2f} s, blocks {tb:.1f} s, "
-                    f"{tb / tf:.0f}x{note})",
-                    flush=True,
-                )
-            except sl.SimulationDiverged as exc:
-                print(f"   {name} {law:12s} diverged: {exc}{note}")
+    cases = [(name, law) for name in names for law in LAWS]
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        for row in pool.map(agree, *zip(*cases, strict=True)):
+            print(row, flush=True)
 
 
 if __name__ == "__main__":

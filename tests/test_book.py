@@ -105,19 +105,49 @@ def execution_reports(html: Path) -> str:
     return "".join(f"\n--- {p.name}\n{p.read_text(errors='replace')[-4000:]}" for p in logs)
 
 
+#: Kernel-process lines that are not Sphinx warnings: the note about the local TCP transport,
+#: and what an ipykernel logs when jupyter_client interrupts it (SIGINT) before asking it to
+#: shut down: "KeyboardInterrupt caught", or, when the signal lands in a ZMQ callback,
+#: tornado's "Uncaught exception in ZMQStream callback" over a KeyboardInterrupt traceback.
+KERNEL_NOISE = ("Kernel is running over TCP", "[IPKernelApp] ERROR | KeyboardInterrupt caught")
+ZMQ_CALLBACK = "ERROR:tornado.general:Uncaught exception in ZMQStream callback"
+
+
+def build_problems(log: str) -> list[str]:
+    """The warnings and errors in a build log, each with the lines that follow it (a
+    traceback says what failed), less the kernel noise above. Cell errors are caught
+    apart from this: nb_execution_raise_on_error, and the HTML is checked below."""
+    lines = log.splitlines()
+    problems = []
+    for i, line in enumerate(lines):
+        if ("WARNING" not in line and "ERROR" not in line) or any(n in line for n in KERNEL_NOISE):
+            continue
+        after = lines[i + 1 : i + 40]
+        if ZMQ_CALLBACK in line:
+            raised = [a for a in after if re.match(r"^[A-Za-z_.]*(Error|Exception|Interrupt)\b", a)]
+            if raised and raised[0].startswith("KeyboardInterrupt"):
+                continue
+        problems.append("\n".join([line, *after[:25]]))
+    return problems
+
+
+def test_build_problems_ignores_only_the_shutdown_interrupt():
+    tb = ["Traceback (most recent call last):", '  File "x.py", line 1, in f', "    g()"]
+    shutdown = "\n".join([ZMQ_CALLBACK, *tb, "KeyboardInterrupt", "next"])
+    crash = "\n".join([ZMQ_CALLBACK, *tb, "ValueError: boom"])
+    sphinx = "book/api.md:3: WARNING: py:meth reference target not found: x"
+    assert build_problems(shutdown) == []
+    assert len(build_problems(crash)) == 1 and "ValueError: boom" in build_problems(crash)[0]
+    assert build_problems(f"{KERNEL_NOISE[1]} in kernel\n{sphinx}") == [sphinx]
+
+
 @pytest.mark.slow
 def test_book_builds_with_warnings_as_errors(book):
     proc, html = book
     log = proc.stdout + proc.stderr
-    warnings = [line for line in log.splitlines() if "WARNING" in line or "ERROR" in line]
-    # kernel-process noise is not a Sphinx warning: its note about the local TCP transport,
-    # and the "KeyboardInterrupt caught" line an ipykernel prints when it is interrupted at
-    # shutdown (cell errors are still caught: nb_execution_raise_on_error, and the HTML is
-    # checked for error outputs below)
-    noise = ("Kernel is running over TCP", "[IPKernelApp] ERROR | KeyboardInterrupt caught")
-    warnings = [w for w in warnings if not any(n in w for n in noise)]
-    assert proc.returncode == 0 and not warnings, (
-        "\n".join(warnings) or log[-5000:]
+    problems = build_problems(log)
+    assert proc.returncode == 0 and not problems, (
+        "\n".join(problems) or log[-5000:]
     ) + execution_reports(html)
     assert (html / "index.html").exists()
     for line in log.splitlines():
