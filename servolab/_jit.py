@@ -60,7 +60,9 @@ def kernel(fn: F) -> F:
     into nothing else. A call between compiled functions reference-counts each array
     argument (about sixty per right-hand side); inlining halves the fast engine's time.
     Everywhere else (the blocks, the discrete-time controller, the emulator) a kernel
-    stays a plain call, so their first compile is not lengthened by it.
+    stays a plain call, so their first compile is not lengthened by it. The fast
+    engine's own composition ``engine.loop_signals`` (five calls per RK4 step) is
+    compiled with this decorator too, so it is inlined into the engine's callers alike.
     """
     return numba.njit(cache=True, nogil=True, inline=_into_the_engine)(fn)
 
@@ -72,12 +74,3 @@ def engine_function(fn: F) -> F:
     step: inlining them would multiply the compile time for no gain.
     """
     return numba.njit(cache=True, nogil=True)(fn)
-
-
-def inlined_engine_function(fn: F) -> F:
-    """Compile an engine-level function that is inlined into its compiled callers.
-
-    For ``engine.loop_signals``: called five times per RK4 step with fifteen array
-    arguments, whose reference counting a plain call would pay each time.
-    """
-    return numba.njit(cache=True, nogil=True, inline="always")(fn)

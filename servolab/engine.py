@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servolab._jit import engine_function, inlined_engine_function
+from servolab._jit import engine_function, kernel
 from servolab.kernels import controllers as ck
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
@@ -171,7 +171,7 @@ def initial_state(sc: Scenario) -> np.ndarray:
     return x0
 
 
-@inlined_engine_function
+@kernel
 def loop_signals(t, t_hold, x, model, psi):
     """Reference, measured position (with held noise) and the controller's output.
 
