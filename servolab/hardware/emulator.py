@@ -319,7 +319,6 @@ class Emulator:
         self.sessions = 0
         self.rejected = 0
         self.stalls = 0
-        self._stall_until = -math.inf  # the stall counted last ends here [perf_counter s]
         self._stalled_for = 0.0  # this session's stalls in all [s]
         self._selected: float | None = None  # when the last select returned
         self._gate_since: float | None = None
@@ -448,9 +447,8 @@ class Emulator:
             self.injected["garbage"] += 1
         return out
 
-    def _tick(self, now: float, t0: float | None = None) -> bytes:
-        wd = None if t0 is None else self._watchdog_clock(t0)
-        frame = self.firmware.tick(now, self.plant.count(), wd)
+    def _tick(self, now: float, t0: float) -> bytes:
+        frame = self.firmware.tick(now, self.plant.count(), self._watchdog_clock(t0))
         self.plant.step(self.firmware.output, self.period)
         return frame
 
@@ -515,6 +513,8 @@ class Emulator:
             self._stalled_for += lost
         if lost > CATCH_UP_SLACK * self.period:
             self._stalled = True
+        if lost > self.period:
+            self.stalls += 1
         return readable
 
     def _wait(self, next_tick: float, now: float) -> float:
@@ -523,29 +523,21 @@ class Emulator:
             return max(0.0, self._gate_since + CATCH_UP_GATE * self.period - now)
         return max(0.0, min(next_tick - now, 0.05))
 
-    def _schedule(self, next_tick: float) -> tuple[float, int]:
-        """Handle a tick that is more than a period late (the process was descheduled).
+    def _schedule(self, next_tick: float) -> float:
+        """The tick to run now, skipping samples more than ``MAX_CATCH_UP`` behind.
 
-        Up to ``MAX_CATCH_UP`` missed samples are caught up: sent at once, each with its
-        own device time, so the host still sees every sample. Longer stalls skip the
-        samples (the host sees a gap in ``seq``). The stall is not counted against the
-        watchdog (:meth:`_watchdog_clock`). Returns the tick to run now and the number of
-        samples skipped.
+        Up to ``MAX_CATCH_UP`` missed samples are caught up, paced by the host
+        (:meth:`_tick_due`), each with its own device time, so the host still sees every
+        sample. Longer stalls skip the samples (the host sees a gap in ``seq``). The
+        stall is not counted against the watchdog (:meth:`_watchdog_clock`).
         """
-        now = time.perf_counter()
-        late = now - next_tick
-        if late <= self.period:
-            return next_tick, 0
-        if now > self._stall_until:
-            self.stalls += 1
-            self._stall_until = now + late  # the catching up belongs to this stall
-        n = int(late / self.period) - MAX_CATCH_UP
+        n = int((time.perf_counter() - next_tick) / self.period) - MAX_CATCH_UP
         if n <= 0:
-            return next_tick, 0
+            return next_tick
         for _ in range(n):  # the physics goes on; these samples are lost
             self.plant.step(self.firmware.output, self.period)
         self.firmware.seq = (self.firmware.seq + n) & 0xFFFFFFFF
-        return next_tick + n * self.period, n
+        return next_tick + n * self.period
 
     def _run_socket(self) -> None:
         ls = self._listener
@@ -583,7 +575,7 @@ class Emulator:
                     self.rejected += 1
                     conn.close()
             if self._tick_due(next_tick, time.perf_counter()):
-                next_tick, _ = self._schedule(next_tick)
+                next_tick = self._schedule(next_tick)
                 self.lateness.append(time.perf_counter() - next_tick)
                 frame = self._tick(next_tick - t0, t0)
                 next_tick += self.period
@@ -627,7 +619,7 @@ class Emulator:
                     for reply in self.firmware.receive(data, self._watchdog_clock(t0)):
                         self._write_pty(reply)
             if self._tick_due(next_tick, time.perf_counter()):
-                next_tick, _ = self._schedule(next_tick)
+                next_tick = self._schedule(next_tick)
                 self.lateness.append(time.perf_counter() - next_tick)
                 frame = self._tick(next_tick - t0, t0)
                 next_tick += self.period
