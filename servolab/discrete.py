@@ -51,6 +51,7 @@ from servolab import engine
 from servolab._jit import kernel
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
+from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import plant as pk
 from servolab.kernels import reference as rk
@@ -83,18 +84,6 @@ def exp_euler_gain(a: float, T: float) -> float:
     if abs(x) < 1e-8:
         return T
     return -math.expm1(-x) / a
-
-
-@kernel
-def project_sample(theta_hat: np.ndarray, index: int, bound: float) -> None:
-    """Discrete projection: ``theta_hat[index] = max(theta_hat[index], bound)``.
-
-    After a forward Euler step the continuous projection (rate clamped at the bound)
-    can still leave the estimate a fraction of a step below ``bound``; this puts it back
-    on the admissible set, as the continuous projection keeps it there.
-    """
-    if theta_hat[index] < bound:
-        theta_hat[index] = bound
 
 
 @kernel
@@ -225,7 +214,7 @@ def controller_step(
         for j in range(p):
             P1[i, j] += g_l * dP1[i, j]
     if ints[engine.I_PROJECTION] != 0:
-        project_sample(theta_hat, p - 1, epar[engine.E_THMIN])
+        lk.project_sample(theta_hat, p - 1, epar[engine.E_THMIN])
     if ints[engine.I_CTRL] == ck.PID:
         x[i_ei] += -T * e1
     for j in range(n_delay - 1, 0, -1):

@@ -5,12 +5,16 @@ The state vector of the closed loop is laid out as (p parameters, n_p plant stat
     [plant (q, qdot[, Ia]) | x2f | Psi_f (p) | P1 (p*p, row major) | Q1 (p) | Theta_hat (p) | e_int]
 
 ``e_int`` is the PID's integral of the error (its rate is zero for the adaptive
-controllers). The loop is integrated with the classical fixed-step fourth-order
-Runge-Kutta method (step ``Scenario.rk4_step``, chosen by refinement: see
-``benchmarks/convergence.py``). A fixed step suits this problem: the plant's sgn(q_dot)
-friction and the held measurement noise are discontinuous, where adaptive solvers
-crawl, and the stiffest linear mode (the filter pole -1/k = -1000 1/s in sim-a) is well
-inside RK4's stability region at 2e-4 s. Only the output samples are stored.
+controllers). The loop is integrated with the classical fourth-order Runge-Kutta method
+on a fixed grid (step ``Scenario.rk4_step``, chosen by refinement: see
+``benchmarks/convergence.py``), aligned with the 1 ms hold of the measurement noise. A
+fixed grid suits this problem: the plant's sgn(q_dot) friction and the held noise are
+discontinuous, where adaptive solvers crawl, and the stiffest linear mode of the paper's
+runs (the filter pole -1/k = -1000 1/s) is well inside RK4's stability region at
+2e-4 s. A step of the grid is redone in sub-steps where it needs it (near q_dot = 0;
+where its embedded error estimate is above ``Scenario.rk4_tol``) and is split where
+theta_hat meets the bound of its projection: see :func:`integrate`. Only the output
+samples are stored.
 """
 
 from __future__ import annotations
@@ -222,14 +226,24 @@ def closed_loop_rate(t, t_hold, x, dx, model, psi, H1):
 
 
 @engine_function
-def rk4_step(t, x, h, xnew, model, work):
+def rk4_step(t, x, h, xnew, model, work, have_k1):
     """One classical Runge-Kutta step of :func:`closed_loop_rate` from ``x`` into ``xnew``.
 
-    ``work`` = (psi, H1, k1, k2, k3, k4, xs) are preallocated buffers.
+    Returns an estimate of the step's local error: the embedded third-order solution
+    that shares the four stages and the rate at the end, ``k5 = f(t + h, xnew)``
+    (first same as last), differs from RK4 by ``h/6 (k4 - k5)``. The estimate is the
+    largest of its entries over the plant and Theta_hat, each relative to
+    ``1 + |x_i|``: the signals a run reports. It is conservative (it bounds the error
+    of the third-order solution, not the smaller one of RK4).
+
+    ``work`` = (psi, H1, k1, k2, k3, k4, xs, k5) are preallocated buffers; with
+    ``have_k1`` the caller has put f(t, x) in ``k1`` already (the ``k5`` of the
+    previous step, when no held input changed in between).
     """
-    psi, H1, k1, k2, k3, k4, xs = work
+    psi, H1, k1, k2, k3, k4, xs, k5 = work
     n = x.shape[0]
-    closed_loop_rate(t, t, x, k1, model, psi, H1)
+    if not have_k1:
+        closed_loop_rate(t, t, x, k1, model, psi, H1)
     for i in range(n):
         xs[i] = x[i] + 0.5 * h * k1[i]
     closed_loop_rate(t + 0.5 * h, t, xs, k2, model, psi, H1)
@@ -241,23 +255,105 @@ def rk4_step(t, x, h, xnew, model, work):
     closed_loop_rate(t + h, t, xs, k4, model, psi, H1)
     for i in range(n):
         xnew[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    closed_loop_rate(t + h, t, xnew, k5, model, psi, H1)
+    n_plant, p = model[0][I_NPLANT], model[0][I_P]
+    i_th = n_plant + 1 + 2 * p + p * p
+    err = 0.0
+    for i in range(n):
+        if i < n_plant or i_th <= i < i_th + p:
+            e = abs(h / 6.0 * (k4[i] - k5[i])) / (1.0 + abs(x[i]))
+            if not e <= err:  # a NaN wins too
+                err = e
+    return err
+
+
+#: Splits of one step at the projection bound before the rest of it is clamped.
+MAX_SPLITS = 3
+#: Most sub-steps a step is redone in when its error estimate is above the tolerance.
+MAX_SUBSTEPS = 64
 
 
 @engine_function
-def integrate(x0, t_final, h, every, bound, band, n_sub, model):
-    """Fixed-step RK4 of :func:`closed_loop_rate`, storing every ``every``-th step.
+def projected_step(t, x, h, xnew, model, work, xa, have_k1):
+    """:func:`rk4_step` that stops where theta_hat[-1] meets the bound of its projection.
 
-    A step that starts or ends with |q_dot| < ``band``, or across which q_dot changes
-    sign, is redone as ``n_sub`` sub-steps: that is where the plant's sgn(q_dot)
-    friction jumps and tanh(b3 q_dot) of the regressor is steep, and where a plain
-    fixed step loses its accuracy (see ``benchmarks/convergence.py``).
+    With the projection on, the exact solution slides along theta_hat[-1] = theta_min
+    once it reaches it, but a whole step that crosses the bound ends below it (the
+    rate is clamped only at the bound, :func:`~servolab.kernels.laws.project_lower`),
+    and it would stay there: a floor that depends on the step. So a step that
+    crosses is split where it crosses (linear interpolation, up to ``MAX_SPLITS``
+    times), the estimate is put on the bound there
+    (:func:`~servolab.kernels.laws.project_sample`) and the step goes on from it.
+    ``xa`` is a work buffer.
 
     Returns
     -------
     tuple
-        ``(X, S, PSI, status, t_bad, i_bad, v_bad)``: sampled states (n_out, n), signals
-        (n_out, len(SIGNALS)), regressors (n_out, p); ``status`` 0 (ok), 1 (non-finite),
-        2 (a state beyond ``bound``) with the time, state index and value where it happened.
+        ``(err, plain)``: the error estimate of the whole step (:func:`rk4_step`) and
+        whether the step was taken whole, so that ``k5`` in ``work`` is f at ``xnew``.
+    """
+    err = rk4_step(t, x, h, xnew, model, work, have_k1)
+    ints, epar = model[0], model[2]
+    if ints[I_PROJECTION] == 0:
+        return err, True
+    n_plant, p = ints[I_NPLANT], ints[I_P]
+    i_th = n_plant + 1 + 2 * p + p * p
+    k = i_th + p - 1
+    bound = epar[E_THMIN]
+    if xnew[k] >= bound:
+        return err, True
+    xa[:] = x
+    done = 0.0
+    for _ in range(MAX_SPLITS):
+        if xa[k] <= bound:
+            break
+        part = (h - done) * (xa[k] - bound) / (xa[k] - xnew[k])
+        rk4_step(t + done, xa, part, xnew, model, work, False)
+        lk.project_sample(xnew[i_th : i_th + p], p - 1, bound)
+        done += part
+        xa[:] = xnew
+        rk4_step(t + done, xa, h - done, xnew, model, work, False)
+        if xnew[k] >= bound:
+            return err, False
+    lk.project_sample(xnew[i_th : i_th + p], p - 1, bound)
+    return err, False
+
+
+@engine_function
+def same_held_inputs(t0, t1, model):
+    """Whether every held input (measurement noise, parameter jump) is equal at t0 and t1."""
+    epar, noise = model[2], model[12]
+    if (t0 >= epar[E_TJUMP]) != (t1 >= epar[E_TJUMP]):
+        return False
+    return pk.held_sample(t0, noise, epar[E_NOISE_DT]) == pk.held_sample(
+        t1, noise, epar[E_NOISE_DT]
+    )
+
+
+@engine_function
+def integrate(x0, t_final, h, every, bound, band, n_sub, tol, model):
+    """RK4 of :func:`closed_loop_rate` on a fixed grid, storing every ``every``-th step.
+
+    Each step of the grid is one RK4 step unless it is redone as sub-steps (the held
+    inputs stay on the grid):
+
+    - ``n_sub`` sub-steps where it starts or ends with |q_dot| < ``band``, or q_dot
+      changes sign across it: there the plant's sgn(q_dot) friction jumps and
+      tanh(b3 q_dot) of the regressor is steep (see ``benchmarks/convergence.py``);
+    - ``ceil((err / tol)^(1/4))`` sub-steps (at most ``MAX_SUBSTEPS``) where its error
+      estimate ``err`` (:func:`rk4_step`) is above ``tol``: where the loop is locally
+      much faster than the grid, as when an estimate of theta drifts onto its
+      projection bound and the control becomes large.
+
+    A step that crosses the projection bound is split there (:func:`projected_step`).
+
+    Returns
+    -------
+    tuple
+        ``(X, S, PSI, status, t_bad, i_bad, v_bad, n_redone)``: sampled states
+        (n_out, n), signals (n_out, len(SIGNALS)), regressors (n_out, p); ``status``
+        0 (ok), 1 (non-finite), 2 (a state beyond ``bound``) with the time, state index
+        and value where it happened; the number of steps redone for their error.
     """
     n = x0.shape[0]
     p = model[0][I_P]
@@ -267,11 +363,14 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, model):
     S = np.empty((n_out, 5))
     PSI = np.empty((n_out, p))
     psi = np.empty(p)
-    work = (psi, np.empty(p), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
+    k1, k5 = np.empty(n), np.empty(n)
+    work = (psi, np.empty(p), k1, np.empty(n), np.empty(n), np.empty(n), np.empty(n), k5)
     xn = np.empty(n)
     xm = np.empty(n)
+    xa = np.empty(n)
     x = x0.copy()
-    hs = h / n_sub
+    have_k1 = False
+    n_redone = 0
     j = 0
     for step in range(n_steps + 1):
         t = step * h
@@ -283,17 +382,32 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, model):
             j += 1
         if step == n_steps:
             break
-        rk4_step(t, x, h, xn, model, work)
+        err, plain = projected_step(t, x, h, xn, model, work, xa, have_k1)
+        m_sub = 1
         if n_sub > 1 and (abs(x[1]) < band or abs(xn[1]) < band or x[1] * xn[1] < 0.0):
+            m_sub = n_sub
+        if not err <= tol:
+            n_redone += 1
+            m_err = MAX_SUBSTEPS
+            if err < tol * MAX_SUBSTEPS**4:
+                m_err = int(math.ceil((err / tol) ** 0.25))
+            m_sub = max(m_sub, m_err)
+        if m_sub > 1:
             xm[:] = x
-            for m in range(n_sub):
-                rk4_step(t + m * hs, xm, hs, xn, model, work)
+            hs = h / m_sub
+            for m in range(m_sub):  # k1 still holds f(t, x) if the whole step was plain
+                err_m, plain = projected_step(t + m * hs, xm, hs, xn, model, work, xa, plain)
                 xm[:] = xn
+                if plain:
+                    k1[:] = k5
+        have_k1 = plain and same_held_inputs(t, t + h, model)
+        if have_k1:
+            k1[:] = k5
         for i in range(n):
             v = xn[i]
             x[i] = v
             if not math.isfinite(v):
-                return X[:j], S[:j], PSI[:j], 1, t + h, i, v
+                return X[:j], S[:j], PSI[:j], 1, t + h, i, v, n_redone
             if abs(v) > bound:
-                return X[:j], S[:j], PSI[:j], 2, t + h, i, v
-    return X, S, PSI, 0, t_final, -1, 0.0
+                return X[:j], S[:j], PSI[:j], 2, t + h, i, v, n_redone
+    return X, S, PSI, 0, t_final, -1, 0.0, n_redone

@@ -81,7 +81,9 @@ class Scenario:
     Run
         ``q0``, ``qdot0`` initial state, ``t_final`` [s], ``sample_dt`` output period [s],
         ``rk4_step`` step of the fast engine, which redoes a step as ``refine_substeps``
-        sub-steps where |q_dot| < ``refine_band`` (the friction discontinuity);
+        sub-steps where |q_dot| < ``refine_band`` (the friction discontinuity), and in
+        as many as its local error estimate asks where that is above ``rk4_tol``
+        (relative to 1 + |x| on the plant and Theta_hat; ``inf``: never);
         ``rtol``/``atol``/``max_step`` of the blocks engine's solver;
         ``divergence_bound`` on any state's magnitude;
         ``sample_period`` (> 0: sampled-data controller), ``encoder_resolution``
@@ -149,6 +151,7 @@ class Scenario:
     rk4_step: float = 2e-4
     refine_band: float = 5e-3
     refine_substeps: int = 20
+    rk4_tol: float = 1e-5
     rtol: float = 1e-7
     atol: float = 1e-9
     max_step: float = 1e-3
@@ -225,6 +228,10 @@ class Scenario:
         if not isinstance(self.refine_substeps, int) or self.refine_substeps < 1:
             raise ScenarioError(f"refine_substeps={self.refine_substeps!r} must be an integer >= 1")
         _nonnegative("refine_band", self.refine_band)
+        if not (isinstance(self.rk4_tol, int | float) and self.rk4_tol > 0):
+            raise ScenarioError(
+                f"rk4_tol={self.rk4_tol!r} is not allowed; it must be a number > 0 (inf allowed)"
+            )
         steps = self.sample_dt / self.rk4_step
         if abs(steps - round(steps)) > 1e-9 * steps:
             raise ScenarioError(

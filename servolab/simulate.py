@@ -80,7 +80,7 @@ def _simulate_fast(sc: Scenario) -> Result:
     packed = fast.pack(sc)
     x0 = fast.initial_state(sc)
     every = int(round(sc.sample_dt / sc.rk4_step))
-    X, S, PSI, status, t_bad, i_bad, v_bad = fast.integrate(
+    X, S, PSI, status, t_bad, i_bad, v_bad, n_redone = fast.integrate(
         x0,
         sc.t_final,
         sc.rk4_step,
@@ -88,6 +88,7 @@ def _simulate_fast(sc: Scenario) -> Result:
         sc.divergence_bound,
         sc.refine_band,
         sc.refine_substeps,
+        sc.rk4_tol,
         packed.model(),
     )
     if status:
@@ -99,7 +100,9 @@ def _simulate_fast(sc: Scenario) -> Result:
         _raise_diverged(sc, t_bad, i_bad, v_bad, reason)
     t = np.arange(X.shape[0]) * sc.sample_dt
     sig = {name: S[:, j].copy() for j, name in enumerate(fast.SIGNALS)}
-    return _from_states(sc, "fast", t, X, sig, PSI)
+    result = _from_states(sc, "fast", t, X, sig, PSI)
+    result.extra["steps_redone"] = int(n_redone)  # for their error estimate (engine.integrate)
+    return result
 
 
 def _simulate_blocks(sc: Scenario) -> Result:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import control as ct
 import numpy as np
 import pytest
@@ -50,6 +52,51 @@ def test_substeps_at_velocity_reversals_matter(cached_run):
     err_plain = np.max(np.abs(plain.theta_hat[-1] - ref.theta_hat[-1]))
     err_refined = np.max(np.abs(refined.theta_hat[-1] - ref.theta_hat[-1]))
     assert err_refined < 0.1 * err_plain
+
+
+def test_error_estimate_of_a_step_falls_as_h_to_the_fourth():
+    """The embedded estimate h/6 (k4 - k5) is the local error of a third-order method."""
+    sc = sl.scenarios.get("sim-a")
+    model = sl.engine.pack(sc).model()
+    x = sl.engine.initial_state(sc)
+    n, p = x.size, sc.n_params
+    work = (np.empty(p), np.empty(p)) + tuple(np.empty(n) for _ in range(6))
+    errs = [
+        sl.engine.rk4_step(0.0, x, h, np.empty(n), model, work, False) for h in (4e-4, 2e-4, 1e-4)
+    ]
+    ratios = np.array(errs[:-1]) / np.array(errs[1:])
+    assert np.all((ratios > 10) & (ratios < 24)), ratios
+
+
+def test_steps_stop_at_the_projection_bound(cached_run):
+    """sim-b's gradient law drives theta_hat onto theta_min: it must never go below it."""
+    r = cached_run("sim-b", law="gradient")
+    assert r.theta_hat[:, -1].min() >= r.scenario.theta_min
+    on_it = r.theta_hat[:, -1] == r.scenario.theta_min
+    near_it = r.theta_hat[:, -1] < 1.01 * r.scenario.theta_min
+    assert np.mean(on_it) > 0.05 and np.mean(near_it) > 0.5  # it does slide along it
+
+
+def test_error_control_keeps_a_stiff_run_converged(cached_run):
+    """On the bound the control is ~500 V and the loop has modes at ~1e4 rad/s.
+
+    The default step, redone where its error estimate asks, is within 1e-3 of a run at a
+    quarter of the step; without the error control the same step diverges.
+    """
+    coarse = cached_run("sim-b", law="gradient")
+    fine = cached_run("sim-b", law="gradient", rk4_step=coarse.scenario.rk4_step / 4)
+    assert coarse.extra["steps_redone"] > 0
+    assert np.max(np.abs(coarse.theta_hat[-1] - fine.theta_hat[-1])) < 1e-3
+    with pytest.raises(sl.SimulationDiverged):
+        cached_run("sim-b", law="gradient", rk4_tol=math.inf)
+
+
+def test_error_control_leaves_the_papers_runs_alone(cached_run):
+    """Where the fixed step is already converged, (almost) no step is redone."""
+    for name in ("sim-a", "sim-b"):
+        r = cached_run(name, law="proposed")
+        n_steps = round(r.scenario.t_final / r.scenario.rk4_step)
+        assert r.extra["steps_redone"] < 1e-3 * n_steps
 
 
 @pytest.mark.slow

@@ -50,6 +50,7 @@ def test_reduced_basis_has_five_parameters():
         (lambda: sl.scenarios.get("sim-a", t_final=-1.0), ["t_final=-1.0"]),
         (lambda: sl.scenarios.get("sim-a", jump_time=-3.0), ["jump_time=-3.0"]),
         (lambda: sl.scenarios.get("sim-a", sample_dt=0.0), ["sample_dt=0.0"]),
+        (lambda: sl.scenarios.get("sim-a", rk4_tol=0.0), ["rk4_tol=0.0", "> 0"]),
         (lambda: sl.scenarios.get("sim-a", stiffness=1.0), ["stiffness", "known fields"]),
         (lambda: sl.scenarios.get("sim-a", jump={"mass": 2.0}), ["mass", "J"]),
     ],

@@ -157,6 +157,20 @@ def project_lower(theta_hat: np.ndarray, rate: np.ndarray, index: int, bound: fl
 
 
 @kernel
+def project_sample(theta_hat: np.ndarray, index: int, bound: float) -> None:
+    """Projection of a state onto the admissible set: ``theta_hat[index] = max(., bound)``.
+
+    The continuous projection (:func:`project_lower`) keeps the exact solution on
+    ``theta_hat[index] >= bound``; a step of finite length can still end a fraction of
+    that step below it (a forward Euler sample of the discrete controller, an RK4 step
+    of the fast engine that crosses the bound). This puts the estimate back on the set,
+    where the continuous projection keeps it.
+    """
+    if theta_hat[index] < bound:
+        theta_hat[index] = bound
+
+
+@kernel
 def adaptation_rate(
     law: int,
     gamma: np.ndarray,
