@@ -1,9 +1,9 @@
 """Refinement study behind the default solver settings.
 
-``python benchmarks/convergence.py`` halves the fast engine's RK4 step (and, with
-``--blocks``, tightens the blocks engine's RK45 tolerances) and prints how far
-Theta_hat(t_final) moves. The defaults are converged when halving moves it less than 1e-4
-(the same criterion ``tests/test_engines.py`` asserts for the defaults).
+``python benchmarks/convergence.py`` halves the fast engine's RK4 step, tightens its error
+tolerance ``rk4_tol`` (and, with ``--blocks``, the blocks engine's RK45 tolerances) and
+prints how far Theta_hat(t_final) moves. The defaults are converged when halving moves it
+less than 1e-4 (the criterion ``tests/test_engines.py`` asserts for the paper's runs).
 """
 
 from __future__ import annotations
@@ -40,7 +40,18 @@ def main() -> None:
         ]
         cols = "".join(f"{moved(a, b):16.1e}" for a, b in zip(runs, runs[1:], strict=False))
         print(f"  {name + ' ' + law:22s}{cols}", flush=True)
-    print("  (sim-b gradient drifts under noise: its estimates are not a well-posed target)")
+    print("\nerror control: max |Theta_hat(15; rk4_tol) - Theta_hat(15; rk4_tol/10)|, h = 2e-4")
+    for name, law in (("sim-b", "gradient"), ("sim-b", "finite-time")):
+        runs = {
+            tol: sl.simulate(sl.scenarios.get(name, law=law, rk4_tol=tol, sample_dt=2e-3))
+            for tol in (1e-3, 1e-4, 1e-5, 1e-6)
+        }
+        cols = "".join(
+            f"  {a:.0e}->{b:.0e}: {moved(runs[a], runs[b]):.1e}"
+            for a, b in zip(runs, list(runs)[1:], strict=False)
+        )
+        redone = ", ".join(f"{r.extra['steps_redone']}" for r in runs.values())
+        print(f"  {name + ' ' + law:22s}{cols}   (steps redone: {redone} of 75000)", flush=True)
     if args.substeps:
         print("\nwithout sub-steps at q_dot = 0 (refine_substeps=1), same table for sim-a proposed")
         runs = [

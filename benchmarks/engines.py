@@ -146,22 +146,15 @@ def main() -> None:
 def agree(name: str, law: str) -> str:
     """One row of table 5: fast against blocks at t = 15 s, same scenario and noise."""
     s = sl.scenarios.get(name, law=law)
-    note = ""
     try:
-        try:
-            f, tf = timed(sl.simulate, s)
-        except sl.SimulationDiverged as exc:  # numerical? the step halved says
-            note = f"; fast diverged at h = {s.rk4_step:g} ({exc.time:.3g} s), "
-            s = s.replace(rk4_step=s.rk4_step / 2)
-            note += f"run at h = {s.rk4_step:g}"
-            f, tf = timed(sl.simulate, s)
+        f, tf = timed(sl.simulate, s)
         b, tb = timed(sl.simulate, s, "blocks")
     except sl.SimulationDiverged as exc:
-        return f"   {name} {law:12s} diverged: {exc}{note}"
+        return f"   {name} {law:12s} diverged: {exc}"
     diff = np.max(np.abs(f.theta_hat[-1] - b.theta_hat[-1]))
     return (
         f"   {name} {law:12s} {diff:9.2e}   (fast {tf:.2f} s, blocks {tb:.1f} s, "
-        f"{tb / tf:.0f}x{note})"
+        f"{tb / tf:.0f}x; fast redid {f.extra['steps_redone']} steps for their error)"
     )
 
 
