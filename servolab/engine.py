@@ -226,24 +226,20 @@ def closed_loop_rate(t, t_hold, x, dx, model, psi, H1):
 
 
 @engine_function
-def rk4_step(t, x, h, xnew, model, work, have_k1):
+def rk4_step(t, x, h, xnew, model, work):
     """One classical Runge-Kutta step of :func:`closed_loop_rate` from ``x`` into ``xnew``.
 
-    Returns an estimate of the step's local error: the embedded third-order solution
-    that shares the four stages and the rate at the end, ``k5 = f(t + h, xnew)``
-    (first same as last), differs from RK4 by ``h/6 (k4 - k5)``. The estimate is the
-    largest of its entries over the plant and Theta_hat, each relative to
-    ``1 + |x_i|``: the signals a run reports. It is conservative (it bounds the error
-    of the third-order solution, not the smaller one of RK4).
+    Returns an estimate of the step's local error, free of charge: the midpoint solution
+    ``x + h k2`` shares the stages and is second-order, so ``h/6 (k1 - 4 k2 + 2 k3 + k4)``
+    (RK4 minus midpoint) is its local error, O(h^3). The estimate is the largest entry of
+    it over the plant and Theta_hat, each relative to ``1 + |x_i|``: the signals a run
+    reports. It is conservative: RK4's own error is smaller by a factor O(h).
 
-    ``work`` = (psi, H1, k1, k2, k3, k4, xs, k5) are preallocated buffers; with
-    ``have_k1`` the caller has put f(t, x) in ``k1`` already (the ``k5`` of the
-    previous step, when no held input changed in between).
+    ``work`` = (psi, H1, k1, k2, k3, k4, xs) are preallocated buffers.
     """
-    psi, H1, k1, k2, k3, k4, xs, k5 = work
+    psi, H1, k1, k2, k3, k4, xs = work
     n = x.shape[0]
-    if not have_k1:
-        closed_loop_rate(t, t, x, k1, model, psi, H1)
+    closed_loop_rate(t, t, x, k1, model, psi, H1)
     for i in range(n):
         xs[i] = x[i] + 0.5 * h * k1[i]
     closed_loop_rate(t + 0.5 * h, t, xs, k2, model, psi, H1)
@@ -255,16 +251,15 @@ def rk4_step(t, x, h, xnew, model, work, have_k1):
     closed_loop_rate(t + h, t, xs, k4, model, psi, H1)
     for i in range(n):
         xnew[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    closed_loop_rate(t + h, t, xnew, k5, model, psi, H1)
     n_plant, p = model[0][I_NPLANT], model[0][I_P]
     i_th = n_plant + 1 + 2 * p + p * p
     err = 0.0
-    for i in range(n):
-        if i < n_plant or i_th <= i < i_th + p:
-            e = abs(h / 6.0 * (k4[i] - k5[i])) / (1.0 + abs(x[i]))
-            if not e <= err:  # a NaN wins too
-                err = e
-    return err
+    for i in range(n_plant + p):
+        j = i if i < n_plant else i_th + i - n_plant
+        e = abs(k1[j] - 4.0 * k2[j] + 2.0 * k3[j] + k4[j]) / (1.0 + abs(x[j]))
+        if not e <= err:  # a NaN wins too
+            err = e
+    return h / 6.0 * err
 
 
 #: Splits of one step at the projection bound before the rest of it is clamped.
@@ -274,7 +269,7 @@ MAX_SUBSTEPS = 64
 
 
 @engine_function
-def projected_step(t, x, h, xnew, model, work, xa, have_k1):
+def projected_step(t, x, h, xnew, model, work, xa):
     """:func:`rk4_step` that stops where theta_hat[-1] meets the bound of its projection.
 
     With the projection on, the exact solution slides along theta_hat[-1] = theta_min
@@ -286,48 +281,33 @@ def projected_step(t, x, h, xnew, model, work, xa, have_k1):
     (:func:`~servolab.kernels.laws.project_sample`) and the step goes on from it.
     ``xa`` is a work buffer.
 
-    Returns
-    -------
-    tuple
-        ``(err, plain)``: the error estimate of the whole step (:func:`rk4_step`) and
-        whether the step was taken whole, so that ``k5`` in ``work`` is f at ``xnew``.
+    Returns the error estimate of the whole step (:func:`rk4_step`).
     """
-    err = rk4_step(t, x, h, xnew, model, work, have_k1)
+    err = rk4_step(t, x, h, xnew, model, work)
     ints, epar = model[0], model[2]
     if ints[I_PROJECTION] == 0:
-        return err, True
+        return err
     n_plant, p = ints[I_NPLANT], ints[I_P]
     i_th = n_plant + 1 + 2 * p + p * p
     k = i_th + p - 1
     bound = epar[E_THMIN]
     if xnew[k] >= bound:
-        return err, True
+        return err
     xa[:] = x
     done = 0.0
     for _ in range(MAX_SPLITS):
         if xa[k] <= bound:
             break
         part = (h - done) * (xa[k] - bound) / (xa[k] - xnew[k])
-        rk4_step(t + done, xa, part, xnew, model, work, False)
+        rk4_step(t + done, xa, part, xnew, model, work)
         lk.project_sample(xnew[i_th : i_th + p], p - 1, bound)
         done += part
         xa[:] = xnew
-        rk4_step(t + done, xa, h - done, xnew, model, work, False)
+        rk4_step(t + done, xa, h - done, xnew, model, work)
         if xnew[k] >= bound:
-            return err, False
+            return err
     lk.project_sample(xnew[i_th : i_th + p], p - 1, bound)
-    return err, False
-
-
-@engine_function
-def same_held_inputs(t0, t1, model):
-    """Whether every held input (measurement noise, parameter jump) is equal at t0 and t1."""
-    epar, noise = model[2], model[12]
-    if (t0 >= epar[E_TJUMP]) != (t1 >= epar[E_TJUMP]):
-        return False
-    return pk.held_sample(t0, noise, epar[E_NOISE_DT]) == pk.held_sample(
-        t1, noise, epar[E_NOISE_DT]
-    )
+    return err
 
 
 @engine_function
@@ -340,7 +320,7 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, tol, model):
     - ``n_sub`` sub-steps where it starts or ends with |q_dot| < ``band``, or q_dot
       changes sign across it: there the plant's sgn(q_dot) friction jumps and
       tanh(b3 q_dot) of the regressor is steep (see ``benchmarks/convergence.py``);
-    - ``ceil((err / tol)^(1/4))`` sub-steps (at most ``MAX_SUBSTEPS``) where its error
+    - ``ceil((err / tol)^(1/3))`` sub-steps (at most ``MAX_SUBSTEPS``) where its error
       estimate ``err`` (:func:`rk4_step`) is above ``tol``: where the loop is locally
       much faster than the grid, as when an estimate of theta drifts onto its
       projection bound and the control becomes large.
@@ -363,13 +343,11 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, tol, model):
     S = np.empty((n_out, 5))
     PSI = np.empty((n_out, p))
     psi = np.empty(p)
-    k1, k5 = np.empty(n), np.empty(n)
-    work = (psi, np.empty(p), k1, np.empty(n), np.empty(n), np.empty(n), np.empty(n), k5)
+    work = (psi, np.empty(p), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
     xn = np.empty(n)
     xm = np.empty(n)
     xa = np.empty(n)
     x = x0.copy()
-    have_k1 = False
     n_redone = 0
     j = 0
     for step in range(n_steps + 1):
@@ -382,27 +360,22 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, tol, model):
             j += 1
         if step == n_steps:
             break
-        err, plain = projected_step(t, x, h, xn, model, work, xa, have_k1)
+        err = projected_step(t, x, h, xn, model, work, xa)
         m_sub = 1
         if n_sub > 1 and (abs(x[1]) < band or abs(xn[1]) < band or x[1] * xn[1] < 0.0):
             m_sub = n_sub
         if not err <= tol:
             n_redone += 1
             m_err = MAX_SUBSTEPS
-            if err < tol * MAX_SUBSTEPS**4:
-                m_err = int(math.ceil((err / tol) ** 0.25))
+            if err < tol * MAX_SUBSTEPS**3:
+                m_err = int(math.ceil((err / tol) ** (1.0 / 3.0)))
             m_sub = max(m_sub, m_err)
         if m_sub > 1:
             xm[:] = x
             hs = h / m_sub
-            for m in range(m_sub):  # k1 still holds f(t, x) if the whole step was plain
-                err_m, plain = projected_step(t + m * hs, xm, hs, xn, model, work, xa, plain)
+            for m in range(m_sub):
+                projected_step(t + m * hs, xm, hs, xn, model, work, xa)
                 xm[:] = xn
-                if plain:
-                    k1[:] = k5
-        have_k1 = plain and same_held_inputs(t, t + h, model)
-        if have_k1:
-            k1[:] = k5
         for i in range(n):
             v = xn[i]
             x[i] = v

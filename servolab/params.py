@@ -151,7 +151,7 @@ class Scenario:
     rk4_step: float = 2e-4
     refine_band: float = 5e-3
     refine_substeps: int = 20
-    rk4_tol: float = 1e-5
+    rk4_tol: float = 1e-4
     rtol: float = 1e-7
     atol: float = 1e-9
     max_step: float = 1e-3

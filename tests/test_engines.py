@@ -54,18 +54,20 @@ def test_substeps_at_velocity_reversals_matter(cached_run):
     assert err_refined < 0.1 * err_plain
 
 
-def test_error_estimate_of_a_step_falls_as_h_to_the_fourth():
-    """The embedded estimate h/6 (k4 - k5) is the local error of a third-order method."""
+def test_error_estimate_of_a_step_falls_as_h_cubed():
+    """h/6 (k1 - 4 k2 + 2 k3 + k4) is the local error of the midpoint rule: O(h^3)."""
     sc = sl.scenarios.get("sim-a")
     model = sl.engine.pack(sc).model()
     x = sl.engine.initial_state(sc)
-    n, p = x.size, sc.n_params
-    work = (np.empty(p), np.empty(p)) + tuple(np.empty(n) for _ in range(6))
-    errs = [
-        sl.engine.rk4_step(0.0, x, h, np.empty(n), model, work, False) for h in (4e-4, 2e-4, 1e-4)
-    ]
+    n, p, h = x.size, sc.n_params, sc.rk4_step
+    work = (np.empty(p), np.empty(p)) + tuple(np.empty(n) for _ in range(5))
+    xn = np.empty(n)
+    for step in range(2500):  # to t = 0.5 s, away from the friction jump at rest
+        sl.engine.rk4_step(step * h, x, h, xn, model, work)
+        x[:] = xn
+    errs = [sl.engine.rk4_step(0.5, x, s, xn, model, work) for s in (8e-4, 4e-4, 2e-4, 1e-4)]
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
-    assert np.all((ratios > 10) & (ratios < 24)), ratios
+    assert np.all((ratios > 7) & (ratios < 9)), ratios
 
 
 def test_steps_stop_at_the_projection_bound(cached_run):
