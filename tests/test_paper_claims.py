@@ -86,8 +86,8 @@ def test_sigma_modification_as_printed_diverges_without_projection():
 def test_sigma_modification_as_printed_with_projection_sits_on_the_bound(cached_run):
     res = cached_run("sim-a", law="sigma", sigma_target="zero")
     sc = res.scenario
-    # the projection acts on the rate, so an RK4 step may undershoot the bound a little
-    assert np.min(res.theta_hat[:, THETA]) >= 0.99 * sc.theta_min
+    # a step that crosses the bound is split there: theta_hat never undershoots it
+    assert np.min(res.theta_hat[:, THETA]) >= sc.theta_min
     assert np.median(res.theta_hat[res.t > 5, THETA]) < 2 * sc.theta_min
 
 
