@@ -33,6 +33,15 @@ def test_blocks_and_fast_engines_agree_across_the_jump_with_noise():
     assert np.max(np.abs(fast.theta_hat - blocks.theta_hat)) < 1e-3
 
 
+@pytest.mark.slow
+def test_blocks_and_fast_engines_agree_where_theta_hat_slides_on_its_bound():
+    """sim-b's gradient law: theta_hat reaches theta_min at about 0.3 s; u ~ 500 V there."""
+    sc = sl.scenarios.get("sim-b", law="gradient", t_final=0.6)
+    fast, blocks = sl.simulate(sc, "fast"), sl.simulate(sc, "blocks")
+    assert fast.theta_hat[:, -1].min() == sc.theta_min  # the window covers the bound
+    assert np.max(np.abs(fast.theta_hat - blocks.theta_hat)) < 1e-3
+
+
 @pytest.mark.parametrize(
     ("name", "law"), [("sim-a", "proposed"), ("sim-a", "finite-time"), ("sim-b", "proposed")]
 )
