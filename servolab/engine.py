@@ -176,6 +176,12 @@ def initial_state(sc: Scenario) -> np.ndarray:
 
 
 @kernel
+def theta_offset(n_plant: int, p: int) -> int:
+    """Index of Theta_hat[0] in the closed-loop state (the layout of :func:`state_layout`)."""
+    return n_plant + 1 + 2 * p + p * p
+
+
+@kernel
 def loop_signals(t, t_hold, x, model, psi):
     """Reference, measured position (with held noise) and the controller's output.
 
@@ -187,7 +193,7 @@ def loop_signals(t, t_hold, x, model, psi):
     """
     ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma, target, noise = model
     n_plant, p = ints[I_NPLANT], ints[I_P]
-    o_th = n_plant + 1 + 2 * p + p * p
+    o_th = theta_offset(n_plant, p)
     xd, xd_dot, xd_ddot = rk.sine_reference(t, epar[E_REF_A], epar[E_REF_W], epar[E_REF_OFF])
     q_meas = x[0] + pk.held_sample(t_hold, noise, epar[E_NOISE_DT])
     e1, e2, s, u = lp.control_output(
@@ -210,7 +216,7 @@ def closed_loop_rate(t, t_hold, x, dx, model, psi, H1):
     pk.plant_rate(x[:n_plant], u, pp1 if jumped else pp0, ints[I_FRICTION],
                   fp1 if jumped else fp0, dx[:n_plant])  # fmt: skip
     o = n_plant
-    i_p1, i_q1, i_th = o + 1 + p, o + 1 + p + p * p, o + 1 + 2 * p + p * p
+    i_p1, i_q1, i_th = o + 1 + p, o + 1 + p + p * p, theta_offset(n_plant, p)
     P1 = x[i_p1:i_q1].reshape((p, p))
     Q1 = x[i_q1:i_th]
     dx[o] = lp.filter_bank_rates(
@@ -252,7 +258,7 @@ def rk4_step(t, x, h, xnew, model, work):
     for i in range(n):
         xnew[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     n_plant, p = model[0][I_NPLANT], model[0][I_P]
-    i_th = n_plant + 1 + 2 * p + p * p
+    i_th = theta_offset(n_plant, p)
     err = 0.0
     for i in range(n_plant + p):
         j = i if i < n_plant else i_th + i - n_plant
@@ -288,7 +294,7 @@ def projected_step(t, x, h, xnew, model, work, xa):
     if ints[I_PROJECTION] == 0:
         return err
     n_plant, p = ints[I_NPLANT], ints[I_P]
-    i_th = n_plant + 1 + 2 * p + p * p
+    i_th = theta_offset(n_plant, p)
     k = i_th + p - 1
     bound = epar[E_THMIN]
     if xnew[k] >= bound:

@@ -63,6 +63,12 @@ def test_substeps_at_velocity_reversals_matter(cached_run):
     assert err_refined < 0.1 * err_plain
 
 
+def test_theta_offset_matches_the_state_layout():
+    for n_plant, p in ((2, 6), (3, 5), (2, 13)):
+        start = sl.engine.state_layout(n_plant, p)["theta_hat"].start
+        assert sl.engine.theta_offset(n_plant, p) == start
+
+
 def test_error_estimate_of_a_step_falls_as_h_cubed():
     """h/6 (k1 - 4 k2 + 2 k3 + k4) is the local error of the midpoint rule: O(h^3)."""
     sc = sl.scenarios.get("sim-a")
