@@ -35,10 +35,18 @@ def main() -> None:
     steps = (4e-4, 2e-4, 1e-4, 5e-5)
     print(f"  {'case':22s}" + "".join(f"{f'{h:.0e}->{h / 2:.0e}':>16s}" for h in steps[:-1]))
     for name, law in CASES:
-        runs = [
-            sl.simulate(sl.scenarios.get(name, law=law, rk4_step=h, sample_dt=2e-3)) for h in steps
-        ]
-        cols = "".join(f"{moved(a, b):16.1e}" for a, b in zip(runs, runs[1:], strict=False))
+        runs = []
+        for h in steps:
+            try:
+                sc = sl.scenarios.get(name, law=law, rk4_step=h, sample_dt=2e-3)
+            except sl.ScenarioError:  # h off the 1 ms hold of sim-b's noise
+                runs.append(None)
+                continue
+            runs.append(sl.simulate(sc))
+        cols = "".join(
+            f"{moved(a, b):16.1e}" if a and b else f"{'(off the hold)':>16s}"
+            for a, b in zip(runs, runs[1:], strict=False)
+        )
         print(f"  {name + ' ' + law:22s}{cols}", flush=True)
     print("\nerror control: max |Theta_hat(15; rk4_tol) - Theta_hat(15; rk4_tol/10)|, h = 2e-4")
     for name, law in (("sim-b", "gradient"), ("sim-b", "finite-time")):

@@ -232,11 +232,12 @@ class Scenario:
             raise ScenarioError(
                 f"rk4_tol={self.rk4_tol!r} is not allowed; it must be a number > 0 (inf allowed)"
             )
-        steps = self.sample_dt / self.rk4_step
-        if abs(steps - round(steps)) > 1e-9 * steps:
-            raise ScenarioError(
-                f"sample_dt={self.sample_dt} must be a whole multiple of rk4_step={self.rk4_step}"
-            )
+        self._on_step_grid("sample_dt", self.sample_dt, "")
+        held = ": the fast engine reads held inputs (noise, the jump) at the start of a step"
+        if self.noise_amplitude > 0:
+            self._on_step_grid("noise_dt", self.noise_dt, held)
+        if self.jump and math.isfinite(self.jump_time):
+            self._on_step_grid("jump_time", self.jump_time, held)
         if not isinstance(self.delay_samples, int) or self.delay_samples < 0:
             raise ScenarioError(f"delay_samples={self.delay_samples!r} must be an integer >= 0")
         for key, value in self.jump:
@@ -287,6 +288,13 @@ class Scenario:
             raise ScenarioError(f"sample_dt={self.sample_dt} exceeds t_final={self.t_final}")
 
     # -- derived quantities -----------------------------------------------------------
+    def _on_step_grid(self, name: str, value: float, why: str) -> None:
+        steps = value / self.rk4_step
+        if abs(steps - round(steps)) > 1e-9 * max(steps, 1.0):
+            raise ScenarioError(
+                f"{name}={value} must be a whole multiple of rk4_step={self.rk4_step}{why}"
+            )
+
     @property
     def n_params(self) -> int:
         """Length p of Theta for this basis."""

@@ -51,6 +51,11 @@ def test_reduced_basis_has_five_parameters():
         (lambda: sl.scenarios.get("sim-a", jump_time=-3.0), ["jump_time=-3.0"]),
         (lambda: sl.scenarios.get("sim-a", sample_dt=0.0), ["sample_dt=0.0"]),
         (lambda: sl.scenarios.get("sim-a", rk4_tol=0.0), ["rk4_tol=0.0", "> 0"]),
+        (
+            lambda: sl.scenarios.get("sim-b", rk4_step=4e-4, sample_dt=2e-3),
+            ["noise_dt=0.001", "rk4_step=0.0004"],
+        ),
+        (lambda: sl.scenarios.get("sim-b", jump_time=3.0001), ["jump_time=3.0001", "held"]),
         (lambda: sl.scenarios.get("sim-a", stiffness=1.0), ["stiffness", "known fields"]),
         (lambda: sl.scenarios.get("sim-a", jump={"mass": 2.0}), ["mass", "J"]),
     ],
