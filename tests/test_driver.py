@@ -88,7 +88,9 @@ def test_link_lost_when_the_device_stops_talking(emu):
 def test_corrupted_truncated_and_garbage_telemetry_is_dropped():
     faults = Faults(corrupt=0.08, truncate=0.05, garbage=0.05, seed=3)
     with Emulator(faults=faults, record=True) as emu, Rig(emu.url) as rig:
-        rig.arm()
+        # a command answers each sample that arrives; five lost in a row (p ~ 2e-4 per
+        # sample here) would trip the 50 ms watchdog, which has tests of its own
+        rig.arm(watchdog_ms=500)
         got = []
         for _ in range(250):
             s = rig.read(latest=False)
@@ -109,7 +111,7 @@ def test_corrupted_truncated_and_garbage_telemetry_is_dropped():
 
 def test_corrupted_truncated_and_garbage_commands_are_dropped(emu):
     with Rig(emu.url) as rig:
-        rig.arm()
+        rig.arm(watchdog_ms=500)  # 5 reads without a valid command would race the 50 ms one
         s = rig.read()
         rig.write(2.0, s.seq)
         _wait_for(lambda: emu.firmware.output == 2.0)
