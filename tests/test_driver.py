@@ -20,6 +20,9 @@ from servolab.hardware import protocol as pr
 # 50 ms + one period; link timeout 20 periods); the margin covers a loaded 2-core CI
 # machine, where we measured a plain 10 ms `select` loop waking up to 80 ms late.
 MARGIN = 0.15
+# Tests whose subject is not the watchdog arm it at CALM_WATCHDOG_MS: a host process
+# descheduled for more than 50 ms on a loaded CI machine would trip the default first.
+CALM_WATCHDOG_MS = 500
 
 
 def _wait_for(condition, timeout: float = 2.0) -> None:
@@ -41,7 +44,7 @@ def test_units_limits_and_flags(emu):
         assert "10000 counts/rev" in rig.describe() and "50 ms" in rig.describe()
         assert rig.rad_per_count == pytest.approx(2 * math.pi / 10000)
         assert rig.u_limit == 10.0 and rig.period == pytest.approx(0.01)
-        rig.arm()
+        rig.arm(watchdog_ms=CALM_WATCHDOG_MS)
         s = rig.read()
         assert rig.write(50.0, s.seq) == 10.0  # clamped by the host
         rig._send(pr.Command(s.seq, 20000).frame())  # and by the device, whatever it gets
@@ -60,7 +63,7 @@ def test_units_limits_and_flags(emu):
 def test_safe_stop_on_exception_and_ctrl_c(emu):
     for exc in (RuntimeError("boom"), KeyboardInterrupt()):
         with pytest.raises(type(exc)), Rig(emu.url) as rig:
-            rig.arm()
+            rig.arm(watchdog_ms=CALM_WATCHDOG_MS)
             for _ in range(5):
                 rig.write(4.0, rig.read().seq)
             _wait_for(lambda: emu.firmware.output == 4.0)
@@ -72,7 +75,7 @@ def test_safe_stop_on_exception_and_ctrl_c(emu):
 
 def test_link_lost_when_the_device_stops_talking(emu):
     with Rig(emu.url) as rig:
-        rig.arm()
+        rig.arm(watchdog_ms=CALM_WATCHDOG_MS)
         for _ in range(10):
             rig.write(0.5, rig.read().seq)
         emu.faults.mute = True
@@ -90,7 +93,7 @@ def test_corrupted_truncated_and_garbage_telemetry_is_dropped():
     with Emulator(faults=faults, record=True) as emu, Rig(emu.url) as rig:
         # a command answers each sample that arrives; five lost in a row (p ~ 2e-4 per
         # sample here) would trip the 50 ms watchdog, which has tests of its own
-        rig.arm(watchdog_ms=500)
+        rig.arm(watchdog_ms=CALM_WATCHDOG_MS)
         got = []
         for _ in range(250):
             s = rig.read(latest=False)
@@ -111,7 +114,7 @@ def test_corrupted_truncated_and_garbage_telemetry_is_dropped():
 
 def test_corrupted_truncated_and_garbage_commands_are_dropped(emu):
     with Rig(emu.url) as rig:
-        rig.arm(watchdog_ms=500)  # 5 reads without a valid command would race the 50 ms one
+        rig.arm(watchdog_ms=CALM_WATCHDOG_MS)
         s = rig.read()
         rig.write(2.0, s.seq)
         _wait_for(lambda: emu.firmware.output == 2.0)

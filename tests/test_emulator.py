@@ -18,6 +18,9 @@ from servolab.hardware import protocol as pr
 from servolab.hardware.emulator import EmulatedPlant, Firmware
 
 T = 0.01
+# Tests whose subject is not the watchdog arm it at CALM_WATCHDOG_MS: a host process
+# descheduled for more than 50 ms on a loaded CI machine would trip the default first.
+CALM_WATCHDOG_MS = 500
 
 
 def _telemetry(frame: bytes) -> pr.Telemetry:
@@ -235,7 +238,7 @@ def test_emulator_outlives_a_host_that_disconnects():
     with Emulator() as emu:
         for _ in range(3):
             with Rig(emu.url) as rig:
-                rig.arm()
+                rig.arm(watchdog_ms=CALM_WATCHDOG_MS)
                 s = rig.read()
                 rig.write(1.0, s.seq)
                 assert rig.read().u_applied == pytest.approx(1.0)
@@ -257,7 +260,7 @@ def test_emulator_over_a_pty():
         for _ in range(2):  # a second host on the same device after the first closed it
             with Rig(path) as rig:
                 assert rig.url == path
-                rig.arm()
+                rig.arm(watchdog_ms=CALM_WATCHDOG_MS)
                 s = rig.read()
                 rig.write(-0.5, s.seq)
                 t0 = time.perf_counter()
@@ -271,7 +274,7 @@ def test_emulator_over_a_pty():
 
 def test_emulator_homes_the_table_on_hello():
     with Emulator() as emu, Rig(emu.url) as rig:
-        rig.arm()
+        rig.arm(watchdog_ms=CALM_WATCHDOG_MS)
         for _ in range(30):
             s = rig.read()
             rig.write(5.0, s.seq)

@@ -26,6 +26,9 @@ from servolab.hardware.runner import LOG_COLUMNS
 # period, link lost 20 periods, exit within 2 s): a loaded 2-core CI machine, where a
 # plain 10 ms `select` loop was measured waking up to 80 ms late.
 MARGIN = 0.15
+# Tests whose subject is not the watchdog arm it at CALM_WATCHDOG_MS: a host process
+# descheduled for more than 50 ms on a loaded CI machine would trip the default first.
+CALM_WATCHDOG_MS = 500
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 
@@ -86,7 +89,13 @@ def test_exp1_proposed_tracks_better_than_pid_on_the_emulator(tmp_path):
     def one(law, url):
         try:
             results[law] = run(
-                "exp-1", law, url, 8.0, tmp_path / f"{law}.csv", watchdog_ms=500, link_timeout=1.0
+                "exp-1",
+                law,
+                url,
+                8.0,
+                tmp_path / f"{law}.csv",
+                watchdog_ms=CALM_WATCHDOG_MS,
+                link_timeout=1.0,
             )
         except Exception as exc:  # noqa: BLE001 - reported below
             errors.append(exc)
@@ -136,6 +145,8 @@ def test_emulator_killed_mid_run_then_restarted(tmp_path):
         "30",
         "--log",
         str(log),
+        "--watchdog-ms",
+        str(CALM_WATCHDOG_MS),  # the subject is the lost link
         "--quiet",
     )
     try:
@@ -171,7 +182,7 @@ def test_device_stops_talking(tmp_path):
         timer.start()
         t0 = time.perf_counter()
         with pytest.raises(LinkLost, match="no telemetry") as info:
-            run("exp-1", "proposed", emu.url, 10.0, log)
+            run("exp-1", "proposed", emu.url, 10.0, log, watchdog_ms=CALM_WATCHDOG_MS)
         muted = time.perf_counter() - t0 - 1.0
         timer.join()
     stats = info.value.stats
@@ -225,6 +236,8 @@ def test_ctrl_c_stops_safely_and_keeps_the_log(tmp_path):
             "30",
             "--log",
             str(log),
+            "--watchdog-ms",
+            str(CALM_WATCHDOG_MS),  # the subject is Ctrl-C
             "--quiet",
         )
         try:
