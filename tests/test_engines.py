@@ -163,6 +163,7 @@ def test_plant_block_can_be_driven_by_a_users_own_controller():
         ],
         inplist=[],
         outlist=["q", "u"],
+        ignore_outputs=["reference.qd_ref", "reference.qdd_ref"],  # a PD needs only q_ref
     )
     resp = ct.input_output_response(loop, np.linspace(0, 3, 301), 0.0, [0.0, 0.0])
     q_end = resp.outputs[0][-1]
