@@ -11,18 +11,11 @@ import socket
 import time
 
 import pytest
+from hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
 from servolab import hardware
 from servolab.hardware import DeviceError, Emulator, Faults, LinkLost, Rig, WatchdogTripped
 from servolab.hardware import protocol as pr
-
-# Timing margin of the fault deadlines. The bounds themselves are the protocol's (watchdog
-# 50 ms + one period; link timeout 20 periods); the margin covers a loaded 2-core CI
-# machine, where we measured a plain 10 ms `select` loop waking up to 80 ms late.
-MARGIN = 0.15
-# Tests whose subject is not the watchdog arm it at CALM_WATCHDOG_MS: a host process
-# descheduled for more than 50 ms on a loaded CI machine would trip the default first.
-CALM_WATCHDOG_MS = 500
 
 
 def _wait_for(condition, timeout: float = 2.0) -> None:

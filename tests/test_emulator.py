@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from hardware_timing import CALM_WATCHDOG_MS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
@@ -18,9 +19,6 @@ from servolab.hardware import protocol as pr
 from servolab.hardware.emulator import EmulatedPlant, Firmware
 
 T = 0.01
-# Tests whose subject is not the watchdog arm it at CALM_WATCHDOG_MS: a host process
-# descheduled for more than 50 ms on a loaded CI machine would trip the default first.
-CALM_WATCHDOG_MS = 500
 
 
 def _telemetry(frame: bytes) -> pr.Telemetry:
