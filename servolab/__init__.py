@@ -4,7 +4,7 @@ Quick use::
 
     import servolab as sl
     sc = sl.scenarios.get("sim-a", law="proposed")
-    res = sl.simulate(sc)            # engine="fast" (compiled) or "blocks" (python-control)
+    res = sl.simulate(sc)   # engine="fast" (compiled), "blocks" (python-control), "sampled"
     res.theta_hat[-1], res.pe_margin[-1]
 """
 
@@ -32,7 +32,20 @@ __all__ = [
 
 #: Submodules loaded on first use: ``blocks`` imports python-control, which imports
 #: scipy.signal and matplotlib (1.2 s of the 1.4 s an eager ``import servolab`` took).
-_LAZY = ("blocks", "analysis", "discrete", "experiments", "hardware", "plots", "reproduce")
+_LAZY = (
+    "blocks",
+    "analysis",
+    "digital",
+    "engine",
+    "experiments",
+    "hardware",
+    "iosys",
+    "model",
+    "plots",
+    "reproduce",
+    "sampled",
+    "sampled_blocks",
+)
 
 
 def __getattr__(name: str):

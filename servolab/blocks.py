@@ -1,11 +1,11 @@
 """python-control blocks of the closed loop, joined by name with ``ct.interconnect``.
 
-Each function returns a ``ct.NonlinearIOSystem`` whose update and output functions
-unpack python-control's ``params`` dict and call the kernels; none restates the maths.
-Signals (SI units)::
+Each function returns a ``ct.NonlinearIOSystem`` whose update and output functions read
+the block's ``params`` and call the kernels; none restates the maths. Signals (SI
+units)::
 
     reference  -> q_ref, qd_ref, qdd_ref
-    plant      u -> q, qdot                          (q is the measured position)
+    plant      u[, Td][, noise] -> q, qdot              (q is the measured position)
     controller q, qdot, q_ref, qd_ref, qdd_ref, theta_hat[i] -> u, s
     filters    q, qdot, u -> psi[i], psi_f[i], P1[k], Q1[i], y_f   (P1 row major, k = i p + j)
     estimator  s, psi[i], psi_f[i], P1[k], Q1[i], y_f -> theta_hat[i]
@@ -13,21 +13,39 @@ Signals (SI units)::
 Any block can be replaced by a user's own system with the same signal names, e.g.
 ``ct.interconnect([my_controller, sl.blocks.plant(), ...], ...)``.
 
-python-control merges the ``params`` of all blocks of an interconnection (and lets the
-merged values override each block's own), so every key below is either unique to one
-block or shared with the same meaning (the basis settings of filters and controller).
+Parameters
+----------
+A block's ``params`` are the scenario's values under their field names (the paper's
+symbols: ``J``, ``KE``, ``KT``, ``Ra``, ``Tl``, ``Tc``, ``B``, ``beta``, ``Lambda``,
+``k1``, ``k2``, ``k``, ``l``, ``kappa``, ``gamma``, ``theta0``, ...; :data:`PARAMS`
+lists them per block, ``book/api.md`` with units). As in python-control, a value can be
+overridden per call, ``ct.input_output_response(sys, T, U, X0, params={"J": 0.125})``,
+or per interconnection, ``ct.interconnect(..., params=...)``; python-control merges the
+params of every block, and a key means the same in every block that has it. A new value
+is validated as a :class:`~servolab.params.Scenario` field would be (a bad one raises
+:class:`~servolab.errors.ScenarioError`), and the scenario is packed once per simulation
+(:mod:`servolab.model`), not at every call of the right-hand side. A key that no block
+of a servolab block or closed loop knows raises :class:`~servolab.errors.ScenarioError`
+naming it (in your own ``ct.interconnect`` of servolab blocks python-control passes
+every block the keys of all of them, so there the check is python-control's: none).
+What sets the size of a block (the basis and its RBF centres, the controller, the
+armature model ``La > 0``) is fixed when the block is built: pass it to
+:func:`servolab.scenarios.get`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import control as ct
 import numpy as np
 
-from servolab import engine
+from servolab import model as md
+from servolab.errors import ScenarioError
+from servolab.iosys import SGN_BAND, ServoBlock, ServoLoop
+from servolab.iosys import block_model as _model
 from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk
-from servolab.kernels import friction as frk
-from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import plant as pk
 from servolab.kernels import reference as rk
@@ -36,6 +54,28 @@ from servolab.params import Scenario
 from servolab.scenarios import get as _get
 
 SUBSYSTEMS = ("reference", "plant", "filters", "estimator", "controller")
+#: The scenario fields each block takes as ``params``.
+PARAMS = {
+    "reference": ("ref_amplitude", "ref_omega", "ref_offset"),
+    "plant": (
+        "J", "KE", "KT", "Ra", "Tl", "Td", "friction", "Tc", "B", "Ts", "vs",
+        "friction_width", "plant_alpha", "beta", "ripple_amplitude", "ripple_periods",
+        "jump_time", "jump", "noise_amplitude", "noise_dt", "seed",
+    ),
+    "filters": ("k", "l", "beta", "rbf_widths"),
+    "estimator": (
+        "law", "gamma", "kappa", "theta0", "sigma_target", "ft_delta", "projection",
+        "theta_min",
+    ),
+    "controller": (
+        "Lambda", "k1", "k2", "switch_width", "theta_floor", "kp", "ki", "kd", "u_limit",
+        "beta", "rbf_widths",
+    ),
+}  # fmt: skip
+#: Signals ``closed_loop(sc, inputs=...)`` can take from outside.
+LOOP_INPUTS = ("q_ref", "qd_ref", "qdd_ref", "Td", "noise")
+#: Friction width [rad/s] of a plant block built for your own loop (see :func:`plant`).
+BLOCK_FRICTION_WIDTH = 1e-3
 
 
 def _default(sc: Scenario | None) -> Scenario:
@@ -46,82 +86,129 @@ def _vec(name: str, n: int) -> list[str]:
     return [f"{name}[{i}]" for i in range(n)]
 
 
-def _basis_params(sc: Scenario) -> dict:
-    return {
-        "basis": xk.CODES[sc.basis],
-        "beta": np.asarray(sc.beta, dtype=float),
-        "centers": np.asarray(sc.rbf_centers, dtype=float).reshape(-1, 2),
-        "widths": np.asarray(sc.rbf_widths, dtype=float),
-    }
-
-
 # -- reference ------------------------------------------------------------------------
 def _reference_output(t, x, u, params):
-    return rk.sine_reference(t, params["ref_amplitude"], params["ref_omega"], params["ref_offset"])
+    e = _model(params).epar
+    return rk.sine_reference(t, e[md.E_REF_A], e[md.E_REF_W], e[md.E_REF_OFF])
 
 
-def reference(sc: Scenario | None = None, name: str = "reference") -> ct.NonlinearIOSystem:
-    """Static block: the desired trajectory and its two derivatives."""
-    sc = _default(sc)
-    return ct.nlsys(
-        None,
-        _reference_output,
-        inputs=[],
-        outputs=["q_ref", "qd_ref", "qdd_ref"],
-        name=name,
-        params={
-            "ref_amplitude": sc.ref_amplitude,
-            "ref_omega": sc.ref_omega,
-            "ref_offset": sc.ref_offset,
-        },
-    )
+def reference(sc: Scenario | None = None, name: str = "reference") -> ServoBlock:
+    """Static block: the desired trajectory x_d and its two derivatives.
+
+    Outputs ``q_ref`` [rad], ``qd_ref`` [rad/s], ``qdd_ref`` [rad/s^2];
+    params ``ref_amplitude`` [rad], ``ref_omega`` [rad/s], ``ref_offset`` [rad].
+    """
+    return ServoBlock(None, _reference_output, scenario=_default(sc),
+                      fields=PARAMS["reference"], inputs=[],
+                      outputs=["q_ref", "qd_ref", "qdd_ref"], name=name)  # fmt: skip
 
 
 # -- plant ----------------------------------------------------------------------------
+def _plant_arrays(t, u, params):
+    """The plant and friction arrays at ``t`` (the jump), with the ``Td`` input added."""
+    m = _model(params)
+    jumped = t >= m.epar[md.E_TJUMP]
+    pp = m.pp1 if jumped else m.pp0
+    if params["_td_input"] is not None:
+        pp = pp.copy()
+        pp[pk.TD] += float(u[params["_td_input"]])
+    return pp, m.fp1 if jumped else m.fp0, int(m.ints[md.I_FRICTION])
+
+
 def _plant_update(t, x, u, params):
-    jumped = t >= params["jump_time"]
+    pp, fp, code = _plant_arrays(t, u, params)
     dx = np.empty(x.shape[0])
-    pk.plant_rate(
-        x,
-        float(u[0]),
-        params["pp_jump"] if jumped else params["pp"],
-        params["friction"],
-        params["fp_jump"] if jumped else params["fp"],
-        dx,
-    )
+    pk.plant_rate(x, float(u[0]), pp, code, fp, dx)
     return dx
 
 
 def _plant_output(t, x, u, params):
-    return np.array([x[0] + pk.held_sample(t, params["noise"], params["noise_dt"]), x[1]])
+    m = _model(params)
+    q = x[0] + pk.held_sample(t, m.noise, m.epar[md.E_NOISE_DT])
+    if params["_noise_input"] is not None:
+        q += float(u[params["_noise_input"]])
+    return np.array([q, x[1]])
 
 
-def plant(sc: Scenario | None = None, name: str = "plant") -> ct.NonlinearIOSystem:
-    """The turntable servo (3) (or (1) when ``sc.La > 0``); input ``u`` [V].
+def plant(
+    sc: Scenario | None = None,
+    name: str = "plant",
+    *,
+    inputs: Sequence[str] = ("u",),
+    friction_width: float | None = None,
+) -> ServoBlock:
+    """The turntable servo (3) (or (1) when ``sc.La > 0``).
 
-    Outputs ``q`` [rad] (measured: with the scenario's held noise) and ``qdot`` [rad/s].
-    The parameter jump of section V-B happens at ``params['jump_time']``.
+    Parameters
+    ----------
+    sc : Scenario, optional
+        Default the paper's sim-a.
+    name : str
+        The block's name.
+    inputs : sequence of str
+        ``"u"`` [V] and optionally ``"Td"``, a disturbance torque [N m] added to the
+        scenario's constant ``Td``, and ``"noise"`` [rad], added to the measured ``q``.
+    friction_width : float, optional
+        Width w [rad/s] of the plant's sgn(qdot) as tanh(qdot / w). Default: the
+        scenario's own width if it has one, else :data:`BLOCK_FRICTION_WIDTH` = 1e-3.
+        The exact sgn (``friction_width=0``, the paper's plant, which
+        :func:`closed_loop` and the blocks engine use) makes python-control's adaptive
+        solvers crawl wherever the table sticks: a loop that holds it at rest can run
+        for minutes. With w = 1e-3 the friction settles within 0.1 % of Tc once
+        |qdot| > 4e-3 rad/s; the price is a creep of the stuck table at
+        |qdot| = w atanh(F / Tc) < w for a net torque |F| < Tc, and, in the paper's runs,
+        changes of Theta_hat(15) up to 1e-2 (measured with the fast engine; 1.6e-4 with
+        w = 1e-4): use it for your own loops, not to reproduce the paper.
+
+    Notes
+    -----
+    Outputs ``q`` [rad] (measured: with the scenario's held noise) and ``qdot``
+    [rad/s]; states ``q``, ``qdot`` (and ``i_a`` [A]). The parameter jump of section V-B
+    happens at ``jump_time``. Params: ``J`` [kg m^2], ``KE`` [V s/rad], ``KT`` [N m/A],
+    ``Ra`` [ohm], ``Tl``, ``Td``, ``Tc``, ``Ts`` [N m], ``B`` [N m s/rad], ``vs``,
+    ``friction_width`` [rad/s], ``plant_alpha`` (a1, a2, a3 of (4)), ``beta`` (of (4)),
+    ``ripple_amplitude`` [N m], ``ripple_periods``, ``jump_time`` [s], ``jump``,
+    ``noise_amplitude`` [rad], ``noise_dt`` [s], ``seed``.
+
+    **The sticking band.** With the exact sgn every voltage that the friction can
+    hold, |K1 u - Tl - Td| <= Tc with K1 = KT/Ra, is an equilibrium at rest: for sim-a
+    u in [0.03, 0.17] V (:func:`sticking_band`). ``ct.find_operating_point`` at
+    qdot = 0 then lands anywhere in that band (often on its edge) and the
+    linearisation there is meaningless; with a smooth friction the equilibrium is the
+    unique u = (Tl + Td)/K1.
     """
     sc = _default(sc)
-    states = ["q", "qdot"] + (["i_a"] if sc.has_armature else [])
-    return ct.nlsys(
-        _plant_update,
-        _plant_output,
-        inputs=["u"],
-        outputs=["q", "qdot"],
-        states=states,
+    allowed = ("u", "Td", "noise")
+    inputs = list(inputs)
+    if not inputs or inputs[0] != "u" or len(set(inputs)) != len(inputs):
+        raise ScenarioError(f"plant inputs={inputs!r}: 'u' first, then any of ['Td', 'noise']")
+    for s in inputs:
+        if s not in allowed:
+            raise ScenarioError(f"plant input {s!r} is not known; choose from {list(allowed)}")
+    if friction_width is None:
+        friction_width = sc.friction_width or BLOCK_FRICTION_WIDTH
+    sc = sc.replace(friction_width=float(friction_width))
+    fixed = {  # which input carries Td and the noise: set by the signals, not a parameter
+        "_td_input": inputs.index("Td") if "Td" in inputs else None,
+        "_noise_input": inputs.index("noise") if "noise" in inputs else None,
+    }
+    return ServoBlock(
+        _plant_update, _plant_output, scenario=sc, fields=PARAMS["plant"], fixed=fixed,
+        inputs=inputs, outputs=["q", "qdot"], states=list(md.PLANT_STATES[: md.n_plant(sc)]),
         name=name,
-        params={
-            "pp": sc.plant_array(),
-            "pp_jump": sc.plant_array(after_jump=True),
-            "fp": sc.friction_array(),
-            "fp_jump": sc.friction_array(after_jump=True),
-            "friction": frk.CODES[sc.friction],
-            "jump_time": sc.jump_time,
-            "noise": engine.noise_samples(sc),
-            "noise_dt": sc.noise_dt,
-        },
-    )
+    )  # fmt: skip
+
+
+def sticking_band(sc: Scenario | None = None) -> tuple[float, float]:
+    """Voltages [V] that the exact Coulomb friction holds at rest: |K1 u - Tl - Td| <= Tc.
+
+    Every u in the band is an equilibrium of the plant at qdot = 0 when its friction is
+    the exact Tc sgn(qdot) (see :func:`plant`). K1 = KT/Ra.
+    """
+    sc = _default(sc)
+    k1 = sc.KT / sc.Ra
+    tc = sc.Ts if sc.friction == "stribeck" else sc.Tc
+    return ((sc.Tl + sc.Td - tc) / k1, (sc.Tl + sc.Td + tc) / k1)
 
 
 # -- filters --------------------------------------------------------------------------
@@ -131,93 +218,60 @@ def _split_filters(x, p):
 
 def regressor_of(u, params):
     """Psi (12) from the filters block's inputs ``[q, qdot, u]`` and its params."""
-    p = params["p"]
-    psi = np.empty(p)
-    xk.regressor(
-        float(u[0]),
-        float(u[1]),
-        float(u[2]),
-        params["basis"],
-        params["beta"],
-        params["centers"],
-        params["widths"],
-        psi,
-    )
+    m = _model(params)
+    psi = np.empty(m.ints[md.I_P])
+    xk.regressor(float(u[0]), float(u[1]), float(u[2]), m.ints[md.I_BASIS], m.beta,
+                 m.centers, m.widths, psi)  # fmt: skip
     return psi
 
 
 def _filters_update(t, x, u, params):
-    p = params["p"]
+    m = _model(params)
+    p = int(m.ints[md.I_P])
     x2f, psif, P1, Q1 = _split_filters(x, p)
     dx = np.empty(x.shape[0])
     dP1 = np.empty((p, p))
     dQ1 = np.empty(p)
     dpsif = np.empty(p)
-    dx[0] = lp.filter_bank_rates(
-        float(u[1]),
-        regressor_of(u, params),
-        x2f,
-        psif,
-        P1,
-        Q1,
-        params["k"],
-        params["l"],
-        dpsif,
-        dP1,
-        dQ1,
-    )
+    dx[0] = lp.filter_bank_rates(float(u[1]), regressor_of(u, params), x2f, psif, P1, Q1,
+                                 m.epar[md.E_K], m.epar[md.E_L], dpsif, dP1, dQ1)  # fmt: skip
     dx[1 : 1 + p], dx[1 + p : 1 + p + p * p], dx[1 + p + p * p :] = dpsif, dP1.ravel(), dQ1
     return dx
 
 
 def _filters_output(t, x, u, params):
-    y_f = fk.lowpass_rate(float(u[1]), float(x[0]), params["k"])  # x2f' of (13)
+    y_f = fk.lowpass_rate(float(u[1]), float(x[0]), _model(params).epar[md.E_K])  # x2f' of (13)
     return np.concatenate([regressor_of(u, params), x[1:], [y_f]])
 
 
-def filters(sc: Scenario | None = None, name: str = "filters") -> ct.NonlinearIOSystem:
-    """Regressor (12), filters (13) and P1, Q1 (14); inputs q, qdot, u.
+def filters(sc: Scenario | None = None, name: str = "filters") -> ServoBlock:
+    """Regressor (12), filters (13) and P1, Q1 (14); inputs ``q``, ``qdot``, ``u``.
 
     States ``x2f``, ``psi_f[i]``, ``P1[k]``, ``Q1[i]`` (all zero at t = 0 in the paper);
-    outputs ``psi[i]`` (unfiltered, for the gradient part of the laws), ``P1[k]`` and
-    ``Q1[i]``.
+    outputs ``psi[i]`` (unfiltered, for the gradient part of the laws), ``psi_f[i]``,
+    ``P1[k]``, ``Q1[i]`` and ``y_f`` = x2f'. Params ``k`` [s] (13), ``l`` [1/s] (14),
+    ``beta`` of (4) and the RBF ``rbf_widths``.
     """
     sc = _default(sc)
     p = sc.n_params
-    return ct.nlsys(
-        _filters_update,
-        _filters_output,
+    return ServoBlock(
+        _filters_update, _filters_output, scenario=sc, fields=PARAMS["filters"],
         inputs=["q", "qdot", "u"],
         outputs=_vec("psi", p) + _vec("psi_f", p) + _vec("P1", p * p) + _vec("Q1", p) + ["y_f"],
-        states=["x2f"] + _vec("psi_f", p) + _vec("P1", p * p) + _vec("Q1", p),
-        name=name,
-        params={"p": p, "k": sc.k, "l": sc.l, **_basis_params(sc)},
-    )
+        states=["x2f"] + _vec("psi_f", p) + _vec("P1", p * p) + _vec("Q1", p), name=name,
+    )  # fmt: skip
 
 
 # -- estimator ------------------------------------------------------------------------
 def _estimator_update(t, x, u, params):
+    m = _model(params)
     p = x.shape[0]
     psi, psif, P1, Q1, yf = _split_estimator_inputs(u, p)
     out = np.empty(p)
-    lp.estimator_rate(
-        params["law"],
-        params["gamma"],
-        psi,
-        float(u[0]),
-        params["kappa"],
-        x,
-        params["target"],
-        P1,
-        Q1,
-        psif,
-        yf,
-        params["ft_delta"],
-        params["projection"],
-        params["theta_min"],
-        np.empty(p),
-        out,
-    )
+    e = m.epar
+    lp.estimator_rate(m.ints[md.I_LAW], m.gamma, psi, float(u[0]), e[md.E_KAPPA], x,
+                      m.target, P1, Q1, psif, yf, e[md.E_DELTA],
+                      m.ints[md.I_PROJECTION] != 0, e[md.E_THMIN], np.empty(p), out)  # fmt: skip
     return out
 
 
@@ -233,54 +287,31 @@ def _split_estimator_inputs(u, p):
     )
 
 
-def estimator(sc: Scenario | None = None, name: str = "estimator") -> ct.NonlinearIOSystem:
-    """The adaptive law (``sc.law``): states and outputs ``theta_hat[i]``."""
+def estimator(sc: Scenario | None = None, name: str = "estimator") -> ServoBlock:
+    """The adaptive law ``law``: states and outputs ``theta_hat[i]``.
+
+    Params ``law`` (``servolab.params.LAWS``), ``gamma`` (Gamma: p diagonal entries or a
+    p x p matrix), ``kappa`` (21), (27), (31), ``theta0`` and ``sigma_target`` (the
+    leakage target), ``ft_delta`` (31), ``projection`` and ``theta_min``.
+    """
     sc = _default(sc)
     p = sc.n_params
-    return ct.nlsys(
-        _estimator_update,
-        None,
-        inputs=["s"]
-        + _vec("psi", p)
-        + _vec("psi_f", p)
-        + _vec("P1", p * p)
-        + _vec("Q1", p)
-        + ["y_f"],
-        outputs=_vec("theta_hat", p),
-        states=_vec("theta_hat", p),
-        name=name,
-        params={
-            "law": lk.CODES[sc.law],
-            "gamma": sc.gamma_matrix,
-            "kappa": sc.kappa,
-            "target": sc.leakage_target,
-            "ft_delta": sc.ft_delta,
-            "projection": bool(sc.projection),
-            "theta_min": sc.theta_min,
-        },
-    )
+    inputs = ["s"] + _vec("psi", p) + _vec("psi_f", p) + _vec("P1", p * p) + _vec("Q1", p)
+    return ServoBlock(_estimator_update, None, scenario=sc, fields=PARAMS["estimator"],
+                      inputs=inputs + ["y_f"], outputs=_vec("theta_hat", p),
+                      states=_vec("theta_hat", p), name=name)  # fmt: skip
 
 
 # -- controller -----------------------------------------------------------------------
 def _controller_signals(x, u, params):
+    m = _model(params)
     e_int = float(x[0]) if x.shape[0] else 0.0
     psi = np.empty(u.shape[0] - 5)
     return lp.control_output(
-        params["controller"],
-        float(u[0]),
-        float(u[1]),
-        float(u[2]),
-        float(u[3]),
-        float(u[4]),
-        np.ascontiguousarray(u[5:]),
-        e_int,
-        params["basis"],
-        params["beta"],
-        params["centers"],
-        params["widths"],
-        params["cpar"],
-        psi,
-    )
+        m.ints[md.I_CTRL], float(u[0]), float(u[1]), float(u[2]), float(u[3]), float(u[4]),
+        np.ascontiguousarray(u[5:]), e_int, m.ints[md.I_BASIS], m.beta, m.centers,
+        m.widths, m.cpar, psi,
+    )  # fmt: skip
 
 
 def _controller_output(t, x, u, params):
@@ -293,40 +324,33 @@ def _controller_update(t, x, u, params):
     return np.array([-e1])
 
 
-def controller(sc: Scenario | None = None, name: str = "controller") -> ct.NonlinearIOSystem:
-    """Control (10), (30) or the PID (``sc.controller_name``); outputs ``u`` and ``s``.
+def controller(sc: Scenario | None = None, name: str = "controller") -> ServoBlock:
+    """Control (10), (30) or the PID (``sc.controller_name``); outputs ``u`` [V] and ``s``.
 
     The PID carries the integral of the error as its state ``e_int``; (10) and (30) are
-    static.
+    static. Params ``Lambda`` [1/s] of (5), ``k1`` of (10)/(30), ``k2`` of (30),
+    ``switch_width`` (sat(s/width) for sgn(s) in (30)), ``theta_floor``, the PID's
+    ``kp``, ``ki``, ``kd``, the voltage limit ``u_limit`` [V], ``beta`` and
+    ``rbf_widths`` of the regressor.
     """
     sc = _default(sc)
     p = sc.n_params
-    code = ck.CODES[sc.controller_name]
-    is_pid = code == ck.PID
+    is_pid = ck.CODES[sc.controller_name] == ck.PID
     stateful = {"states": ["e_int"]} if is_pid else {}  # static blocks take no states=
-    return ct.nlsys(
-        _controller_update if is_pid else None,
-        _controller_output,
+    return ServoBlock(
+        _controller_update if is_pid else None, _controller_output, scenario=sc,
+        fields=PARAMS["controller"],
         inputs=["q", "qdot", "q_ref", "qd_ref", "qdd_ref"] + _vec("theta_hat", p),
-        outputs=["u", "s"],
-        name=name,
-        **stateful,
-        params={"controller": code, "cpar": engine.controller_array(sc), **_basis_params(sc)},
-    )
+        outputs=["u", "s"], name=name, **stateful,
+    )  # fmt: skip
 
 
 def state_permutation(sc: Scenario) -> np.ndarray:
-    """Indices into the fast engine's state layout, in :func:`closed_loop`'s state order.
+    """Indices into the closed-loop layout in :func:`closed_loop`'s state order.
 
-    ``x_blocks = x_fast[state_permutation(sc)]``.
+    ``x_blocks = x[state_permutation(sc)]`` (:func:`servolab.model.block_order`).
     """
-    p, n_plant = sc.n_params, (3 if sc.has_armature else 2)
-    lay = engine.state_layout(n_plant, p)
-    idx = np.arange(n_plant + 2 + 3 * p + p * p)
-    # reference (no state), plant, filters (x2f, psi_f, P1, Q1), estimator, controller
-    groups = ["plant", "x2f", "psi_f", "P1", "Q1", "theta_hat"]
-    groups += ["e_int"] if sc.controller_name == "pid" else []
-    return np.concatenate([idx[lay[g]] for g in groups])
+    return md.block_order(sc)
 
 
 def initial_state(sc: Scenario | None = None) -> np.ndarray:
@@ -335,12 +359,21 @@ def initial_state(sc: Scenario | None = None) -> np.ndarray:
     Pass it as ``initial_state`` to ``ct.input_output_response(closed_loop(sc), ...)``.
     """
     sc = _default(sc)
-    return engine.initial_state(sc)[state_permutation(sc)]
+    return md.initial_state(sc)[md.block_order(sc)]
+
+
+def _zero_reference(signals: list[str]) -> ct.NonlinearIOSystem:
+    """The reference block's stand-in: zero for the reference signals not taken as inputs."""
+    return ct.nlsys(None, lambda t, x, u, params: np.zeros(len(signals)), inputs=[],
+                    outputs=signals, name="reference")  # fmt: skip
 
 
 def closed_loop(
-    sc: Scenario | None = None, **replacements: ct.NonlinearIOSystem
-) -> ct.InterconnectedSystem:
+    sc: Scenario | None = None,
+    *,
+    inputs: Sequence[str] = (),
+    **replacements: ct.NonlinearIOSystem,
+) -> ServoLoop:
     """The closed loop of ``sc`` as one ``ct.InterconnectedSystem``.
 
     Subsystems are named ``'reference'``, ``'plant'``, ``'filters'``, ``'estimator'``,
@@ -348,21 +381,68 @@ def closed_loop(
     ``closed_loop(sc, controller=my_block)``) to swap a block for your own with the
     same signal names. Outputs: ``q``, ``qdot``, ``q_ref``, ``u``, ``s``,
     ``theta_hat[i]``.
+
+    Parameters
+    ----------
+    sc : Scenario, optional
+        Default the paper's sim-a. The plant keeps the scenario's friction as it is
+        (the exact sgn of the paper's runs, unless ``sc.friction_width > 0``).
+    inputs : sequence of str
+        Signals taken from outside, in this order as the system's inputs (default none:
+        the loop is self-contained): any of ``q_ref``, ``qd_ref``, ``qdd_ref`` (the
+        reference block then gives way: a reference signal not listed is zero, so
+        ``inputs=["q_ref"]`` is a set-point input), ``Td`` (a disturbance torque [N m]
+        added to the scenario's) and ``noise`` (added to the measured position [rad]).
     """
     sc = _default(sc)
     unknown = sorted(set(replacements) - set(SUBSYSTEMS))
     if unknown:
-        raise ValueError(f"unknown block(s) {unknown}; blocks are {list(SUBSYSTEMS)}")
+        raise ScenarioError(f"unknown block(s) {unknown}; blocks are {list(SUBSYSTEMS)}")
+    inputs = list(inputs)
+    bad = [s for s in inputs if s not in LOOP_INPUTS] or len(set(inputs)) != len(inputs)
+    if bad:
+        raise ScenarioError(
+            f"closed_loop inputs={inputs!r}: each at most once, from {list(LOOP_INPUTS)}"
+        )
+    refs = [s for s in inputs if s in LOOP_INPUTS[:3]]
+    plant_inputs = ["u"] + [s for s in ("Td", "noise") if s in inputs]
     makers = {
-        "reference": reference,
-        "plant": plant,
+        "reference": (lambda s: _zero_reference([r for r in LOOP_INPUTS[:3] if r not in refs]))
+        if refs
+        else reference,
+        "plant": lambda s: plant(s, inputs=plant_inputs, friction_width=s.friction_width),
         "filters": filters,
         "estimator": estimator,
         "controller": controller,
     }
     syslist = [replacements.get(n) or makers[n](sc) for n in SUBSYSTEMS]
+    if refs and len(refs) == 3:
+        syslist = [s for s in syslist if s.name != "reference"]
     p = sc.n_params
     outputs = ["q", "qdot", "q_ref", "u", "s"] + _vec("theta_hat", p)
-    return ct.interconnect(
-        syslist, inplist=[], outlist=outputs, outputs=outputs, name=f"closed_loop[{sc.name}]"
-    )
+    outlist = [o if o != "q_ref" or "q_ref" not in refs else "controller.q_ref" for o in outputs]
+    loop = ct.interconnect(syslist, inplist=inputs, inputs=inputs, outlist=outlist,
+                           outputs=outputs, name=f"closed_loop[{sc.name}]")  # fmt: skip
+    loop.__class__ = ServoLoop
+    return loop
+
+
+__all__ = [
+    "BLOCK_FRICTION_WIDTH",
+    "LOOP_INPUTS",
+    "PARAMS",
+    "SUBSYSTEMS",
+    "SGN_BAND",
+    "ServoBlock",
+    "ServoLoop",
+    "closed_loop",
+    "controller",
+    "estimator",
+    "filters",
+    "initial_state",
+    "plant",
+    "reference",
+    "regressor_of",
+    "state_permutation",
+    "sticking_band",
+]

@@ -1,204 +1,56 @@
 """The fast engine: the kernels composed into one compiled closed-loop right-hand side.
 
-The state vector of the closed loop is laid out as (p parameters, n_p plant states)::
-
-    [plant (q, qdot[, Ia]) | x2f | Psi_f (p) | P1 (p*p, row major) | Q1 (p) | Theta_hat (p) | e_int]
-
-``e_int`` is the PID's integral of the error (its rate is zero for the adaptive
-controllers). The loop is integrated with the classical fourth-order Runge-Kutta method
-on a fixed grid (step ``Scenario.rk4_step``, chosen by refinement: see
-``benchmarks/convergence.py``), aligned with the 1 ms hold of the measurement noise. A
-fixed grid suits this problem: the plant's sgn(q_dot) friction and the held noise are
-discontinuous, where adaptive solvers crawl, and the stiffest linear mode of the paper's
-runs (the filter pole -1/k = -1000 1/s) is well inside RK4's stability region at
-2e-4 s. A step of the grid is redone in sub-steps where it needs it (near q_dot = 0;
-where its embedded error estimate is above ``Scenario.rk4_tol``) and is split where
-theta_hat meets the bound of its projection: see :func:`integrate`. Only the output
-samples are stored.
+The closed-loop state and the packed scenario (one :class:`~servolab.model.Model`) are
+laid out by :mod:`servolab.model`. The loop is integrated with the classical fourth-
+order Runge-Kutta method (:mod:`servolab.kernels.rk4`) on a fixed grid (step
+``Scenario.rk4_step``, chosen by refinement: see ``benchmarks/convergence.py``), aligned
+with the 1 ms hold of the measurement noise. A fixed grid suits this problem: the
+plant's sgn(q_dot) friction and the held noise are discontinuous, where adaptive solvers
+crawl, and the stiffest linear mode of the paper's runs (the filter pole -1/k = -1000
+1/s) is well inside RK4's stability region at 2e-4 s. A step of the grid is redone in
+sub-steps where it needs it (near q_dot = 0; where its embedded error estimate is above
+``Scenario.rk4_tol``) and is split where theta_hat meets the bound of its projection:
+see :func:`integrate`. Only the output samples are stored.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from servolab import model as md
 from servolab._jit import engine_function, kernel
 from servolab.kernels import controllers as ck
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import plant as pk
 from servolab.kernels import reference as rk
-from servolab.kernels import regressor as xk
-from servolab.params import Scenario
+from servolab.kernels import rk4
 
-# integer settings
-I_LAW, I_CTRL, I_BASIS, I_FRICTION, I_PROJECTION, I_NPLANT, I_P = range(7)
-# estimator and run settings
-E_K, E_L, E_KAPPA, E_DELTA, E_THMIN, E_TJUMP, E_NOISE_DT, E_REF_A, E_REF_W, E_REF_OFF = range(10)
-N_EPAR = 10
 #: Columns of the per-sample signal array returned by :func:`integrate`.
 SIGNALS = ("q_ref", "q_meas", "e1", "s", "u")
-
-
-def state_layout(n_plant: int, p: int) -> dict[str, slice]:
-    """Slices of the named groups in the closed-loop state vector."""
-    o = n_plant
-    return {
-        "plant": slice(0, n_plant),
-        "x2f": slice(o, o + 1),
-        "psi_f": slice(o + 1, o + 1 + p),
-        "P1": slice(o + 1 + p, o + 1 + p + p * p),
-        "Q1": slice(o + 1 + p + p * p, o + 1 + 2 * p + p * p),
-        "theta_hat": slice(o + 1 + 2 * p + p * p, o + 1 + 3 * p + p * p),
-        "e_int": slice(o + 1 + 3 * p + p * p, o + 2 + 3 * p + p * p),
-    }
-
-
-def state_names(n_plant: int, p: int) -> list[str]:
-    """Names of every entry of the closed-loop state vector."""
-    names = ["q", "qdot", "i_a"][:n_plant] + ["x2f"]
-    names += [f"psi_f[{i}]" for i in range(p)]
-    names += [f"P1[{i},{j}]" for i in range(p) for j in range(p)]
-    names += [f"Q1[{i}]" for i in range(p)] + [f"theta_hat[{i}]" for i in range(p)]
-    return names + ["e_int"]
-
-
-@dataclass(frozen=True)
-class Packed:
-    """A scenario flattened into the arrays the compiled right-hand side takes."""
-
-    ints: np.ndarray
-    cpar: np.ndarray
-    epar: np.ndarray
-    pp0: np.ndarray
-    pp1: np.ndarray
-    fp0: np.ndarray
-    fp1: np.ndarray
-    beta: np.ndarray
-    centers: np.ndarray
-    widths: np.ndarray
-    gamma: np.ndarray
-    target: np.ndarray
-    noise: np.ndarray
-
-    def model(self) -> tuple:
-        """The tuple the compiled engine functions take as ``model``."""
-        return self.args()
-
-    def args(self) -> tuple:
-        """Positional arguments of the compiled functions after ``(t, x, ...)``."""
-        return (
-            self.ints,
-            self.cpar,
-            self.epar,
-            self.pp0,
-            self.pp1,
-            self.fp0,
-            self.fp1,
-            self.beta,
-            self.centers,
-            self.widths,
-            self.gamma,
-            self.target,
-            self.noise,
-        )
-
-
-def noise_samples(sc: Scenario) -> np.ndarray:
-    """The held measurement-noise sequence of ``sc`` (uniform, amplitude, from ``seed``)."""
-    if sc.noise_amplitude == 0.0:
-        return np.zeros(0)
-    n = int(math.ceil(sc.t_final / sc.noise_dt)) + 1
-    rng = np.random.default_rng(sc.seed)
-    return rng.uniform(-sc.noise_amplitude, sc.noise_amplitude, n)
-
-
-def pack(sc: Scenario) -> Packed:
-    """Flatten ``sc`` for the compiled engine."""
-    ints = np.array(
-        [
-            lk.CODES[sc.law],
-            ck.CODES[sc.controller_name],
-            xk.CODES[sc.basis],
-            _friction_code(sc),
-            int(sc.projection),
-            3 if sc.has_armature else 2,
-            sc.n_params,
-        ],
-        dtype=np.int64,
-    )
-    ep = np.zeros(N_EPAR)
-    ep[E_K], ep[E_L], ep[E_KAPPA], ep[E_DELTA] = sc.k, sc.l, sc.kappa, sc.ft_delta
-    ep[E_THMIN], ep[E_TJUMP], ep[E_NOISE_DT] = sc.theta_min, sc.jump_time, sc.noise_dt
-    ep[E_REF_A], ep[E_REF_W], ep[E_REF_OFF] = sc.ref_amplitude, sc.ref_omega, sc.ref_offset
-    centers = np.asarray(sc.rbf_centers, dtype=float).reshape(-1, 2)
-    return Packed(
-        ints=ints,
-        cpar=controller_array(sc),
-        epar=ep,
-        pp0=sc.plant_array(),
-        pp1=sc.plant_array(after_jump=True),
-        fp0=sc.friction_array(),
-        fp1=sc.friction_array(after_jump=True),
-        beta=np.asarray(sc.beta, dtype=float),
-        centers=centers,
-        widths=np.asarray(sc.rbf_widths, dtype=float),
-        gamma=sc.gamma_matrix,
-        target=sc.leakage_target,
-        noise=noise_samples(sc),
-    )
-
-
-def controller_array(sc: Scenario) -> np.ndarray:
-    """The ``cpar`` array of :mod:`servolab.kernels.loop` for ``sc``."""
-    c = np.zeros(lp.N_CPAR)
-    c[lp.C_LAMBDA], c[lp.C_K1], c[lp.C_K2] = sc.Lambda, sc.k1, sc.k2
-    c[lp.C_WIDTH], c[lp.C_FLOOR], c[lp.C_KP] = sc.switch_width, sc.theta_floor, sc.kp
-    c[lp.C_KI], c[lp.C_KD], c[lp.C_ULIM] = sc.ki, sc.kd, sc.u_limit
-    return c
-
-
-def _friction_code(sc: Scenario) -> int:
-    from servolab.kernels.friction import CODES
-
-    return CODES[sc.friction]
-
-
-def initial_state(sc: Scenario) -> np.ndarray:
-    """Closed-loop initial state: plant at (q0, qdot0[, 0]), filters, P1, Q1 at zero."""
-    n_plant, p = (3 if sc.has_armature else 2), sc.n_params
-    x0 = np.zeros(n_plant + 2 + 3 * p + p * p)
-    x0[0], x0[1] = sc.q0, sc.qdot0
-    x0[state_layout(n_plant, p)["theta_hat"]] = sc.theta0
-    return x0
-
-
-@kernel
-def theta_offset(n_plant: int, p: int) -> int:
-    """Index of Theta_hat[0] in the closed-loop state (the layout of :func:`state_layout`)."""
-    return n_plant + 1 + 2 * p + p * p
 
 
 @kernel
 def loop_signals(t, t_hold, x, model, psi):
     """Reference, measured position (with held noise) and the controller's output.
 
-    ``model`` is :meth:`Packed.model`. Held (piecewise-constant) inputs, the measurement
+    ``model`` is a :class:`~servolab.model.Model`. Held (piecewise-constant) inputs, the measurement
     noise and the parameter jump, are read at ``t_hold``: the start of the integration
     step, so that every stage of a step sees the same held value (steps are aligned with
     the hold grid). Fills ``psi`` with the regressor at the applied input and returns
     ``(xd, q_meas, e1, s, u)``.
     """
     ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma, target, noise = model
-    n_plant, p = ints[I_NPLANT], ints[I_P]
-    o_th = theta_offset(n_plant, p)
-    xd, xd_dot, xd_ddot = rk.sine_reference(t, epar[E_REF_A], epar[E_REF_W], epar[E_REF_OFF])
-    q_meas = x[0] + pk.held_sample(t_hold, noise, epar[E_NOISE_DT])
+    n_plant, p = ints[md.I_NPLANT], ints[md.I_P]
+    o_th, o_ei = md.offsets(n_plant, p)[4:]
+    e = epar
+    xd, xd_dot, xd_ddot = rk.sine_reference(t, e[md.E_REF_A], e[md.E_REF_W], e[md.E_REF_OFF])
+    q_meas = x[0] + pk.held_sample(t_hold, noise, epar[md.E_NOISE_DT])
     e1, e2, s, u = lp.control_output(
-        ints[I_CTRL], q_meas, x[1], xd, xd_dot, xd_ddot, x[o_th : o_th + p], x[o_th + p],
-        ints[I_BASIS], beta, centers, widths, cpar, psi,
+        ints[md.I_CTRL], q_meas, x[1], xd, xd_dot, xd_ddot, x[o_th:o_ei], x[o_ei],
+        ints[md.I_BASIS], beta, centers, widths, cpar, psi,
     )  # fmt: skip
     return xd, q_meas, e1, s, u
 
@@ -210,25 +62,24 @@ def closed_loop_rate(t, t_hold, x, dx, model, psi, H1):
     ``t_hold`` is the time at which held inputs are read (see :func:`loop_signals`).
     """
     ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma, target, noise = model
-    n_plant, p = ints[I_NPLANT], ints[I_P]
+    n_plant, p = ints[md.I_NPLANT], ints[md.I_P]
     xd, q_meas, e1, s, u = loop_signals(t, t_hold, x, model, psi)
-    jumped = t_hold >= epar[E_TJUMP]
-    pk.plant_rate(x[:n_plant], u, pp1 if jumped else pp0, ints[I_FRICTION],
+    jumped = t_hold >= epar[md.E_TJUMP]
+    pk.plant_rate(x[:n_plant], u, pp1 if jumped else pp0, ints[md.I_FRICTION],
                   fp1 if jumped else fp0, dx[:n_plant])  # fmt: skip
-    o = n_plant
-    i_p1, i_q1, i_th = o + 1 + p, o + 1 + p + p * p, theta_offset(n_plant, p)
+    o, i_pf, i_p1, i_q1, i_th, i_ei = md.offsets(n_plant, p)
     P1 = x[i_p1:i_q1].reshape((p, p))
     Q1 = x[i_q1:i_th]
     dx[o] = lp.filter_bank_rates(
-        x[1], psi, x[o], x[o + 1 : i_p1], P1, Q1, epar[E_K], epar[E_L], dx[o + 1 : i_p1],
+        x[1], psi, x[o], x[i_pf:i_p1], P1, Q1, epar[md.E_K], epar[md.E_L], dx[i_pf:i_p1],
         dx[i_p1:i_q1].reshape((p, p)), dx[i_q1:i_th],
     )  # fmt: skip
     lp.estimator_rate(
-        ints[I_LAW], gamma, psi, s, epar[E_KAPPA], x[i_th : i_th + p], target, P1, Q1,
-        x[o + 1 : i_p1], dx[o], epar[E_DELTA], ints[I_PROJECTION] != 0, epar[E_THMIN], H1,
+        ints[md.I_LAW], gamma, psi, s, epar[md.E_KAPPA], x[i_th : i_th + p], target, P1, Q1,
+        x[i_pf:i_p1], dx[o], epar[md.E_DELTA], ints[md.I_PROJECTION] != 0, epar[md.E_THMIN], H1,
         dx[i_th : i_th + p],
     )  # fmt: skip
-    dx[i_th + p] = -e1 if ints[I_CTRL] == ck.PID else 0.0
+    dx[i_ei] = -e1 if ints[md.I_CTRL] == ck.PID else 0.0
 
 
 @engine_function
@@ -241,28 +92,20 @@ def rk4_step(t, x, h, xnew, model, work):
     it over the plant and Theta_hat, each relative to ``1 + |x_i|``: the signals a run
     reports. It is conservative: RK4's own error is smaller by a factor O(h).
 
-    ``work`` = (psi, H1, k1, k2, k3, k4, xs) are preallocated buffers.
+    ``work`` = (psi, H1, k, xs) are preallocated buffers, ``k`` of shape (4, n): the
+    stage rates of :func:`servolab.kernels.rk4.rk4_stage`.
     """
-    psi, H1, k1, k2, k3, k4, xs = work
-    n = x.shape[0]
-    closed_loop_rate(t, t, x, k1, model, psi, H1)
-    for i in range(n):
-        xs[i] = x[i] + 0.5 * h * k1[i]
-    closed_loop_rate(t + 0.5 * h, t, xs, k2, model, psi, H1)
-    for i in range(n):
-        xs[i] = x[i] + 0.5 * h * k2[i]
-    closed_loop_rate(t + 0.5 * h, t, xs, k3, model, psi, H1)
-    for i in range(n):
-        xs[i] = x[i] + h * k3[i]
-    closed_loop_rate(t + h, t, xs, k4, model, psi, H1)
-    for i in range(n):
-        xnew[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    n_plant, p = model[0][I_NPLANT], model[0][I_P]
-    i_th = theta_offset(n_plant, p)
+    psi, H1, k, xs = work
+    for stage in range(4):
+        xe = x if stage == 0 else xs
+        closed_loop_rate(rk4.rk4_time(t, h, stage), t, xe, k[stage], model, psi, H1)
+        rk4.rk4_stage(stage, x, h, k, xs, xnew)
+    n_plant, p = model.ints[md.I_NPLANT], model.ints[md.I_P]
+    i_th = md.theta_offset(n_plant, p)
     err = 0.0
     for i in range(n_plant + p):
         j = i if i < n_plant else i_th + i - n_plant
-        e = abs(k1[j] - 4.0 * k2[j] + 2.0 * k3[j] + k4[j]) / (1.0 + abs(x[j]))
+        e = abs(k[0, j] - 4.0 * k[1, j] + 2.0 * k[2, j] + k[3, j]) / (1.0 + abs(x[j]))
         if not e <= err:  # a NaN wins too
             err = e
     return h / 6.0 * err
@@ -290,13 +133,13 @@ def projected_step(t, x, h, xnew, model, work, xa):
     Returns the error estimate of the whole step (:func:`rk4_step`).
     """
     err = rk4_step(t, x, h, xnew, model, work)
-    ints, epar = model[0], model[2]
-    if ints[I_PROJECTION] == 0:
+    ints, epar = model.ints, model.epar
+    if ints[md.I_PROJECTION] == 0:
         return err
-    n_plant, p = ints[I_NPLANT], ints[I_P]
-    i_th = theta_offset(n_plant, p)
+    n_plant, p = ints[md.I_NPLANT], ints[md.I_P]
+    i_th = md.theta_offset(n_plant, p)
     k = i_th + p - 1
-    bound = epar[E_THMIN]
+    bound = epar[md.E_THMIN]
     if xnew[k] >= bound:
         return err
     xa[:] = x
@@ -342,14 +185,14 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, tol, model):
         and value where it happened; the number of steps redone for their error.
     """
     n = x0.shape[0]
-    p = model[0][I_P]
+    p = model.ints[md.I_P]
     n_steps = int(round(t_final / h))
     n_out = n_steps // every + 1
     X = np.empty((n_out, n))
     S = np.empty((n_out, 5))
     PSI = np.empty((n_out, p))
     psi = np.empty(p)
-    work = (psi, np.empty(p), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
+    work = (psi, np.empty(p), np.empty((4, n)), np.empty(n))
     xn = np.empty(n)
     xm = np.empty(n)
     xa = np.empty(n)

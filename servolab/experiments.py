@@ -3,7 +3,7 @@
 :func:`simulate_sampled` runs one scenario the way the rig runs it (continuous plant,
 zero-order hold, quantised encoder, a sample of command delay, the voltage limit, the
 speed from Levant's differentiator, the controller at 100 Hz):
-:func:`servolab.discrete.sampled_loop`. :func:`reproduce_experiments` runs the three
+:func:`servolab.sampled.simulate_sampled`. :func:`reproduce_experiments` runs the three
 controllers of section VI (PID, (10) with the sigma-modification (27), (10) with the
 proposed law (21)) on the three experiments and draws the analogues of Fig. 4-6.
 """
@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from servolab import discrete, engine, scenarios
-from servolab.errors import SimulationDiverged
+from servolab import digital, scenarios
 from servolab.params import Scenario
 from servolab.result import Result
+from servolab.sampled import simulate_sampled
 
 #: The experiments of section VI and the figure each one reproduces.
 EXPERIMENTS = (("exp-1", "fig4"), ("exp-2", "fig5"), ("exp-3", "fig6"))
@@ -39,136 +39,6 @@ def controller_overrides(law: str) -> dict[str, str]:
     if law == "pid":
         return {"controller": "pid"}
     return {"law": law}
-
-
-def simulate_sampled(
-    scenario: Scenario,
-    *,
-    period: float | None = None,
-    t_final: float | None = None,
-    substeps: int = 10,
-    velocity: str = "levant",
-    diff_gain: float = discrete.DEFAULT_DIFF_GAIN,
-    diff_order: int = discrete.DEFAULT_DIFF_ORDER,
-    diff_implicit: bool = True,
-) -> Result:
-    """Sampled-data simulation of ``scenario`` (engine name ``"discrete"``).
-
-    Parameters
-    ----------
-    scenario : Scenario
-        Plant, controller, ``encoder_resolution``, ``delay_samples``, ``u_limit``.
-    period : float, optional
-        Controller period [s]; default ``scenario.sample_period`` or 0.01 s.
-    t_final : float, optional
-        Duration [s]; default ``scenario.t_final``.
-    substeps : int
-        RK4 sub-steps of the continuous plant per sample (10: 1 ms steps at 100 Hz;
-        the test suite checks that 40 changes nothing that matters).
-    velocity : {"levant", "exact", "difference"}
-        The speed the controller sees: Levant's differentiator of the encoder reading,
-        the true speed (for convergence checks), or the backward difference.
-    diff_gain, diff_order, diff_implicit : float, int, bool
-        L, order and discretisation of the differentiator
-        (:class:`servolab.discrete.Differentiator`).
-
-    Returns
-    -------
-    Result
-        One row per sample t_k: ``q``/``qdot`` the true plant, ``q_meas`` the encoder
-        reading, ``u`` the command computed at t_k, ``s``, and the controller's state
-        before its update at t_k (``theta_hat``, ``psi_f``, ``x2f``, ``P1``, ``Q1``);
-        ``psi`` is the regressor at the applied command. ``extra`` holds ``qdot_hat``
-        (the speed the controller used), ``u_applied`` (what the plant saw over the
-        sample) and ``period``.
-
-    Raises
-    ------
-    SimulationDiverged
-        If a state becomes non-finite or exceeds ``scenario.divergence_bound``.
-    """
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario must be a servolab Scenario, not {type(scenario).__name__}")
-    if velocity not in discrete.VELOCITY:
-        raise ValueError(f"velocity={velocity!r}; choose one of {list(discrete.VELOCITY)}")
-    if not (isinstance(substeps, int) and substeps >= 1):
-        raise ValueError(f"substeps={substeps!r} must be an integer >= 1")
-    sc = scenario
-    T = discrete.period_of(sc, period)
-    t_end = sc.t_final if t_final is None else float(t_final)
-    n = int(math.floor(t_end / T + 1e-9)) + 1
-    pk = engine.pack(sc)
-    n_plant = 3 if sc.has_armature else 2
-    xp0 = np.zeros(n_plant)
-    xp0[0], xp0[1] = sc.q0, sc.qdot0
-    xc0 = discrete.initial_controller_state(sc)
-    XP, XC, S, PSI, status, k_bad = discrete.sampled_loop(
-        xp0,
-        xc0,
-        n,
-        T,
-        substeps,
-        sc.delay_samples,
-        sc.encoder_resolution,
-        discrete.VELOCITY[velocity],
-        float(diff_gain),
-        discrete.diff_lambdas(diff_order),
-        bool(diff_implicit) and diff_order == 1,
-        sc.divergence_bound,
-        pk.ints,
-        pk.cpar,
-        pk.epar,
-        pk.pp0,
-        pk.pp1,
-        pk.fp0,
-        pk.fp1,
-        pk.beta,
-        pk.centers,
-        pk.widths,
-        pk.gamma,
-        pk.target,
-        pk.noise,
-    )
-    if status:
-        names = ["q", "qdot", "i_a"][:n_plant]
-        bad = np.flatnonzero(~np.isfinite(XP[-1]) | (np.abs(XP[-1]) > sc.divergence_bound))
-        signal = names[int(bad[0])] if bad.size else "controller state"
-        reason = (
-            "became non-finite"
-            if status == 1
-            else f"exceeded divergence_bound={sc.divergence_bound:g}"
-        )
-        raise SimulationDiverged((k_bad + 1) * T, signal, math.nan, reason + " (discrete)")
-    lay = discrete.controller_layout(sc)
-    p = sc.n_params
-    m = XP.shape[0]
-    sig = {name: S[:, j].copy() for j, name in enumerate(discrete.LOOP_SIGNALS)}
-    return Result(
-        scenario=sc,
-        engine="discrete",
-        t=np.arange(m) * T,
-        q=XP[:, 0].copy(),
-        qdot=XP[:, 1].copy(),
-        q_ref=sig["q_ref"],
-        q_meas=sig["q_meas"],
-        u=sig["u"],
-        s=sig["s"],
-        theta_hat=XC[:, lay["theta_hat"]].copy(),
-        psi=PSI,
-        psi_f=XC[:, lay["psi_f"]].copy(),
-        x2f=XC[:, 0].copy(),
-        P1=XC[:, lay["P1"]].reshape(m, p, p).copy(),
-        Q1=XC[:, lay["Q1"]].copy(),
-        extra={
-            "qdot_hat": sig["qdot_hat"],
-            "u_applied": sig["u_applied"],
-            "period": T,
-            "velocity": velocity,
-            "diff_gain": float(diff_gain),
-            "diff_order": diff_order,
-            "substeps": substeps,
-        },
-    )
 
 
 def rms_last(res: Result, window: float = RMS_WINDOW) -> float:
@@ -221,9 +91,9 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
     out_dir.mkdir(parents=True, exist_ok=True)
     summary: dict[str, Any] = {
         "settings": {
-            "engine": "discrete",
-            "diff_gain": discrete.DEFAULT_DIFF_GAIN,
-            "diff_order": discrete.DEFAULT_DIFF_ORDER,
+            "engine": "sampled",
+            "diff_gain": digital.DEFAULT_DIFF_GAIN,
+            "diff_order": digital.DEFAULT_DIFF_ORDER,
             "rms_window_s": RMS_WINDOW,
             "note": "sampled-data: continuous plant (section V values, Stribeck friction, "
             "position ripple), ZOH, quantised encoder, one sample of command delay, "

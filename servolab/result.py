@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from servolab import model as md
 from servolab.kernels import excitation, filters
 from servolab.params import Scenario
 
@@ -21,7 +22,7 @@ class Result:
     scenario : Scenario
         What was simulated.
     engine : str
-        ``"fast"``, ``"blocks"`` or ``"discrete"``.
+        ``"fast"``, ``"blocks"`` or ``"sampled"``.
     t, q, qdot, q_ref, q_meas, u, s : ndarray, shape (n,)
         Time [s], true position [rad] and speed [rad/s], reference, measured position,
         control voltage [V] and the control error s (5) as the controller saw it.
@@ -49,6 +50,43 @@ class Result:
     P1: np.ndarray
     Q1: np.ndarray
     extra: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_states(
+        cls,
+        scenario: Scenario,
+        engine: str,
+        t: np.ndarray,
+        X: np.ndarray,
+        signals: dict[str, np.ndarray],
+        psi: np.ndarray,
+    ) -> Result:
+        """The Result of a run from its closed-loop states in :mod:`servolab.model`'s layout.
+
+        ``X`` is (n, state size) with rows at ``t``; ``signals`` holds ``q_ref``,
+        ``q_meas``, ``u`` and ``s``; ``psi`` the regressor (n, p). Every engine builds its
+        Result here.
+        """
+        n_plant, p, n = md.n_plant(scenario), scenario.n_params, t.size
+        lay = md.state_layout(n_plant, p)
+        return cls(
+            scenario=scenario,
+            engine=engine,
+            t=t,
+            q=X[:, 0].copy(),
+            qdot=X[:, 1].copy(),
+            q_ref=signals["q_ref"],
+            q_meas=signals["q_meas"],
+            u=signals["u"],
+            s=signals["s"],
+            theta_hat=X[:, lay["theta_hat"]].copy(),
+            psi=psi,
+            psi_f=X[:, lay["psi_f"]].copy(),
+            x2f=X[:, lay["x2f"]][:, 0].copy(),
+            P1=X[:, lay["P1"]].reshape(n, p, p).copy(),
+            Q1=X[:, lay["Q1"]].copy(),
+            extra={"i_a": X[:, 2].copy()} if n_plant == 3 else {},
+        )
 
     @property
     def e1(self) -> np.ndarray:

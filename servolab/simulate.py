@@ -6,26 +6,29 @@ import warnings
 
 import numpy as np
 
-from servolab import engine as fast
+from servolab import model as md
 from servolab.errors import ScenarioError, SimulationDiverged
 from servolab.params import Scenario
 from servolab.result import Result
 
-ENGINES = ("fast", "blocks")
+ENGINES = ("fast", "blocks", "sampled")
 
 
-def simulate(scenario: Scenario, engine: str = "fast") -> Result:
+def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
     """Simulate ``scenario`` and return its :class:`~servolab.result.Result`.
 
     Parameters
     ----------
     scenario : Scenario
         From :func:`servolab.scenarios.get` (or built directly).
-    engine : {"fast", "blocks"}
+    engine : {"fast", "blocks", "sampled"}
         ``"fast"``: the compiled fused right-hand side with fixed-step RK4
         (:mod:`servolab.engine`). ``"blocks"``: the python-control blocks joined by
         ``interconnect`` and ``ct.input_output_response`` (RK45 at the scenario's
         ``rtol``, ``atol``, ``max_step``); slow, for teaching and cross-checks.
+        ``"sampled"``: the digital controller at its period driving the continuous
+        plant through a ZOH, as on the rig (:func:`servolab.sampled.simulate_sampled`,
+        which takes the ``options``: ``period``, ``substeps``, ``velocity``, ...).
 
     Raises
     ------
@@ -35,53 +38,32 @@ def simulate(scenario: Scenario, engine: str = "fast") -> Result:
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario must be a servolab Scenario, not {type(scenario).__name__}")
+    if engine not in ENGINES:
+        raise ScenarioError(f"engine={engine!r} is not known; choose one of {list(ENGINES)}")
+    if engine == "sampled":
+        from servolab.sampled import simulate_sampled
+
+        return simulate_sampled(scenario, **options)
+    if options:
+        raise ScenarioError(
+            f"options {sorted(options)} are for engine='sampled'; engine={engine!r} takes none"
+        )
     if engine == "fast":
         return _simulate_fast(scenario)
-    if engine == "blocks":
-        return _simulate_blocks(scenario)
-    raise ScenarioError(f"engine={engine!r} is not known; choose one of {list(ENGINES)}")
-
-
-def _n_plant(sc: Scenario) -> int:
-    return 3 if sc.has_armature else 2
-
-
-def _from_states(sc: Scenario, eng: str, t, X, sig, psi) -> Result:
-    """Build a Result from the closed-loop state samples in the fast engine's layout."""
-    p = sc.n_params
-    lay = fast.state_layout(_n_plant(sc), p)
-    n = t.size
-    return Result(
-        scenario=sc,
-        engine=eng,
-        t=t,
-        q=X[:, 0].copy(),
-        qdot=X[:, 1].copy(),
-        q_ref=sig["q_ref"],
-        q_meas=sig["q_meas"],
-        u=sig["u"],
-        s=sig["s"],
-        theta_hat=X[:, lay["theta_hat"]].copy(),
-        psi=psi,
-        psi_f=X[:, lay["psi_f"]].copy(),
-        x2f=X[:, lay["x2f"]][:, 0].copy(),
-        P1=X[:, lay["P1"]].reshape(n, p, p).copy(),
-        Q1=X[:, lay["Q1"]].copy(),
-        extra={"i_a": X[:, 2].copy()} if sc.has_armature else {},
-    )
+    return _simulate_blocks(scenario)
 
 
 def _raise_diverged(sc: Scenario, time: float, index: int, value: float, reason: str):
-    name = fast.state_names(_n_plant(sc), sc.n_params)[index]
+    name = md.state_names(md.n_plant(sc), sc.n_params)[index]
     raise SimulationDiverged(time, name, value, reason)
 
 
 def _simulate_fast(sc: Scenario) -> Result:
-    packed = fast.pack(sc)
-    x0 = fast.initial_state(sc)
+    from servolab import engine as fast
+
     every = int(round(sc.sample_dt / sc.rk4_step))
     X, S, PSI, status, t_bad, i_bad, v_bad, n_redone = fast.integrate(
-        x0,
+        md.initial_state(sc),
         sc.t_final,
         sc.rk4_step,
         every,
@@ -89,7 +71,7 @@ def _simulate_fast(sc: Scenario) -> Result:
         sc.refine_band,
         sc.refine_substeps,
         sc.rk4_tol,
-        packed.model(),
+        md.pack(sc),
     )
     if status:
         reason = (
@@ -100,7 +82,7 @@ def _simulate_fast(sc: Scenario) -> Result:
         _raise_diverged(sc, t_bad, i_bad, v_bad, reason)
     t = np.arange(X.shape[0]) * sc.sample_dt
     sig = {name: S[:, j].copy() for j, name in enumerate(fast.SIGNALS)}
-    result = _from_states(sc, "fast", t, X, sig, PSI)
+    result = Result.from_states(sc, "fast", t, X, sig, PSI)
     result.extra["steps_redone"] = int(n_redone)  # for their error estimate (engine.integrate)
     return result
 
@@ -111,7 +93,7 @@ def _simulate_blocks(sc: Scenario) -> Result:
     from servolab import blocks
 
     sys = blocks.closed_loop(sc)
-    perm = blocks.state_permutation(sc)
+    perm = md.block_order(sc)
     x0_blocks = blocks.initial_state(sc)
     n_out = int(round(sc.t_final / sc.sample_dt)) + 1
     t = np.linspace(0.0, sc.t_final, n_out)
@@ -159,8 +141,8 @@ def _simulate_blocks(sc: Scenario) -> Result:
     out = {name: resp.outputs[i] for i, name in enumerate(resp.output_labels)}
     p = sc.n_params
     psi = np.empty((n_out, p))
-    params = sys.syslist[blocks.SUBSYSTEMS.index("filters")].params
+    params = sys.syslist[blocks.SUBSYSTEMS.index("filters")].current_params
     for i in range(n_out):  # the regressor at the applied input, as the filters block sees it
         psi[i] = blocks.regressor_of(np.array([out["q"][i], X[i, 1], out["u"][i]]), params)
     sig = {"q_ref": out["q_ref"], "q_meas": out["q"], "s": out["s"], "u": out["u"]}
-    return _from_states(sc, "blocks", t, X, sig, psi)
+    return Result.from_states(sc, "blocks", t, X, sig, psi)

@@ -65,17 +65,17 @@ def test_substeps_at_velocity_reversals_matter(cached_run):
 
 def test_theta_offset_matches_the_state_layout():
     for n_plant, p in ((2, 6), (3, 5), (2, 13)):
-        start = sl.engine.state_layout(n_plant, p)["theta_hat"].start
-        assert sl.engine.theta_offset(n_plant, p) == start
+        start = sl.model.state_layout(n_plant, p)["theta_hat"].start
+        assert sl.model.theta_offset(n_plant, p) == start
 
 
 def test_error_estimate_of_a_step_falls_as_h_cubed():
     """h/6 (k1 - 4 k2 + 2 k3 + k4) is the local error of the midpoint rule: O(h^3)."""
     sc = sl.scenarios.get("sim-a")
-    model = sl.engine.pack(sc).model()
-    x = sl.engine.initial_state(sc)
+    model = sl.model.pack(sc)
+    x = sl.model.initial_state(sc)
     n, p, h = x.size, sc.n_params, sc.rk4_step
-    work = (np.empty(p), np.empty(p)) + tuple(np.empty(n) for _ in range(5))
+    work = (np.empty(p), np.empty(p), np.empty((4, n)), np.empty(n))
     xn = np.empty(n)
     for step in range(2500):  # to t = 0.5 s, away from the friction jump at rest
         sl.engine.rk4_step(step * h, x, h, xn, model, work)

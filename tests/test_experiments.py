@@ -21,7 +21,7 @@ def _runs(name: str) -> dict:
 def test_result_of_a_sampled_run():
     sc = sl.scenarios.get("exp-1", t_final=3.0)
     res = ex.simulate_sampled(sc)
-    assert res.engine == "discrete"
+    assert res.engine == "sampled"
     n = res.t.size
     assert n == 301
     np.testing.assert_allclose(np.diff(res.t), 0.01)
@@ -42,7 +42,7 @@ def test_result_of_a_sampled_run():
     assert np.abs(res.q_meas - res.q).max() <= sc.encoder_resolution / 2 + 1e-12
     assert {"qdot_hat", "u_applied", "period"} <= set(res.extra)
     summary = res.summary()
-    assert summary["engine"] == "discrete" and summary["samples"] == n
+    assert summary["engine"] == "sampled" and summary["samples"] == n
 
 
 def test_voltage_limit_is_applied_to_the_plant():
@@ -93,7 +93,7 @@ def test_plant_substeps_are_converged():
 
 def test_divergence_is_reported():
     sc = sl.scenarios.get("exp-1", k1=5000.0, u_limit=float("inf"), t_final=2.0)
-    with pytest.raises(SimulationDiverged, match="discrete"):
+    with pytest.raises(SimulationDiverged, match="sampled"):
         ex.simulate_sampled(sc)
 
 
@@ -131,4 +131,4 @@ def test_reproduce_experiments_writes_the_figures(tmp_path):
         assert prop["rms_e1_last_3s"] < pid["rms_e1_last_3s"]
         assert len(prop["theta_hat_final"]) == 5
         assert prop["max_abs_e1"] >= prop["rms_e1_last_3s"]
-    assert summary["settings"]["engine"] == "discrete"
+    assert summary["settings"]["engine"] == "sampled"

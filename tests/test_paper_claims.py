@@ -79,7 +79,7 @@ def test_sigma_modification_as_printed_diverges_without_projection():
         sl.simulate(sc)
     err = info.value
     assert 0.0 < err.time < 2.0
-    assert err.signal in sl.engine.state_names(2, 6) and abs(err.value) > sc.divergence_bound
+    assert err.signal in sl.model.state_names(2, 6) and abs(err.value) > sc.divergence_bound
     assert f"t = {err.time:.6g} s" in str(err) and err.signal in str(err)
 
 

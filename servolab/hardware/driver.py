@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import serial
 
-from servolab import discrete
+from servolab import digital
 from servolab.hardware import protocol as pr
 from servolab.hardware.errors import DeviceError, LinkLost, WatchdogTripped
 
@@ -131,7 +131,7 @@ class Rig:
         baudrate: int = DEFAULT_BAUDRATE,
         link_timeout: float | None = None,
         hello_timeout: float = 2.0,
-        diff_gain: float = discrete.DEFAULT_DIFF_GAIN,
+        diff_gain: float = digital.DEFAULT_DIFF_GAIN,
     ):
         self.url = url
         self.baudrate = baudrate
@@ -158,7 +158,7 @@ class Rig:
         self._t = 0.0
         self._last_rx = time.perf_counter()
         self._last_sample: Sample | None = None
-        self._diff: discrete.Differentiator | None = None
+        self._diff: digital.Differentiator | None = None
 
     # -- connection ---------------------------------------------------------------
     def open(self) -> Rig:
@@ -226,7 +226,7 @@ class Rig:
                             f"speaks {pr.PROTOCOL_VERSION}"
                         )
                     self.info = msg
-                    self._diff = discrete.Differentiator(self.period, self.diff_gain)
+                    self._diff = digital.Differentiator(self.period, self.diff_gain)
                     self._diff.update(0.0)  # compile (or load) it now, then start afresh
                     self._diff.reset()
                     self._queue.clear()  # telemetry from before the handshake

@@ -7,7 +7,7 @@ Three layers, each usable alone:
 * :class:`EmulatedPlant`, the section V servo with Stribeck friction, a position
   ripple, the voltage limit and an incremental encoder (a scenario's plant, by default
   exp-1's), integrated over each sample with the command held
-  (:func:`servolab.discrete.zoh_plant_step`).
+  (:func:`servolab.kernels.plant.zoh_step`).
 * :class:`Emulator`, both in real time over a TCP socket (one host at a time; it
   outlives hosts that disconnect) or a pseudo-terminal, with fault injection for tests.
 
@@ -29,8 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servolab import discrete, engine, scenarios
+from servolab import model as md
+from servolab import scenarios
 from servolab.hardware import protocol as pr
+from servolab.kernels import controllers as ck
+from servolab.kernels import plant as pkern
 from servolab.params import Scenario
 
 #: Name the emulator reports in INFO.
@@ -217,28 +220,27 @@ class EmulatedPlant:
         res = scenario.encoder_resolution or 2 * math.pi / 2**20
         self.counts_per_rev = int(round(2 * math.pi / res))
         self.resolution = 2 * math.pi / self.counts_per_rev
-        pk = engine.pack(scenario)
-        self._pp, self._fp, self._fcode = pk.pp0, pk.fp0, int(pk.ints[engine.I_FRICTION])
+        m = md.pack(scenario)
+        self._pp, self._fp, self._fcode = m.pp0, m.fp0, int(m.ints[md.I_FRICTION])
         self.substeps = int(substeps)
-        n = 3 if scenario.has_armature else 2
-        self._work = [np.empty(n) for _ in range(5)]
+        n = md.n_plant(scenario)
+        self._work = (np.empty((4, n)), np.empty(n))
         self.x = np.zeros(n)
         self.step(0.0, 1e-3)  # compile (or load) the kernel now, not in the first tick
         self.reset()
 
     def reset(self) -> None:
         """Home the table: back to the scenario's initial state."""
-        self.x[:] = 0.0
-        self.x[0], self.x[1] = self.scenario.q0, self.scenario.qdot0
+        self.x[:] = md.initial_plant_state(self.scenario)
 
     def count(self) -> int:
         """The encoder count now (nearest count)."""
-        return int(math.floor(self.x[0] / self.resolution + 0.5))
+        return int(pkern.encoder_count(float(self.x[0]), self.resolution))
 
     def step(self, volts: float, period: float) -> None:
         """Integrate over ``period`` with ``volts`` held (the plant sees at most u_limit)."""
-        u = max(-self.scenario.u_limit, min(self.scenario.u_limit, volts))
-        discrete.zoh_plant_step(
+        u = ck.saturate(volts, self.scenario.u_limit)
+        pkern.zoh_step(
             self.x, u, period, self.substeps, self._pp, self._fcode, self._fp, *self._work
         )
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from servolab import discrete, scenarios
+from servolab import digital, scenarios
 from servolab.experiments import controller_overrides
 from servolab.hardware.driver import Rig
 from servolab.hardware.errors import HardwareError
@@ -158,7 +158,7 @@ def run(
     progress: bool = False,
     watchdog_ms: int | None = None,
     link_timeout: float | None = None,
-    diff_gain: float = discrete.DEFAULT_DIFF_GAIN,
+    diff_gain: float = digital.DEFAULT_DIFF_GAIN,
 ) -> LoopStats:
     """Run ``scenario`` with ``law`` on the rig at ``device`` for ``duration`` seconds.
 
@@ -220,7 +220,7 @@ def run(
             rig.open()
         else:
             rig.handshake()  # a fresh session (the emulator homes its table)
-        ctl = discrete.DiscreteController(sc, rig.period)
+        ctl = digital.DiscreteController(sc, rig.period)
         ctl.warm_up()  # the JIT must not eat the first samples
         p_ulim = rig.u_limit
         rig.arm(watchdog_ms)

@@ -17,6 +17,7 @@ import numpy as np
 
 from servolab._jit import kernel
 from servolab.kernels.friction import friction_torque
+from servolab.kernels.rk4 import rk4_stage
 
 J, KE, KT, RA, LA, TL, TD, RIPPLE_AMPLITUDE, RIPPLE_PERIODS = range(9)
 N_PLANT_PARAMS = 9
@@ -93,3 +94,39 @@ def held_sample(t: float, samples: np.ndarray, period: float) -> float:
     if i >= n:
         i = n - 1
     return samples[i]
+
+
+@kernel
+def encoder_count(q: float, resolution: float) -> int:
+    """The count of an incremental encoder of ``resolution`` [rad/count] at ``q``: the nearest.
+
+    Rounding to the nearest count (the zero of the count sits in the middle of a count)
+    makes the quantisation error zero-mean, within +-resolution/2.
+    """
+    return int(math.floor(q / resolution + 0.5))
+
+
+@kernel
+def encoder_position(q: float, resolution: float) -> float:
+    """The rig's encoder reading of ``q`` [rad]: :func:`encoder_count` times ``resolution``.
+
+    ``resolution = 0`` is an exact sensor.
+    """
+    if resolution <= 0.0:
+        return q
+    return encoder_count(q, resolution) * resolution
+
+
+@kernel
+def zoh_step(x: np.ndarray, u: float, T: float, n_sub: int, pp: np.ndarray, fcode: int,
+             fp: np.ndarray, k: np.ndarray, xs: np.ndarray) -> None:  # fmt: skip
+    """Advance the plant over one sample of length ``T`` with ``u`` held (ZOH), in place.
+
+    ``n_sub`` classical RK4 steps (:mod:`servolab.kernels.rk4`) of :func:`plant_rate`;
+    ``k`` (4, n) and ``xs`` (n,) are work arrays of the plant's size.
+    """
+    h = T / n_sub
+    for _ in range(n_sub):
+        for stage in range(4):
+            plant_rate(x if stage == 0 else xs, u, pp, fcode, fp, k[stage])
+            rk4_stage(stage, x, h, k, xs, x)

@@ -1,4 +1,4 @@
-"""The discrete controller: each filter's discretisation, the differentiator, the blocks."""
+"""The digital controller: each filter's discretisation, the differentiator, the sampled blocks."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import servolab as sl
-from servolab import discrete, engine
-from servolab.experiments import simulate_sampled
+from servolab import digital, sampled_blocks
 from servolab.kernels import differentiator as dk
 from servolab.kernels import filters as fk
+from servolab.sampled import simulate_sampled
 
 T = 0.01
 
@@ -26,7 +26,7 @@ def test_lowpass_step_is_the_zoh_equivalent(k):
     d = ct.c2d(ct.tf([1.0], [k, 1.0]), T, method="zoh")
     a_zoh = -d.den[0][0][1]  # v[n+1] = a v[n] + b x[n]
     b_zoh = d.num[0][0][-1]
-    g = discrete.exp_euler_gain(1.0 / k, T)
+    g = digital.exp_euler_gain(1.0 / k, T)
     v, x = 0.3, -1.7
     stepped = v + g * fk.lowpass_rate(x, v, k)
     assert stepped == pytest.approx(a_zoh * v + b_zoh * x, rel=1e-12, abs=1e-12)
@@ -39,15 +39,15 @@ def test_lowpass_step_is_exact_for_held_inputs():
     xs = rng.uniform(-1, 1, 50)
     v = v_exact = 0.0
     for x in xs:
-        v += discrete.exp_euler_gain(1.0 / k, T) * fk.lowpass_rate(x, v, k)
+        v += digital.exp_euler_gain(1.0 / k, T) * fk.lowpass_rate(x, v, k)
         v_exact = x + (v_exact - x) * math.exp(-T / k)
     assert v == pytest.approx(v_exact, abs=1e-13)
 
 
 def test_exp_euler_gain_limits():
-    assert discrete.exp_euler_gain(0.0, T) == T  # no pole: forward Euler
-    assert discrete.exp_euler_gain(1e-12, T) == pytest.approx(T)
-    assert discrete.exp_euler_gain(1e4, T) == pytest.approx(1e-4)  # fast pole: 1/a
+    assert digital.exp_euler_gain(0.0, T) == T  # no pole: forward Euler
+    assert digital.exp_euler_gain(1e-12, T) == pytest.approx(T)
+    assert digital.exp_euler_gain(1e4, T) == pytest.approx(1e-4)  # fast pole: 1/a
 
 
 def test_pq_step_is_exact_for_held_regressor():
@@ -60,7 +60,7 @@ def test_pq_step_is_exact_for_held_regressor():
     n = 37
     for _ in range(n):
         fk.pq_rates(P1, Q1, psif, x2, x2f, k, l, dP1, dQ1)
-        g = discrete.exp_euler_gain(l, T)
+        g = digital.exp_euler_gain(l, T)
         P1 += g * dP1
         Q1 += g * dQ1
     decay = 1.0 - math.exp(-l * n * T)
@@ -77,7 +77,7 @@ def test_pq_step_keeps_p1_symmetric_psd(rows):
     dP1, dQ1 = np.empty((p, p)), np.empty(p)
     for r in rows:
         fk.pq_rates(P1, Q1, np.array(r), 0.0, 0.0, 0.1, l, dP1, dQ1)
-        P1 += discrete.exp_euler_gain(l, T) * dP1
+        P1 += digital.exp_euler_gain(l, T) * dP1
     np.testing.assert_allclose(P1, P1.T, atol=0)
     assert np.linalg.eigvalsh(P1)[0] >= -1e-9 * max(1.0, np.abs(P1).max())
 
@@ -108,9 +108,9 @@ def test_block_loop_equals_the_compiled_sampled_loop():
     """ct.interconnect of the dt blocks and the compiled loop are the same computation."""
     sc = sl.scenarios.get("exp-1", t_final=1.5)
     res = simulate_sampled(sc)
-    sys = discrete.sampled_closed_loop(sc)
+    sys = sampled_blocks.sampled_closed_loop(sc)
     assert sys.dt == pytest.approx(T)
-    resp = ct.input_output_response(sys, res.t, 0, discrete.sampled_initial_state(sc))
+    resp = ct.input_output_response(sys, res.t, 0, sampled_blocks.sampled_initial_state(sc))
     out = {name: resp.outputs[i] for i, name in enumerate(resp.output_labels)}
     np.testing.assert_allclose(out["u"], res.u, atol=1e-12)
     np.testing.assert_allclose(out["q_true"], res.q, atol=1e-12)
@@ -124,7 +124,7 @@ def test_step_function_reproduces_the_sampled_loop():
     both with its own delay line and with the applied command given explicitly."""
     sc = sl.scenarios.get("exp-2", law="sigma", t_final=2.0)
     res = simulate_sampled(sc)
-    own, told = discrete.DiscreteController(sc), discrete.DiscreteController(sc)
+    own, told = digital.DiscreteController(sc), digital.DiscreteController(sc)
     u_own = [
         own.step(t, q, w) for t, q, w in zip(res.t, res.q_meas, res.extra["qdot_hat"], strict=True)
     ]
@@ -157,10 +157,10 @@ def test_regressor_holds_the_applied_command():
 
 def test_controller_state_names_match_the_layout():
     sc = sl.scenarios.get("exp-1")
-    names = discrete.controller_state_names(sc)
-    x = discrete.initial_controller_state(sc)
+    names = sl.model.controller_state_names(sc)
+    x = sl.model.initial_controller_state(sc)
     assert len(names) == x.size
-    lay = discrete.controller_layout(sc)
+    lay = sl.model.controller_layout(sc)
     assert [names[i] for i in range(*lay["theta_hat"].indices(x.size))][-1] == "theta_hat[4]"
     assert names[-1] == "u_delay[1]"
     np.testing.assert_array_equal(x[lay["theta_hat"]], sc.theta0)
@@ -168,12 +168,12 @@ def test_controller_state_names_match_the_layout():
 
 def test_period_must_be_positive():
     with pytest.raises(ValueError, match="period"):
-        discrete.DiscreteController(sl.scenarios.get("exp-1"), period=0.0)
+        digital.DiscreteController(sl.scenarios.get("exp-1"), period=0.0)
 
 
 # -- Levant's differentiator ----------------------------------------------------------
 def _run_diff(signal, n, period=T, **kw):
-    d = discrete.Differentiator(period, **kw)
+    d = digital.Differentiator(period, **kw)
     return np.array([d.update(signal(k * period)) for k in range(n)])
 
 
@@ -182,7 +182,7 @@ def test_implicit_differentiator_is_exact_on_a_ramp_without_chattering():
     np.testing.assert_allclose(est[50:], 0.5, atol=1e-12)
     explicit = _run_diff(lambda t: 0.3 + 0.5 * t, 300, implicit=False)
     chatter = explicit[150:].max() - explicit[150:].min()
-    lam0, gain = dk.LAMBDAS[1][0], discrete.DEFAULT_DIFF_GAIN
+    lam0, gain = dk.LAMBDAS[1][0], digital.DEFAULT_DIFF_GAIN
     assert chatter == pytest.approx(2 * lam0 * gain * T, rel=0.05)  # lam0 L tau each way
 
 
@@ -200,7 +200,7 @@ def test_implicit_differentiator_limits_the_speed_change_per_sample():
     res = 2 * math.pi / 10000
     signal = lambda t: 50 * res if abs(t - 1.0) < 1e-9 else 0.0  # noqa: E731
     est = _run_diff(signal, 200)
-    lam0, gain = dk.LAMBDAS[1][0], discrete.DEFAULT_DIFF_GAIN
+    lam0, gain = dk.LAMBDAS[1][0], digital.DEFAULT_DIFF_GAIN
     assert np.abs(np.diff(est)).max() <= lam0 * gain * T + 1e-12
     assert np.abs(est).max() < 0.5 * 50 * res / T
 
@@ -247,7 +247,7 @@ def test_differentiator_under_quantisation_is_as_good_as_the_quantiser_allows():
 
 def test_differentiator_validates_its_order():
     with pytest.raises(ValueError, match="order"):
-        discrete.Differentiator(T, order=3)
+        digital.Differentiator(T, order=3)
 
 
 def test_second_order_differentiator_destabilises_the_sampled_loop():
@@ -276,10 +276,10 @@ def test_speed_sources():
 
 
 def test_packed_scenario_is_what_the_step_sees():
-    """The step uses engine.pack: a law change reaches the discrete controller."""
-    a = discrete.DiscreteController(sl.scenarios.get("exp-1", law="proposed"))
-    b = discrete.DiscreteController(sl.scenarios.get("exp-1", law="gradient"))
-    assert a._packed.ints[engine.I_LAW] != b._packed.ints[engine.I_LAW]
+    """The step uses model.pack: a law change reaches the digital controller."""
+    a = digital.DiscreteController(sl.scenarios.get("exp-1", law="proposed"))
+    b = digital.DiscreteController(sl.scenarios.get("exp-1", law="gradient"))
+    assert a._model.ints[sl.model.I_LAW] != b._model.ints[sl.model.I_LAW]
     for ctl in (a, b):
         for k in range(50):
             ctl.step(k * T, 0.01 * k * T, 0.01)

@@ -1,0 +1,247 @@
+"""The sampled-data engine: the digital controller at 100 Hz driving the continuous plant.
+
+``simulate(sc, engine="sampled")`` runs a scenario the way the rig runs it: continuous
+plant, zero-order hold, quantised encoder, the command delay, the voltage limit, the speed
+from Levant's differentiator and the controller of :mod:`servolab.digital` at its period.
+The plant between samples is :func:`servolab.kernels.plant.zoh_step`; one sample of the
+controller is :func:`servolab.digital.controller_step`. Layouts and packing come from
+:mod:`servolab.model`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from servolab import digital
+from servolab import model as md
+from servolab._jit import kernel
+from servolab.errors import ScenarioError, SimulationDiverged
+from servolab.kernels import controllers as ck
+from servolab.kernels import differentiator as dk
+from servolab.kernels import loop as lp
+from servolab.kernels import plant as pk
+from servolab.params import Scenario
+from servolab.result import Result
+
+#: Speed sources of the sampled loop.
+VELOCITY = {"levant": 0, "exact": 1, "difference": 2}
+#: Columns of the signal array of :func:`sampled_loop`.
+LOOP_SIGNALS = ("q_ref", "q_meas", "qdot_hat", "s", "u", "u_applied")
+
+
+@kernel
+def speed_estimate(mode, z, q_meas, q_prev, qdot_true, T, diff_gain, lam, implicit, rate):
+    """The speed the controller sees at a sample (``VELOCITY``): Levant's differentiator
+    (fed the sample), the true speed, or the backward difference."""
+    if mode == 0:
+        return dk.differentiator_update(z, q_meas, diff_gain, lam, T, implicit, rate)
+    if mode == 1:
+        return qdot_true
+    return (q_meas - q_prev) / T
+
+
+@kernel
+def _finite_within(x, bound):
+    """0 if every entry of ``x`` is finite and within ``bound``; 1 non-finite; 2 beyond."""
+    for v in x:
+        if not math.isfinite(v):
+            return 1
+        if abs(v) > bound:
+            return 2
+    return 0
+
+
+@kernel
+def sampled_loop(xp0, xc0, n_samples, settings, model):
+    """Sampled-data closed loop: continuous plant, ZOH, encoder, delay, voltage limit.
+
+    At each sample t_k: the encoder reads the plant (plus held noise), the speed source
+    gives q_dot (``settings.velocity``, see ``VELOCITY``), the controller computes
+    u[k], the plant integrates over [t_k, t_{k+1}) with u[k - delay] held (limited to
+    ``u_limit``) and the differentiator takes the sample.
+
+    Parameters
+    ----------
+    xp0, xc0 : ndarray
+        Plant and controller states at t = 0 (:mod:`servolab.model`).
+    n_samples : int
+        Number of samples.
+    settings : SampledSettings
+        The loop's own settings (:class:`servolab.model.SampledSettings`).
+    model : Model
+        The packed scenario (:func:`servolab.model.pack`).
+
+    Returns
+    -------
+    tuple
+        ``(XP, XC, S, PSI, status, k_bad)``: plant states at t_k (n, n_plant), controller
+        states at t_k before the update (n, n_c), ``LOOP_SIGNALS`` (n, 6), regressors
+        (n, p); ``status`` 0 (ok), 1 (non-finite), 2 (beyond ``bound``) at sample ``k_bad``.
+    """
+    ints, epar = model.ints, model.epar
+    T, delay = settings.T, settings.delay
+    p = ints[md.I_P]
+    n_plant = xp0.shape[0]
+    XP = np.empty((n_samples, n_plant))
+    XC = np.empty((n_samples, xc0.shape[0]))
+    S = np.empty((n_samples, 6))
+    PSI = np.empty((n_samples, p))
+    xp = xp0.copy()
+    xc = xc0.copy()
+    work = (np.empty(p), np.empty(p), np.empty(p), np.empty((p, p)), np.empty(p), np.empty(p))
+    psi = work[0]
+    sig = np.empty(6)
+    k = np.empty((4, n_plant))
+    xs = np.empty(n_plant)
+    z = np.empty(dk.N_STATES)
+    rate = np.empty(dk.N_STATES)
+    pipe = np.zeros(delay + 1)  # pipe[j] = u[k - j]
+    q_prev = 0.0
+    for step in range(n_samples):
+        t = step * T
+        q_meas = pk.encoder_position(xp[0], settings.resolution) + pk.held_sample(
+            t, model.noise, epar[md.E_NOISE_DT]
+        )
+        if step == 0:
+            dk.levant_reset(z, q_meas)
+            q_prev = q_meas
+        qdot = speed_estimate(
+            settings.velocity, z, q_meas, q_prev, xp[1], T, settings.diff_gain,
+            settings.lam, settings.implicit, rate,
+        )  # fmt: skip
+        XP[step] = xp
+        XC[step] = xc
+        u = digital.controller_step(t, q_meas, qdot, math.nan, xc, T, model, work, sig)
+        for j in range(delay, 0, -1):
+            pipe[j] = pipe[j - 1]
+        pipe[0] = u
+        u_plant = ck.saturate(pipe[delay], model.cpar[lp.C_ULIM])
+        S[step, 0], S[step, 1], S[step, 2] = sig[0], q_meas, qdot
+        S[step, 3], S[step, 4], S[step, 5] = sig[3], u, u_plant
+        PSI[step] = psi
+        jumped = t >= epar[md.E_TJUMP]
+        pk.zoh_step(xp, u_plant, T, settings.n_sub, model.pp1 if jumped else model.pp0,
+                    ints[md.I_FRICTION], model.fp1 if jumped else model.fp0, k, xs)  # fmt: skip
+        q_prev = q_meas
+        status = _finite_within(xp, settings.bound)
+        if status == 0 and _finite_within(xc, math.inf) != 0:
+            status = 1
+        if status != 0:
+            m = step + 1
+            return XP[:m], XC[:m], S[:m], PSI[:m], status, step
+    return XP, XC, S, PSI, 0, -1
+
+
+def settings_of(
+    sc: Scenario,
+    *,
+    period: float | None = None,
+    substeps: int = 10,
+    velocity: str = "levant",
+    diff_gain: float = digital.DEFAULT_DIFF_GAIN,
+    diff_order: int = digital.DEFAULT_DIFF_ORDER,
+    diff_implicit: bool = True,
+) -> md.SampledSettings:
+    """The :class:`~servolab.model.SampledSettings` of a run of ``sc`` (validated)."""
+    if velocity not in VELOCITY:
+        raise ScenarioError(f"velocity={velocity!r} is not known; choose one of {list(VELOCITY)}")
+    if not (isinstance(substeps, int) and substeps >= 1):
+        raise ScenarioError(f"substeps={substeps!r} is not allowed; it must be an integer >= 1")
+    if not (isinstance(diff_gain, int | float) and math.isfinite(diff_gain) and diff_gain > 0):
+        raise ScenarioError(f"diff_gain={diff_gain!r} is not allowed; it must be a number > 0")
+    return md.SampledSettings(
+        T=digital.period_of(sc, period),
+        n_sub=substeps,
+        delay=sc.delay_samples,
+        resolution=sc.encoder_resolution,
+        velocity=VELOCITY[velocity],
+        diff_gain=float(diff_gain),
+        lam=digital.diff_lambdas(diff_order),
+        implicit=bool(diff_implicit) and diff_order == 1,
+        bound=sc.divergence_bound,
+    )
+
+
+def simulate_sampled(
+    scenario: Scenario,
+    *,
+    period: float | None = None,
+    t_final: float | None = None,
+    substeps: int = 10,
+    velocity: str = "levant",
+    diff_gain: float = digital.DEFAULT_DIFF_GAIN,
+    diff_order: int = digital.DEFAULT_DIFF_ORDER,
+    diff_implicit: bool = True,
+) -> Result:
+    """Sampled-data simulation of ``scenario`` (``simulate(sc, engine="sampled")``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Plant, controller, ``encoder_resolution``, ``delay_samples``, ``u_limit``.
+    period : float, optional
+        Controller period [s]; default ``scenario.sample_period`` or 0.01 s.
+    t_final : float, optional
+        Duration [s]; default ``scenario.t_final``.
+    substeps : int
+        RK4 sub-steps of the continuous plant per sample (10: 1 ms steps at 100 Hz;
+        the test suite checks that 40 changes nothing that matters).
+    velocity : {"levant", "exact", "difference"}
+        The speed the controller sees: Levant's differentiator of the encoder reading,
+        the true speed (for convergence checks), or the backward difference.
+    diff_gain, diff_order, diff_implicit : float, int, bool
+        L, order and discretisation of the differentiator
+        (:class:`servolab.digital.Differentiator`).
+
+    Returns
+    -------
+    Result
+        One row per sample t_k: ``q``/``qdot`` the true plant, ``q_meas`` the encoder
+        reading, ``u`` the command computed at t_k, ``s``, and the controller's state
+        before its update at t_k (``theta_hat``, ``psi_f``, ``x2f``, ``P1``, ``Q1``);
+        ``psi`` is the regressor at the applied command. ``extra`` holds ``qdot_hat``
+        (the speed the controller used), ``u_applied`` (what the plant saw over the
+        sample) and the run's settings.
+
+    Raises
+    ------
+    SimulationDiverged
+        If a state becomes non-finite or exceeds ``scenario.divergence_bound``.
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a servolab Scenario, not {type(scenario).__name__}")
+    sc = scenario
+    settings = settings_of(sc, period=period, substeps=substeps, velocity=velocity,
+                           diff_gain=diff_gain, diff_order=diff_order,
+                           diff_implicit=diff_implicit)  # fmt: skip
+    T = settings.T
+    t_end = sc.t_final if t_final is None else float(t_final)
+    n = int(math.floor(t_end / T + 1e-9)) + 1
+    XP, XC, S, PSI, status, k_bad = sampled_loop(
+        md.initial_plant_state(sc), md.initial_controller_state(sc), n, settings, md.pack(sc)
+    )
+    if status:
+        bad = np.flatnonzero(~np.isfinite(XP[-1]) | (np.abs(XP[-1]) > sc.divergence_bound))
+        signal = md.PLANT_STATES[int(bad[0])] if bad.size else "controller state"
+        reason = (
+            "became non-finite"
+            if status == 1
+            else f"exceeded divergence_bound={sc.divergence_bound:g}"
+        )
+        raise SimulationDiverged((k_bad + 1) * T, signal, math.nan, reason + " (sampled)")
+    sig = {name: S[:, j].copy() for j, name in enumerate(LOOP_SIGNALS)}
+    core = md.controller_layout(sc)["e_int"].stop  # the controller's part of the loop state
+    X = np.hstack([XP, XC[:, :core]])
+    result = Result.from_states(sc, "sampled", np.arange(XP.shape[0]) * T, X, sig, PSI)
+    result.extra.update(
+        qdot_hat=sig["qdot_hat"],
+        u_applied=sig["u_applied"],
+        period=T,
+        velocity=velocity,
+        diff_gain=float(diff_gain),
+        diff_order=diff_order,
+        substeps=substeps,
+    )
+    return result

@@ -1,0 +1,213 @@
+"""python-control blocks of the sampled-data loop: the digital controller, Levant's
+differentiator and the plant behind a ZOH, a command delay, a voltage limit and an encoder.
+
+Discrete-time ``ct.NonlinearIOSystem`` blocks (``dt`` = the period) whose update and
+output functions call the same kernels as the sampled-data engine
+(:mod:`servolab.sampled`): :func:`servolab.digital.controller_step`,
+:func:`servolab.kernels.differentiator.differentiator_update` and
+:func:`servolab.kernels.plant.zoh_step`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+
+from servolab import digital
+from servolab import model as md
+from servolab.blocks import PARAMS
+from servolab.iosys import ServoBlock, block_model
+from servolab.kernels import controllers as ck
+from servolab.kernels import differentiator as dk
+from servolab.kernels import loop as lp
+from servolab.kernels import plant as pk
+from servolab.params import Scenario
+
+#: The scenario fields the sampled controller and plant take as ``params``.
+CONTROLLER_PARAMS = PARAMS["reference"] + PARAMS["estimator"] + PARAMS["controller"]
+PLANT_PARAMS = PARAMS["plant"] + ("encoder_resolution",)
+
+
+def _ctrl_eval(t, x, u, params):
+    m = block_model(params)
+    xn = np.array(x, dtype=float)
+    sig = np.empty(len(digital.STEP_SIGNALS))
+    work = digital.work_arrays(int(m.ints[md.I_P]))
+    cmd = digital.controller_step(
+        float(t), float(u[0]), float(u[1]), math.nan, xn, params["_T"], m, work, sig
+    )
+    return cmd, xn, sig
+
+
+def _ctrl_update(t, x, u, params):
+    return _ctrl_eval(t, x, u, params)[1]
+
+
+def _ctrl_output(t, x, u, params):
+    cmd, _, sig = _ctrl_eval(t, x, u, params)
+    i_th, i_ei = md.offsets(0, int(block_model(params).ints[md.I_P]))[4:]
+    return np.concatenate([[cmd, sig[3], sig[0]], x[i_th:i_ei]])
+
+
+def controller_block(
+    sc: Scenario, period: float | None = None, name: str = "controller"
+) -> ServoBlock:
+    """The digital controller as a python-control system with ``dt = period``.
+
+    Inputs ``q`` (measured position [rad]) and ``qdot`` (speed estimate [rad/s]);
+    outputs ``u`` [V], ``s``, ``q_ref`` and ``theta_hat[i]``; states as
+    :func:`servolab.model.controller_state_names`. Its update and output call
+    :func:`servolab.digital.controller_step`. Params: those of the continuous
+    reference, estimator and controller blocks (:data:`CONTROLLER_PARAMS`).
+    """
+    T = digital.period_of(sc, period)
+    p = sc.n_params
+    return ServoBlock(
+        _ctrl_update, _ctrl_output, scenario=sc, fields=CONTROLLER_PARAMS, fixed={"_T": T},
+        inputs=["q", "qdot"], outputs=["u", "s", "q_ref"] + [f"theta_hat[{i}]" for i in range(p)],
+        states=md.controller_state_names(sc), dt=T, name=name,
+    )  # fmt: skip
+
+
+def _diff_eval(t, x, u, params):
+    z = np.array(x, dtype=float)
+    v = dk.differentiator_update(
+        z, float(u[0]), params["L"], params["lam"], params["T"], params["implicit"], np.empty(3)
+    )
+    return z, v
+
+
+def _diff_update(t, x, u, params):
+    return _diff_eval(t, x, u, params)[0]
+
+
+def _diff_output(t, x, u, params):
+    return np.array([_diff_eval(t, x, u, params)[1]])
+
+
+def differentiator_block(
+    period: float = digital.DEFAULT_PERIOD,
+    gain: float = digital.DEFAULT_DIFF_GAIN,
+    order: int = digital.DEFAULT_DIFF_ORDER,
+    implicit: bool = True,
+    name: str = "differentiator",
+) -> ct.NonlinearIOSystem:
+    """Levant's differentiator as a python-control system with ``dt = period``.
+
+    Input ``q`` [rad]; output ``qdot`` [rad/s], the estimate at the sample time
+    (:func:`servolab.kernels.differentiator.differentiator_update`; the implicit scheme
+    has direct feedthrough); states ``z0, z1, z2``. Start them at ``[q(0), 0, 0]``.
+    Params ``L`` [rad/s^2] (the bound of |q''|), ``lam`` (Levant's lambdas), ``T`` [s],
+    ``implicit``.
+    """
+    return ct.nlsys(
+        _diff_update,
+        _diff_output,
+        inputs=["q"],
+        outputs=["qdot"],
+        states=["z0", "z1", "z2"],
+        dt=period,
+        name=name,
+        params={
+            "L": float(gain),
+            "lam": digital.diff_lambdas(order),
+            "T": float(period),
+            "implicit": bool(implicit) and order == 1,
+        },
+    )
+
+
+def _plant_update(t, x, u, params):
+    m = block_model(params)
+    n, d = int(m.ints[md.I_NPLANT]), params["_delay"]
+    xp = np.array(x[:n], dtype=float)
+    pipe = np.concatenate([[float(u[0])], x[n : n + d]])  # u[k], u[k-1], ... u[k-d]
+    jumped = t >= m.epar[md.E_TJUMP]
+    u_plant = ck.saturate(float(pipe[d]), m.cpar[lp.C_ULIM])
+    pk.zoh_step(xp, u_plant, params["_T"], params["_n_sub"], m.pp1 if jumped else m.pp0,
+                int(m.ints[md.I_FRICTION]), m.fp1 if jumped else m.fp0, np.empty((4, n)),
+                np.empty(n))  # fmt: skip
+    return np.concatenate([xp, pipe[:d]])
+
+
+def _plant_output(t, x, u, params):
+    res = params["encoder_resolution"]
+    return np.array([pk.encoder_position(float(x[0]), res), x[0], x[1]])
+
+
+def sampled_plant_block(
+    sc: Scenario, period: float | None = None, substeps: int = 10, name: str = "plant"
+) -> ServoBlock:
+    """The continuous plant behind a ZOH, a command delay, a voltage limit and an encoder.
+
+    Discrete python-control system with ``dt = period``: input ``u`` [V] (the command of
+    this sample; it reaches the plant ``sc.delay_samples`` samples later, limited to
+    ``u_limit``); outputs ``q`` (encoder reading [rad]), ``q_true``, ``qdot_true``.
+    Between samples the plant (1)-(3) is integrated with ``substeps`` RK4 steps. Params:
+    the continuous plant's (:data:`PLANT_PARAMS`, with ``encoder_resolution``
+    [rad/count]) and ``u_limit`` [V].
+    """
+    T = digital.period_of(sc, period)
+    states = list(md.PLANT_STATES[: md.n_plant(sc)])
+    states += [f"u_pipe[{j + 1}]" for j in range(sc.delay_samples)]
+    fixed = {"_T": T, "_n_sub": int(substeps), "_delay": sc.delay_samples}
+    return ServoBlock(
+        _plant_update, _plant_output, scenario=sc, fields=PLANT_PARAMS + ("u_limit",),
+        fixed=fixed, inputs=["u"], outputs=["q", "q_true", "qdot_true"], states=states,
+        dt=T, name=name,
+    )  # fmt: skip
+
+
+def sampled_closed_loop(
+    sc: Scenario,
+    period: float | None = None,
+    substeps: int = 10,
+    diff_gain: float = digital.DEFAULT_DIFF_GAIN,
+    diff_order: int = digital.DEFAULT_DIFF_ORDER,
+    diff_implicit: bool = True,
+) -> ct.InterconnectedSystem:
+    """Sampled plant, differentiator and discrete controller joined with ``interconnect``.
+
+    Subsystems ``plant``, ``differentiator``, ``controller``; outputs ``q`` (encoder),
+    ``q_true``, ``qdot_true``, ``qdot`` (estimate), ``u``, ``s``, ``q_ref``,
+    ``theta_hat[i]``. Simulate
+    it with ``ct.input_output_response(sys, np.arange(n) * T, 0, x0)`` where ``x0`` is
+    :func:`sampled_initial_state`.
+    """
+    T = digital.period_of(sc, period)
+    plant = sampled_plant_block(sc, T, substeps)
+    diff = differentiator_block(T, diff_gain, diff_order, diff_implicit)
+    ctrl = controller_block(sc, T)
+    return ct.interconnect(
+        [plant, diff, ctrl],
+        connections=[
+            ["differentiator.q", "plant.q"],
+            ["controller.q", "plant.q"],
+            ["controller.qdot", "differentiator.qdot"],
+            ["plant.u", "controller.u"],
+        ],
+        inplist=[],
+        outlist=[
+            "plant.q",
+            "plant.q_true",
+            "plant.qdot_true",
+            "differentiator.qdot",
+            "controller.u",
+            "controller.s",
+            "controller.q_ref",
+        ]
+        + [f"controller.theta_hat[{i}]" for i in range(sc.n_params)],
+        outputs=["q", "q_true", "qdot_true", "qdot", "u", "s", "q_ref"]
+        + [f"theta_hat[{i}]" for i in range(sc.n_params)],
+        dt=T,
+        name="sampled_loop",
+    )
+
+
+def sampled_initial_state(sc: Scenario) -> np.ndarray:
+    """Initial state of :func:`sampled_closed_loop` (plant, pipe, differentiator, controller)."""
+    xp = np.concatenate([md.initial_plant_state(sc), np.zeros(sc.delay_samples)])
+    z = np.array([pk.encoder_position(sc.q0, sc.encoder_resolution), 0.0, 0.0])
+    return np.concatenate([xp, z, md.initial_controller_state(sc)])
