@@ -386,7 +386,10 @@ def closed_loop(
     ----------
     sc : Scenario, optional
         Default the paper's sim-a. The plant keeps the scenario's friction as it is
-        (the exact sgn of the paper's runs, unless ``sc.friction_width > 0``).
+        (the exact sgn of the paper's runs, unless ``sc.friction_width > 0``). A loop
+        that brings the table to rest (a set point, a slow reference) then makes
+        python-control's adaptive solvers crawl: give such a scenario a smooth friction,
+        ``sc.replace(friction_width=blocks.BLOCK_FRICTION_WIDTH)`` (see :func:`plant`).
     inputs : sequence of str
         Signals taken from outside, in this order as the system's inputs (default none:
         the loop is self-contained): any of ``q_ref``, ``qd_ref``, ``qdd_ref`` (the

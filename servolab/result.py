@@ -146,6 +146,37 @@ class Result:
             "samples": int(self.t.size),
         }
 
+    def to_timeresponse(self):
+        """The run as a python-control ``TimeResponseData`` (named signals, SI units).
+
+        Outputs ``q``, ``qdot``, ``q_meas``, ``e1``, ``s``, ``u`` and ``theta_hat[<name>]``
+        (the paper's parameter names); the input ``q_ref``, which drives the loop; states
+        ``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``, ``theta_hat[i]``
+        (:func:`servolab.model.state_names`). ``ct.time_response_plot`` and
+        ``.to_pandas()`` take it as they take python-control's own responses.
+        """
+        import control as ct
+
+        n, p = self.t.size, self.scenario.n_params
+        names = self.param_names
+        outputs = [self.q, self.qdot, self.q_meas, self.e1, self.s, self.u]
+        states = [self.q, self.qdot, self.x2f, *self.psi_f.T, *self.P1.reshape(n, p * p).T,
+                  *self.Q1.T, *self.theta_hat.T]  # fmt: skip
+        state_labels = [s for s in md.state_names(2, p) if s != "e_int"]
+        return ct.TimeResponseData(
+            self.t,
+            np.array(outputs + list(self.theta_hat.T)),
+            states=np.array(states),
+            inputs=self.q_ref[None, :],
+            output_labels=["q", "qdot", "q_meas", "e1", "s", "u"]
+            + [f"theta_hat[{m}]" for m in names],
+            state_labels=state_labels,
+            input_labels=["q_ref"],
+            title=f"{self.scenario.name}, law {self.scenario.law} ({self.engine} engine)",
+            sysname=self.scenario.name,
+            return_x=True,
+        )
+
     def to_pandas(self):
         """A ``pandas.DataFrame`` indexed by time with every scalar signal and estimate."""
         import pandas as pd
