@@ -46,6 +46,9 @@ sphinx:
   extra_extensions:
     - sphinx.ext.autodoc
     - sphinx.ext.napoleon
+    # MathJax 3 from an installed package (the docs extra), copied into _static/mathjax and
+    # loaded from there: formulas render without any network (Sphinx's default is a CDN).
+    - sphinx-mathjax-offline
   local_extensions:
     servolab_docs: _ext/
   config:
@@ -63,6 +66,17 @@ sphinx:
     napoleon_google_docstring: false
     napoleon_use_ivar: true       # dataclass fields: no duplicate attribute entries
     html_show_copyright: false
+    # The colour mode a first visit starts in (the theme's own default, said explicitly: left
+    # empty, the theme logs "Got invalid theme mode" to the console of every first visit).
+    html_context:
+      default_mode: auto
+    html_static_path: [_static]
+    html_css_files: [servolab.css]
+    html_js_files: [servolab.js]
+    # No script from a CDN: myst-nb loads RequireJS and the ipywidgets embedder from CDNs for
+    # pages with saved widget state. A widget needs a live kernel anyway; servolab.js says so
+    # where a notebook displayed one.
+    nb_ipywidgets_js: {}
     # Docstring types are prose ("ndarray, shape (n, p)"), not cross-references, and there is
     # no intersphinx offline: ignore unresolved class names and other packages' objects.
     nitpick_ignore_regex:

@@ -7,6 +7,10 @@
   ``servolab.hardware.driver.Rig``); the API page documents each object once, where it is
   defined. ``resolve_reexports`` resolves a cross-reference to a re-exported name to that
   place.
+* sphinx-thebe adds its inline configuration (``const THEBE_JS_URL = ...``) with
+  ``add_js_file`` at each ``env-before-read-docs``, and this book's pages came out with two
+  copies: the second is a SyntaxError in every page's console. ``drop_duplicate_scripts``
+  keeps each script once.
 """
 
 from __future__ import annotations
@@ -70,7 +74,22 @@ def resolve_reexports(app, env, node, contnode):
                                              node["reftype"], name, retry, contnode)
 
 
+def drop_duplicate_scripts(app, pagename, templatename, context, doctree):
+    """``html-page-context`` handler: the page's scripts, each one once, in order."""
+    seen, kept = set(), []
+    for script in context.get("script_files", []):
+        attributes = getattr(script, "attributes", {})
+        # an inline script's filename is None or "" depending on how it was added
+        key = (getattr(script, "filename", script) or "", tuple(sorted(attributes.items())))
+        if key not in seen:
+            seen.add(key)
+            kept.append(script)
+    if "script_files" in context:
+        context["script_files"][:] = kept
+
+
 def setup(app):
     app.connect("autodoc-process-docstring", escape_bars)
     app.connect("missing-reference", resolve_reexports)
+    app.connect("html-page-context", drop_duplicate_scripts)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
