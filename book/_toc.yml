@@ -7,6 +7,7 @@ parts:
       - file: docs/quickstart
       - file: docs/scenarios
       - file: docs/reproduction
+      - file: docs/troubleshooting
   - caption: Course notebooks
     chapters:
       - file: notebooks/01_servo_and_friction

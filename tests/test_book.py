@@ -1,17 +1,26 @@
-"""The Jupyter Book builds offline with warnings as errors, and no page shows an error.
+"""The Jupyter Book builds offline with warnings as errors, no page shows an error, and every
+page reads offline as it would online.
 
 The book is built once per session into a temporary folder with
 ``jupyter-book build book -W -n --keep-going``. Its notebooks are executed through the
 jupyter-cache folder that ``tests/test_notebooks.py`` also uses, so every notebook runs once
 per session whichever file runs first.
+
+Then every page is opened in headless Chromium with the network off (``tests/book_browser.py``):
+no request may leave the machine, math must be typeset, images load, notebook pages show every
+figure their notebook made, code fits or wraps, and the console stays free of errors. Chromium
+is Debian's ``chromium`` (``.ci/run`` installs it); without it these tests fail in CI and are
+skipped elsewhere. ``SERVOLAB_BOOK_SCREENSHOTS=DIR`` saves a screenshot of every page.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -34,11 +43,17 @@ def _sibling(name: str):
     path = ROOT / "tests" / f"{name}.py"
     spec = importlib.util.spec_from_file_location(f"_servolab_{name}", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
 
 nbtests = _sibling("test_notebooks")
+browser = _sibling("book_browser")
+
+#: TeX a reader must never see in a page's text (outside code): math delimiters, commands,
+#: ``$...$`` that dollarmath did not parse
+RAW_TEX = re.compile(r"\\[()\[\]]|\$\$|\\[A-Za-z]{2,}|\$[^$\s][^$\n]{0,80}\$")
 
 
 def _yaml():
@@ -56,6 +71,21 @@ def _toc_files(toc: dict) -> list[str]:
         files += [chapter["file"] for chapter in part.get("chapters", [])]
     files += [chapter["file"] for chapter in toc.get("chapters", [])]
     return files
+
+
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    """A Chromium executable: required in CI, which installs it."""
+    exe = browser.find_chromium()
+    if exe is None:
+        if os.environ.get("CI"):
+            pytest.fail("Chromium is missing: .ci/run installs it with apt-get install chromium")
+        pytest.skip("Chromium is not installed (apt-get install chromium); CI runs these tests")
+    try:
+        import websocket  # noqa: F401
+    except ImportError:
+        pytest.fail("websocket-client is missing: install the docs extra, pip install '.[docs]'")
+    return exe
 
 
 @pytest.fixture(scope="module")
@@ -200,3 +230,129 @@ def test_book_sources_are_single_copies():
     for name in ("notebooks", "docs"):
         link = BOOK / name
         assert link.is_symlink() and link.resolve() == (ROOT / name).resolve(), link
+
+
+#: a page with every fault the offline check must catch: MathJax from a CDN and the TeX it
+#: would have typeset, an image from a loopback name other than 127.0.0.1 (refused by the
+#: browser's rules, although the server would answer), code cut at the page width, a console
+#: error and an error output
+FAULTY_PAGE = """<!DOCTYPE html><html><head><title>faulty</title>
+<script src="https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js"></script></head>
+<body style="width: 600px"><p>The estimate \\(\\hat\\Theta\\) converges.</p>
+<img id="near" src="{base}dot.gif"><img id="far" src="http://localhost:{port}/dot.gif">
+<pre style="white-space: pre">{long_line}</pre>
+<div class="output traceback">ValueError</div>
+<script>console.error("boom");</script></body></html>"""
+#: the same page without its faults
+CLEAN_PAGE = """<!DOCTYPE html><html><head><title>clean</title></head>
+<body style="width: 600px"><p>The estimate converges.</p><img src="{base}dot.gif">
+<pre style="white-space: pre-wrap">{long_line}</pre></body></html>"""
+#: a 1x1 GIF
+DOT_GIF = bytes.fromhex(
+    "47494638396101000100800000000000ffffff21f90401000000002c00000000010001000002024401003b"
+)
+
+
+def test_offline_browser_reports_what_a_reader_would_see(chromium, tmp_path):
+    """The check itself: a CDN script fails to load (proxied to nowhere: the rule is in force,
+    not merely a missing network), a loopback name other than 127.0.0.1 is not resolved, and
+    every fault of the faulty page is reported while its clean twin passes."""
+    (tmp_path / "dot.gif").write_bytes(DOT_GIF)
+    with browser.Server(tmp_path) as server, browser.OfflineBrowser(chromium) as tab:
+        fields = {"base": server.base, "port": server.port, "long_line": "x = 1; " * 60}
+        (tmp_path / "faulty.html").write_text(FAULTY_PAGE.format(**fields))
+        (tmp_path / "clean.html").write_text(CLEAN_PAGE.format(**fields))
+        faulty = tab.visit(
+            server.base + "faulty.html", local=server.base, error_markers=HTML_ERROR_MARKERS
+        )
+        clean = tab.visit(
+            server.base + "clean.html", local=server.base, error_markers=HTML_ERROR_MARKERS
+        )
+    cdn = "https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js"
+    far = f"http://localhost:{server.port}/dot.gif"
+    assert set(faulty.external_requests) == {cdn, far}
+    assert f"{cdn} (net::ERR_PROXY_CONNECTION_FAILED)" in faulty.failed_loads
+    assert f"{far} (net::ERR_NAME_NOT_RESOLVED)" in faulty.failed_loads
+    assert faulty.dom["broken_images"] == [far]  # the 127.0.0.1 image loaded
+    assert faulty.dom["mathjax_version"] is None
+    problems = "\n".join(faulty.problems(RAW_TEX))
+    for expected in (
+        "raw TeX '\\\\('",
+        "raw TeX '\\\\hat'",
+        "code cut at the page width",
+        "console: boom",
+        "error output ('class=\"output traceback')",
+        f"broken image: {far}",
+    ):
+        assert expected in problems, (expected, problems)
+    assert clean.problems(RAW_TEX) == [], clean.problems(RAW_TEX)
+
+
+def _executed_outputs(cache_dir: Path, notebook: Path) -> tuple[int, int]:
+    """(figures, widgets) among the outputs of ``notebook`` as the book's build executed it."""
+    import nbformat
+    from jupyter_cache import get_cache
+
+    _, executed = get_cache(cache_dir).merge_match_into_notebook(nbformat.read(notebook, 4))
+    data = [
+        out.get("data", {})
+        for cell in executed.cells
+        if cell.cell_type == "code"
+        for out in cell.get("outputs", [])
+    ]
+    return (
+        sum("image/png" in d for d in data),
+        sum("application/vnd.jupyter.widget-view+json" in d for d in data),
+    )
+
+
+@pytest.mark.slow
+def test_every_page_reads_offline(book, chromium, tmp_path_factory):
+    """Every page in headless Chromium with the network off: nothing requested from outside,
+    no load failure, no console error, math typeset by the book's own MathJax, no raw TeX,
+    images loaded, code that fits or wraps, no error output; a notebook page shows every
+    figure its executed notebook holds, and a note where the notebook displayed a widget."""
+    proc, html = book
+    assert proc.returncode == 0, "the build failed: see test_book_builds_with_warnings_as_errors"
+    index = (html / "index.html").read_text(encoding="utf-8")
+    assert 'http-equiv="Refresh" content="0; url=intro.html"' in index  # a redirect, no page
+    pages = sorted(
+        p.relative_to(html).as_posix()
+        for p in html.rglob("*.html")
+        if not any(part.startswith("_") for part in p.relative_to(html).parts)
+        and p.name != "index.html"
+    )
+    assert "intro.html" in pages and "errata.html" in pages
+    cache_dir = nbtests.shared_cache_dir(tmp_path_factory)
+    shots = browser.screenshot_dir()
+    problems, summary = {}, []
+    with browser.Server(html) as server, browser.OfflineBrowser(chromium) as tab:
+        for page in pages:
+            report = tab.visit(
+                server.base + page, local=server.base, error_markers=HTML_ERROR_MARKERS
+            )
+            if shots is not None:
+                tab.screenshot(shots / (page.replace("/", "_") + ".png"))
+            found = report.problems(RAW_TEX)
+            dom = report.dom
+            source = (html / page).read_text(encoding="utf-8")
+            if 'class="math' in source and (dom["mathjax_version"] is None or not dom["typeset"]):
+                found.append("math on the page, but MathJax typeset nothing")
+            if page.startswith("notebooks/"):
+                figures, widgets = _executed_outputs(
+                    cache_dir, ROOT / Path(page).with_suffix(".ipynb")
+                )
+                if not figures or dom["output_images"] != figures:
+                    found.append(
+                        f"{dom['output_images']} figures shown, the notebook made {figures}"
+                    )
+                if dom["widget_notes"] != widgets:
+                    found.append(f"{dom['widget_notes']} widget notes for {widgets} widgets")
+            summary.append(
+                f"{page}: {dom['typeset']} formulas, {dom['output_images']} figures, "
+                f"{len(found)} problems"
+            )
+            if found:
+                problems[page] = found
+    print("\n".join(summary))
+    assert not problems, "\n".join(f"{p}:\n  " + "\n  ".join(f) for p, f in problems.items())
