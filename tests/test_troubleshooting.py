@@ -98,17 +98,16 @@ def test_numba_cache_dir_moves_the_cache_as_it_is(tmp_path):
 
 
 PLOT_SCRIPT = """
-import time, matplotlib, matplotlib.pyplot as plt
+import matplotlib, matplotlib.pyplot as plt
 fig, ax = plt.subplots()
 ax.plot([0, 1], [1, 0])
-t = time.monotonic()
-plt.show()
+plt.show()  # a window would block here until closed (the run's timeout would end it)
 fig.savefig({png!r})
-print(matplotlib.get_backend().lower(), time.monotonic() - t)
+print(matplotlib.get_backend().lower())
 """
 
 
-def _plot(tmp_path: Path, **env_vars: str | None) -> tuple[str, float, Path]:
+def _plot(tmp_path: Path, **env_vars: str | None) -> tuple[str, Path]:
     png = tmp_path / "figure.png"
     env = dict(os.environ)
     for name, value in env_vars.items():
@@ -121,8 +120,7 @@ def _plot(tmp_path: Path, **env_vars: str | None) -> tuple[str, float, Path]:
         [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60
     )
     assert proc.returncode == 0, proc.stderr
-    backend, seconds = proc.stdout.split()
-    return backend, float(seconds), png
+    return proc.stdout.strip(), png
 
 
 def test_reproduce_draws_with_agg_whatever_the_environment_says():
@@ -134,7 +132,7 @@ def test_reproduce_draws_with_agg_whatever_the_environment_says():
 
 
 def test_matplotlib_chooses_agg_without_a_display(tmp_path):
-    backend, _, png = _plot(tmp_path, DISPLAY=None, WAYLAND_DISPLAY=None, MPLBACKEND=None)
+    backend, png = _plot(tmp_path, DISPLAY=None, WAYLAND_DISPLAY=None, MPLBACKEND=None)
     assert backend == "agg" and png.stat().st_size > 0
 
 
@@ -142,9 +140,8 @@ def test_mplbackend_agg_shows_nothing_and_overrides_matplotlibrc(tmp_path):
     rc = tmp_path / "matplotlibrc"
     rc.write_text("backend: TkAgg\n")
     # a display that names nothing: with Agg, nothing tries to reach it
-    backend, seconds, png = _plot(tmp_path, MPLBACKEND="Agg", MATPLOTLIBRC=str(rc), DISPLAY=":99")
-    assert backend == "agg" and png.stat().st_size > 0
-    assert seconds < 5.0  # plt.show() returned at once instead of waiting for a window
+    backend, png = _plot(tmp_path, MPLBACKEND="Agg", MATPLOTLIBRC=str(rc), DISPLAY=":99")
+    assert backend == "agg" and png.stat().st_size > 0  # and plt.show() returned
 
 
 def _emulate(*args: str) -> subprocess.Popen:
