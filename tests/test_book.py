@@ -306,12 +306,29 @@ def _executed_outputs(cache_dir: Path, notebook: Path) -> tuple[int, int]:
     )
 
 
+def _page_problems(report, page: str, html: Path, cache_dir: Path) -> list[str]:
+    """What is wrong with one visited page (see :func:`test_every_page_reads_offline`)."""
+    found = report.problems(RAW_TEX)
+    dom = report.dom
+    source = (html / page).read_text(encoding="utf-8")
+    if 'class="math' in source and (dom["mathjax_version"] is None or not dom["typeset"]):
+        found.append("math on the page, but MathJax typeset nothing")
+    if page.startswith("notebooks/"):
+        figures, widgets = _executed_outputs(cache_dir, ROOT / Path(page).with_suffix(".ipynb"))
+        if not figures or dom["output_images"] != figures:
+            found.append(f"{dom['output_images']} figures shown, the notebook made {figures}")
+        if dom["widget_notes"] != widgets:
+            found.append(f"{dom['widget_notes']} widget notes for {widgets} widgets")
+    return found
+
+
 @pytest.mark.slow
 def test_every_page_reads_offline(book, chromium, tmp_path_factory):
-    """Every page in headless Chromium with the network off: nothing requested from outside,
-    no load failure, no console error, math typeset by the book's own MathJax, no raw TeX,
-    images loaded, code that fits or wraps, no error output; a notebook page shows every
-    figure its executed notebook holds, and a note where the notebook displayed a widget."""
+    """Every page in headless Chromium with the network off, opened from the disk (as a reader
+    without a server does) and served over HTTP: nothing requested from outside, no load
+    failure, no console error, math typeset by the book's own MathJax, no raw TeX, images
+    loaded, code that fits or wraps, no error output; a notebook page shows every figure its
+    executed notebook holds, and a note where the notebook displayed a widget."""
     proc, html = book
     assert proc.returncode == 0, "the build failed: see test_book_builds_with_warnings_as_errors"
     index = (html / "index.html").read_text(encoding="utf-8")
@@ -327,32 +344,20 @@ def test_every_page_reads_offline(book, chromium, tmp_path_factory):
     shots = browser.screenshot_dir()
     problems, summary = {}, []
     with browser.Server(html) as server, browser.OfflineBrowser(chromium) as tab:
-        for page in pages:
-            report = tab.visit(
-                server.base + page, local=server.base, error_markers=HTML_ERROR_MARKERS
-            )
-            if shots is not None:
-                tab.screenshot(shots / (page.replace("/", "_") + ".png"))
-            found = report.problems(RAW_TEX)
-            dom = report.dom
-            source = (html / page).read_text(encoding="utf-8")
-            if 'class="math' in source and (dom["mathjax_version"] is None or not dom["typeset"]):
-                found.append("math on the page, but MathJax typeset nothing")
-            if page.startswith("notebooks/"):
-                figures, widgets = _executed_outputs(
-                    cache_dir, ROOT / Path(page).with_suffix(".ipynb")
+        for how, base in (("file", html.as_uri() + "/"), ("http", server.base)):
+            for page in pages:
+                report = tab.visit(base + page, local=base, error_markers=HTML_ERROR_MARKERS)
+                if shots is not None:
+                    tab.screenshot(shots / f"{how}_{page.replace('/', '_')}.png")
+                found = _page_problems(report, page, html, cache_dir)
+                summary.append(
+                    f"{how} {page}: {report.dom['typeset']} formulas, "
+                    f"{report.dom['output_images']} figures, {len(found)} problems"
                 )
-                if not figures or dom["output_images"] != figures:
-                    found.append(
-                        f"{dom['output_images']} figures shown, the notebook made {figures}"
-                    )
-                if dom["widget_notes"] != widgets:
-                    found.append(f"{dom['widget_notes']} widget notes for {widgets} widgets")
-            summary.append(
-                f"{page}: {dom['typeset']} formulas, {dom['output_images']} figures, "
-                f"{len(found)} problems"
-            )
-            if found:
-                problems[page] = found
+                if found:
+                    problems[f"{how} {page}"] = found
     print("\n".join(summary))
-    assert not problems, "\n".join(f"{p}:\n  " + "\n  ".join(f) for p, f in problems.items())
+    assert not problems, "\n".join(
+        f"{page}: {len(found)} problems\n  " + "\n  ".join(found[:12])
+        for page, found in problems.items()
+    )
