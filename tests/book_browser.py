@@ -301,7 +301,11 @@ class OfflineBrowser:
                 self._proc.kill()
                 self._proc.wait()
         self._log.close()
-        shutil.rmtree(self.profile, ignore_errors=True)
+        for _ in range(20):  # a helper process may still write its last state file
+            shutil.rmtree(self.profile, ignore_errors=True)
+            time.sleep(0.1)
+            if not self.profile.exists():
+                break
 
     def __enter__(self) -> OfflineBrowser:
         return self
