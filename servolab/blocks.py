@@ -150,15 +150,15 @@ def plant(
         scenario's constant ``Td``, and ``"noise"`` [rad], added to the measured ``q``.
     friction_width : float, optional
         Width w [rad/s] of the plant's sgn(qdot) as tanh(qdot / w). Default: the
-        scenario's own width if it has one, else :data:`BLOCK_FRICTION_WIDTH` = 1e-3.
-        The exact sgn (``friction_width=0``, the paper's plant, which
-        :func:`closed_loop` and the blocks engine use) makes python-control's adaptive
-        solvers crawl wherever the table sticks: a loop that holds it at rest can run
-        for minutes. With w = 1e-3 the friction settles within 0.1 % of Tc once
-        |qdot| > 4e-3 rad/s; the price is a creep of the stuck table at
-        |qdot| = w atanh(F / Tc) < w for a net torque |F| < Tc, and, in the paper's runs,
-        changes of Theta_hat(15) up to 1e-2 (measured with the fast engine; 1.6e-4 with
-        w = 1e-4): use it for your own loops, not to reproduce the paper.
+        scenario's own (0, the exact sgn, in the paper's presets), and
+        :data:`BLOCK_FRICTION_WIDTH` = 1e-3 for the default plant ``plant()`` built for
+        your own loop. The exact sgn makes python-control's adaptive solvers crawl
+        wherever the table sticks: a loop that holds it at rest can run for minutes.
+        With w = 1e-3 the friction is within 0.1 % of Tc once |qdot| > 4e-3 rad/s; the
+        price is a creep of a stuck table at |qdot| = w atanh(F / Tc) < w for a net
+        torque |F| < Tc, and, in the paper's runs, changes of Theta_hat(15) up to 1e-2
+        (measured with the fast engine; 1.6e-4 with w = 1e-4): use it for your own
+        loops, not to reproduce the paper.
 
     Notes
     -----
@@ -177,6 +177,8 @@ def plant(
     linearisation there is meaningless; with a smooth friction the equilibrium is the
     unique u = (Tl + Td)/K1.
     """
+    if friction_width is None:
+        friction_width = BLOCK_FRICTION_WIDTH if sc is None else sc.friction_width
     sc = _default(sc)
     allowed = ("u", "Td", "noise")
     inputs = list(inputs)
@@ -185,8 +187,6 @@ def plant(
     for s in inputs:
         if s not in allowed:
             raise ScenarioError(f"plant input {s!r} is not known; choose from {list(allowed)}")
-    if friction_width is None:
-        friction_width = sc.friction_width or BLOCK_FRICTION_WIDTH
     sc = sc.replace(friction_width=float(friction_width))
     fixed = {  # which input carries Td and the noise: set by the signals, not a parameter
         "_td_input": inputs.index("Td") if "Td" in inputs else None,
@@ -413,7 +413,7 @@ def closed_loop(
         "reference": (lambda s: _zero_reference([r for r in LOOP_INPUTS[:3] if r not in refs]))
         if refs
         else reference,
-        "plant": lambda s: plant(s, inputs=plant_inputs, friction_width=s.friction_width),
+        "plant": lambda s: plant(s, inputs=plant_inputs),
         "filters": filters,
         "estimator": estimator,
         "controller": controller,

@@ -45,7 +45,7 @@ def test_each_block_lists_its_params_under_the_scenarios_names():
         block = getattr(blocks, name)(sc)
         assert set(block.params) == set(blocks.PARAMS[name])
         for key, value in block.params.items():
-            assert value == getattr(sc, key) or key == "friction_width"
+            assert value == getattr(sc, key)
 
 
 def test_an_override_of_the_closed_loop_reaches_the_estimator():
@@ -107,6 +107,13 @@ def test_a_users_sticking_pd_loop_around_the_default_plant_finishes(method):
     assert abs(qdot_end) < 5e-3
     assert lo - 0.01 <= 20 * (0.2 - q_end) <= hi + 0.01
     assert seconds < 60  # it used to run for more than 10 minutes
+
+
+def test_the_default_plant_is_smooth_and_a_scenarios_plant_is_exact():
+    assert blocks.plant().params["friction_width"] == blocks.BLOCK_FRICTION_WIDTH
+    assert blocks.plant(sl.scenarios.get("sim-a")).params["friction_width"] == 0.0
+    loop = blocks.closed_loop(sl.scenarios.get("sim-a"))
+    assert loop.syslist[1].params["friction_width"] == 0.0
 
 
 def test_the_sticking_band_of_sim_a():

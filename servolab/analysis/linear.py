@@ -42,6 +42,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from servolab import blocks
+from servolab import model as md
 from servolab.kernels import regressor as xk
 from servolab.params import Scenario
 
@@ -88,27 +89,18 @@ def _equilibrium_guess(sc: Scenario, theta_hat: np.ndarray) -> np.ndarray:
     p = sc.n_params
     u_star = _holding_voltage(sc)
     psi = np.empty(p)
-    xk.regressor(
-        sc.ref_offset,
-        0.0,
-        u_star,
-        xk.CODES[sc.basis],
-        np.asarray(sc.beta),
-        np.asarray(sc.rbf_centers, dtype=float).reshape(-1, 2),
-        np.asarray(sc.rbf_widths),
-        psi,
-    )
-    x = [
-        np.array([sc.ref_offset, 0.0]),
-        np.zeros(1),
-        psi,
-        np.outer(psi, psi).ravel() / sc.l,
-        np.zeros(p),
-        np.asarray(theta_hat, dtype=float),
-    ]
+    m = md.pack(sc)
+    xk.regressor(sc.ref_offset, 0.0, u_star, m.ints[md.I_BASIS], m.beta, m.centers, m.widths,
+                 psi)  # fmt: skip
+    x = np.zeros(md.state_size(md.n_plant(sc), p))
+    lay = md.state_layout(md.n_plant(sc), p)
+    x[0] = sc.ref_offset
+    x[lay["psi_f"]] = psi
+    x[lay["P1"]] = np.outer(psi, psi).ravel() / sc.l
+    x[lay["theta_hat"]] = np.asarray(theta_hat, dtype=float)
     if sc.controller_name == "pid":
-        x.append(np.array([u_star / sc.ki if sc.ki else 0.0]))
-    return np.concatenate(x)
+        x[lay["e_int"]] = u_star / sc.ki if sc.ki else 0.0
+    return x[md.block_order(sc)]
 
 
 @dataclass(frozen=True)
