@@ -1,0 +1,230 @@
+#include "sl_device.h"
+
+#include "sl_cobs.h"
+#include "sl_crc.h"
+
+void sl_put_be16(uint8_t *p, uint16_t v)
+{
+    p[0] = (uint8_t)(v >> 8);
+    p[1] = (uint8_t)v;
+}
+
+void sl_put_be32(uint8_t *p, uint32_t v)
+{
+    p[0] = (uint8_t)(v >> 24);
+    p[1] = (uint8_t)(v >> 16);
+    p[2] = (uint8_t)(v >> 8);
+    p[3] = (uint8_t)v;
+}
+
+uint16_t sl_be16(const uint8_t *p) { return (uint16_t)(((uint16_t)p[0] << 8) | p[1]); }
+
+uint32_t sl_be32(const uint8_t *p)
+{
+    return ((uint32_t)p[0] << 24) | ((uint32_t)p[1] << 16) | ((uint32_t)p[2] << 8) | p[3];
+}
+
+uint8_t sl_frame(const uint8_t *payload, uint8_t n, uint8_t *out)
+{
+    uint8_t raw[SL_MAX_PAYLOAD + 2];
+    uint8_t i, len;
+    uint16_t crc = sl_crc16(payload, n);
+    for (i = 0; i < n; i++)
+        raw[i] = payload[i];
+    sl_put_be16(raw + n, crc);
+    len = (uint8_t)sl_cobs_encode(raw, (size_t)n + 2, out);
+    out[len++] = 0;
+    return len;
+}
+
+static void send_payload(sl_device *d, const uint8_t *payload, uint8_t n)
+{
+    uint8_t wire[SL_MAX_ENCODED + 1];
+    uint8_t len = sl_frame(payload, n, wire);
+    d->board.write(d->board.ctx, wire, len);
+}
+
+static void set_output(sl_device *d, int16_t mv)
+{
+    d->output_mv = mv;
+    d->board.set_output_mv(d->board.ctx, mv);
+}
+
+/* Output zero, disarmed, no command pending or applied. */
+static void zero(sl_device *d)
+{
+    d->armed = 0;
+    d->saturated = 0;
+    d->pending = 0;
+    d->cmd_seq = SL_NO_COMMAND;
+    set_output(d, 0);
+}
+
+void sl_new_session(sl_device *d)
+{
+    d->rx_len = 0;
+    d->rx_skip = 0;
+    d->seq = 0;
+    d->handshake = 0;
+    d->tripped = 0;
+    d->watchdog_ms = d->cfg.watchdog_ms;
+    d->bad_cobs = d->bad_crc = d->bad_type = 0;
+    d->last_cmd_us = 0;
+    zero(d);
+}
+
+void sl_init(sl_device *d, const sl_config *cfg, const sl_board *board)
+{
+    d->cfg = *cfg;
+    d->board = *board;
+    d->frames = d->trips = 0;
+    sl_new_session(d);
+}
+
+uint8_t sl_flags(const sl_device *d)
+{
+    return (uint8_t)((d->armed ? SL_FLAG_ARMED : 0) | (d->tripped ? SL_FLAG_TRIPPED : 0) |
+                     (d->saturated && d->armed ? SL_FLAG_SATURATED : 0) |
+                     (d->handshake ? SL_FLAG_HANDSHAKE : 0));
+}
+
+static void send_info(sl_device *d)
+{
+    uint8_t p[1 + SL_INFO_BODY];
+    uint8_t i;
+    p[0] = SL_INFO;
+    p[1] = SL_PROTOCOL_VERSION;
+    sl_put_be32(p + 2, d->cfg.period_us);
+    sl_put_be32(p + 6, d->cfg.counts_per_rev);
+    sl_put_be16(p + 10, d->cfg.u_limit_mv);
+    sl_put_be16(p + 12, d->watchdog_ms);
+    for (i = 0; i < 16; i++)
+        p[14 + i] = (uint8_t)d->cfg.name[i];
+    send_payload(d, p, sizeof p);
+}
+
+/* A payload whose CRC was checked: type and length, then its effect. */
+static void on_payload(sl_device *d, const uint8_t *p, uint8_t m, uint32_t now_us)
+{
+    switch (p[0]) {
+    case SL_HELLO:
+        if (m != 2)
+            break;
+        zero(d);
+        d->tripped = 0;
+        d->handshake = (p[1] == SL_PROTOCOL_VERSION);
+        send_info(d);
+        return;
+    case SL_ARM:
+        if (m != 3)
+            break;
+        if (d->handshake) {
+            uint16_t w = sl_be16(p + 1);
+            if (w)
+                d->watchdog_ms = w;
+            zero(d);
+            d->armed = 1;
+            d->tripped = 0;
+            d->last_cmd_us = now_us;
+        }
+        return;
+    case SL_COMMAND:
+        if (m != 7)
+            break;
+        if (d->armed) {
+            d->pending_seq = sl_be32(p + 1);
+            d->pending_mv = (int16_t)sl_be16(p + 5);
+            d->pending = 1;
+            d->last_cmd_us = now_us;
+        }
+        return;
+    case SL_DISARM:
+        if (m != 1)
+            break;
+        zero(d);
+        return;
+    default:
+        break;
+    }
+    d->bad_type++; /* unknown type (device-to-host ones included) or wrong length */
+}
+
+/* One frame (the bytes before a 0x00), already known to be at most SL_MAX_ENCODED. */
+static void on_frame(sl_device *d, uint32_t now_us)
+{
+    uint8_t raw[SL_MAX_ENCODED];
+    int m;
+    if (d->rx_len == 0)
+        return; /* padding */
+    m = sl_cobs_decode(d->rx, d->rx_len, raw);
+    if (m < 3) {
+        d->bad_cobs++;
+        return;
+    }
+    if (sl_crc16(raw, (size_t)m - 2) != sl_be16(raw + m - 2)) {
+        d->bad_crc++;
+        return;
+    }
+    d->frames++;
+    on_payload(d, raw, (uint8_t)(m - 2), now_us);
+}
+
+void sl_rx(sl_device *d, const uint8_t *bytes, size_t n, uint32_t now_us)
+{
+    size_t i;
+    for (i = 0; i < n; i++) {
+        uint8_t b = bytes[i];
+        if (b == 0) {
+            if (!d->rx_skip)
+                on_frame(d, now_us);
+            d->rx_len = 0;
+            d->rx_skip = 0;
+        } else if (d->rx_skip) {
+            /* the rest of an overlong frame: already counted */
+        } else if (d->rx_len == SL_MAX_ENCODED) {
+            d->bad_cobs++; /* more than 67 bytes without a delimiter: one COBS error */
+            d->rx_skip = 1;
+            d->rx_len = 0;
+        } else {
+            d->rx[d->rx_len++] = b;
+        }
+    }
+}
+
+void sl_tick(sl_device *d, uint32_t now_us, int32_t count)
+{
+    uint8_t p[1 + SL_TELEMETRY_BODY];
+    /* 1. watchdog (modular difference: time_us wraps every 71.6 minutes) */
+    if (d->armed && (uint32_t)(now_us - d->last_cmd_us) > (uint32_t)d->watchdog_ms * 1000ul) {
+        zero(d);
+        d->tripped = 1;
+        d->trips++;
+    }
+    /* 2. apply the latest command that arrived since the previous tick */
+    if (d->armed && d->pending) {
+        int16_t mv = d->pending_mv, lim = (int16_t)d->cfg.u_limit_mv;
+        d->saturated = (uint8_t)(mv > lim || mv < -lim);
+        if (mv > lim)
+            mv = lim;
+        if (mv < -lim)
+            mv = (int16_t)-lim;
+        set_output(d, mv);
+        d->cmd_seq = d->pending_seq;
+        d->pending = 0;
+    }
+    if (!d->armed && d->output_mv != 0)
+        zero(d);
+    /* 3. sample (latched by the caller), 4. send */
+    p[0] = SL_TELEMETRY;
+    sl_put_be32(p + 1, d->seq);
+    sl_put_be32(p + 5, now_us);
+    sl_put_be32(p + 9, (uint32_t)count);
+    sl_put_be16(p + 13, (uint16_t)d->output_mv);
+    sl_put_be32(p + 15, d->cmd_seq);
+    p[19] = sl_flags(d);
+    sl_put_be16(p + 20, d->bad_cobs);
+    sl_put_be16(p + 22, d->bad_crc);
+    sl_put_be16(p + 24, d->bad_type);
+    send_payload(d, p, sizeof p);
+    d->seq++;
+}
