@@ -50,42 +50,66 @@ static void set_output(sl_device *d, int16_t mv)
     d->board.set_output_mv(d->board.ctx, mv);
 }
 
-/* Output zero, disarmed, no command pending or applied. */
+/* Output zero, disarmed, no command applied or pending, not saturated (the second
+ * row of the table of docs/protocol.md section 6). */
 static void zero(sl_device *d)
 {
     d->armed = 0;
+    d->has_command = 0;
     d->saturated = 0;
     d->pending = 0;
-    d->cmd_seq = SL_NO_COMMAND;
+    d->cmd_seq = 0;
     set_output(d, 0);
 }
 
-void sl_new_session(sl_device *d)
+void sl_power_on(sl_device *d, uint32_t seq_start)
 {
     d->rx_len = 0;
     d->rx_skip = 0;
-    d->seq = 0;
+    d->seq = seq_start;
     d->handshake = 0;
     d->tripped = 0;
+    d->arm_rejected = 0;
     d->watchdog_ms = d->cfg.watchdog_ms;
     d->bad_cobs = d->bad_crc = d->bad_type = 0;
-    d->last_cmd_us = 0;
+    d->last_feed_us = 0;
     zero(d);
 }
 
-void sl_init(sl_device *d, const sl_config *cfg, const sl_board *board)
+void sl_init(sl_device *d, const sl_config *cfg, const sl_board *board, uint32_t seq_start)
 {
     d->cfg = *cfg;
     d->board = *board;
     d->frames = d->trips = 0;
-    sl_new_session(d);
+    sl_power_on(d, seq_start);
 }
 
 uint8_t sl_flags(const sl_device *d)
 {
     return (uint8_t)((d->armed ? SL_FLAG_ARMED : 0) | (d->tripped ? SL_FLAG_TRIPPED : 0) |
-                     (d->saturated && d->armed ? SL_FLAG_SATURATED : 0) |
-                     (d->handshake ? SL_FLAG_HANDSHAKE : 0));
+                     (d->saturated && d->has_command ? SL_FLAG_SATURATED : 0) |
+                     (d->handshake ? SL_FLAG_HANDSHAKE : 0) |
+                     (d->has_command && d->armed ? SL_FLAG_COMMAND : 0) |
+                     (d->arm_rejected ? SL_FLAG_ARM_REJECTED : 0));
+}
+
+/* ARM: accepted with a handshake and a watchdog time of 0 (the default) or in
+ * max(20 ms, 2 periods)..10000 ms; otherwise nothing changes but ARM_REJECTED. */
+static void arm(sl_device *d, uint16_t w, uint32_t now_us)
+{
+    uint32_t lo = 2u * d->cfg.period_us / 1000u;
+    if (lo < SL_WATCHDOG_MIN_MS)
+        lo = SL_WATCHDOG_MIN_MS;
+    if (!d->handshake || (w != 0 && (w < lo || w > SL_WATCHDOG_MAX_MS))) {
+        d->arm_rejected = 1;
+        return;
+    }
+    zero(d);
+    d->watchdog_ms = w ? w : d->cfg.watchdog_ms;
+    d->armed = 1;
+    d->tripped = 0;
+    d->arm_rejected = 0;
+    d->last_feed_us = now_us;
 }
 
 static void send_info(sl_device *d)
@@ -107,26 +131,23 @@ static void send_info(sl_device *d)
 static void on_payload(sl_device *d, const uint8_t *p, uint8_t m, uint32_t now_us)
 {
     switch (p[0]) {
-    case SL_HELLO:
+    case SL_HELLO: /* any version: the HELLO column of section 6, then INFO at once */
         if (m != 2)
             break;
         zero(d);
         d->tripped = 0;
+        d->arm_rejected = 0;
+        d->watchdog_ms = d->cfg.watchdog_ms;
+        d->bad_cobs = d->bad_crc = d->bad_type = 0;
         d->handshake = (p[1] == SL_PROTOCOL_VERSION);
         send_info(d);
+        if (d->board.on_hello)
+            d->board.on_hello(d->board.ctx);
         return;
     case SL_ARM:
         if (m != 3)
             break;
-        if (d->handshake) {
-            uint16_t w = sl_be16(p + 1);
-            if (w)
-                d->watchdog_ms = w;
-            zero(d);
-            d->armed = 1;
-            d->tripped = 0;
-            d->last_cmd_us = now_us;
-        }
+        arm(d, sl_be16(p + 1), now_us);
         return;
     case SL_COMMAND:
         if (m != 7)
@@ -134,11 +155,11 @@ static void on_payload(sl_device *d, const uint8_t *p, uint8_t m, uint32_t now_u
         if (d->armed) {
             d->pending_seq = sl_be32(p + 1);
             d->pending_mv = (int16_t)sl_be16(p + 5);
-            d->pending = 1;
-            d->last_cmd_us = now_us;
+            d->pending = 1; /* the latest one wins */
+            d->last_feed_us = now_us;
         }
         return;
-    case SL_DISARM:
+    case SL_DISARM: /* not a fault: WATCHDOG_TRIPPED stays as it is */
         if (m != 1)
             break;
         zero(d);
@@ -195,7 +216,7 @@ void sl_tick(sl_device *d, uint32_t now_us, int32_t count)
 {
     uint8_t p[1 + SL_TELEMETRY_BODY];
     /* 1. watchdog (modular difference: time_us wraps every 71.6 minutes) */
-    if (d->armed && (uint32_t)(now_us - d->last_cmd_us) > (uint32_t)d->watchdog_ms * 1000ul) {
+    if (d->armed && (uint32_t)(now_us - d->last_feed_us) > (uint32_t)d->watchdog_ms * 1000ul) {
         zero(d);
         d->tripped = 1;
         d->trips++;
@@ -210,17 +231,16 @@ void sl_tick(sl_device *d, uint32_t now_us, int32_t count)
             mv = (int16_t)-lim;
         set_output(d, mv);
         d->cmd_seq = d->pending_seq;
+        d->has_command = 1;
         d->pending = 0;
     }
-    if (!d->armed && d->output_mv != 0)
-        zero(d);
     /* 3. sample (latched by the caller), 4. send */
     p[0] = SL_TELEMETRY;
     sl_put_be32(p + 1, d->seq);
     sl_put_be32(p + 5, now_us);
     sl_put_be32(p + 9, (uint32_t)count);
     sl_put_be16(p + 13, (uint16_t)d->output_mv);
-    sl_put_be32(p + 15, d->cmd_seq);
+    sl_put_be32(p + 15, d->has_command ? d->cmd_seq : 0);
     p[19] = sl_flags(d);
     sl_put_be16(p + 20, d->bad_cobs);
     sl_put_be16(p + 22, d->bad_crc);

@@ -8,10 +8,9 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define SL_PROTOCOL_VERSION 1
+#define SL_PROTOCOL_VERSION 2
 #define SL_MAX_PAYLOAD 64
 #define SL_MAX_ENCODED (SL_MAX_PAYLOAD + 2 + 1)
-#define SL_NO_COMMAND 0xFFFFFFFFul
 
 /* message types */
 #define SL_HELLO 0x01
@@ -26,6 +25,12 @@
 #define SL_FLAG_TRIPPED 0x02
 #define SL_FLAG_SATURATED 0x04
 #define SL_FLAG_HANDSHAKE 0x08
+#define SL_FLAG_COMMAND 0x10
+#define SL_FLAG_ARM_REJECTED 0x20
+
+/* ARM watchdog range [ms]: max(SL_WATCHDOG_MIN_MS, 2 periods)..SL_WATCHDOG_MAX_MS */
+#define SL_WATCHDOG_MIN_MS 20
+#define SL_WATCHDOG_MAX_MS 10000
 
 #define SL_INFO_BODY 29
 #define SL_TELEMETRY_BODY 25
@@ -34,14 +39,16 @@ typedef struct {
     uint32_t period_us;      /* sampling period T */
     uint32_t counts_per_rev; /* encoder counts per revolution */
     uint16_t u_limit_mv;     /* every command is clamped to +-u_limit_mv */
-    uint16_t watchdog_ms;    /* default watchdog time (power-on and each new session) */
+    uint16_t watchdog_ms;    /* default watchdog time: power-on, HELLO, ARM 0 (in range) */
     char name[16];           /* INFO name, ASCII, NUL padded */
 } sl_config;
 
-/* The board's side: set the output stage [mV] and queue bytes for the UART. */
+/* The board's side: set the output stage [mV], queue bytes for the UART, and
+ * (optional, may be NULL) a hook called on every HELLO (the host build homes its plant). */
 typedef struct {
     void (*set_output_mv)(void *ctx, int16_t mv);
     void (*write)(void *ctx, const uint8_t *bytes, uint8_t n);
+    void (*on_hello)(void *ctx);
     void *ctx;
 } sl_board;
 
@@ -53,26 +60,25 @@ typedef struct {
     uint8_t rx_len;
     uint8_t rx_skip; /* dropping an overlong frame up to the next 0x00 */
     /* session */
-    uint32_t seq;
-    uint8_t handshake, armed, tripped, saturated;
+    uint32_t seq; /* free running from power-on, never reset by a session */
+    uint8_t handshake, armed, tripped, saturated, has_command, arm_rejected;
     uint16_t watchdog_ms;
     int16_t output_mv;
-    uint32_t cmd_seq;
+    uint32_t cmd_seq; /* meaningful only with has_command */
     uint8_t pending; /* a valid COMMAND arrived since the last tick */
     uint32_t pending_seq;
     int16_t pending_mv;
-    uint32_t last_cmd_us; /* time of the last valid COMMAND (or ARM) */
+    uint32_t last_feed_us; /* when the watchdog was last fed (valid COMMAND or ARM) */
     /* counters of dropped frames (wrap at 65536) */
     uint16_t bad_cobs, bad_crc, bad_type;
     /* statistics (not on the wire) */
     uint32_t frames, trips;
 } sl_device;
 
-/* Power-on state, then sl_new_session(). */
-void sl_init(sl_device *d, const sl_config *cfg, const sl_board *board);
-/* A new session (a TCP connection on the host build): disarmed, zero output, no
- * handshake, counters and seq at zero, the default watchdog time. */
-void sl_new_session(sl_device *d);
+/* Power-on state (docs/protocol.md section 6) with seq starting at seq_start. */
+void sl_init(sl_device *d, const sl_config *cfg, const sl_board *board, uint32_t seq_start);
+/* Power-on again (the host build: each TCP connection, as the emulator does). */
+void sl_power_on(sl_device *d, uint32_t seq_start);
 /* Bytes received at device time now_us; complete frames are acted on at once (an
  * INFO answer is written before this returns). */
 void sl_rx(sl_device *d, const uint8_t *bytes, size_t n, uint32_t now_us);

@@ -18,9 +18,9 @@ static void write_bytes(void *ctx, const uint8_t *bytes, uint8_t n)
 
 int main(void)
 {
-    const sl_board board = {set_output, write_bytes, 0};
+    const sl_board board = {set_output, write_bytes, 0, 0};
     board_init();
-    sl_init(&device, &board_config, &board);
+    sl_init(&device, &board_config, &board, 0);
     for (;;) {
         uint32_t t;
         int32_t count;

@@ -43,9 +43,12 @@ typedef struct {
     int fd; /* where TELEMETRY and INFO go (-1: nobody) */
     int16_t mv;
     unsigned long dropped; /* bytes lost to a full buffer */
+    plant *plant;
 } link_t;
 
 static void set_output(void *ctx, int16_t mv) { ((link_t *)ctx)->mv = mv; }
+
+static void home(void *ctx) { plant_reset(((link_t *)ctx)->plant); } /* as the emulator */
 
 static void write_bytes(void *ctx, const uint8_t *bytes, uint8_t n)
 {
@@ -69,8 +72,8 @@ static void usage(FILE *f)
 {
     fprintf(f,
             "usage: servolab-device (--listen HOST:PORT | --pty | --plant-steps) [options]\n"
-            "  --rate-hz F          sampling rate (default 100)\n"
-            "  --watchdog-ms N      default watchdog time, 1..65535 (default 50)\n"
+            "  --rate-hz F          sampling rate, 1..1000 (default 100)\n"
+            "  --watchdog-ms N      default watchdog time, 20..10000, >= 2 periods (default 50)\n"
             "  --seq-start N        first seq of each session (default 0; tests of the wrap)\n"
             "  --name S             INFO name (default servolab-c)\n"
             "  --plant J,KE,KT,Ra,La,Tl,Td,ripple_amplitude,ripple_periods\n"
@@ -198,8 +201,8 @@ int main(int argc, char **argv)
     int use_pty = 0, steps = 0, i;
     double rate_hz = 100.0, u_limit = 10.0;
     uint32_t seq_start = 0;
-    link_t lk = {-1, 0, 0};
-    sl_board board = {set_output, write_bytes, &lk};
+    link_t lk = {-1, 0, 0, NULL};
+    sl_board board = {set_output, write_bytes, home, &lk};
     sl_device dev;
     char url[300];
     int lfd = -1, client = -1, master = -1, slave = -1;
@@ -225,12 +228,12 @@ int main(int argc, char **argv)
         } else if (!strcmp(a, "--plant-steps")) {
             steps = 1;
         } else if (!strcmp(a, "--rate-hz")) {
-            if (!parse_double(v, &rate_hz) || rate_hz < 1.0 || rate_hz > 10000.0)
-                return bad(a, v, "a rate in 1..10000 Hz");
+            if (!parse_double(v, &rate_hz) || rate_hz < 1.0 || rate_hz > 1000.0)
+                return bad(a, v, "a rate in 1..1000 Hz");
             i++;
         } else if (!strcmp(a, "--watchdog-ms")) {
-            if (!parse_long(v, 1, 65535, &n))
-                return bad(a, v, "an integer in 1..65535");
+            if (!parse_long(v, SL_WATCHDOG_MIN_MS, SL_WATCHDOG_MAX_MS, &n))
+                return bad(a, v, "an integer in 20..10000 (and at least two periods)");
             cfg.watchdog_ms = (uint16_t)n;
             i++;
         } else if (!strcmp(a, "--seq-start")) {
@@ -302,6 +305,11 @@ int main(int argc, char **argv)
     cfg.period_us = (uint32_t)llround(1e6 / rate_hz);
     cfg.counts_per_rev = pl.counts_per_rev;
     cfg.u_limit_mv = (uint16_t)llround(u_limit * 1000.0);
+    if (cfg.watchdog_ms < 2u * cfg.period_us / 1000u) {
+        char w[16];
+        snprintf(w, sizeof w, "%u", (unsigned)cfg.watchdog_ms);
+        return bad("--watchdog-ms", w, "at least two periods of --rate-hz");
+    }
     if (steps)
         return plant_steps(&pl, cfg.period_us * 1e-6);
 
@@ -323,8 +331,8 @@ int main(int argc, char **argv)
     signal(SIGINT, on_signal);
     signal(SIGTERM, on_signal);
     signal(SIGPIPE, SIG_IGN);
-    sl_init(&dev, &cfg, &board);
-    dev.seq = seq_start;
+    lk.plant = &pl;
+    sl_init(&dev, &cfg, &board, seq_start);
     printf("servolab-device: %s (%s, %g Hz, %u counts/rev, |u| <= %g V, watchdog %u ms, "
            "protocol %d); device URL %s\n",
            listen_spec ? "listening" : "pty", cfg.name, rate_hz, (unsigned)cfg.counts_per_rev,
@@ -333,7 +341,7 @@ int main(int argc, char **argv)
 
     period_ns = (long long)cfg.period_us * 1000LL;
     t0 = mono_ns();
-    next_tick = t0 + period_ns;
+    next_tick = t0;
     while (!stop) {
         struct pollfd fds[2];
         int nfds = 0, r;
@@ -364,8 +372,7 @@ int main(int argc, char **argv)
             } else if (client >= 0 && (got == 0 || (errno != EAGAIN && errno != EINTR))) {
                 close(client); /* the host went away: safe state, wait for the next one */
                 client = lk.fd = -1;
-                sl_new_session(&dev);
-                dev.seq = seq_start;
+                sl_power_on(&dev, seq_start); /* disarmed, zero output */
             }
         }
         if (lfd >= 0) {
@@ -379,9 +386,13 @@ int main(int argc, char **argv)
                 setsockopt(c, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
                 client = lk.fd = c;
                 sessions++;
-                sl_new_session(&dev); /* a connection is a session */
-                dev.seq = seq_start;
+                /* a connection is a power-on, as with the emulator: seq at --seq-start,
+                 * time_us at 0, counters at zero, the table homed */
+                sl_power_on(&dev, seq_start);
                 plant_reset(&pl);
+                t0 = mono_ns();
+                lost = 0;
+                next_tick = t0;
             }
         }
         now = mono_ns();

@@ -58,9 +58,9 @@ static fake_board fb;
 
 static void setup(void)
 {
-    sl_board board = {fb_set, fb_write, &fb};
+    sl_board board = {fb_set, fb_write, NULL, &fb};
     memset(&fb, 0, sizeof fb);
-    sl_init(&dev, &EMU, &board);
+    sl_init(&dev, &EMU, &board, 0);
     fb.n = 0;
 }
 
@@ -203,14 +203,18 @@ static void test_conformance_vectors(void)
 {
     uint8_t w[80], p[64];
     size_t n;
-    const uint8_t hello_p[] = {0x01, 0x01};
-    const uint8_t arm_p[] = {0x02, 0x00, 0x32};
+    const uint8_t hello_p[] = {0x01, 0x02}, hello1_p[] = {0x01, 0x01};
+    const uint8_t arm_p[] = {0x02, 0x00, 0x32}, arm0_p[] = {0x02, 0x00, 0x00};
     const uint8_t cmd_p[] = {0x03, 0x00, 0x00, 0x04, 0xd2, 0xf6, 0x3c};
     const uint8_t disarm_p[] = {0x04};
     n = frame_of(hello_p, 2, w);
+    CHECK(hexeq(w, n, "05 01 02 0e 7c 00"));
+    n = frame_of(hello1_p, 2, w);
     CHECK(hexeq(w, n, "05 01 01 3e 1f 00"));
     n = frame_of(arm_p, 3, w);
     CHECK(hexeq(w, n, "02 02 04 32 b4 ed 00"));
+    n = frame_of(arm0_p, 3, w);
+    CHECK(hexeq(w, n, "02 02 01 03 a2 fc 00"));
     n = frame_of(cmd_p, 7, w);
     CHECK(hexeq(w, n, "02 03 01 07 04 d2 f6 3c a6 f1 00"));
     n = frame_of(disarm_p, 1, w);
@@ -220,9 +224,10 @@ static void test_conformance_vectors(void)
     setup();
     hello(SL_PROTOCOL_VERSION, 0);
     CHECK(hexeq(fb.out, fb.n,
-                "03 81 01 01 03 27 10 01 05 27 10 27 10 0e 32 73 65 72 76 6f 6c 61 62 2d 65 6d 75 "
-                "01 01 01 03 a0 a4 00"));
-    /* TELEMETRY: seq 1235 at 12.35 s, count -4321, -2.5 V answering 1234, ARMED+HANDSHAKE, bad_crc 1 */
+                "03 81 02 01 03 27 10 01 05 27 10 27 10 0e 32 73 65 72 76 6f 6c 61 62 2d 65 6d 75 "
+                "01 01 01 03 a1 af 00"));
+    /* TELEMETRY seq 1235 at 12.35 s, count -4321, -2.5 V answering 1234,
+     * ARMED+HANDSHAKE+COMMAND, bad_crc 1 */
     arm(50, 12340000);
     dev.seq = 1235;
     dev.bad_crc = 1;
@@ -230,9 +235,31 @@ static void test_conformance_vectors(void)
     fb.n = 0;
     sl_tick(&dev, 12350000, -4321);
     CHECK(hexeq(fb.out, fb.n,
-                "02 82 01 03 04 d3 0a bc 72 30 ff ff ef 1f f6 3c 01 04 04 d2 09 01 01 02 01 01 03 "
-                "1f 95 00"));
+                "02 82 01 03 04 d3 0a bc 72 30 ff ff ef 1f f6 3c 01 04 04 d2 19 01 01 02 01 01 03 "
+                "28 ee 00"));
     CHECK_EQ(last_payload(SL_TELEMETRY, p), 26);
+    /* TELEMETRY seq 0 (just wrapped), 5 ms, count 17, 0.7 V, cmd_seq 0xFFFFFFFF */
+    setup();
+    hello(SL_PROTOCOL_VERSION, 0);
+    arm(0, 0);
+    dev.seq = 0xFFFFFFFFu;
+    tick(0, 0);
+    command(0xFFFFFFFFu, 700, 1000);
+    fb.n = 0;
+    sl_tick(&dev, 5000, 17);
+    CHECK(hexeq(fb.out, fb.n,
+                "02 82 01 01 01 01 01 03 13 88 01 01 09 11 02 bc ff ff ff ff 19 01 01 01 01 01 03 "
+                "24 84 00"));
+    /* TELEMETRY seq 7, 70 ms, count 0, armed, no command yet */
+    setup();
+    hello(SL_PROTOCOL_VERSION, 0);
+    arm(0, 65000);
+    dev.seq = 7;
+    fb.n = 0;
+    sl_tick(&dev, 70000, 0);
+    CHECK(hexeq(fb.out, fb.n,
+                "02 82 01 01 02 07 04 01 11 70 01 01 01 01 01 01 01 01 01 02 09 01 01 01 01 01 03 "
+                "6f b5 00"));
 }
 
 /* ---- session ----------------------------------------------------------------------- */
@@ -241,34 +268,85 @@ static void test_handshake_and_arm(void)
     telemetry t;
     uint8_t p[64];
     setup();
-    t = tick(0, 0);
+    t = tick(0, 0); /* telemetry from power-on, before any HELLO */
     CHECK_EQ(t.flags, 0);
-    CHECK_EQ(t.cmd_seq, SL_NO_COMMAND);
-    arm(50, 1000); /* no handshake yet: ignored */
+    CHECK_EQ(t.cmd_seq, 0);
+    arm(50, 1000); /* no handshake yet: rejected */
     t = tick(10000, 0);
-    CHECK_EQ(t.flags & SL_FLAG_ARMED, 0);
-    hello(SL_PROTOCOL_VERSION + 1, 11000); /* another version: INFO, no handshake */
+    CHECK_EQ(t.flags, SL_FLAG_ARM_REJECTED);
+    hello(1, 11000); /* another version: INFO (ours), no handshake, rejection cleared */
     CHECK_EQ(last_payload(SL_INFO, p), 30);
     CHECK_EQ(p[1], SL_PROTOCOL_VERSION);
-    arm(50, 12000);
     t = tick(20000, 0);
     CHECK_EQ(t.flags, 0);
+    arm(50, 21000);
+    t = tick(30000, 0);
+    CHECK_EQ(t.flags, SL_FLAG_ARM_REJECTED);
     fb.n = 0;
-    hello(SL_PROTOCOL_VERSION, 21000); /* INFO at once, not at the next tick */
+    hello(SL_PROTOCOL_VERSION, 31000); /* INFO at once, not at the next tick */
     CHECK_EQ(last_payload(SL_INFO, p), 30);
     CHECK_EQ(sl_be16(p + 12), 50);
-    arm(200, 22000);
-    t = tick(30000, 7);
+    CHECK_EQ(sl_be32(p + 2), 10000);
+    CHECK_EQ(sl_be32(p + 6), 10000);
+    CHECK_EQ(sl_be16(p + 10), 10000);
+    arm(200, 32000);
+    t = tick(40000, 7);
     CHECK_EQ(t.flags, SL_FLAG_ARMED | SL_FLAG_HANDSHAKE);
     CHECK_EQ(t.applied_mv, 0); /* zero until the first command */
-    CHECK_EQ(t.cmd_seq, SL_NO_COMMAND);
+    CHECK_EQ(t.cmd_seq, 0);
     CHECK_EQ(t.count, 7);
-    CHECK_EQ(t.seq, 3);
-    CHECK_EQ(t.time_us, 30000);
+    CHECK_EQ(t.seq, 4); /* never reset by HELLO or ARM */
+    CHECK_EQ(t.time_us, 40000);
+    CHECK_EQ(dev.watchdog_ms, 200);
     fb.n = 0;
-    hello(SL_PROTOCOL_VERSION, 31000); /* INFO reports the watchdog time set by ARM */
+    hello(SL_PROTOCOL_VERSION, 41000); /* HELLO goes back to the default watchdog */
     CHECK_EQ(last_payload(SL_INFO, p), 30);
-    CHECK_EQ(sl_be16(p + 12), 200);
+    CHECK_EQ(sl_be16(p + 12), 50);
+    CHECK_EQ(dev.watchdog_ms, 50);
+    t = tick(50000, 0);
+    CHECK_EQ(t.flags, SL_FLAG_HANDSHAKE);
+    CHECK_EQ(t.seq, 5);
+}
+
+/* An ARM with a watchdog out of max(20 ms, 2 periods)..10000 ms changes nothing but
+ * ARM_REJECTED; an accepted ARM clears it. */
+static void test_arm_range(void)
+{
+    static const uint16_t bad_10ms[] = {1, 19, 10001, 65535};
+    telemetry t;
+    size_t i;
+    setup();
+    hello(SL_PROTOCOL_VERSION, 0);
+    for (i = 0; i < sizeof bad_10ms / sizeof bad_10ms[0]; i++) {
+        arm(bad_10ms[i], 1000);
+        t = tick(10000 * (uint32_t)(i + 1), 0);
+        CHECK_EQ(t.flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARM_REJECTED);
+    }
+    arm(20, 50000);
+    t = tick(60000, 0);
+    CHECK_EQ(t.flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARMED);
+    command(t.seq, 500, 61000);
+    t = tick(70000, 0);
+    arm(10001, 71000); /* rejected while armed: still armed, the output held */
+    command(t.seq, 600, 72000);
+    t = tick(80000, 0);
+    CHECK_EQ(t.flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARMED | SL_FLAG_COMMAND | SL_FLAG_ARM_REJECTED);
+    CHECK_EQ(t.applied_mv, 600);
+    arm(10000, 81000);
+    t = tick(90000, 0);
+    CHECK_EQ(t.flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARMED);
+    CHECK_EQ(dev.watchdog_ms, 10000);
+    { /* at 20 ms a period, the smallest watchdog is two periods: 40 ms */
+        sl_config c = EMU;
+        sl_board board = {fb_set, fb_write, NULL, &fb};
+        c.period_us = 20000;
+        sl_init(&dev, &c, &board, 0);
+        hello(SL_PROTOCOL_VERSION, 0);
+        arm(39, 0);
+        CHECK_EQ(tick(20000, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARM_REJECTED);
+        arm(40, 21000);
+        CHECK_EQ(tick(40000, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARMED);
+    }
 }
 
 static void test_command_applied_at_next_tick_and_clamped(void)
@@ -284,27 +362,49 @@ static void test_command_applied_at_next_tick_and_clamped(void)
     CHECK_EQ(t.applied_mv, 2500);
     CHECK_EQ(fb.mv, 2500);
     CHECK_EQ(t.cmd_seq, t.seq - 1);
-    CHECK_EQ(t.flags & SL_FLAG_SATURATED, 0);
+    CHECK_EQ(t.flags, SL_FLAG_ARMED | SL_FLAG_HANDSHAKE | SL_FLAG_COMMAND);
     command(t.seq, 30000, 21000);
     command(t.seq, -32768, 22000); /* the latest one wins, clamped */
     t = tick(30000, 0);
     CHECK_EQ(t.applied_mv, -10000);
     CHECK_EQ(fb.mv, -10000);
     CHECK(t.flags & SL_FLAG_SATURATED);
-    t = tick(40000, 0); /* no new command: the output is held */
+    t = tick(40000, 0); /* no new command: output, cmd_seq and SATURATED held */
     CHECK_EQ(t.applied_mv, -10000);
-    command(t.seq, 100, 41000);
+    CHECK_EQ(t.cmd_seq, t.seq - 2);
+    CHECK(t.flags & SL_FLAG_SATURATED);
+    command(t.seq, 10000, 41000); /* exactly the limit is not clamped */
     t = tick(50000, 0);
     CHECK_EQ(t.flags & SL_FLAG_SATURATED, 0);
-    disarm(51000);
-    CHECK_EQ(fb.mv, 0);
+    CHECK_EQ(t.applied_mv, 10000);
+    command(t.seq, 12000, 51000);
     t = tick(60000, 0);
+    CHECK(t.flags & SL_FLAG_SATURATED);
+    arm(0, 61000); /* ARM while armed: zero, no command, SATURATED cleared, pending dropped */
+    CHECK_EQ(fb.mv, 0);
+    t = tick(70000, 0);
+    CHECK_EQ(t.flags, SL_FLAG_ARMED | SL_FLAG_HANDSHAKE);
+    CHECK_EQ(t.applied_mv, 0);
+    CHECK_EQ(t.cmd_seq, 0);
+    command(t.seq, 100, 71000);
+    arm(0, 72000); /* discards the pending command */
+    t = tick(80000, 0);
+    CHECK_EQ(t.applied_mv, 0);
+    CHECK_EQ(t.flags, SL_FLAG_ARMED | SL_FLAG_HANDSHAKE);
+    command(t.seq, 100, 81000);
+    t = tick(90000, 0);
+    CHECK_EQ(t.applied_mv, 100);
+    disarm(91000);
+    CHECK_EQ(fb.mv, 0);
+    t = tick(100000, 0);
     CHECK_EQ(t.flags, SL_FLAG_HANDSHAKE); /* DISARM is not a fault */
     CHECK_EQ(t.applied_mv, 0);
-    command(t.seq, 3000, 61000); /* ignored unless armed */
-    t = tick(70000, 0);
+    CHECK_EQ(t.cmd_seq, 0);
+    command(t.seq, 3000, 101000); /* ignored unless armed, and not pending later */
+    arm(0, 102000);
+    t = tick(110000, 0);
     CHECK_EQ(t.applied_mv, 0);
-    CHECK_EQ(t.cmd_seq, SL_NO_COMMAND);
+    CHECK_EQ(t.flags, SL_FLAG_ARMED | SL_FLAG_HANDSHAKE);
     CHECK_EQ(t.bad_type + t.bad_crc + t.bad_cobs, 0);
 }
 
@@ -337,17 +437,24 @@ static void watchdog_case(uint16_t wd, uint32_t gap_us)
     CHECK(t_us - last <= (uint32_t)wd * 1000u + 10000u);
     CHECK_EQ(t.applied_mv, 0);
     CHECK_EQ(fb.mv, 0);
-    CHECK_EQ(t.flags & SL_FLAG_ARMED, 0);
-    CHECK_EQ(t.cmd_seq, SL_NO_COMMAND);
+    CHECK_EQ(t.flags, SL_FLAG_HANDSHAKE | SL_FLAG_TRIPPED);
+    CHECK_EQ(t.cmd_seq, 0);
     command(t.seq, 1000, t_us + 1000); /* stays at zero */
     t = tick(t_us + 10000, 0);
     CHECK_EQ(t.applied_mv, 0);
     CHECK(t.flags & SL_FLAG_TRIPPED);
-    arm(0, t_us + 11000); /* re-arm clears it; zero until a command */
+    disarm(t_us + 11000); /* DISARM does not clear the trip */
     t = tick(t_us + 20000, 0);
+    CHECK_EQ(t.flags, SL_FLAG_HANDSHAKE | SL_FLAG_TRIPPED);
+    arm(0, t_us + 21000); /* an accepted ARM clears it; zero until a command */
+    t = tick(t_us + 30000, 0);
     CHECK_EQ(t.flags, SL_FLAG_ARMED | SL_FLAG_HANDSHAKE);
     CHECK_EQ(t.applied_mv, 0);
-    CHECK_EQ(dev.watchdog_ms, wd); /* ARM 0 keeps it */
+    CHECK_EQ(dev.watchdog_ms, 50); /* ARM 0 arms with the default */
+    CHECK_EQ(dev.trips, 1);
+    dev.tripped = 1;
+    hello(SL_PROTOCOL_VERSION, t_us + 31000); /* so does HELLO */
+    CHECK_EQ(tick(t_us + 40000, 0).flags, SL_FLAG_HANDSHAKE);
 }
 
 static void test_watchdog(void)
@@ -420,7 +527,7 @@ static counts no_effect(const uint8_t *wire, size_t n)
     CHECK_EQ(dev.pending, 0);
     t = tick(30000, 0);
     CHECK_EQ(t.applied_mv, 1234);
-    CHECK_EQ(t.flags, SL_FLAG_ARMED | SL_FLAG_HANDSHAKE);
+    CHECK_EQ(t.flags, SL_FLAG_ARMED | SL_FLAG_HANDSHAKE | SL_FLAG_COMMAND);
     CHECK_EQ(t.cmd_seq, t.seq - 2);
     after = counters();
     after.cobs -= before.cobs;
@@ -559,6 +666,22 @@ static void test_corruption_classes(void)
     w[1] ^= 0x10;
     sl_rx(&dev, w, n, 0);
     CHECK_EQ(tick(10000, 0).bad_crc, 0);
+    /* HELLO resets them (after itself); ARM, DISARM and a trip do not */
+    setup();
+    sl_rx(&dev, w, n, 0);
+    sl_rx(&dev, (const uint8_t *)"\x55", 2, 0);
+    hello(SL_PROTOCOL_VERSION, 1000);
+    {
+        telemetry t = tick(10000, 0);
+        CHECK_EQ(t.bad_crc + t.bad_cobs + t.bad_type, 0);
+        sl_rx(&dev, w, n, 11000);
+        arm(50, 12000);
+        disarm(13000);
+        arm(50, 14000);
+        t = tick(100000, 0); /* tripped */
+        CHECK(t.flags & SL_FLAG_TRIPPED);
+        CHECK_EQ(t.bad_crc, 1);
+    }
 }
 
 /* ---- sequence numbers -------------------------------------------------------------- */
@@ -586,8 +709,12 @@ static void test_seq(void)
     t = tick(90000, 0);
     CHECK_EQ(t.seq, 1);
     CHECK_EQ(t.cmd_seq, 0);
-    sl_new_session(&dev); /* a new session starts seq at zero */
-    CHECK_EQ(tick(100000, 0).seq, 0);
+    CHECK(t.flags & SL_FLAG_COMMAND); /* cmd_seq 0 is a command: the flag says so */
+    disarm(91000);
+    hello(SL_PROTOCOL_VERSION, 92000); /* seq runs on through a session */
+    CHECK_EQ(tick(100000, 0).seq, 2);
+    sl_power_on(&dev, 0xFFFFFFF0u); /* any start value */
+    CHECK_EQ(tick(110000, 0).seq, 0xFFFFFFF0u);
 }
 
 int main(void)
@@ -595,6 +722,7 @@ int main(void)
     test_crc_and_cobs();
     test_conformance_vectors();
     test_handshake_and_arm();
+    test_arm_range();
     test_command_applied_at_next_tick_and_clamped();
     test_watchdog();
     test_corruption_classes();
