@@ -45,14 +45,14 @@ avr: $(BUILD)/servolab-avr.hex
 	  END {printf "servolab-avr (%s): flash %d of %d bytes (%.1f%%), RAM %d of %d bytes (%.1f%%) static, stack not included\n", \
 	  "$(MCU)", flash, fl, 100*flash/fl, r, ram, 100*r/ram}'
 $(BUILD)/servolab-avr.elf: avr/board_avr.c avr/board_avr.h core/sl_loop.c $(CORE) $(CORE_H) | $(BUILD)
-	$(AVR_CC) $(AVR_CFLAGS) $(AVR_LDFLAGS) -o $@ avr/board_avr.c core/sl_loop.c $(CORE)
+	$(AVR_CC) $(AVR_CFLAGS) $(CFLAGS_EXTRA) $(AVR_LDFLAGS) -o $@ avr/board_avr.c core/sl_loop.c $(CORE)
 $(BUILD)/servolab-avr.hex: $(BUILD)/servolab-avr.elf
 	$(AVR_OBJCOPY) -O ihex -R .eeprom $< $@
 
 sim: $(BUILD)/servolab-sim $(BUILD)/servolab-avr.hex
 $(BUILD)/servolab-sim: sim/harness.c host/plant.c host/plant.h | $(BUILD)
 	$(CC) -std=gnu99 -Wall -O2 -ffp-contract=off -I/usr/include/simavr -o $@ sim/harness.c host/plant.c \
-	  -lsimavrparts -lsimavr -lelf -lpthread -lutil -lm
+	  -lsimavrparts -lsimavr -lpthread -lutil -lm
 
 flash: $(BUILD)/servolab-avr.hex
 	avrdude -p m2560 -c wiring -P $(PORT) -b 115200 -D -U flash:w:$<:i

@@ -16,6 +16,9 @@ extern const sl_config board_config;
  * the UART; enable interrupts. */
 void board_init(void);
 
+/* The first seq after power-on (any value is allowed; 0 unless a test hook sets it). */
+uint32_t board_seq_start(void);
+
 /* Device time [us], wrapping at 2^32 (the core compares times by modular difference). */
 uint32_t board_micros(void);
 

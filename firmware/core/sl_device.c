@@ -215,8 +215,10 @@ void sl_rx(sl_device *d, const uint8_t *bytes, size_t n, uint32_t now_us)
 void sl_tick(sl_device *d, uint32_t now_us, int32_t count)
 {
     uint8_t p[1 + SL_TELEMETRY_BODY];
-    /* 1. watchdog (modular difference: time_us wraps every 71.6 minutes) */
-    if (d->armed && (uint32_t)(now_us - d->last_feed_us) > (uint32_t)d->watchdog_ms * 1000ul) {
+    /* 1. watchdog, by signed modular difference (time_us wraps every 71.6 minutes; a
+     * feed stamped after the tick's latched time, a frame that completed between the
+     * timer interrupt and this call, is "not before" the tick, not 71 minutes ago) */
+    if (d->armed && (int32_t)(now_us - d->last_feed_us) > (int32_t)d->watchdog_ms * 1000l) {
         zero(d);
         d->tripped = 1;
         d->trips++;

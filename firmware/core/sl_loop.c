@@ -20,7 +20,7 @@ int main(void)
 {
     const sl_board board = {set_output, write_bytes, 0, 0};
     board_init();
-    sl_init(&device, &board_config, &board, 0);
+    sl_init(&device, &board_config, &board, board_seq_start());
     for (;;) {
         uint32_t t;
         int32_t count;

@@ -363,7 +363,16 @@ int main(int argc, char **argv)
         if (r < 0 && errno != EINTR)
             break;
         now = mono_ns();
-        /* received bytes first, stamped with the device time they were read at */
+        if (now - next_tick > LATE_SLACK_NS) { /* not running when due: hold the device clock */
+            long long behind = now - next_tick;
+            lost += behind;
+            next_tick = now;
+            late++;
+            if (behind / 1e6 > worst_late_ms)
+                worst_late_ms = behind / 1e6;
+        }
+        /* received bytes first, stamped with the device time they were read at (never
+         * after the tick that follows: the clock was held above) */
         if (client >= 0 || master >= 0) {
             uint8_t buf[4096];
             ssize_t got = read(client >= 0 ? client : master, buf, sizeof buf);
@@ -397,14 +406,6 @@ int main(int argc, char **argv)
         }
         now = mono_ns();
         if (now >= next_tick) {
-            long long behind = now - next_tick;
-            if (behind > LATE_SLACK_NS) { /* not running when due: hold the device clock */
-                lost += behind;
-                next_tick = now;
-                late++;
-                if (behind / 1e6 > worst_late_ms)
-                    worst_late_ms = behind / 1e6;
-            }
             sl_tick(&dev, (uint32_t)((next_tick - t0 - lost) / 1000LL), plant_count(&pl));
             plant_step(&pl, lk.mv / 1000.0, cfg.period_us * 1e-6);
             next_tick += period_ns;

@@ -485,6 +485,17 @@ static void test_watchdog(void)
         t = tick(0xFFFFF000u + 50001u, 0);
         CHECK(t.flags & SL_FLAG_TRIPPED);
     }
+    { /* a command stamped after the tick's latched time (it completed between the timer
+       * interrupt and the tick's handling) is recent, not 2^32 us old */
+        telemetry t;
+        setup();
+        hello(SL_PROTOCOL_VERSION, 0);
+        arm(50, 0);
+        command(0, 500, 10300);
+        t = tick(10000, 0);
+        CHECK_EQ(t.flags, SL_FLAG_ARMED | SL_FLAG_HANDSHAKE | SL_FLAG_COMMAND);
+        CHECK_EQ(t.applied_mv, 500);
+    }
     { /* no command after ARM: the ARM starts the watchdog */
         telemetry t;
         setup();
