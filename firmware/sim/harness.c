@@ -7,8 +7,10 @@
  *
  *   servolab-sim [--firmware ELF] [--speed 1|0] [--seq-start N] [--supply-mv MV]
  *
- * --speed 1 (default) holds simulated time to wall time (sleeping when ahead); --speed 0
- * runs as fast as the host can. At exit (SIGINT/SIGTERM) it prints the simulated and wall
+ * --speed 1 (default) paces simulated time by wall time: it sleeps when ahead, and when
+ * this process fell behind by more than 2 ms (it was descheduled) the simulated clock
+ * goes on from where it was instead of racing to catch up (as servolab-device holds its
+ * clock). --speed 0 runs as fast as the host can. At exit (SIGINT/SIGTERM) it prints the simulated and wall
  * time. Stdout's first line names the device: "... device URL /dev/pts/N". */
 #define _GNU_SOURCE
 #include <math.h>
@@ -35,6 +37,7 @@
 #define A_PORTH 0x102
 #define EDGE_US 10
 #define PLANT_EVERY 10 /* plant step every 10 edge slots: 100 us */
+#define HOLD_AFTER_S 0.002 /* behind wall time by more than this: hold the simulated clock */
 
 static volatile sig_atomic_t stop;
 static void on_signal(int sig)
@@ -118,7 +121,8 @@ int main(int argc, char **argv)
     int speed = 1, i, have_seq = 0;
     unsigned long long seq_start = 0;
     uint32_t flags = 0;
-    double t_wall0, behind_max = 0.0;
+    double t_wall0, t_start, behind_max = 0.0, held = 0.0;
+    unsigned long holds = 0;
     unsigned long batches = 0;
 
     for (i = 1; i < argc; i++) {
@@ -192,7 +196,7 @@ int main(int argc, char **argv)
 
     signal(SIGINT, on_signal);
     signal(SIGTERM, on_signal);
-    t_wall0 = wall();
+    t_wall0 = t_start = wall();
     while (!stop) {
         int k, state = cpu_Running;
         avr_cycle_count_t until = avr->cycle + 16000; /* 1 ms of device time per batch */
@@ -207,23 +211,32 @@ int main(int argc, char **argv)
             break;
         }
         batches++;
-        {
+        if (speed) {
             double sim = avr->cycle / 16e6, w = wall() - t_wall0, ahead = sim - w;
-            if (speed && ahead > 0.0005) {
+            if (ahead > 0.0005) {
                 struct timespec ts = {0, (long)(ahead * 1e9)};
                 nanosleep(&ts, NULL);
-            } else if (-ahead > behind_max) {
-                behind_max = -ahead;
+            } else if (ahead < -HOLD_AFTER_S) {
+                /* this process was not running (or the simulation is slower than real
+                 * time): the simulated clock does not race to catch up, which would run
+                 * the device's watchdog on samples the host never had the time to answer;
+                 * it goes on from here, as the host build holds its clock */
+                held += -ahead;
+                holds++;
+                if (-ahead > behind_max)
+                    behind_max = -ahead;
+                t_wall0 += -ahead;
             }
         }
     }
     {
-        double sim = avr->cycle / 16e6, w = wall() - t_wall0;
+        double sim = avr->cycle / 16e6, w = wall() - t_start;
         fprintf(stderr,
-                "servolab-sim: %.3f s of device time in %.3f s wall (%.2fx real time%s), "
-                "%lu encoder edges; worst lag behind wall time %.1f ms\n",
-                sim, w, w > 0 ? sim / w : 0.0, speed ? ", held" : ", free running", edges,
-                behind_max * 1e3);
+                "servolab-sim: %.3f s of device time in %.3f s wall (%.2fx real time, %s), "
+                "%lu encoder edges; simulated clock held %lu time(s) for %.1f ms in all "
+                "(worst %.1f ms) while this process lagged wall time\n",
+                sim, w, w > 0 ? sim / w : 0.0, speed ? "paced" : "free running", edges, holds,
+                held * 1e3, behind_max * 1e3);
     }
     fflush(stderr);
     _exit(0); /* not uart_pty_stop(): its thread join can hang; the pty closes with us */
