@@ -5,6 +5,7 @@
  *   D6  PH3 OC4A   bridge PWM, positive voltage (e.g. BTS7960 RPWM, DRV8871 IN1)
  *   D7  PH4 OC4B   bridge PWM, negative voltage (e.g. BTS7960 LPWM, DRV8871 IN2)
  *   D8  PH5        bridge enable, high once the PWM is set up (BTS7960 R_EN + L_EN)
+ *                  (10 kOhm pull-downs on D6, D7, D8: the pins are inputs during a reset)
  *   D13 PB7        LED: on while the output is not zero
  *   D0/D1 RXD0/TXD0  the protocol, through the board's USB serial (/dev/ttyACM0)
  *

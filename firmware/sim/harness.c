@@ -7,6 +7,8 @@
  *
  *   servolab-sim [--firmware ELF] [--speed 1|0] [--seq-start N] [--supply-mv MV]
  *
+ * (ELF defaults to servolab-avr.elf in this program's directory.)
+ *
  * --speed 1 (default) paces simulated time by wall time: it sleeps when ahead, and when
  * this process fell behind by more than 2 ms (it was descheduled) the simulated clock
  * goes on from where it was instead of racing to catch up (as servolab-device holds its
@@ -115,7 +117,8 @@ static uint32_t symbol_addr(elf_firmware_t *f, const char *name)
 
 int main(int argc, char **argv)
 {
-    const char *elf = "build/servolab-avr.elf";
+    const char *elf = NULL;
+    static char elf_default[4096];
     elf_firmware_t fw;
     uart_pty_t pty;
     int speed = 1, i, have_seq = 0;
@@ -123,6 +126,7 @@ int main(int argc, char **argv)
     uint32_t flags = 0;
     double t_wall0, t_start, behind_max = 0.0, held = 0.0;
     unsigned long holds = 0;
+    avr_cycle_count_t busy_cycles = 0;
     unsigned long batches = 0;
 
     for (i = 1; i < argc; i++) {
@@ -148,6 +152,14 @@ int main(int argc, char **argv)
                     argv[i], v ? v : "");
             return 2;
         }
+    }
+    if (!elf) { /* default: servolab-avr.elf next to this program (firmware/build/) */
+        ssize_t n = readlink("/proc/self/exe", elf_default, sizeof elf_default - 32);
+        char *slash;
+        elf_default[n > 0 ? n : 0] = 0;
+        slash = strrchr(elf_default, '/');
+        strcpy(slash ? slash + 1 : elf_default, "servolab-avr.elf");
+        elf = elf_default;
     }
     memset(&fw, 0, sizeof fw);
     if (elf_read_firmware(elf, &fw) != 0) {
@@ -191,7 +203,7 @@ int main(int argc, char **argv)
     flags &= ~(uint32_t)(AVR_UART_FLAG_STDIO | AVR_UART_FLAG_POLL_SLEEP);
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
     printf("servolab-sim: %s on a simulated atmega2560 at 16 MHz (%s); device URL %s\n", elf,
-           speed ? "held to real time" : "free running", pty.pty.slavename);
+           speed ? "paced by wall time" : "free running", pty.pty.slavename);
     fflush(stdout);
 
     signal(SIGINT, on_signal);
@@ -201,7 +213,11 @@ int main(int argc, char **argv)
         int k, state = cpu_Running;
         avr_cycle_count_t until = avr->cycle + 16000; /* 1 ms of device time per batch */
         for (k = 0; avr->cycle < until; k++) {
+            avr_cycle_count_t c0 = avr->cycle;
+            int asleep = avr->state == cpu_Sleeping;
             state = avr_run(avr);
+            if (!asleep)
+                busy_cycles += avr->cycle - c0; /* the CPU load of the firmware */
             if (state == cpu_Done || state == cpu_Crashed)
                 break;
         }
@@ -233,10 +249,12 @@ int main(int argc, char **argv)
         double sim = avr->cycle / 16e6, w = wall() - t_start;
         fprintf(stderr,
                 "servolab-sim: %.3f s of device time in %.3f s wall (%.2fx real time, %s), "
-                "%lu encoder edges; simulated clock held %lu time(s) for %.1f ms in all "
-                "(worst %.1f ms) while this process lagged wall time\n",
-                sim, w, w > 0 ? sim / w : 0.0, speed ? "paced" : "free running", edges, holds,
-                held * 1e3, behind_max * 1e3);
+                "AVR CPU busy %.2f%% (asleep the rest), %lu encoder edges; simulated clock "
+                "held %lu time(s) for %.1f ms in all (worst %.1f ms) while this process "
+                "lagged wall time\n",
+                sim, w, w > 0 ? sim / w : 0.0, speed ? "paced" : "free running",
+                avr->cycle ? 100.0 * (double)busy_cycles / (double)avr->cycle : 0.0, edges,
+                holds, held * 1e3, behind_max * 1e3);
     }
     fflush(stderr);
     _exit(0); /* not uart_pty_stop(): its thread join can hang; the pty closes with us */
