@@ -216,6 +216,27 @@ def test_command_applied_at_the_next_sample_clamped_and_held(link):
     assert t.applied_mv == 0 and not t.flags & COMMAND
 
 
+def test_frames_split_across_writes_and_joined_in_one(link):
+    """A receiver collects bytes up to the delimiter, however they arrive: a COMMAND
+    written a byte at a time across a tick is applied; ARM, COMMAND in one write both act."""
+    link.hello()
+    link.send(pr.Arm(CALM_WATCHDOG_MS).frame() + pr.Command(0, 0).frame())
+    t = link.next()
+    while not t.flags & ARMED:
+        t = link.next()
+    for attempt in range(5):
+        t = link.newest()
+        for b in pr.Command(t.seq, 1234 + attempt).frame():
+            link.send(bytes([b]))
+            time.sleep(0.0015)  # 11 bytes over about 17 ms: across a tick
+        for _ in range(5):
+            n = link.next()
+            if n.flags & COMMAND and n.cmd_seq == t.seq:
+                assert n.applied_mv == 1234 + attempt
+                return
+    pytest.fail("a byte-by-byte COMMAND was never applied")
+
+
 def _corruptions() -> list[tuple[str, bytes]]:
     """One frame of each corruption class; every payload would change the device's state
     if it were acted on (5 V, DISARM, HELLO)."""

@@ -11,6 +11,7 @@ import re
 import subprocess
 import sys
 
+import firmware_devices
 import numpy as np
 import pytest
 from firmware_devices import DEVICE, ENV, ROOT, make, start
@@ -152,3 +153,18 @@ def test_servolab_run_exp1_against_the_firmware(tmp_path, name):
     assert stats["late_commands"] <= stats["samples"] // 10  # this machine's stalls
     assert len(log.read_text().splitlines()) >= stats["samples"]
     assert np.isfinite(stats["rms_e1_last_3s"]) and stats["rms_e1_last_3s"] < 0.5
+
+
+@pytest.mark.parametrize("ci", ["true", None])
+def test_a_missing_tool_fails_in_ci_and_skips_elsewhere(monkeypatch, ci):
+    real = firmware_devices.shutil.which
+    monkeypatch.setattr(
+        firmware_devices.shutil, "which", lambda tool: None if tool == "avr-gcc" else real(tool)
+    )
+    if ci is None:
+        monkeypatch.delenv("CI", raising=False)
+    else:
+        monkeypatch.setenv("CI", ci)
+    outcome = pytest.fail.Exception if ci else pytest.skip.Exception
+    with pytest.raises(outcome, match="avr-gcc is not installed"):
+        firmware_devices.require("avr")

@@ -44,11 +44,20 @@ typedef struct {
     int16_t mv;
     unsigned long dropped; /* bytes lost to a full buffer */
     plant *plant;
+    int hold; /* the table is held at home until the device is armed */
 } link_t;
 
 static void set_output(void *ctx, int16_t mv) { ((link_t *)ctx)->mv = mv; }
 
-static void home(void *ctx) { plant_reset(((link_t *)ctx)->plant); } /* as the emulator */
+/* As the emulator: every HELLO homes the table, and it is held there (a brake, as it
+ * were) until the device is armed, so that the load torque does not make it creep by an
+ * amount that depends on how long the host took to arm. */
+static void home(void *ctx)
+{
+    link_t *l = ctx;
+    plant_reset(l->plant);
+    l->hold = 1;
+}
 
 static void write_bytes(void *ctx, const uint8_t *bytes, uint8_t n)
 {
@@ -201,7 +210,7 @@ int main(int argc, char **argv)
     int use_pty = 0, steps = 0, i;
     double rate_hz = 100.0, u_limit = 10.0;
     uint32_t seq_start = 0;
-    link_t lk = {-1, 0, 0, NULL};
+    link_t lk = {-1, 0, 0, NULL, 1};
     sl_board board = {set_output, write_bytes, home, &lk};
     sl_device dev;
     char url[300];
@@ -398,7 +407,7 @@ int main(int argc, char **argv)
                 /* a connection is a power-on, as with the emulator: seq at --seq-start,
                  * time_us at 0, counters at zero, the table homed */
                 sl_power_on(&dev, seq_start);
-                plant_reset(&pl);
+                home(&lk);
                 t0 = mono_ns();
                 lost = 0;
                 next_tick = t0;
@@ -407,7 +416,10 @@ int main(int argc, char **argv)
         now = mono_ns();
         if (now >= next_tick) {
             sl_tick(&dev, (uint32_t)((next_tick - t0 - lost) / 1000LL), plant_count(&pl));
-            plant_step(&pl, lk.mv / 1000.0, cfg.period_us * 1e-6);
+            if (dev.armed)
+                lk.hold = 0;
+            if (!lk.hold)
+                plant_step(&pl, lk.mv / 1000.0, cfg.period_us * 1e-6);
             next_tick += period_ns;
             ticks++;
         }
