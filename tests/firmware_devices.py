@@ -1,7 +1,8 @@
 """The three turntable devices of the conformance tests, as their users start them.
 
 * ``python``: the Python emulator, ``servolab emulate --listen 127.0.0.1:0``;
-* ``c-host``: the C firmware core over the same plant, ``firmware/build/servolab-device``;
+* ``c-host``: the C firmware core over the same plant, ``firmware/build/servolab-device``
+  on TCP, and ``c-host-pty``, the same on a pty;
 * ``avr-sim``: the ATmega2560 binary itself in simavr, ``firmware/build/servolab-sim``,
   its UART on a pty.
 
@@ -38,7 +39,9 @@ TOOLS = {
     "avr": ["make", "avr-gcc", "avr-objcopy", "avr-size"],
     "sim": ["make", "gcc", "avr-gcc", "avr-objcopy", "simavr-headers"],
 }
-DEVICES = ("python", "c-host", "avr-sim")
+DEVICES = ("python", "c-host", "c-host-pty", "avr-sim")
+#: The devices served over TCP (a connection is a session).
+TCP_DEVICES = ("python", "c-host")
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 
@@ -144,6 +147,9 @@ def start(name: str, seq_start: int | None = None) -> Device:
     if name == "c-host":
         make("host")
         return Device(name, [str(DEVICE), "--listen", "127.0.0.1:0", *seq])
+    if name == "c-host-pty":
+        make("host")
+        return Device(name, [str(DEVICE), "--pty", *seq])
     if name == "avr-sim":
         make("sim")
         return Device(name, [str(SIM), "--firmware", str(ELF), *seq])

@@ -1,5 +1,6 @@
 """Protocol version 2 conformance of every device: the Python emulator, the C firmware
-core on the host, and the ATmega2560 binary in simavr (``tests/firmware_devices.py``).
+core on the host (over TCP and over a pty), and the ATmega2560 binary in simavr
+(``tests/firmware_devices.py``).
 
 The tests speak raw frames (``servolab.hardware.protocol`` encodes them) and judge the
 devices by their TELEMETRY only, in device time (``time_us``), since this machine
@@ -14,7 +15,7 @@ import time
 
 import pytest
 import serial
-from firmware_devices import DEVICES, start
+from firmware_devices import DEVICES, TCP_DEVICES, start
 from hardware_timing import CALM_WATCHDOG_MS
 
 from servolab.hardware import protocol as pr
@@ -381,7 +382,7 @@ def test_seq_wraps(name):
     assert all(t.cmd_seq == 0 for t in seen if not t.flags & COMMAND)
 
 
-@pytest.fixture(scope="module", params=[d for d in DEVICES if d != "avr-sim"])
+@pytest.fixture(scope="module", params=TCP_DEVICES)
 def tcp_device(request):
     """The devices served over TCP (over a serial line a device cannot see a host come
     and go, section 7)."""
