@@ -3,6 +3,7 @@
 #   make host   build/servolab-device: the core over the emulated plant, on TCP or a pty
 #   make avr    build/servolab-avr.{elf,hex} for the ATmega2560 (gcc-avr, avr-libc)
 #   make sim    build/servolab-sim: the avr binary in simavr with a plant on its pins
+#   make sim-speed  how fast simavr runs the avr build here (5 s free running, 5 s paced)
 #   make flash  avrdude the hex to an Arduino Mega 2560 on $(PORT) (not run by the tests)
 CC ?= gcc
 AVR_CC = avr-gcc
@@ -23,7 +24,7 @@ CORE_H = core/sl_cobs.h core/sl_crc.h core/sl_device.h core/sl_board.h
 FLASH_BYTES = 262144
 RAM_BYTES = 8192
 
-.PHONY: all test host avr sim flash clean
+.PHONY: all test host avr sim sim-speed flash clean
 all: test host
 
 $(BUILD):
@@ -53,6 +54,10 @@ sim: $(BUILD)/servolab-sim $(BUILD)/servolab-avr.hex
 $(BUILD)/servolab-sim: sim/harness.c host/plant.c host/plant.h | $(BUILD)
 	$(CC) -std=gnu99 -Wall -O2 -ffp-contract=off -I/usr/include/simavr -o $@ sim/harness.c host/plant.c \
 	  -lsimavrparts -lsimavr -lpthread -lutil -lm
+
+sim-speed: sim
+	@for speed in 0 1; do ./$(BUILD)/servolab-sim --speed $$speed > /dev/null 2> $(BUILD)/sim-speed.txt & \
+	  pid=$$!; sleep 5; kill -INT $$pid; wait $$pid; tail -1 $(BUILD)/sim-speed.txt; done
 
 flash: $(BUILD)/servolab-avr.hex
 	avrdude -p m2560 -c wiring -P $(PORT) -b 115200 -D -U flash:w:$<:i
