@@ -89,10 +89,18 @@ void board_set_output_mv(int16_t mv)
     uint16_t duty = (uint16_t)((m * (SL_PWM_TOP + 1) + SL_SUPPLY_MV / 2) / SL_SUPPLY_MV);
     if (duty > SL_PWM_TOP)
         duty = SL_PWM_TOP;
+    uint8_t com = 0;
+    if (duty && mv > 0)
+        com = _BV(COM4A1);
+    else if (duty && mv < 0)
+        com = _BV(COM4B1);
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         OCR4A = mv > 0 ? duty : 0;
         OCR4B = mv < 0 ? duty : 0;
+        /* fast PWM with OCR = 0 still pulses one clock a period: an idle channel is
+         * disconnected from the timer and held low by its port bit instead */
+        TCCR4A = (uint8_t)(com | _BV(WGM41));
     }
     if (mv != 0)
         PORTB |= _BV(PB7);
@@ -195,7 +203,8 @@ void board_init(void)
     OCR4A = 0;
     OCR4B = 0;
     ICR4 = SL_PWM_TOP;
-    TCCR4A = _BV(COM4A1) | _BV(COM4B1) | _BV(WGM41);   /* fast PWM, TOP = ICR4 */
+    TCCR4A = _BV(WGM41);                               /* fast PWM, TOP = ICR4, */
+                                                       /* both outputs low (PORTH) */
     TCCR4B = _BV(WGM43) | _BV(WGM42) | _BV(CS40);      /* no prescaler */
     PORTH |= _BV(PH5);                                 /* bridge enable */
     /* encoder inputs with pull-ups, interrupt on any change */

@@ -1,7 +1,7 @@
 /* servolab-sim: the AVR build itself (build/servolab-avr.elf) run in simavr, with its
  * USART0 on a pseudo-terminal (simavr's uart_pty part) and the exp-1 turntable attached
- * to its pins: the harness reads the bridge's PWM compare registers (Timer4, OC4A/OC4B,
- * enable on PH5), integrates the plant with the mean voltage duty * supply (an ideal
+ * to its pins: the harness reads the bridge's PWM (Timer4's compare registers where its
+ * compare outputs drive OC4A/OC4B, else the port bits; the enable on PH5), integrates the plant with the mean voltage duty * supply (an ideal
  * bridge), and drives the encoder's quadrature signals on PE4/PE5 (INT4/INT5) one edge
  * at a time, at most one edge per 10 us.
  *
@@ -33,6 +33,7 @@
 #include "../host/plant.h"
 
 /* ATmega2560 data-space addresses (avr/iom2560.h) */
+#define A_TCCR4A 0xA0 /* COM4A1 bit 7, COM4B1 bit 5: the compare output drives the pin */
 #define A_ICR4 0xA6
 #define A_OCR4A 0xA8
 #define A_OCR4B 0xAA
@@ -62,8 +63,13 @@ static uint16_t reg16(uint16_t a) { return (uint16_t)(avr->data[a] | (avr->data[
 static double bridge_volts(void)
 {
     uint16_t top = reg16(A_ICR4), a = reg16(A_OCR4A), b = reg16(A_OCR4B);
+    uint8_t com = avr->data[A_TCCR4A];
     if (!(avr->data[A_PORTH] & (1 << 5)) || top == 0)
-        return 0.0;
+        return 0.0; /* bridge disabled */
+    if (!(com & 0x80))
+        a = (avr->data[A_PORTH] & (1 << 3)) ? top + 1 : 0; /* D6 as a plain port pin */
+    if (!(com & 0x20))
+        b = (avr->data[A_PORTH] & (1 << 4)) ? top + 1 : 0; /* D7 likewise */
     return ((double)a - (double)b) / (top + 1.0) * supply_v;
 }
 
