@@ -1,0 +1,394 @@
+"""An independent reference integration of sim-a and sim-b, written from the paper alone.
+
+Nothing here imports ``servolab``: the plant (1)-(3) with Coulomb-viscous friction
+``Tc sgn(x2) + B x2``, the regressor (12), the filters (13), ``P1``, ``Q1`` (14), ``H1``
+(15), the laws (21), (25), (31) and the controls (10), (30) are written again below, and
+only the scenario numbers are typed in (section V of the paper; the choices servolab makes
+where the paper leaves one are restated as numbers, see :data:`SIM_A`).
+
+The closed loop is integrated with SciPy's DOP853 at a tight tolerance, *piecewise*: every
+place where the right-hand side is not smooth ends a segment and the integration restarts
+there, so that each segment integrates a smooth (analytic) vector field:
+
+* each velocity reversal ``x2 = 0`` (an event): the sign of the Coulomb term is a constant
+  of the segment, exact up to the event time; a reversal where the table would stick
+  (Filippov sliding on ``x2 = 0``) raises :class:`Sticking` (it does not occur in sim-a/-b);
+* ``|s| = w`` for the saturation ``sat(s/w)`` of (30) (finite-time law);
+* ``theta_hat = theta_min`` and the release of the projection (the estimate slides on its
+  bound while the law pushes it down);
+* sim-b: every hold boundary of the 1 ms measurement noise and the parameter jump at 3 s.
+
+Conventions matched (read off servolab's scenario, re-implemented here): the noise is
+``default_rng(seed).uniform(-a, a, n)`` held on ``[i dt, (i+1) dt)`` and added to the
+measured position only (the velocity is measured exactly); the jump applies from ``t = 3``
+on; ``||H1||`` in (31) is ``sqrt(||H1||^2 + delta^2)``; (30) uses ``sat(s/0.01)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+#: number of parameters, Theta = [K2/J, Tl/J, a1/J, a2/J, a3/J, K1/J]
+P = 6
+# state layout of the reference (its own): q, x2, x2f, Psi_f, P1 (row major), Q1, Theta_hat
+IQ, IV, IXF = 0, 1, 2
+IPF = slice(3, 3 + P)
+IP1 = slice(3 + P, 3 + P + P * P)
+IQ1 = slice(3 + P + P * P, 3 + 2 * P + P * P)
+ITH = slice(3 + 2 * P + P * P, 3 + 3 * P + P * P)
+N_STATE = 3 + 3 * P + P * P
+LAWS = ("proposed", "gradient", "finite-time")
+
+
+@dataclass(frozen=True)
+class Plant:
+    """Physical constants of (1)-(3) with Coulomb-viscous friction (SI units)."""
+
+    J: float
+    KE: float
+    KT: float
+    Ra: float
+    Tl: float
+    Tc: float
+    B: float
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Theta = [K2/J, Tl/J, 0, Tc/J, B/J, K1/J], K1 = KT/Ra, K2 = KT KE/Ra."""
+        k1, k2 = self.KT / self.Ra, self.KT * self.KE / self.Ra
+        return np.array([k2, self.Tl, 0.0, self.Tc, self.B, k1]) / self.J
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run: sim-a's numbers by default (section V-A)."""
+
+    law: str = "proposed"
+    t_final: float = 15.0
+    plant: Plant = Plant(J=0.1, KE=0.2, KT=5.0, Ra=5.0, Tl=0.1, Tc=0.07, B=0.08)
+    # sim-b: the plant after the jump, the jump time, the noise
+    plant_after: Plant | None = None
+    jump_time: float = math.inf
+    noise_amplitude: float = 0.0
+    noise_dt: float = 1e-3
+    seed: int = 0
+    # reference x_d = A sin(w t)
+    ref_amplitude: float = 0.1
+    ref_omega: float = 2 * math.pi
+    # controller and estimator
+    Lambda: float = 50.0
+    k1: float = 50.0
+    k2: float = 1.0
+    switch_width: float = 0.01
+    beta: tuple[float, float, float] = (100.0, 1.0, 1000.0)
+    k: float = 0.001
+    ell: float = 1.0
+    kappa: float = 10.0
+    gamma: tuple[float, ...] = (25.0, 5.0, 5.0, 5.0, 10.0, 5.0)
+    theta0: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 5.0)
+    ft_delta: float = 0.05
+    theta_min: float = 0.1
+    q0: float = 0.1
+    qdot0: float = 0.0
+
+
+#: sim-a (section V-A)
+SIM_A = Case()
+#: sim-b (section V-B): Theta jumps to [2, 1.5, 0, 0.5, 0.8, 8] at 3 s, read as J 0.1 ->
+#: 0.125, KE 0.2 -> 0.25, Tl 0.1 -> 0.1875, Tc 0.07 -> 0.0625, B 0.08 -> 0.1; noise 0.01
+SIM_B = Case(
+    plant_after=Plant(J=0.125, KE=0.25, KT=5.0, Ra=5.0, Tl=0.1875, Tc=0.0625, B=0.1),
+    jump_time=3.0,
+    noise_amplitude=0.01,
+)
+
+
+class Sticking(RuntimeError):
+    """The table would stick at a velocity reversal (not implemented by the reference)."""
+
+
+# ---------------------------------------------------------------------------------------
+# the paper's equations
+# ---------------------------------------------------------------------------------------
+
+
+def desired(c: Case, t: float) -> tuple[float, float, float]:
+    """x_d, x_d', x_d''."""
+    w = c.ref_omega
+    return (
+        c.ref_amplitude * math.sin(w * t),
+        c.ref_amplitude * w * math.cos(w * t),
+        -c.ref_amplitude * w * w * math.sin(w * t),
+    )
+
+
+def regressor(c: Case, x2: float, u: float) -> np.ndarray:
+    """Psi (12) of section V: [-x2, -1, -(tanh b1x2 - tanh b2x2), -tanh b3x2, -x2, u]."""
+    b1, b2, b3 = c.beta
+    return np.array(
+        [-x2, -1.0, -(math.tanh(b1 * x2) - math.tanh(b2 * x2)), -math.tanh(b3 * x2), -x2, u]
+    )
+
+
+def control_error(c: Case, t: float, q_meas: float, x2: float) -> tuple[float, float, float]:
+    """(5): e1 = x1 - x_d, e2 = x2 - x_d', s = Lambda e1 + e2, and x_d''."""
+    xd, xd1, xd2 = desired(c, t)
+    e1, e2 = q_meas - xd, x2 - xd1
+    return c.Lambda * e1 + e2, e2, xd2
+
+
+def control(c: Case, t: float, q_meas: float, x2: float, th: np.ndarray) -> tuple[float, float]:
+    """(10) (or (30) for the finite-time law, with sat(s/w)): returns (u, s)."""
+    s, e2, xd2 = control_error(c, t, q_meas, x2)
+    known = th[:5] @ regressor(c, x2, 0.0)[:5]  # W1^ phi1 - W2^ phi2
+    bracket = -c.k1 * s - known - c.Lambda * e2 + xd2
+    if c.law == "finite-time":
+        bracket -= c.k2 * min(1.0, max(-1.0, s / c.switch_width))
+    return bracket / th[5], s
+
+
+@dataclass
+class Mode:
+    """What is constant over one segment."""
+
+    plant: Plant
+    sign: float  # sgn(x2) of the Coulomb term
+    noise: float  # held measurement noise
+    clamped: bool  # theta_hat[5] held at theta_min by the projection
+
+
+def law_rate(
+    c: Case, psi: np.ndarray, s: float, P1: np.ndarray, Q1: np.ndarray, th: np.ndarray
+) -> np.ndarray:
+    """(25) gradient, (21) proposed, (31) finite-time (before the projection)."""
+    g = np.asarray(c.gamma)
+    if c.law == "gradient":
+        return g * psi * s
+    H1 = P1 @ th - Q1  # (15)
+    if c.law == "proposed":
+        return g * (psi * s - c.kappa * H1)
+    norm = math.sqrt(H1 @ H1 + c.ft_delta**2)
+    return g * (psi * s - c.kappa * (P1.T @ H1) / norm)
+
+
+def rate(t: float, x: np.ndarray, c: Case, m: Mode) -> np.ndarray:
+    """The closed loop: (10)/(30), (3), (13), (14), the law, the projection."""
+    pl = m.plant
+    x2, x2f = x[IV], x[IXF]
+    psif, P1, Q1, th = x[IPF], x[IP1].reshape(P, P), x[IQ1], x[ITH]
+    u, s = control(c, t, x[IQ] + m.noise, x2, th)
+    psi = regressor(c, x2, u)
+    K1, K2 = pl.KT / pl.Ra, pl.KT * pl.KE / pl.Ra
+    dx = np.empty(N_STATE)
+    dx[IQ] = x2
+    dx[IV] = (K1 * u - K2 * x2 - pl.Tl - pl.Tc * m.sign - pl.B * x2) / pl.J
+    yf = (x2 - x2f) / c.k
+    dx[IXF] = yf
+    dx[IPF] = (psi - psif) / c.k
+    dx[IP1] = (psif[:, None] * psif - c.ell * P1).ravel()
+    dx[IQ1] = psif * yf - c.ell * Q1
+    dth = law_rate(c, psi, s, P1, Q1, th)
+    if m.clamped:
+        dth[5] = 0.0
+    dx[ITH] = dth
+    return dx
+
+
+def acceleration(x: np.ndarray, c: Case, m: Mode, t: float, sign: float) -> float:
+    """x2' at ``x`` with the Coulomb term's sign set to ``sign``."""
+    return rate(t, x, c, replace(m, sign=sign))[IV]
+
+
+def held(noise: np.ndarray, c: Case, t: float) -> float:
+    """The noise value held at ``t``: sample i on [i dt, (i+1) dt) (0 without noise)."""
+    if not noise.size:
+        return 0.0
+    return float(noise[min(int(math.floor(t / c.noise_dt + 1e-9)), noise.size - 1)])
+
+
+def noise_sequence(c: Case) -> np.ndarray:
+    """Uniform noise of amplitude a, one value per hold interval, from default_rng(seed)."""
+    if c.noise_amplitude == 0.0:
+        return np.zeros(0)
+    n = int(math.ceil(c.t_final / c.noise_dt)) + 1
+    return np.random.default_rng(c.seed).uniform(-c.noise_amplitude, c.noise_amplitude, n)
+
+
+# ---------------------------------------------------------------------------------------
+# piecewise integration
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass
+class RefResult:
+    """States (n, N_STATE) at the requested times, with u and s, and integration counts."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    s: np.ndarray
+    reversals: int
+    segments: int
+    nfev: int
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.x[:, IQ]
+
+    @property
+    def qdot(self) -> np.ndarray:
+        return self.x[:, IV]
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        return self.x[:, ITH]
+
+    @property
+    def P1(self) -> np.ndarray:
+        return self.x[:, IP1].reshape(-1, P, P)
+
+    @property
+    def Q1(self) -> np.ndarray:
+        return self.x[:, IQ1]
+
+
+def _breaks(c: Case) -> np.ndarray:
+    """Times where held inputs change: noise holds, the jump, the end."""
+    pts = [0.0, c.t_final]
+    if c.noise_amplitude > 0:
+        n = int(round(c.t_final / c.noise_dt))
+        pts += [i * c.noise_dt for i in range(1, n)]
+    if 0.0 < c.jump_time < c.t_final:
+        pts.append(c.jump_time)
+    return np.unique(np.array(pts))
+
+
+def _event(fun, direction: float):
+    fun.terminal = True
+    fun.direction = direction
+    return fun
+
+
+def _s_level(c: Case, m: Mode, level: float):
+    """Event ``s - level`` (the kinks of sat(s/w) in (30))."""
+    return lambda tt, xx: control_error(c, tt, xx[IQ] + m.noise, xx[IV])[0] - level
+
+
+def _release(c: Case, m: Mode):
+    """Event: the law's rate of theta_hat[5] (before the projection) turns positive."""
+
+    def g(tt, xx):
+        th, x2 = xx[ITH], xx[IV]
+        u, s = control(c, tt, xx[IQ] + m.noise, x2, th)
+        P1 = xx[IP1].reshape(P, P)
+        return law_rate(c, regressor(c, x2, u), s, P1, xx[IQ1], th)[5]
+
+    return g
+
+
+def _events(c: Case, m: Mode, t: float, x: np.ndarray, s_dir: dict) -> tuple[list, list]:
+    """Terminal events of a segment and what each one means."""
+    events = [_event(lambda tt, xx: xx[IV], -m.sign)]
+    kinds: list = ["reversal"]
+    if c.law == "finite-time":
+        for sgn in (1.0, -1.0):
+            g = _s_level(c, m, sgn * c.switch_width)
+            # from above the level the first crossing is downwards, and vice versa
+            events.append(_event(g, s_dir[sgn] or (-1.0 if g(t, x) > 0 else 1.0)))
+            kinds.append(("s", sgn))
+    if m.clamped:
+        events.append(_event(_release(c, m), 1.0))
+        kinds.append("release")
+    else:
+        events.append(_event(lambda tt, xx: xx[ITH][5] - c.theta_min, -1.0))
+        kinds.append("bound")
+    return events, kinds
+
+
+def simulate(c: Case, t_eval: np.ndarray, rtol: float = 1e-12, atol: float = 1e-12) -> RefResult:
+    """Integrate ``c`` piecewise with DOP853; return the states at ``t_eval``.
+
+    Parameters
+    ----------
+    c : Case
+        The run (``SIM_A`` or ``SIM_B`` with a law and a horizon).
+    t_eval : array
+        Increasing times in [0, c.t_final].
+    rtol, atol : float
+        Tolerances of DOP853.
+    """
+    if c.law not in LAWS:
+        raise ValueError(f"law={c.law!r}; the reference has {LAWS}")
+    t_eval = np.asarray(t_eval, dtype=float)
+    noise = noise_sequence(c)
+    x = np.zeros(N_STATE)
+    x[IQ], x[IV], x[ITH] = c.q0, c.qdot0, c.theta0
+    mode = Mode(plant=c.plant, sign=0.0, noise=held(noise, c, 0.0), clamped=False)
+    if c.qdot0 != 0:
+        mode.sign = math.copysign(1.0, c.qdot0)
+    else:  # at rest: the table starts the way the net torque pushes it
+        mode.sign = math.copysign(1.0, acceleration(x, c, mode, 0.0, 0.0))
+        if acceleration(x, c, mode, 0.0, mode.sign) * mode.sign <= 0:
+            raise Sticking("the table sticks at t = 0")
+    out = np.full((t_eval.size, N_STATE), np.nan)
+    reversals = segments = nfev = 0
+    t = 0.0
+    for t_end in _breaks(c)[1:]:
+        if t >= c.jump_time and c.plant_after is not None:
+            mode.plant = c.plant_after
+        mode.noise = held(noise, c, t)
+        s_dir = {1.0: 0.0, -1.0: 0.0}  # a new held value: the s-events start from values
+        while t < t_end:
+            segments += 1
+            m = replace(mode)
+            events, kinds = _events(c, m, t, x, s_dir)
+            sol = solve_ivp(
+                lambda tt, xx, m=m: rate(tt, xx, c, m),
+                (t, t_end),
+                x,
+                method="DOP853",
+                rtol=rtol,
+                atol=atol,
+                events=events,
+                dense_output=True,
+            )
+            if sol.status < 0:
+                raise RuntimeError(f"DOP853 failed at t = {sol.t[-1]}: {sol.message}")
+            nfev += sol.nfev
+            t_stop, fired = t_end, None
+            for i, te in enumerate(sol.t_events):
+                if te.size and te[0] <= t_stop:
+                    t_stop, fired = float(te[0]), i
+            sel = (t_eval >= t) & (t_eval <= t_stop)
+            if np.any(sel):
+                out[sel] = sol.sol(t_eval[sel]).T
+            x = sol.sol(t_stop) if fired is not None else sol.y[:, -1].copy()
+            t = t_stop
+            if fired is None:
+                break
+            kind = kinds[fired]
+            if kind == "reversal":
+                x[IV] = 0.0
+                new = -mode.sign
+                if acceleration(x, c, mode, t, new) * new <= 0:
+                    raise Sticking(f"the table would stick at t = {t:.6f}")
+                mode.sign = new
+                reversals += 1
+            elif kind == "bound":
+                x[ITH.start + 5] = c.theta_min
+                mode.clamped = True
+            elif kind == "release":
+                mode.clamped = False
+            else:  # s crossed +-w in the direction of s': its next crossing is the other way
+                _, e2, xd2 = control_error(c, t, x[IQ] + mode.noise, x[IV])
+                ds = c.Lambda * e2 + rate(t, x, c, mode)[IV] - xd2
+                s_dir[kind[1]] = -math.copysign(1.0, ds)
+        t = t_end
+    u, s = np.empty(t_eval.size), np.empty(t_eval.size)
+    for i, (ti, xi) in enumerate(zip(t_eval, out, strict=True)):
+        u[i], s[i] = control(c, ti, xi[IQ] + held(noise, c, ti), xi[IV], xi[ITH])
+    return RefResult(t=t_eval, x=out, u=u, s=s, reversals=reversals, segments=segments, nfev=nfev)
