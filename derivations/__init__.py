@@ -10,6 +10,9 @@ Run ``python -m derivations`` for the table.  Each module restates one part of t
 * :mod:`derivations.laws` -- (26), (28), (29)
 * :mod:`derivations.theorem2` -- (33)-(36), the settling time
 * :mod:`derivations.crosscheck` -- numerical checks along a simulated sim-a run
+* :mod:`derivations.gaps` -- steps the proofs do not justify (boundedness, compact set,
+  gain conditions, Filippov solutions, BIBO, V(0)), with :mod:`derivations.probes`
+  (numerical probes run with servolab)
 * :mod:`derivations.falsify` -- the numerical falsification search
 * :mod:`derivations.report` -- table, JSON, Markdown, LaTeX
 
@@ -17,8 +20,8 @@ Every check is a function whose definitions are an overridable argument, so a te
 pass mutated definitions and see the verdict change.
 """
 
-from .core import CORRECTED, ERROR, FALSIFIED, STATUSES, UNVERIFIABLE, VERIFIED, Row
+from .core import CORRECTED, ERROR, FALSIFIED, GAP, STATUSES, UNVERIFIABLE, VERIFIED, Row
 from .report import run_all
 
 __all__ = ["Row", "run_all", "STATUSES", "VERIFIED", "CORRECTED", "FALSIFIED", "UNVERIFIABLE",
-           "ERROR"]
+           "GAP", "ERROR"]

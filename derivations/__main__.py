@@ -1,7 +1,7 @@
 """``python -m derivations [--json FILE] [--markdown FILE] [--latex FILE] [--no-numeric]``.
 
 Prints the table of checks; exits 1 if a check raised an exception, 0 otherwise (a
-``falsified`` row about the paper is a finding, not an error).
+``falsified`` or ``gap`` row about the paper is a finding, not an error).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--markdown", metavar="FILE", help="write a Markdown table")
     parser.add_argument("--latex", metavar="FILE", help="write a LaTeX longtable")
     parser.add_argument("--no-numeric", action="store_true",
-                        help="skip the cross-checks that simulate with servolab")
+                        help="skip the cross-checks and probes that simulate with servolab")
     parser.add_argument("--timings", action="store_true", help="print seconds per section")
     args = parser.parse_args(argv)
     timings: dict[str, float] = {}

@@ -23,6 +23,7 @@ __all__ = [
     "CORRECTED",
     "FALSIFIED",
     "UNVERIFIABLE",
+    "GAP",
     "ERROR",
     "STATUSES",
     "Row",
@@ -48,8 +49,10 @@ VERIFIED = "verified"
 CORRECTED = "corrected"
 FALSIFIED = "falsified"
 UNVERIFIABLE = "unverifiable"
+#: a step the paper does not justify and the checks cannot close (the note says why)
+GAP = "gap"
 ERROR = "error"
-STATUSES = (VERIFIED, CORRECTED, FALSIFIED, UNVERIFIABLE, ERROR)
+STATUSES = (VERIFIED, CORRECTED, FALSIFIED, UNVERIFIABLE, GAP, ERROR)
 
 #: time and a dummy integration variable
 t = sp.Symbol("t", real=True)

@@ -12,6 +12,7 @@ from . import (
     crosscheck,
     error_dynamics,
     filtered_regression,
+    gaps,
     laws,
     lemma1,
     lemma2,
@@ -30,6 +31,7 @@ SECTIONS: tuple[tuple[str, Callable[[], list[Row]]], ...] = (
     ("laws (26), (28), (29)", laws.checks),
     ("Theorem 2 (33)-(36)", theorem2.checks),
     ("numerical cross-checks", crosscheck.checks),
+    ("proof gaps: boundedness, compact set, gains, solutions, BIBO, V(0)", gaps.checks),
 )
 
 
@@ -40,7 +42,10 @@ def run_all(include_numeric: bool = True, timings: dict[str, float] | None = Non
         if not include_numeric and func is crosscheck.checks:
             continue
         start = time.perf_counter()
-        rows.extend(call_safely(func, name))
+        if func is gaps.checks:  # symbolic verdicts always; servolab probes when numeric
+            rows.extend(call_safely(lambda: gaps.checks(numeric=include_numeric), name))
+        else:
+            rows.extend(call_safely(func, name))
         if timings is not None:
             timings[name] = time.perf_counter() - start
     return rows

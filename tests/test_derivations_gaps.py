@@ -1,0 +1,152 @@
+"""The proofs' gaps (derivations.gaps): each row's status, and mutations that change it.
+
+The symbolic verdicts are checked with the paper's definitions and with one mutated
+definition each (the verdict must move); the numerical probes are checked on the numbers
+they quote.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from derivations import error_dynamics as ed
+from derivations import filtered_regression as fr
+from derivations import gaps, report, theorem2
+from derivations.core import CORRECTED, FALSIFIED, GAP, STATUSES, VERIFIED
+
+EXPECTED = {
+    "Lemma 1, Thm 1-2: Psi bounded": GAP,
+    "(7)-(8), NN compact set (V)": VERIFIED,
+    "Thm 1-2, semiglobal": GAP,
+    "Thm 2, gain conditions": GAP,
+    "Thm 2, solutions of (30)/(31)": VERIFIED,
+    "(29) BIBO, P1 only PSD": FALSIFIED,
+    "(29) in section V, null direction": VERIFIED,
+    "Thm 2, V(0) and T_d": CORRECTED,
+}
+
+
+@pytest.fixture(scope="module")
+def rows():
+    return gaps.checks(numeric=False)
+
+
+def test_gap_is_a_status_and_every_gap_has_a_row(rows):
+    assert GAP in STATUSES
+    assert {r.equation: r.status for r in rows} == EXPECTED
+    assert all(r.note.strip() for r in rows)
+
+
+def test_the_report_runs_the_gap_rows():
+    names = [name for name, _ in report.SECTIONS]
+    assert any("gaps" in name for name in names)
+
+
+def test_circular_boundedness_names_u_and_closes_for_a_bounded_regressor(rows):
+    row = next(r for r in rows if r.equation == "Lemma 1, Thm 1-2: Psi bounded")
+    assert "Psi_6 = u" in row.note and "small-gain" in row.note
+    x2 = ed.default_defs(1, 1).x2
+    bounded = sp.Matrix([-1, -sp.tanh(1000 * x2)])
+    assert gaps.check_circular(bounded, numeric=False)[0].status == VERIFIED
+
+
+def test_compact_set_is_needed_when_the_friction_error_grows():
+    x2 = sp.Symbol("x2", real=True)
+    Tc, B = sp.Symbol("T_c", positive=True), sp.Symbol("B", positive=True)
+    cubic = Tc * sp.sign(x2) + B * x2 + x2**3  # a term the regressor cannot represent
+    assert gaps.check_compact_set(cubic, numeric=False)[0].status == FALSIFIED
+
+
+def test_semiglobal_question_vanishes_for_a_global_basis():
+    x2 = sp.Symbol("x2", real=True)
+    row = gaps.check_semiglobal(sp.Matrix([-x2, -1]))[0]
+    assert row.status == VERIFIED
+
+
+def test_gain_conditions_are_explicit_without_k2_in_the_regressor(rows):
+    row = next(r for r in rows if r.equation == "Thm 2, gain conditions")
+    assert "|b| < 1" in row.note and "sgn" in row.note.replace("sign", "sgn")
+    row10 = gaps.check_gain_conditions(lambda d: d.Psi(d.control), numeric=False)[0]
+    assert row10.status == CORRECTED
+
+
+def test_filippov_argument_fails_if_the_switch_acts_where_it_does_not_vanish():
+    d, sigma, b = gaps.filippov_defs(1)
+    assert gaps.check_filippov((d, sigma, b), numeric=False)[0].status == VERIFIED
+    bad = theorem2.mutate(d, law=d.law - d.Gamma * d.Psi * d.k2 * sigma)  # sgn(s) in the law
+    assert gaps.check_filippov((bad, sigma, b), numeric=False)[0].status == FALSIFIED
+    bad_b = theorem2.mutate(d, sdot=d.sdot + b[0])  # unit vector also in s'
+    assert gaps.check_filippov((bad_b, sigma, b), numeric=False)[0].status == FALSIFIED
+
+
+def test_bibo_counterexample_grows_like_sqrt_t_and_a_pe_regressor_does_not():
+    vals = [abs(gaps.bibo_run(lambda t: (1 + t) ** -0.5, T)) for T in (1e3, 1e4)]
+    assert 2.8 < vals[1] / vals[0] < 3.5  # sqrt(10) = 3.16
+    assert gaps.check_bibo(lambda t: 1.0)[0].status == VERIFIED
+
+
+def test_null_direction_is_conserved_only_for_identical_columns():
+    assert gaps.check_null_direction(identical=False, numeric=False)[0].status == FALSIFIED
+
+
+def test_v0_row_follows_p1_at_zero_and_the_symbol():
+    d = fr.default_defs(2)
+    pd = fr.mutate(d, P10=sp.eye(2))
+    assert gaps.check_v0_and_td(pd, "T_s", numeric=False)[0].status == VERIFIED
+    only_name = gaps.check_v0_and_td(pd, "T_d", numeric=False)[0]
+    assert only_name.status == CORRECTED and "P1(0)" not in only_name.note
+    assert "T_s" in only_name.note
+
+
+# ---------------------------------------------------------------------------------------
+# the numerical probes (servolab, fast engine, a few seconds)
+# ---------------------------------------------------------------------------------------
+
+probes = pytest.importorskip("derivations.probes")
+pytest.importorskip("servolab.simulate")
+
+
+def test_pole_probe_finds_theta_crossing_zero_with_a_nonzero_bracket():
+    p = probes.pole_probe()
+    assert p["crossed_0"] == 1.0 and p["crossed_1"] == 1.0
+    assert abs(p["t_cross_0"] - p["t_cross_1"]) <= 2e-5  # the crossing is resolved
+    assert min(abs(p["bracket_0"]), abs(p["bracket_1"])) > 100.0  # so u has a pole there
+    assert p["max_u_before_1"] > p["max_u_before_0"]  # and grows with refinement
+    # with q(0) of sim-a the estimate never comes near zero
+    assert probes.pole_probe(q0=0.1)["crossed_0"] == 0.0
+
+
+def test_paper_runs_stay_bounded_and_the_gradient_sits_on_its_bound():
+    runs = probes.paper_runs()
+    for key, v in runs.items():
+        if key != "sim-b/gradient":
+            assert v["max_u"] < 50.0 and v["min_theta"] > 2.0, key
+    assert runs["sim-b/gradient"]["min_theta"] == runs["sim-b/gradient"]["theta_min"]
+    assert runs["sim-b/gradient"]["max_u"] > 400.0
+
+
+def test_gain_probe_shows_the_papers_kappa_below_its_threshold():
+    g = probes.gain_thresholds()
+    assert g["min_lambda_P1"] > 0  # the reduced basis is excited: P1^-1 exists
+    assert g["sup_k2_star"] < g["k2"] < g["sup_kappa_star"]
+    assert g["sup_kappa_star"] > 100 * g["kappa"] and 0 < g["share_kappa_violated"] < 0.1
+
+
+def test_null_direction_probe_is_conserved_and_moves_with_gamma():
+    p = probes.null_direction_probe()
+    for law in ("proposed", "gradient", "finite-time"):
+        assert abs(p[f"{law}_start"]) < 1e-12 and p[f"{law}_drift"] < 1e-12
+    other = probes.null_direction_probe(gamma=(25, 5, 5, 5, 5, 5))
+    assert np.isclose(other["proposed_start"], 2 / 25 - 0.8 / 5)
+    assert other["proposed_drift"] < 1e-12  # conserved, at the wrong split
+
+
+def test_numeric_rows_quote_their_probes():
+    for row in (
+        gaps.check_circular()[0],
+        gaps.check_gain_conditions()[0],
+        gaps.check_v0_and_td()[0],
+    ):
+        assert "Probe" in row.note and "skipped" not in row.note, row.equation
