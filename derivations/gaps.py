@@ -123,9 +123,11 @@ def check_circular(Psi: sp.Matrix | None = None, numeric: bool = True) -> list[R
         return [Row("Lemma 1, Thm 1-2: Psi bounded", claim, GAP, note + _SKIPPED)]
     runs, pole_p, proj = p["runs"], p["pole"], p["projection"]
     worst = ", ".join(f"{k} {_g(v['max_u'])}" for k, v in runs.items())
+    gap_psi = max(v["max_psi"] - v["max_u"] for v in runs.values())
+    t_hit = max(proj["t_bound_q0=1"], proj["t_bound_q0=2"])
     note += (
         f". Probes (fast engine): max|u| [V] along the paper's runs (15 s): {worst}; "
-        f"max||Psi|| within 0.02 of max|u| (the u entry dominates); sim-b/gradient sits on "
+        f"max||Psi|| - max|u| <= {_g(gap_psi)} (the u entry dominates); sim-b/gradient sits on "
         f"its projection bound theta^ = {_g(runs['sim-b/gradient']['min_theta'])}. Outside: "
         f"sim-a, projection off, q(0) = {_g(pole_p['q0'])} rad: theta^ reaches 0 at t = "
         f"{pole_p['t_cross_0'] * 1e3:.2f} ms (steps 1e-5 and 1e-6 s: "
@@ -133,8 +135,9 @@ def check_circular(Psi: sp.Matrix | None = None, numeric: bool = True) -> list[R
         f"{_g(pole_p['bracket_0'])} V ({_g(pole_p['bracket_1'])}): u has a pole (largest "
         f"sampled |u| before it {_g(pole_p['max_u_before_0'])}, {_g(pole_p['max_u_before_1'])}"
         f" V, growing with refinement). With the projection (theta_min = 0.1), q(0) = 1, 2 rad:"
-        f" theta^ hits the bound within 0.2 ms and max|u| ~ {_g(proj['max_u_q0=1'])}, "
-        f"{_g(proj['max_u_q0=2'])} V (20 ms, step 1e-5 s): bounded, by |bracket|/theta_min"
+        f" theta^ hits the bound within {t_hit * 1e3:.2g} ms and max|u| ~ "
+        f"{_g(proj['max_u_q0=1'])}, {_g(proj['max_u_q0=2'])} V (20 ms, step 1e-5 s, sampled "
+        "every 10 us): bounded, by |bracket|/theta_min"
     )
     return [Row("Lemma 1, Thm 1-2: Psi bounded", claim, GAP, note)]
 

@@ -71,8 +71,11 @@ def projection_probe(q0s: tuple[float, ...] = (0.1, 1.0, 2.0)) -> dict[str, floa
     out = {}
     for q0 in q0s:
         r = run("sim-a", q0=q0, t_final=0.02, rk4_step=1e-5, sample_dt=1e-5, rk4_tol=1e-6)
+        th = r.theta_hat[:, -1]
         out[f"max_u_q0={q0:g}"] = float(np.max(np.abs(r.u)))
-        out[f"min_theta_q0={q0:g}"] = float(np.min(r.theta_hat[:, -1]))
+        out[f"min_theta_q0={q0:g}"] = float(np.min(th))
+        on = th <= r.scenario.theta_min
+        out[f"t_bound_q0={q0:g}"] = float(r.t[np.argmax(on)]) if np.any(on) else float("nan")
     return out
 
 
