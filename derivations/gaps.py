@@ -316,8 +316,9 @@ def check_gain_conditions(Psi_u: Callable | None = None, numeric: bool = True) -
     note = (
         f"implicit in k2: Psi holds u of (30), so Delta'P1^-1 Psi = A + b k2 with b = "
         f"d/dk2 = {short(slope)} (a = P1^-1 Delta; linear in k2: {linear}); k2 > eps_N + "
-        "|A + b k2| has solutions only if |b| < 1, i.e. sup_t |(P1^-1 Delta)_p|/|theta^| < 1, "
-        "a hypothesis the paper does not state; and A, b, Delta*, P1^-1 are functions of the "
+        "|A + b k2| holds for every large k2 only if |b| < 1 (for |b| > 1 it fails for all large"
+        " k2), i.e. 'large gains' need sup_t |(P1^-1 Delta)_p|/|theta^| < 1, a hypothesis the "
+        "paper does not state; and A, b, Delta*, P1^-1 are functions of the "
         "trajectory the gains produce (u, hence Psi_f, P1, Delta), so 'set large gains' "
         "presumes bounds uniform in the gains, which the paper does not show and servolab "
         "cannot. In section V the thresholds do not exist: P1 is singular at every t (row 'V "
@@ -419,9 +420,10 @@ def check_filippov(defs: tuple | None = None, numeric: bool = True) -> list[Row]
             )
         ]
     note = (
-        "Filippov: the closed loop's right-hand side is measurable and locally bounded (sgn, "
+        "Filippov: the closed loop's right-hand side is measurable and locally bounded where "
+        "theta^ != 0 (sgn, "
         "the unit vector and the plant's Tc sgn(x2) are bounded), so Filippov solutions exist "
-        "(Filippov 1988, ch. 2, sec. 7), not necessarily unique. Their set-valued map is "
+        "(Filippov 1988, sec. 7), not necessarily unique. Their set-valued map is "
         "contained in the one with sgn(s) -> sigma in [-1, 1] at s = 0 and H1/||H1|| -> b, "
         "||b|| <= 1 at H1 = 0 (Paden and Sastry 1987, the calculus of F[.]; Shevitz and Paden 1994 "
         "for smooth V); the plant's friction "
