@@ -35,10 +35,21 @@ SECTIONS: tuple[tuple[str, Callable[[], list[Row]]], ...] = (
 )
 
 
-def run_all(include_numeric: bool = True, timings: dict[str, float] | None = None) -> list[Row]:
-    """Run every section; an exception inside a check becomes an ``error`` row."""
+def run_all(
+    include_numeric: bool = True,
+    timings: dict[str, float] | None = None,
+    only: Sequence[str] | None = None,
+) -> list[Row]:
+    """Run every section (or the sections named in ``only``, names of :data:`SECTIONS`);
+    an exception inside a check becomes an ``error`` row."""
+    names = [name for name, _ in SECTIONS]
+    unknown = sorted(set(only or ()) - set(names))
+    if unknown:
+        raise ValueError(f"unknown section(s) {unknown}; sections are {names}")
     rows: list[Row] = []
     for name, func in SECTIONS:
+        if only is not None and name not in only:
+            continue
         if not include_numeric and func is crosscheck.checks:
             continue
         start = time.perf_counter()

@@ -150,3 +150,18 @@ def test_numeric_rows_quote_their_probes():
         gaps.check_v0_and_td()[0],
     ):
         assert "Probe" in row.note and "skipped" not in row.note, row.equation
+
+
+def test_run_all_runs_only_the_named_sections(monkeypatch):
+    from derivations.core import Row
+
+    calls = []
+    fake = tuple(
+        (f"s{i}", lambda i=i: calls.append(i) or [Row(f"({i})", "c", VERIFIED, "n")])
+        for i in range(3)
+    )
+    monkeypatch.setattr(report, "SECTIONS", fake)
+    rows = report.run_all(only=["s0", "s2"])
+    assert calls == [0, 2] and [r.equation for r in rows] == ["(0)", "(2)"]
+    with pytest.raises(ValueError, match="s9"):
+        report.run_all(only=["s9"])
