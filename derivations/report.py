@@ -12,6 +12,7 @@ from . import (
     crosscheck,
     error_dynamics,
     filtered_regression,
+    gaps,
     laws,
     lemma1,
     lemma2,
@@ -30,17 +31,32 @@ SECTIONS: tuple[tuple[str, Callable[[], list[Row]]], ...] = (
     ("laws (26), (28), (29)", laws.checks),
     ("Theorem 2 (33)-(36)", theorem2.checks),
     ("numerical cross-checks", crosscheck.checks),
+    ("proof gaps: boundedness, compact set, gains, solutions, BIBO, V(0)", gaps.checks),
 )
 
 
-def run_all(include_numeric: bool = True, timings: dict[str, float] | None = None) -> list[Row]:
-    """Run every section; an exception inside a check becomes an ``error`` row."""
+def run_all(
+    include_numeric: bool = True,
+    timings: dict[str, float] | None = None,
+    only: Sequence[str] | None = None,
+) -> list[Row]:
+    """Run every section (or the sections named in ``only``, names of :data:`SECTIONS`);
+    an exception inside a check becomes an ``error`` row."""
+    names = [name for name, _ in SECTIONS]
+    unknown = sorted(set(only or ()) - set(names))
+    if unknown:
+        raise ValueError(f"unknown section(s) {unknown}; sections are {names}")
     rows: list[Row] = []
     for name, func in SECTIONS:
+        if only is not None and name not in only:
+            continue
         if not include_numeric and func is crosscheck.checks:
             continue
         start = time.perf_counter()
-        rows.extend(call_safely(func, name))
+        if func is gaps.checks:  # symbolic verdicts always; servolab probes when numeric
+            rows.extend(call_safely(lambda: gaps.checks(numeric=include_numeric), name))
+        else:
+            rows.extend(call_safely(func, name))
         if timings is not None:
             timings[name] = time.perf_counter() - start
     return rows
