@@ -8,7 +8,9 @@ overridden by keyword (``dataclasses.replace`` semantics, with validation).
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,10 +27,98 @@ FRICTIONS = tuple(friction.CODES)
 SIGMA_TARGETS = ("initial", "zero")
 #: Physical plant fields that a parameter jump may change.
 JUMPABLE = ("J", "KE", "KT", "Ra", "Tl", "Td", "Tc", "B", "Ts")
+#: Every name a command's ``--law`` takes: the adaptive laws, and ``pid`` (which selects the
+#: PID controller, whose estimator runs but is not used). One list for ``simulate``,
+#: ``run`` and ``reproduce``; :func:`law_overrides` turns a name into scenario overrides.
+LAW_CHOICES = (*LAWS, "pid")
+#: Float fields that may be infinite (``inf``: never / no limit).
+INF_ALLOWED = ("jump_time", "u_limit", "rk4_tol")
+#: Most output samples a run may hold (t_final / sample_dt + 1): about 5 GB of estimates,
+#: P1 and signals for the section V basis.
+MAX_SAMPLES = 10_000_000
+
+
+def law_overrides(choice: str) -> dict[str, str]:
+    """Scenario overrides for a name of :data:`LAW_CHOICES`.
+
+    ``"pid"`` selects the PID controller; a law name selects that law (and, through
+    :attr:`Scenario.controller_name`, its controller).
+
+    Raises
+    ------
+    ScenarioError
+        If ``choice`` is not in :data:`LAW_CHOICES`.
+    """
+    _choice("law", choice, LAW_CHOICES)
+    return {"controller": "pid"} if choice == "pid" else {"law": choice}
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def _number(name: str, value: Any, allow_inf: bool = False) -> float:
+    """``value`` as a float, refused unless a (finite) real number."""
+    what = "a number (inf allowed)" if allow_inf else "a finite number"
+    if not _is_number(value):
+        raise ScenarioError(f"{name}={value!r} is not allowed; it must be {what}")
+    x = float(value)
+    if math.isnan(x) or (math.isinf(x) and not allow_inf):
+        raise ScenarioError(f"{name}={value!r} is not allowed; it must be {what}")
+    return x
+
+
+def _integer(name: str, value: Any, minimum: int) -> int:
+    if not (isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)):
+        raise ScenarioError(f"{name}={value!r} is not allowed; it must be an integer >= {minimum}")
+    if value < minimum:
+        raise ScenarioError(f"{name}={value!r} is not allowed; it must be an integer >= {minimum}")
+    return int(value)
+
+
+def _sequence(name: str, value: Any, takes: str) -> list:
+    """``value`` as a list, refused with a message if a scalar or not a sequence."""
+    scalar = isinstance(value, np.ndarray) and value.ndim == 0
+    if scalar or _is_number(value) or isinstance(value, str | bool | np.bool_) or value is None:
+        raise ScenarioError(f"{name}={value!r} is a scalar; {name} takes {takes}")
+    try:
+        return list(value)
+    except TypeError:
+        raise ScenarioError(f"{name}={value!r} is not allowed; {name} takes {takes}") from None
+
+
+def _vector(name: str, value: Any, takes: str, length: int | None = None) -> tuple[float, ...]:
+    items = _sequence(name, value, takes)
+    if length is not None and len(items) != length:
+        raise ScenarioError(f"{name}={value!r} has {len(items)} entries; {name} takes {takes}")
+    return tuple(_number(f"{name}[{i}]", v) for i, v in enumerate(items))
+
+
+def _pairs(name: str, value: Any, takes: str) -> tuple[tuple[float, float], ...]:
+    rows = _sequence(name, value, takes)
+    out = []
+    for i, row in enumerate(rows):
+        out.append(_vector(f"{name}[{i}]", row, "two numbers (x1, x2)", 2))
+    return tuple(out)
+
+
+def _jump(value: Any) -> tuple[tuple[str, float], ...]:
+    takes = f"(field, value) pairs or a dict {{field: value}}, fields in {list(JUMPABLE)}"
+    if isinstance(value, dict):
+        value = sorted(value.items())
+    rows = _sequence("jump", value, takes)
+    out = []
+    for row in rows:
+        if isinstance(row, str) or not isinstance(row, tuple | list) or len(row) != 2:
+            raise ScenarioError(f"jump entry {row!r} is not allowed; jump takes {takes}")
+        key, v = row
+        _choice("jump field", key, JUMPABLE)
+        out.append((key, _number(f"jump value {key}", v)))
+    return tuple(out)
 
 
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
+    if not isinstance(value, str) or value not in allowed:
         raise ScenarioError(f"{name}={value!r} is not known; choose one of {list(allowed)}")
 
 
@@ -162,25 +252,67 @@ class Scenario:
     description: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
-        if isinstance(self.jump, dict):
-            object.__setattr__(self, "jump", tuple(sorted(self.jump.items())))
-        for name in ("beta", "rbf_widths", "plant_alpha", "theta0"):
-            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
-        object.__setattr__(
-            self, "rbf_centers", tuple(tuple(float(c) for c in row) for row in self.rbf_centers)
-        )
-        g = np.asarray(self.gamma, dtype=float)
-        object.__setattr__(self, "gamma", tuple(map(tuple, g)) if g.ndim == 2 else tuple(g))
+        self._normalise()
         self._validate()
+
+    def _set(self, name: str, value: Any) -> None:
+        object.__setattr__(self, name, value)
+
+    def _normalise(self) -> None:
+        """Check every field's type and shape; store numbers as float, vectors as tuples.
+
+        A scalar given for a vector field, a string for a number, ``2`` for a boolean:
+        each is refused with a :class:`ScenarioError` naming the field, the value and
+        what the field takes.
+        """
+        for f in dataclasses.fields(self):
+            name, value = f.name, getattr(self, f.name)
+            if f.type == "float":
+                self._set(name, _number(name, value, allow_inf=name in INF_ALLOWED))
+            elif f.type == "bool":
+                if not isinstance(value, bool | np.bool_):
+                    raise ScenarioError(
+                        f"{name}={value!r} is not allowed; it must be true or false"
+                    )
+                self._set(name, bool(value))
+            elif f.type == "str" and not isinstance(value, str):
+                raise ScenarioError(f"{name}={value!r} is not allowed; it must be a string")
+        self._set("seed", _integer("seed", self.seed, 0))
+        self._set("refine_substeps", _integer("refine_substeps", self.refine_substeps, 1))
+        self._set("delay_samples", _integer("delay_samples", self.delay_samples, 0))
+        if self.controller is not None:
+            _choice("controller", self.controller, CONTROLLERS)
+        _choice("basis", self.basis, BASES)
+        self._set("jump", _jump(self.jump))
+        self._set("beta", _vector("beta", self.beta, "three numbers > 0 (b1, b2, b3) of (4)", 3))
+        self._set("plant_alpha", _vector("plant_alpha", self.plant_alpha, "(a1, a2, a3)", 3))
+        self._set("rbf_widths", _vector("rbf_widths", self.rbf_widths, "two widths > 0", 2))
+        self._set(
+            "rbf_centers",
+            _pairs("rbf_centers", self.rbf_centers, "(x1, x2) pairs, e.g. ((0, 0), (0.1, 0))"),
+        )
+        p, names = self.n_params, self.param_names
+        self._set(
+            "theta0",
+            _vector("theta0", self.theta0, f"{p} numbers, one per parameter {names}"),
+        )
+        takes = f"the {p} diagonal entries of Gamma or a {p}x{p} matrix"
+        rows = _sequence("gamma", self.gamma, takes)
+        try:
+            g = np.asarray(rows, dtype=float)
+        except (TypeError, ValueError):
+            raise ScenarioError(
+                f"gamma={self.gamma!r} is not allowed; gamma takes {takes} (numbers)"
+            ) from None
+        if g.ndim not in (1, 2):
+            raise ScenarioError(f"gamma has shape {g.shape}; gamma takes {takes}")
+        self._set("gamma", tuple(map(tuple, g.tolist())) if g.ndim == 2 else tuple(g.tolist()))
 
     # -- validation -------------------------------------------------------------------
     def _validate(self) -> None:
         _choice("law", self.law, LAWS)
-        _choice("basis", self.basis, BASES)
         _choice("friction", self.friction, FRICTIONS)
         _choice("sigma_target", self.sigma_target, SIGMA_TARGETS)
-        if self.controller is not None:
-            _choice("controller", self.controller, CONTROLLERS)
         for name in (
             "J",
             "KE",
@@ -191,7 +323,6 @@ class Scenario:
             "k2",
             "k",
             "l",
-            "kappa",
             "vs",
             "t_final",
             "sample_dt",
@@ -217,6 +348,7 @@ class Scenario:
             "kd",
             "noise_amplitude",
             "ft_delta",
+            "kappa",
             "sample_period",
             "encoder_resolution",
             "ripple_periods",
@@ -225,8 +357,6 @@ class Scenario:
             _nonnegative(name, getattr(self, name))
         _nonnegative("jump_time", self.jump_time, allow_inf=True)
         _nonnegative("u_limit", self.u_limit, allow_inf=True)
-        if not isinstance(self.refine_substeps, int) or self.refine_substeps < 1:
-            raise ScenarioError(f"refine_substeps={self.refine_substeps!r} must be an integer >= 1")
         _nonnegative("refine_band", self.refine_band)
         if not (isinstance(self.rk4_tol, int | float) and self.rk4_tol > 0):
             raise ScenarioError(
@@ -238,12 +368,6 @@ class Scenario:
             self._on_step_grid("noise_dt", self.noise_dt, held)
         if self.jump and math.isfinite(self.jump_time):
             self._on_step_grid("jump_time", self.jump_time, held)
-        if not isinstance(self.delay_samples, int) or self.delay_samples < 0:
-            raise ScenarioError(f"delay_samples={self.delay_samples!r} must be an integer >= 0")
-        for key, value in self.jump:
-            _choice("jump field", key, JUMPABLE)
-            if not math.isfinite(value):
-                raise ScenarioError(f"jump value {key}={value!r} must be finite")
         if len(self.beta) != 3 or min(self.beta) <= 0:
             raise ScenarioError(f"beta={self.beta!r} must be three numbers > 0")
         if self.basis == "rbf":
@@ -256,8 +380,8 @@ class Scenario:
         p = self.n_params
         if len(self.theta0) != p:
             raise ScenarioError(
-                f"theta0 has {len(self.theta0)} entries; basis {self.basis!r} has {p} "
-                f"parameters {self.param_names}"
+                f"theta0={self.theta0!r} has {len(self.theta0)} entries; basis "
+                f"{self.basis!r} has {p} parameters {self.param_names}"
             )
         if self.theta0[-1] == 0.0:
             raise ScenarioError(
@@ -286,6 +410,13 @@ class Scenario:
             )
         if self.sample_dt > self.t_final:
             raise ScenarioError(f"sample_dt={self.sample_dt} exceeds t_final={self.t_final}")
+        samples = self.t_final / self.sample_dt
+        if samples > MAX_SAMPLES:
+            raise ScenarioError(
+                f"t_final={self.t_final:g} with sample_dt={self.sample_dt:g} makes "
+                f"{samples:.3g} output samples; at most {MAX_SAMPLES:.0e} are allowed "
+                "(raise sample_dt or shorten t_final)"
+            )
 
     # -- derived quantities -----------------------------------------------------------
     def _on_step_grid(self, name: str, value: float, why: str) -> None:
@@ -394,7 +525,12 @@ class Scenario:
         known = {f.name for f in dataclasses.fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
-            raise ScenarioError(
-                f"unknown scenario field(s) {unknown}; known fields: {sorted(known)}"
+            name = unknown[0]
+            close = difflib.get_close_matches(name, sorted(known), n=3)
+            hint = (
+                f"did you mean {' or '.join(map(repr, close))}?"
+                if close
+                else f"known fields: {sorted(known)}"
             )
+            raise ScenarioError(f"unknown scenario field {name!r}; {hint}")
         return dataclasses.replace(self, **changes)

@@ -92,21 +92,39 @@ class Result:
         return float(np.sqrt(np.mean(e * e))) if e.size else float("nan")
 
     def summary(self) -> dict[str, Any]:
-        """The run in a few numbers (what ``servolab simulate --json`` writes)."""
-        return {
-            "scenario": self.scenario.name,
-            "law": self.scenario.law,
-            "controller": self.scenario.controller_name,
+        """The run in a few numbers (what ``servolab simulate --json`` writes).
+
+        Keys: ``scenario`` (its name), ``law``, ``controller``, ``engine``, ``t_final`` [s],
+        ``samples``; the metrics ``e1_rms_after_1s`` and ``e1_max_abs_after_1s`` [rad],
+        ``u_max_abs`` and ``u_max_abs_after_1s`` [V] (the first is set by the start-up
+        transient); for an adaptive controller also ``param_names``,
+        ``theta_hat_final``, ``theta_true_final`` (the paper's order) and
+        ``lambda_min_P1_final`` (Lemma 2's excitation test; round-off makes it about
+        +-1e-16 when P1 is singular). A PID run has no estimates to report. Estimates are
+        rounded to 6 significant digits, metrics to 4, true values to 12.
+        """
+        from servolab.provenance import ESTIMATE_DIGITS, METRIC_DIGITS, TRUE_DIGITS, sig
+
+        sc = self.scenario
+        late = self.t >= 1.0
+        out: dict[str, Any] = {
+            "scenario": sc.name,
+            "law": None if sc.controller_name == "pid" else sc.law,
+            "controller": sc.controller_name,
             "engine": self.engine,
-            "param_names": self.param_names,
-            "theta_hat_final": self.theta_hat[-1].tolist(),
-            "theta_true_final": [None if np.isnan(v) else float(v) for v in self.theta_true[-1]],
-            "t_final": float(self.t[-1]),
-            "e1_rms": self.e1_rms(1.0),
-            "e1_max_after_1s": float(np.max(np.abs(self.e1[self.t >= 1.0]), initial=0.0)),
-            "pe_margin_final": float(self.pe_margin[-1]),
+            "t_final": sig(self.t[-1], TRUE_DIGITS),
             "samples": int(self.t.size),
+            "e1_rms_after_1s": sig(self.e1_rms(1.0), METRIC_DIGITS),
+            "e1_max_abs_after_1s": sig(np.max(np.abs(self.e1[late]), initial=0.0), METRIC_DIGITS),
+            "u_max_abs": sig(np.max(np.abs(self.u)), METRIC_DIGITS),
+            "u_max_abs_after_1s": sig(np.max(np.abs(self.u[late]), initial=0.0), METRIC_DIGITS),
         }
+        if sc.controller_name != "pid":
+            out["param_names"] = self.param_names
+            out["theta_hat_final"] = [sig(v, ESTIMATE_DIGITS) for v in self.theta_hat[-1]]
+            out["theta_true_final"] = [sig(v, TRUE_DIGITS) for v in self.theta_true[-1]]
+            out["lambda_min_P1_final"] = sig(self.pe_margin[-1], METRIC_DIGITS)
+        return out
 
     def to_pandas(self):
         """A ``pandas.DataFrame`` indexed by time with every scalar signal and estimate."""

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
+from typing import Any
 
 from servolab.errors import ScenarioError
 from servolab.params import Scenario
@@ -89,8 +91,17 @@ def names() -> list[str]:
     return list(_PRESETS)
 
 
-def get(name: str, **overrides) -> Scenario:
+def get(name: str, /, **overrides) -> Scenario:
     """The preset ``name`` with keyword overrides of any :class:`Scenario` field.
+
+    ``name`` is positional, so ``get("sim-a", name="mine")`` renames the copy.
+
+    Raises
+    ------
+    ScenarioError
+        For an unknown preset, an unknown field, or a value the field does not take (a
+        scalar for a vector field, a string for a number, ``2`` for a boolean, ...); the
+        one-line message names the value and what is allowed.
 
     Examples
     --------
@@ -100,6 +111,25 @@ def get(name: str, **overrides) -> Scenario:
     """
     try:
         make = _PRESETS[name]
-    except KeyError:
+    except (KeyError, TypeError):
         raise ScenarioError(f"unknown scenario {name!r}; choose one of {names()}") from None
     return make().replace(**overrides) if overrides else make()
+
+
+def overrides_of(scenario: Scenario) -> tuple[str, dict[str, Any]]:
+    """What ``scenario`` changes against its preset: ``(base, {field: value})``.
+
+    ``base`` is the preset of the same name, or ``"Scenario()"`` (the defaults, which are
+    sim-a's) for a scenario of another name. ``name`` and ``description`` are not counted.
+    """
+    if scenario.name in _PRESETS:
+        base_name, base = scenario.name, _PRESETS[scenario.name]()
+    else:
+        base_name, base = "Scenario()", Scenario()
+    changed = {
+        f.name: getattr(scenario, f.name)
+        for f in dataclasses.fields(scenario)
+        if f.name not in ("name", "description")
+        and getattr(scenario, f.name) != getattr(base, f.name)
+    }
+    return base_name, changed

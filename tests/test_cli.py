@@ -2,24 +2,29 @@
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import json
 import subprocess
 import sys
 
 import numpy as np
 import pandas as pd
+import pytest
 
+import servolab as sl
 from servolab import cli
+from servolab.errors import ScenarioError
+from servolab.params import LAW_CHOICES, LAWS, law_overrides
 from servolab.reproduce import reproduce
 
 
-def test_simulate_json_has_the_documented_keys(tmp_path):
+def test_simulate_json_has_the_documented_keys(tmp_path, capsys):
     out = tmp_path / "run.json"
-    assert (
-        cli.main(["simulate", "sim-a", "--law", "gradient", "--t-final", "2", "--json", str(out)])
-        == 0
-    )
+    args = ["simulate", "sim-a", "--law", "gradient", "--t-final", "2", "--json", str(out)]
+    assert cli.main(args) == 0
     data = json.loads(out.read_text())
+    assert json.loads(capsys.readouterr().out) == data  # --json F also prints the summary
     for key in (
         "scenario",
         "law",
@@ -28,13 +33,155 @@ def test_simulate_json_has_the_documented_keys(tmp_path):
         "theta_hat_final",
         "theta_true_final",
         "t_final",
-        "e1_rms",
+        "e1_rms_after_1s",
         "samples",
     ):
         assert key in data
     assert data["law"] == "gradient" and data["t_final"] == 2.0 and data["samples"] == 2001
-    assert data["theta_true_final"][-1] == 10.0
+    assert data["theta_true_final"] == [2.0, 1.0, 0.0, 0.7, 0.8, 10.0]  # no float noise
     assert abs(data["theta_hat_final"][-1] - 10.0) > 1.0  # the gradient law is inaccurate
+
+
+def test_simulate_summary_stands_alone(tmp_path, capsys):
+    """Versions, every scenario field, the overrides, compile time apart from run time."""
+    args = ["simulate", "sim-b", "--law", "proposed", "--seed", "4", "--t-final", "1.5"]
+    assert cli.main([*args, "--set", "projection=false", "--set", "kappa=5"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["versions"]["servolab"] == sl.__version__
+    assert {"numpy", "numba", "control", "scipy"} <= set(data["versions"])
+    fields = {f.name for f in dataclasses.fields(sl.Scenario)}
+    assert set(data["settings"]) == fields
+    assert data["settings"]["jump_time"] == 3.0 and data["settings"]["u_limit"] == "inf"
+    assert data["overrides"] == {
+        "base": "sim-b",
+        "fields": {"seed": 4, "t_final": 1.5, "projection": False, "kappa": 5.0},
+    }
+    # the same run from the settings alone
+    settings = {k: v for k, v in data["settings"].items()}
+    for k in ("u_limit", "jump_time"):
+        settings[k] = float(settings[k])
+    settings["jump"] = tuple(tuple(p) for p in settings["jump"])
+    again = sl.simulate(sl.Scenario(**settings))
+    assert again.theta_hat[-1].round(4).tolist() == [round(v, 4) for v in data["theta_hat_final"]]
+    secs = data["seconds"]
+    assert secs["run"] > 0 and secs["compile"] >= 0
+    for key in ("e1_rms_after_1s", "e1_max_abs_after_1s", "u_max_abs", "u_max_abs_after_1s"):
+        value = data[key]
+        assert value == float(f"{value:.4g}"), key  # rounded to 4 significant digits
+
+
+def test_pid_summary_has_no_adaptive_fields(capsys):
+    assert cli.main(["simulate", "sim-a", "--law", "pid", "--t-final", "1"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["controller"] == "pid" and data["law"] is None
+    for key in ("theta_hat_final", "param_names", "lambda_min_P1_final", "theta_true_final"):
+        assert key not in data
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as info:
+        cli.main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"servolab {sl.__version__}"
+
+
+def test_every_option_has_help():
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name in ("reproduce", "simulate"):
+        for action in sub.choices[name]._actions:
+            assert action.help, (name, action.dest)
+    law = next(a for a in sub.choices["simulate"]._actions if a.dest == "law")
+    for choice in LAW_CHOICES:
+        assert choice in law.help
+
+
+def test_one_list_of_laws_for_every_command():
+    assert LAW_CHOICES == (*LAWS, "pid")
+    assert law_overrides("pid") == {"controller": "pid"}
+    assert law_overrides("drem") == {"law": "drem"}
+    with pytest.raises(ScenarioError, match="'lms'.*composite.*pid"):
+        law_overrides("lms")
+
+
+def _bad_inputs(tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    sim = ["simulate", "sim-a"]
+    return [
+        (["simulate", "sim-q"], "'sim-q'"),
+        ([*sim, "--law", "lms"], "'lms'"),
+        ([*sim, "--controller", "lqr"], "'lqr'"),
+        ([*sim, "--engine", "turbo"], "'turbo'"),
+        ([*sim, "--set", "gamma=5"], "gamma=5 is a scalar"),
+        ([*sim, "--set", "theta0=5"], "theta0=5 is a scalar"),
+        ([*sim, "--set", "beta=100"], "beta=100 is a scalar"),
+        ([*sim, "--set", "jump=1"], "jump=1 is a scalar"),
+        ([*sim, "--set", "rbf_centers=1"], "rbf_centers=1 is a scalar"),
+        ([*sim, "--set", "projection=2"], "projection=2"),
+        ([*sim, "--set", "projection=yes"], "projection='yes'"),
+        ([*sim, "--set", "=5"], "'=5'"),
+        ([*sim, "--set", "kappa"], "'kappa'"),
+        ([*sim, "--set", "k1=-2"], "k1=-2"),
+        ([*sim, "--set", "gammma=3"], "'gammma'"),
+        ([*sim, "--set", "law=lms"], "'lms'"),
+        ([*sim, "--set", "theta0=(0,0,0,0,0,0)"], "theta0[-1]=0"),
+        ([*sim, "--set", "theta0=(1,2)"], "theta0=(1.0, 2.0) has 2 entries"),
+        ([*sim, "--set", "seed=1.5"], "seed=1.5"),
+        ([*sim, "--set", "jump={'mass': 2}"], "'mass'"),
+        ([*sim, "--set", "q0=abc"], "q0='abc'"),
+        ([*sim, "--set", "gamma=(1,2,3)"], "gamma"),
+        ([*sim, "--set", "sigma_target=one"], "'one'"),
+        ([*sim, "--set", "delay_samples=-1"], "delay_samples=-1"),
+        ([*sim, "--set", "u_limit=-3"], "u_limit=-3"),
+        ([*sim, "--set", "kappa=1", "--set", "kappa=2"], "'kappa'"),
+        (["simulate", "sim-b", "--seed", "-1"], "seed=-1"),
+        ([*sim, "--seed", "x"], "'x'"),
+        ([*sim, "--t-final", "-1"], "t_final=-1"),
+        ([*sim, "--t-final", "nan"], "t_final=nan"),
+        ([*sim, "--t-final", "1e9"], "t_final=1e+09"),
+        ([*sim, "--json", "/nonexistent/dir/out.json"], "/nonexistent/dir/out.json"),
+        ([*sim, "--csv", "."], "'.'"),
+        ([*sim, "--csv", str(afile / "run.csv")], "afile"),
+        (["reproduce", "--out", "/proc/figs"], "/proc/figs"),
+        (["reproduce", "--out", str(afile / "figs")], "afile"),
+        (["reproduce", "--out", str(afile)], "afile"),
+        (["reproduce", "--engine", "turbo"], "'turbo'"),
+        (["reproduce", "--nonsense"], "--nonsense"),
+        (["frobnicate"], "'frobnicate'"),
+    ]
+
+
+def test_bad_input_exits_2_with_one_line_naming_it(tmp_path, capsys, monkeypatch):
+    """Each bad value: exit 2, one line naming it, and no simulation started."""
+    import importlib
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("a simulation started before the input was checked")
+
+    for module, name in (("servolab.simulate", "simulate"), ("servolab.reproduce", "reproduce")):
+        monkeypatch.setattr(importlib.import_module(module), name, no_run)
+    cases = _bad_inputs(tmp_path)
+    assert len(cases) >= 25
+    for args, named in cases:
+        try:
+            code = cli.main(args)
+        except SystemExit as exc:  # argparse's own checks
+            code = exc.code
+        err = capsys.readouterr().err
+        assert code == 2, (args, err)
+        assert named in err, (args, err)
+        assert err.count("\n") == 1 and "Traceback" not in err, (args, err)
+
+
+def test_bad_input_from_a_shell_has_no_traceback():
+    for args, words in ((["simulate", "sim-a", "--set", "gamma=5"], "gamma=5 is a scalar"),):
+        proc = subprocess.run(
+            [sys.executable, "-m", "servolab.cli", *args], capture_output=True, text=True
+        )
+        assert proc.returncode == 2, proc.stderr
+        assert words in proc.stderr and "Traceback" not in proc.stderr
+        assert proc.stderr.count("\n") == 1 and proc.stdout == ""
 
 
 def test_simulate_csv_and_set(tmp_path):
@@ -59,19 +206,6 @@ def test_simulate_csv_and_set(tmp_path):
     table = pd.read_csv(out, index_col="t")
     assert len(table) == 1001 and "theta_hat[theta]" in table and "e1" in table
     assert np.all(np.isfinite(table.to_numpy()))
-
-
-def test_bad_input_exits_2_with_a_message():
-    for args, words in (
-        (["simulate", "sim-q"], "sim-a"),
-        (["simulate", "sim-a", "--law", "lms"], "proposed"),
-        (["simulate", "sim-a", "--set", "k1=-2"], "k1=-2"),
-    ):
-        proc = subprocess.run(
-            [sys.executable, "-m", "servolab.cli", *args], capture_output=True, text=True
-        )
-        assert proc.returncode == 2, proc.stderr
-        assert words in proc.stderr
 
 
 def test_reproduce_writes_every_section_v_panel_and_a_summary(tmp_path):

@@ -1,0 +1,96 @@
+"""What a summary needs to stand alone: versions, the full scenario, timing, rounding.
+
+``servolab simulate --json`` and ``servolab reproduce``'s ``summary.json`` use these, so
+that a summary read months later says which code, which dependencies and which settings
+made it, and how long the numba compilation (or its cache load) took apart from the run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata
+import math
+import platform
+import time
+from collections.abc import Callable
+from typing import Any
+
+from servolab.params import Scenario
+
+#: The dependencies whose versions can change a result.
+DEPENDENCIES = ("numpy", "numba", "scipy", "control", "matplotlib", "pandas")
+#: Significant digits of reported estimates and of metrics (errors, norms, voltages).
+ESTIMATE_DIGITS = 6
+METRIC_DIGITS = 4
+#: Significant digits of true values: enough for every value, none of the float noise
+#: (0.07 / 0.1 = 0.7000000000000001).
+TRUE_DIGITS = 12
+
+_warmed: set[str] = set()
+
+
+def versions() -> dict[str, str]:
+    """servolab's, Python's and the main dependencies' versions."""
+    import servolab
+
+    out = {"servolab": servolab.__version__, "python": platform.python_version()}
+    for name in DEPENDENCIES:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def sig(value: float | None, digits: int) -> float | None:
+    """``value`` rounded to ``digits`` significant digits; None for None or NaN."""
+    if value is None:
+        return None
+    x = float(value)
+    if math.isnan(x):
+        return None
+    if math.isinf(x) or x == 0.0:
+        return x
+    return float(f"{x:.{digits}g}")
+
+
+def _plain(value: Any) -> Any:
+    """A scenario value as JSON: tuples as lists, inf/nan as strings (JSON has neither)."""
+    if isinstance(value, tuple | list):
+        return [_plain(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
+
+
+def scenario_fields(scenario: Scenario) -> dict[str, Any]:
+    """Every field of ``scenario`` as JSON-able values (``inf`` as the string ``"inf"``)."""
+    return {f.name: _plain(getattr(scenario, f.name)) for f in dataclasses.fields(scenario)}
+
+
+def overrides(scenario: Scenario) -> dict[str, Any]:
+    """The fields that differ from the preset of the same name, with ``base`` naming it."""
+    from servolab import scenarios
+
+    base, changed = scenarios.overrides_of(scenario)
+    return {"base": base, "fields": {k: _plain(v) for k, v in changed.items()}}
+
+
+def warm_up(kind: str, run: Callable[[], Any]) -> float:
+    """Seconds of a first short call of ``run`` (numba compile or cache load), once per kind.
+
+    The first call of a compiled kernel in a process compiles it, or loads it from numba's
+    cache; timing a short run first keeps that out of the run times. Returns 0.0 when
+    ``kind`` was warmed up before in this process.
+    """
+    if kind in _warmed:
+        return 0.0
+    t0 = time.perf_counter()
+    run()
+    _warmed.add(kind)
+    return time.perf_counter() - t0
+
+
+def short(scenario: Scenario, samples: int = 10) -> Scenario:
+    """``scenario`` cut to a few output samples (for :func:`warm_up`)."""
+    return scenario.replace(t_final=min(scenario.t_final, samples * scenario.sample_dt))
