@@ -58,6 +58,19 @@ def test_reduced_basis_has_five_parameters():
         (lambda: sl.scenarios.get("sim-b", jump_time=3.0001), ["jump_time=3.0001", "held"]),
         (lambda: sl.scenarios.get("sim-a", stiffness=1.0), ["stiffness", "known fields"]),
         (lambda: sl.scenarios.get("sim-a", jump={"mass": 2.0}), ["mass", "J"]),
+        (lambda: sl.scenarios.get("sim-a", gamma=5), ["gamma=5 is a scalar", "6x6"]),
+        (lambda: sl.scenarios.get("sim-a", theta0=5), ["theta0=5 is a scalar", "6 numbers"]),
+        (lambda: sl.scenarios.get("sim-a", beta=100), ["beta=100 is a scalar", "three"]),
+        (lambda: sl.scenarios.get("sim-a", jump=1), ["jump=1 is a scalar", "pairs"]),
+        (lambda: sl.scenarios.get("sim-a", rbf_centers=1), ["rbf_centers=1 is a scalar"]),
+        (lambda: sl.scenarios.get("sim-a", projection=2), ["projection=2", "true or false"]),
+        (lambda: sl.scenarios.get("sim-a", projection="false"), ["projection='false'"]),
+        (lambda: sl.scenarios.get("sim-a", seed=-1), ["seed=-1", "integer >= 0"]),
+        (lambda: sl.scenarios.get("sim-a", q0=math.nan), ["q0=nan", "finite"]),
+        (lambda: sl.scenarios.get("sim-a", k1="5"), ["k1='5'", "number"]),
+        (lambda: sl.scenarios.get("sim-a", law=None), ["law=None", "string"]),
+        (lambda: sl.scenarios.get("sim-a", kappa=-1.0), ["kappa=-1.0", ">= 0"]),
+        (lambda: sl.scenarios.get("sim-a", gammma=1.0), ["'gammma'", "did you mean 'gamma'"]),
     ],
 )
 def test_bad_input_is_refused_with_a_message_naming_it(call, words):
@@ -80,3 +93,19 @@ def test_full_gamma_matrix_is_accepted_and_checked():
 def test_unknown_engine_is_refused():
     with pytest.raises(ScenarioError, match="engine='turbo'.*fast"):
         sl.simulate(sl.scenarios.get("sim-a", t_final=0.01), engine="turbo")
+
+
+def test_kappa_zero_gives_the_gradient_law():
+    """The paper: with kappa = 0 the leakage term vanishes and (21), (27), (31) are (25)."""
+    grad = sl.simulate(sl.scenarios.get("sim-a", law="gradient", t_final=1.0))
+    for law in ("proposed", "sigma", "finite-time"):
+        sc = sl.scenarios.get("sim-a", law=law, kappa=0, controller="adaptive", t_final=1.0)
+        assert sc.kappa == 0.0
+        np.testing.assert_allclose(sl.simulate(sc).theta_hat, grad.theta_hat, rtol=0, atol=1e-9)
+
+
+def test_name_override_renames_and_fields_are_stored_as_floats():
+    sc = sl.scenarios.get("sim-b", name="mine", Lambda=40, theta0=np.array([0, 0, 0, 0, 0, 5]))
+    assert sc.name == "mine" and sc.jump_time == 3.0
+    assert type(sc.Lambda) is float and all(type(v) is float for v in sc.theta0)
+    assert sl.scenarios.overrides_of(sl.scenarios.get("sim-b", seed=2)) == ("sim-b", {"seed": 2})
