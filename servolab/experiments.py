@@ -177,18 +177,24 @@ def rms_last(res: Result, window: float = RMS_WINDOW) -> float:
 
 
 def _summary(res: Result) -> dict[str, Any]:
-    e1 = res.e1
-    return {
-        "rms_e1_last_3s": rms_last(res),
-        "max_abs_e1": float(np.max(np.abs(e1))),
-        "max_abs_e1_after_1s": float(np.max(np.abs(e1[res.t >= 1.0]), initial=0.0)),
-        "max_abs_u": float(np.max(np.abs(res.u))),
-        "theta_hat_final": res.theta_hat[-1].tolist(),
-        "param_names": res.param_names,
-        "theta_true": res.theta_true[-1].tolist(),
-        "pe_margin_final": float(res.pe_margin[-1]),
+    """One run of section VI in a few rounded numbers; a PID run has no estimates."""
+    from servolab.provenance import ESTIMATE_DIGITS, METRIC_DIGITS, TRUE_DIGITS, sig
+
+    e1, late = res.e1, res.t >= 1.0
+    out: dict[str, Any] = {
+        "rms_e1_last_3s": sig(rms_last(res), METRIC_DIGITS),
+        "max_abs_e1": sig(np.max(np.abs(e1)), METRIC_DIGITS),
+        "max_abs_e1_after_1s": sig(np.max(np.abs(e1[late]), initial=0.0), METRIC_DIGITS),
+        "max_abs_u": sig(np.max(np.abs(res.u)), METRIC_DIGITS),
+        "max_abs_u_after_1s": sig(np.max(np.abs(res.u[late]), initial=0.0), METRIC_DIGITS),
         "samples": int(res.t.size),
     }
+    if res.scenario.controller_name != "pid":
+        out["param_names"] = res.param_names
+        out["theta_hat_final"] = [sig(v, ESTIMATE_DIGITS) for v in res.theta_hat[-1]]
+        out["theta_nominal_final"] = [sig(v, TRUE_DIGITS) for v in res.theta_true[-1]]
+        out["lambda_min_P1_final"] = sig(res.pe_margin[-1], METRIC_DIGITS)
+    return out
 
 
 def run_experiment(name: str, **kwargs: Any) -> dict[str, Result]:
@@ -204,24 +210,31 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
 
     Fig. 4: (a) tracking of (10)+(21), (b) tracking errors of PID, sigma-mod and
     proposed, (c) estimates with (21) and (27). Fig. 5 and 6: (a) tracking errors,
-    (b) the control signal of (10)+(21).
+    (b) the control signal of (10)+(21). Each figure carries its caption
+    (:data:`servolab.plots.CAPTIONS`).
 
     Returns
     -------
     dict
-        ``{scenario: {controller: {rms_e1_last_3s, max_abs_e1, theta_hat_final, ...}}}``
-        plus ``"settings"`` (period, differentiator gain, what the plant includes).
+        ``{scenario: {controller: {rms_e1_last_3s, max_abs_e1, theta_hat_final, ...},
+        "overrides": {controller: overrides of the preset}, "period", "run_seconds"}}``
+        plus ``"settings"`` (period, differentiator gain, what the plant includes,
+        ``compile_seconds``) and ``"scenarios"`` (every field of each preset).
     """
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+    from servolab import plots, provenance
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    first = scenarios.get(EXPERIMENTS[0][0])
+    warm = provenance.warm_up("discrete", lambda: simulate_sampled(first, t_final=0.1))
     summary: dict[str, Any] = {
         "settings": {
             "engine": "discrete",
+            "compile_seconds": round(warm, 2),
             "diff_gain": discrete.DEFAULT_DIFF_GAIN,
             "diff_order": discrete.DEFAULT_DIFF_ORDER,
             "rms_window_s": RMS_WINDOW,
@@ -229,70 +242,28 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
             "position ripple), ZOH, quantised encoder, one sample of command delay, "
             "voltage limit, speed from Levant's differentiator",
         },
+        "scenarios": {},
     }
     for name, fig in EXPERIMENTS:
         t0 = time.perf_counter()
         results = run_experiment(name)
-        sc = next(iter(results.values())).scenario
+        seconds = time.perf_counter() - t0
+        summary["scenarios"][name] = provenance.scenario_fields(scenarios.get(name))
         summary[name] = {label: _summary(r) for label, r in results.items()}
+        summary[name]["overrides"] = {
+            label: provenance.overrides(r.scenario)["fields"] for label, r in results.items()
+        }
         summary[name]["period"] = float(next(iter(results.values())).extra["period"])
+        summary[name]["run_seconds"] = round(seconds, 2)
+        rms = {label: rms_last(r) for label, r in results.items()}
         if progress:
-            rms = ", ".join(f"{lab} {summary[name][lab]['rms_e1_last_3s']:.2e}" for lab in results)
+            text = ", ".join(f"{lab} {v:.2e}" for lab, v in rms.items())
             print(
-                f"{fig}: {name} RMS e1 (last {RMS_WINDOW:g} s): {rms} "
-                f"({time.perf_counter() - t0:.1f} s)",
+                f"{fig}: {name} RMS e1 (last {RMS_WINDOW:g} s): {text} ({seconds:.1f} s)",
                 flush=True,
             )
-        for panel, f in _figures(name, fig, sc, results, plt).items():
-            f.savefig(out_dir / f"{fig}{panel}.png", dpi=120)
-            plt.close(f)
+        captions = {p: plots.CAPTIONS[f"{fig}{p}"] for p in "abc" if f"{fig}{p}" in plots.CAPTIONS}
+        figs = plots.section_vi_figures(name, fig, results, rms, RMS_WINDOW, captions)
+        for panel, f in figs.items():
+            plots.save(f, out_dir / f"{fig}{panel}.png")
     return summary
-
-
-def _figures(name: str, fig: str, sc: Scenario, results: dict[str, Result], plt) -> dict:
-    prop = results["proposed (21)"]
-    title = (
-        f"{fig.replace('fig', 'Fig. ')} analogue ({name}: x_d = {sc.ref_amplitude:g} "
-        f"sin({sc.ref_omega / math.pi:g}πt), sampled at {prop.extra['period'] * 1e3:g} ms)"
-    )
-    figs = {}
-    panels = "abc" if fig == "fig4" else "ab"
-    i = iter(panels)
-    if fig == "fig4":
-        f, ax = plt.subplots(figsize=(7, 3.5))
-        ax.plot(prop.t, prop.q_ref, "k--", label="x_d (reference)")
-        ax.plot(prop.t, prop.q, label="x_1 with (10)+(21)")
-        ax.set(xlabel="time t [s]", ylabel="position [rad]", title=title)
-        ax.legend(loc="upper right")
-        f.tight_layout()
-        figs[next(i)] = f
-    f, ax = plt.subplots(figsize=(7, 3.5))
-    for label, r in results.items():
-        ax.plot(r.t, r.e1, label=f"{label}: RMS(last {RMS_WINDOW:g} s) {rms_last(r):.1e} rad")
-    ax.set(xlabel="time t [s]", ylabel="tracking error e_1 [rad]", title=title)
-    ax.legend(loc="upper right", fontsize=8)
-    f.tight_layout()
-    figs[next(i)] = f
-    if fig == "fig4":
-        sig = results["sigma-mod (27)"]
-        f, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-        for j, pname in enumerate(prop.param_names):
-            ax = axes[0] if pname == "theta" else axes[1]
-            (line,) = ax.plot(prop.t, prop.theta_hat[:, j], label=f"{pname} (21)")
-            ax.plot(sig.t, sig.theta_hat[:, j], "--", color=line.get_color(), label=f"{pname} (27)")
-            ax.axhline(prop.theta_true[-1, j], color=line.get_color(), lw=0.6, ls=":")
-        axes[0].set(xlabel="time t [s]", ylabel="estimate of θ = K1/J [1/(V s²)]")
-        axes[1].set(xlabel="time t [s]", ylabel="estimates of W1, W2 [SI]")
-        for ax in axes:
-            ax.legend(fontsize=7, ncol=2)
-        f.suptitle(title + "; dotted: nominal values", fontsize=9)
-        f.tight_layout()
-        figs[next(i)] = f
-    else:
-        f, ax = plt.subplots(figsize=(7, 3.5))
-        ax.plot(prop.t, prop.u, label=f"u with (10)+(21) (limit ±{sc.u_limit:g} V)")
-        ax.set(xlabel="time t [s]", ylabel="control voltage u [V]", title=title)
-        ax.legend(loc="upper right")
-        f.tight_layout()
-        figs[next(i)] = f
-    return figs

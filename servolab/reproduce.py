@@ -1,4 +1,10 @@
-"""``servolab reproduce``: every figure of the paper as PNG plus ``summary.json``."""
+"""``servolab reproduce``: every figure of the paper as PNG plus ``summary.json``.
+
+``summary.json`` stands alone: the versions of servolab and its main dependencies, every
+field of each preset used, each run's overrides of its preset, engine, the compile time
+(the first short call of each engine: numba compile or cache load) apart from each run's
+time, and each figure's caption (also in ``index.md``, next to the PNGs).
+"""
 
 from __future__ import annotations
 
@@ -10,9 +16,8 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 
-from servolab import plots, scenarios  # noqa: E402
+from servolab import plots, provenance, scenarios  # noqa: E402
 from servolab.simulate import simulate  # noqa: E402
 
 #: (figure, scenario, laws drawn, law of panel (a), panel (a) shows the error)
@@ -27,6 +32,26 @@ def _say(progress: bool, text: str) -> None:
         print(text, flush=True)
 
 
+def output_dir(out: str | Path) -> Path:
+    """Create ``out`` and check that files can be written in it (before any run).
+
+    Raises
+    ------
+    NotADirectoryError
+        If ``out`` (or a parent) is a file.
+    OSError
+        If it cannot be created or written.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"output directory {str(out)!r} is a file")
+    out.mkdir(parents=True, exist_ok=True)
+    probe = out / ".servolab-write-test"
+    probe.write_text("")
+    probe.unlink()
+    return out
+
+
 def reproduce(
     out: str | Path = "figures",
     engine: str = "fast",
@@ -38,7 +63,7 @@ def reproduce(
     Parameters
     ----------
     out : path
-        Output directory (created).
+        Output directory (created; checked to be writable before any run).
     engine : {"fast", "blocks"}
         Engine of the section V runs.
     progress : bool
@@ -49,39 +74,72 @@ def reproduce(
     Returns
     -------
     dict
-        What ``summary.json`` holds: one entry per run with final estimates and errors.
+        What ``summary.json`` holds: ``versions``, ``engine``, ``compile_seconds`` (per
+        engine), ``scenarios`` (every field of each preset used), ``runs`` (one entry per
+        run: :meth:`~servolab.result.Result.summary` plus ``figure``, ``overrides`` and
+        ``run_seconds``), ``figures`` and ``captions``, and ``experiments`` (section VI).
     """
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    summary: dict[str, Any] = {"engine": engine, "runs": [], "figures": []}
+    out = output_dir(out)
+    summary: dict[str, Any] = {
+        "versions": provenance.versions(),
+        "engine": engine,
+        "compile_seconds": {},
+        "scenarios": {},
+        "runs": [],
+        "figures": [],
+        "captions": {},
+    }
     for figure, name, laws, tracked_law, error in SECTION_V:
+        preset = scenarios.get(name)
+        summary["scenarios"][name] = provenance.scenario_fields(preset)
+        warm = provenance.warm_up(
+            engine, lambda p=preset: simulate(provenance.short(p), engine=engine)
+        )
+        if warm:
+            summary["compile_seconds"][engine] = round(warm, 2)
         results = []
         for law in laws:
+            sc = scenarios.get(name, law=law)
             t0 = time.perf_counter()
-            res = simulate(scenarios.get(name, law=law), engine=engine)
+            res = simulate(sc, engine=engine)
+            seconds = time.perf_counter() - t0
             results.append(res)
-            row = res.summary() | {"figure": figure, "seconds": time.perf_counter() - t0}
+            row = res.summary() | {
+                "figure": figure,
+                "overrides": provenance.overrides(sc)["fields"],
+                "run_seconds": round(seconds, 3),
+            }
             summary["runs"].append(row)
             _say(
                 progress,
-                f"{figure}: {name} {law:12s} theta_hat(end)="
-                f"{[round(v, 4) for v in row['theta_hat_final']]} "
-                f"e1_rms={row['e1_rms']:.2e} ({row['seconds']:.1f} s)",
+                f"{figure}: {name} {law:12s} theta_hat(end)={row['theta_hat_final']} "
+                f"e1_rms_after_1s={row['e1_rms_after_1s']:.2e} ({seconds:.1f} s)",
             )
         tracked = results[laws.index(tracked_law)]
-        for panel, fig in plots.figure_panels(
-            results, figure.replace("fig", "Fig. "), tracked, error
-        ).items():
+        noise_free = None
+        if error and tracked.scenario.noise_amplitude > 0:  # the jump's effect alone
+            noise_free = simulate(tracked.scenario.replace(noise_amplitude=0.0), engine=engine)
+        captions = {p: plots.CAPTIONS[f"{figure}{p}"] for p in "abc"}
+        panels = plots.figure_panels(
+            results, figure.replace("fig", "Fig. "), tracked, error, captions, noise_free
+        )
+        for panel, fig in panels.items():
             path = out / f"{figure}{panel}.png"
-            fig.savefig(path, dpi=120)
-            plt.close(fig)
+            plots.save(fig, path)
             summary["figures"].append(path.name)
+            summary["captions"][path.stem] = captions[panel]
     if experiments:
         from servolab import experiments as exp  # section VI, sampled-data
 
         _say(progress, "section VI: sampled-data experiments exp-1..3")
         summary["experiments"] = exp.reproduce_experiments(out, progress=progress)
-        summary["figures"] += sorted(p.name for p in out.glob("fig[456]*.png"))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    _say(progress, f"wrote {len(summary['figures'])} figures and summary.json to {out}/")
+        for name in sorted(p.name for p in out.glob("fig[456]*.png")):
+            summary["figures"].append(name)
+            summary["captions"][name[:-4]] = plots.CAPTIONS[name[:-4]]
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "index.md").write_text(
+        "# servolab reproduce\n\n"
+        + "".join(f"![{n}]({n})\n\n{summary['captions'][n[:-4]]}\n\n" for n in summary["figures"])
+    )
+    _say(progress, f"wrote {len(summary['figures'])} figures, index.md and summary.json to {out}/")
     return summary

@@ -16,7 +16,6 @@ import servolab as sl
 from servolab import cli
 from servolab.errors import ScenarioError
 from servolab.params import LAW_CHOICES, LAWS, law_overrides
-from servolab.reproduce import reproduce
 
 
 def test_simulate_json_has_the_documented_keys(tmp_path, capsys):
@@ -206,21 +205,3 @@ def test_simulate_csv_and_set(tmp_path):
     table = pd.read_csv(out, index_col="t")
     assert len(table) == 1001 and "theta_hat[theta]" in table and "e1" in table
     assert np.all(np.isfinite(table.to_numpy()))
-
-
-def test_reproduce_writes_every_section_v_panel_and_a_summary(tmp_path):
-    summary = reproduce(tmp_path, progress=False, experiments=False)
-    names = {p.name for p in tmp_path.glob("*.png")}
-    assert names == {f"fig{i}{c}.png" for i in (1, 2) for c in "abc"}
-    data = json.loads((tmp_path / "summary.json").read_text())
-    assert data == json.loads(json.dumps(summary))
-    laws = [(r["figure"], r["scenario"], r["law"]) for r in data["runs"]]
-    assert laws == [
-        ("fig1", "sim-a", "proposed"),
-        ("fig1", "sim-a", "finite-time"),
-        ("fig1", "sim-a", "gradient"),
-        ("fig2", "sim-b", "proposed"),
-        ("fig2", "sim-b", "sigma"),
-    ]
-    proposed = data["runs"][0]
-    assert abs(proposed["theta_hat_final"][-1] - 10.0) < 0.01

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import json
 
 import numpy as np
 import pytest
@@ -108,27 +107,3 @@ def test_bad_arguments():
 def test_controller_overrides():
     assert ex.controller_overrides("pid") == {"controller": "pid"}
     assert ex.controller_overrides("sigma") == {"law": "sigma"}
-
-
-def test_reproduce_experiments_writes_the_figures(tmp_path):
-    summary = ex.reproduce_experiments(tmp_path, progress=False)
-    names = sorted(p.name for p in tmp_path.glob("*.png"))
-    assert names == [
-        "fig4a.png",
-        "fig4b.png",
-        "fig4c.png",
-        "fig5a.png",
-        "fig5b.png",
-        "fig6a.png",
-        "fig6b.png",
-    ]
-    assert all((tmp_path / n).stat().st_size > 10_000 for n in names)
-    json.dumps(summary)  # JSON-able
-    for name in ("exp-1", "exp-2", "exp-3"):
-        row = summary[name]
-        assert set(ex.CONTROLLERS) <= set(row)
-        prop, pid = row["proposed (21)"], row["PID"]
-        assert prop["rms_e1_last_3s"] < pid["rms_e1_last_3s"]
-        assert len(prop["theta_hat_final"]) == 5
-        assert prop["max_abs_e1"] >= prop["rms_e1_last_3s"]
-    assert summary["settings"]["engine"] == "discrete"

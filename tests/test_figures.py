@@ -1,0 +1,190 @@
+"""Every figure ``servolab reproduce`` makes: no legend over data, units, captions, summary.
+
+One full reproduction (section V and VI) runs once for the module; each figure is checked
+as it is saved (``plots.save`` is wrapped), while it is still a matplotlib figure.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+import servolab as sl  # noqa: E402
+from servolab import plots  # noqa: E402
+from servolab.reproduce import reproduce  # noqa: E402
+
+TRUE_LABELS = ("true value", "nominal value", "reference $x_d$")
+
+
+def _display_points(line) -> np.ndarray:
+    """The line's vertices in display coordinates, long segments filled every 2 px."""
+    pts = line.get_transform().transform(np.asarray(line.get_xydata(), dtype=float))
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) < 2:
+        return pts
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    extra = [np.linspace(pts[i], pts[i + 1], int(seg[i] // 2) + 2) for i in np.flatnonzero(seg > 2)]
+    return np.vstack([pts, *extra]) if extra else pts
+
+
+def legend_overlaps(fig) -> list[str]:
+    """Lines with a visible point inside a legend's box (display coordinates)."""
+    fig.canvas.draw()
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    boxes = [lg.get_window_extent() for lg in legends]
+    found = []
+    for ax in fig.axes:
+        if not ax.get_visible() or not ax.axison:
+            continue
+        clip = ax.bbox
+        for line in ax.get_lines():
+            p = _display_points(line)
+            if not len(p):
+                continue
+            inside = (p[:, 0] >= clip.x0) & (p[:, 0] <= clip.x1)
+            inside &= (p[:, 1] >= clip.y0) & (p[:, 1] <= clip.y1)
+            p = p[inside]
+            for box in boxes:
+                hit = (p[:, 0] >= box.x0) & (p[:, 0] <= box.x1)
+                hit &= (p[:, 1] >= box.y0) & (p[:, 1] <= box.y1)
+                if hit.any():
+                    found.append(f"{ax.get_ylabel()!r}: {line.get_label()!r} ({hit.sum()} points)")
+    return found
+
+
+def _has_unit(text: str) -> bool:
+    return "[" in text and text.rstrip().endswith("]") or "[rad]" in text
+
+
+def style_problems(fig) -> list[str]:
+    """Axes without units, true values drawn below an estimate, a missing caption."""
+    problems = []
+    axes = [ax for ax in fig.axes if ax.get_visible() and ax.axison]
+    for ax in axes:
+        if not _has_unit(ax.get_ylabel()):
+            problems.append(f"y label without unit: {ax.get_ylabel()!r}")
+        below = [
+            o
+            for o in axes
+            if abs(o.bbox.x0 - ax.bbox.x0) < 2 and o.bbox.y1 < ax.bbox.y0 and o is not ax
+        ]
+        if not _has_unit(ax.get_xlabel()) and not any(_has_unit(o.get_xlabel()) for o in below):
+            problems.append(f"x axis without a labelled unit under {ax.get_ylabel()!r}")
+        lines = ax.get_lines()
+        true = [ln for ln in lines if ln.get_label() in TRUE_LABELS]
+        others = [ln for ln in lines if ln not in true]
+        for t in true:
+            for o in others:
+                if o.get_zorder() >= t.get_zorder():
+                    problems.append(f"{t.get_label()!r} not above {o.get_label()!r}")
+    label = fig._supxlabel.get_text() if fig._supxlabel is not None else ""
+    if not label.strip():
+        problems.append("no caption")
+    return problems
+
+
+def test_the_checker_finds_a_legend_over_data():
+    fig, ax = plt.subplots(layout="constrained")
+    t = np.linspace(0, 1, 200)
+    ax.plot(t, np.ones_like(t), label="flat")
+    ax.plot(t, t, label="ramp")
+    ax.legend(loc="upper left")  # over the flat line at the top
+    ax.set_ylim(0, 1.05)
+    assert legend_overlaps(fig)
+    ax.get_legend().remove()
+    fig.legend(loc="outside upper center")
+    assert not legend_overlaps(fig)
+    ax.axvline(0.5, label="a vertical line")  # two vertices, crossing a legend in between
+    ax.legend(loc="center", bbox_to_anchor=(0.5, 0.5))
+    assert any("vertical" in s for s in legend_overlaps(fig))
+    plt.close(fig)
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("figures")
+    checked = {}
+    save = plots.save
+
+    def checking_save(fig, path):
+        checked[path.stem] = (legend_overlaps(fig), style_problems(fig), fig._supxlabel.get_text())
+        save(fig, path)
+
+    plots.save = checking_save
+    try:
+        summary = reproduce(out, progress=False)
+    finally:
+        plots.save = save
+    return out, summary, checked
+
+
+def test_reproduce_makes_every_figure_with_its_caption(reproduced):
+    out, summary, checked = reproduced
+    names = {f"fig{i}{c}" for i in (1, 2, 4) for c in "abc"} | {
+        f"fig{i}{c}" for i in (5, 6) for c in "ab"
+    }
+    assert set(checked) == names == {p.stem for p in out.glob("*.png")}
+    assert set(summary["captions"]) == names
+    for name, (_, _, text) in checked.items():
+        assert " ".join(text.split()) == plots.CAPTIONS[name], name
+    index = (out / "index.md").read_text()
+    for name in names:
+        assert f"![{name}.png]({name}.png)" in index and plots.CAPTIONS[name] in index
+
+
+@pytest.mark.parametrize("name", ["fig1c", "fig2c", "fig4c", "fig5b", "fig6b"])
+def test_captions_say_where_the_reproduction_differs_from_the_paper(name):
+    text = plots.CAPTIONS[name]
+    assert text.startswith("Differs from the paper") and "docs/" in text
+
+
+def test_no_legend_over_data_in_any_figure(reproduced):
+    _, _, checked = reproduced
+    overlaps = {name: found for name, (found, _, _) in checked.items() if found}
+    assert not overlaps
+
+
+def test_units_true_values_on_top_and_captions_in_every_figure(reproduced):
+    _, _, checked = reproduced
+    problems = {name: p for name, (_, p, _) in checked.items() if p}
+    assert not problems
+
+
+def test_summary_json_stands_alone(reproduced):
+    out, summary, _ = reproduced
+    data = json.loads((out / "summary.json").read_text())
+    assert data == json.loads(json.dumps(summary))
+    assert data["versions"]["servolab"] == sl.__version__ and "numba" in data["versions"]
+    fields = {f.name for f in dataclasses.fields(sl.Scenario)}
+    assert set(data["scenarios"]) == {"sim-a", "sim-b"}
+    assert all(set(v) == fields for v in data["scenarios"].values())
+    assert set(data["compile_seconds"]) <= {"fast"}
+    runs = data["runs"]
+    assert [(r["figure"], r["scenario"], r["law"]) for r in runs] == [
+        ("fig1", "sim-a", "proposed"),
+        ("fig1", "sim-a", "finite-time"),
+        ("fig1", "sim-a", "gradient"),
+        ("fig2", "sim-b", "proposed"),
+        ("fig2", "sim-b", "sigma"),
+    ]
+    assert abs(runs[0]["theta_hat_final"][-1] - 10.0) < 0.01
+    assert [r["overrides"] for r in runs][:3] == [{}, {"law": "finite-time"}, {"law": "gradient"}]
+    for r in runs:
+        assert r["run_seconds"] > 0 and "e1_rms_after_1s" in r and "e1_rms" not in r
+    exp = data["experiments"]
+    assert set(exp["scenarios"]) == {"exp-1", "exp-2", "exp-3"}
+    for name in ("exp-1", "exp-2", "exp-3"):
+        pid, prop = exp[name]["PID"], exp[name]["proposed (21)"]
+        assert "theta_hat_final" not in pid and "lambda_min_P1_final" not in pid
+        assert len(prop["theta_hat_final"]) == 5
+        assert prop["rms_e1_last_3s"] < pid["rms_e1_last_3s"] <= pid["max_abs_e1"]
+        # the start-up spike sets max |u|; after 1 s the laws differ
+        assert prop["max_abs_u_after_1s"] < prop["max_abs_u"]
+        assert exp[name]["overrides"]["PID"] == {"controller": "pid"}
