@@ -96,8 +96,8 @@ CAPTIONS = {
     "fig2b": "Observe (right: around the jump): after t = 3 s the proposed law (21) follows "
     "θ from 10 to 8 and Tl/J from 1 to 1.5 within about two seconds; σ-modification "
     "(27) stays near Θ̂(0).",
-    "fig2c": "Differs from the paper: the friction weights α̂1/J, α̂2/J do not follow "
-    f"their jump: Ψ is not PE in those directions ({_SEE_V}).",
+    "fig2c": "Differs from the paper: α̂1/J and α̂2/J do not converge to their true values, "
+    f"before or after the jump: Ψ is not PE in those directions ({_SEE_V}).",
     "fig4a": "A simulation of the sampled loop against an assumed plant, not the paper's "
     f"rig ({_SEE_VI}). Observe: x1 follows x_d under (10) with (21).",
     "fig4b": "Observe: PID has the largest error, (10) with (21) the smallest, as in the "

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import difflib
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import servolab as sl
+from servolab import report
 
 THETA, TL = 5, 1  # columns of theta = K1/J and Tl/J
 
@@ -47,12 +51,13 @@ def test_fig1_finite_time_law_is_faster_than_proposed(cached_run):
     assert _settle(sharp, TL, 1.0) < _settle(pr, TL, 1.0)
     for t in (0.5, 1.0):
         assert np.linalg.norm(sharp.H1[sharp.at(t)]) < 0.5 * np.linalg.norm(pr.H1[pr.at(t)])
-    assert max(_settle(ft, THETA, 10.0), _settle(pr, THETA, 10.0)) < 0.1
+    assert max(_settle(ft, THETA, 10.0), _settle(pr, THETA, 10.0)) < 0.05  # README: 50 ms
 
 
 def test_fig1_gradient_is_inaccurate(cached_run):
+    """README: "the gradient law (25) ends about 60 % off in theta"."""
     res = cached_run("sim-a", law="gradient")
-    assert _rel(res.theta_hat[-1, THETA], 10.0) > 0.30
+    assert 0.55 < _rel(res.theta_hat[-1, THETA], 10.0) < 0.65
 
 
 def test_fig2_proposed_tracks_the_jump(cached_run):
@@ -104,3 +109,82 @@ def test_only_the_sum_of_the_two_x2_weights_is_learnt(cached_run):
     # near-collinear friction column tanh(100 x2) - tanh(x2) takes a share of the -x2 signal)
     for r in (res, equal):
         assert _rel(r.theta_hat[-1, [0, 4]].sum(), 2.8) < 0.05
+
+
+def test_reproduction_page_is_what_the_code_gives(cached_run):
+    """docs/reproduction.md is written by servolab.report; the committed page must match."""
+    committed = (Path(__file__).resolve().parents[1] / "docs" / "reproduction.md").read_text()
+    computed = report.page(report.compute(run=cached_run))
+    if committed != computed:
+        diff = "".join(
+            difflib.unified_diff(
+                committed.splitlines(True), computed.splitlines(True), "committed", "computed"
+            )
+        )
+        pytest.fail(
+            "docs/reproduction.md differs from what the code gives; run "
+            f"`python -m servolab.report --write docs/reproduction.md`:\n{diff}"
+        )
+
+
+def test_readme_the_section_v_regressor_is_not_pe(cached_run):
+    """README: lambda_min(P1) is zero up to round-off (< 1e-15) after 0.5 s; alpha1/J and
+    alpha2/J do not converge to (0, 0.7)."""
+    for law in ("proposed", "finite-time", "gradient"):
+        res = cached_run("sim-a", law=law)
+        assert np.abs(res.pe_margin[res.t > 0.5]).max() < 1e-15, law
+        a1, a2 = res.theta_hat[-1, 2], res.theta_hat[-1, 3]
+        assert abs(a1) > 0.05 or abs(a2 - 0.7) > 0.05, law
+
+
+def test_readme_projection_is_inactive_in_the_proposed_and_finite_time_runs(cached_run):
+    for name in ("sim-a", "sim-b"):
+        for law in ("proposed", "finite-time"):
+            res = cached_run(name, law=law)
+            assert res.theta_hat[:, THETA].min() > res.scenario.theta_min, (name, law)
+
+
+def test_readme_error_control_redoes_at_most_66_steps_in_the_papers_runs(cached_run):
+    """README: "In the paper's runs the error control redoes at most 66 of 75 000 steps"."""
+    for name, law in (
+        ("sim-a", "proposed"),
+        ("sim-a", "finite-time"),
+        ("sim-a", "gradient"),
+        ("sim-b", "proposed"),
+        ("sim-b", "sigma"),
+    ):
+        res = cached_run(name, law=law)
+        n_steps = round(res.scenario.t_final / res.scenario.rk4_step)
+        assert n_steps == 75_000 and res.extra["steps_redone"] <= 66, (name, law)
+
+
+def test_readme_fast_engine_within_1_8e_5_of_blocks_at_15_s(cached_run):
+    """README: at t = 15 s the fast engine is within 1.8e-5 of the blocks engine (proposed
+    law, sim-a; every law: benchmarks/engines.py --agreement sim-a). About 20 s."""
+    fast = cached_run("sim-a", law="proposed")
+    blocks = cached_run("sim-a", engine="blocks", law="proposed")
+    assert blocks.t[-1] == 15.0
+    assert np.abs(fast.theta_hat[-1] - blocks.theta_hat[-1]).max() < 1.8e-5
+
+
+def test_fig2a_the_jump_shows_without_noise_and_hides_under_it(cached_run):
+    """Caption of Fig. 2(a): the jump raises the noise-free error more than a hundredfold,
+    and that rise stays below the noise's own level."""
+    from servolab.plots import moving_rms
+
+    clean = cached_run("sim-b", law="proposed", noise_amplitude=0.0)
+    noisy = cached_run("sim-b", law="proposed")
+    rc = moving_rms(clean)
+    before, after = (clean.t > 2.0) & (clean.t < 2.9), (clean.t > 3.0) & (clean.t < 5.0)
+    assert rc[after].max() > 100 * rc[before].max()
+    assert np.sqrt(np.mean(clean.e1[after] ** 2)) < np.sqrt(np.mean(noisy.e1[after] ** 2))
+
+
+def test_fig5b_band_on_u_comes_from_the_speed_estimate():
+    """Caption of Fig. 5(b)/6(b): with the true speed instead of Levant's differentiator of
+    the quantised encoder, u is smooth (its band a tenth or less)."""
+    from servolab import experiments as ex
+
+    sc = sl.scenarios.get("exp-2", law="proposed", controller="adaptive")
+    default, exact = ex.simulate_sampled(sc), ex.simulate_sampled(sc, velocity="exact")
+    assert report.band(exact) < 0.1 * report.band(default)
