@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import difflib
+import io
+import re
 from pathlib import Path
 
 import numpy as np
@@ -188,3 +191,26 @@ def test_fig5b_band_on_u_comes_from_the_speed_estimate():
     sc = sl.scenarios.get("exp-2", law="proposed", controller="adaptive")
     default, exact = ex.simulate_sampled(sc), ex.simulate_sampled(sc, velocity="exact")
     assert report.band(exact) < 0.1 * report.band(default)
+
+
+def _readme_block(after: str, lang: str) -> str:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    rest = text[text.index(after) :]
+    start = rest.index(f"```{lang}\n") + len(lang) + 4
+    return rest[start : rest.index("```", start)]
+
+
+def test_readme_example_runs_and_prints_what_it_says():
+    code = _readme_block("## A short example", "python")
+    said = _readme_block("## A short example", "text").splitlines()
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "README.md", "exec"), {})
+    printed = out.getvalue().splitlines()
+    assert len(printed) == len(said) == 3
+    assert printed[0] == said[0] and printed[2] == said[2]
+    # the second line is the round-off of a zero eigenvalue: its digits vary by machine
+    match = re.fullmatch(r"lambda_min\(P1\) at 15 s: (-?\de[-+]\d\d)", printed[1])
+    assert match and abs(float(match.group(1))) < 1e-15, printed[1]
+    assert said[1].startswith("lambda_min(P1) at 15 s: ")
+    assert abs(float(said[1].split(": ")[1])) < 1e-15
