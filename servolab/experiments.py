@@ -217,7 +217,8 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
     -------
     dict
         ``{scenario: {controller: {rms_e1_last_3s, max_abs_e1, theta_hat_final, ...},
-        "overrides": {controller: overrides of the preset}, "period", "run_seconds"}}``
+        "labels": {controller: display name in the figures}, "overrides": {controller:
+        overrides of the preset}, "period", "run_seconds"}}``
         plus ``"settings"`` (period, differentiator gain, what the plant includes,
         ``compile_seconds``) and ``"scenarios"`` (every field of each preset).
     """
@@ -250,14 +251,19 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
         seconds = time.perf_counter() - t0
         summary["scenarios"][name] = provenance.scenario_fields(scenarios.get(name))
         summary[name] = {label: _summary(r) for label, r in results.items()}
+        summary[name]["labels"] = {
+            label: plots.run_label(r.scenario) for label, r in results.items()
+        }
         summary[name]["overrides"] = {
             label: provenance.overrides(r.scenario)["fields"] for label, r in results.items()
         }
         summary[name]["period"] = float(next(iter(results.values())).extra["period"])
-        summary[name]["run_seconds"] = round(seconds, 2)
+        summary[name]["run_seconds"] = round(seconds, 3)
         rms = {label: rms_last(r) for label, r in results.items()}
         if progress:
-            text = ", ".join(f"{lab} {v:.2e}" for lab, v in rms.items())
+            text = ", ".join(
+                f"{plots.run_label(results[lab].scenario)} {v:.2e}" for lab, v in rms.items()
+            )
             print(
                 f"{fig}: {name} RMS e1 (last {RMS_WINDOW:g} s): {text} ({seconds:.1f} s)",
                 flush=True,
