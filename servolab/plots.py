@@ -84,9 +84,9 @@ _BAND = (
 CAPTIONS = {
     "fig1a": "Observe: from x1(0) = 0.1 rad, x1 joins x_d within half a second under (10) "
     "with the proposed law (21), and stays on it.",
-    "fig1b": "Observe (right: the first 0.2 s): θ̂ of (21) and (31) reaches θ = 10 within "
-    "0.1 s, T̂l/J within a second; the gradient law (25) ends far off. K̂2/J is only right "
-    f"by the split Γ makes of K2/J + α3/J ({_SEE_V}).",
+    "fig1b": "Observe (right: zooms on the first 0.2 s and 2 s): θ̂ of (21) and (31) reaches "
+    "θ = 10 within 50 ms, T̂l/J within a second; the gradient law (25) ends far off. K̂2/J is "
+    f"only right by the split Γ makes of K2/J + α3/J ({_SEE_V}).",
     "fig1c": "Differs from the paper: α̂1/J and α̂2/J do not converge to (0, 0.7) under any "
     "law: −x2 appears twice in Ψ and the friction columns are nearly collinear, so Ψ is "
     f"not PE ({_SEE_V}).",

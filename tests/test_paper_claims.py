@@ -214,3 +214,26 @@ def test_readme_example_runs_and_prints_what_it_says():
     assert match and abs(float(match.group(1))) < 1e-15, printed[1]
     assert said[1].startswith("lambda_min(P1) at 15 s: ")
     assert abs(float(said[1].split(": ")[1])) < 1e-15
+
+
+def test_figure_captions_say_what_the_runs_show(cached_run):
+    """The "Observe" parts of plots.CAPTIONS, at the strength they are worded."""
+    from servolab import experiments as ex
+    from servolab.sweep import settling_time
+
+    for law in ("proposed", "finite-time"):  # fig1b: theta within 50 ms, Tl/J within 1 s
+        r = cached_run("sim-a", law=law)
+        assert _settle(r, THETA, 10.0) < 0.05 and _settle(r, TL, 1.0) < 1.0, law
+    r = cached_run("sim-b", law="proposed")  # fig2b: the jump followed within about 2 s
+    after = r.t >= 3.0
+    for j in (THETA, TL):
+        t = settling_time(r.t[after], r.theta_hat[after, j], r.theta_true[after, j], 0.05)
+        assert t - 3.0 < 2.5, j
+    sig = cached_run("sim-b", law="sigma")  # fig2b: sigma-modification stays near Theta_hat(0)
+    dev = np.abs(sig.theta_hat[sig.t >= 1.0] - np.asarray(sig.scenario.theta0)).max()
+    assert dev < 0.2
+    runs = ex.run_experiment("exp-1")  # fig4c: no estimate converges; theta_hat ends near 6
+    for label in ("sigma-mod (27)", "proposed (21)"):
+        res = runs[label]
+        off = np.abs(res.theta_hat[-1] - res.theta_true[-1]) / np.abs(res.theta_true[-1])
+        assert off.min() > 0.05 and 5.5 < res.theta_hat[-1, -1] < 6.5, label
