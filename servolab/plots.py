@@ -75,7 +75,7 @@ ZOOM = {"fig1": (0.0, 0.2), "fig2": (2.8, 6.0)}
 _SEE_V = "docs/reproduction.md, 'Excitation'"
 _SEE_VI = "docs/reproduction.md, 'Section VI'"
 _BAND = (
-    "Differs from the paper's smooth u: a band of about 0.2 V at the 100 Hz rate, from the "
+    "Differs from the paper's smooth u: a band at the 100 Hz rate, from the "
     "speed that Levant's differentiator makes of the quantised encoder reading (with the "
     f"true speed, u is smooth; {_SEE_VI})."
 )
