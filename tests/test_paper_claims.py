@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
+import difflib
+import io
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import servolab as sl
+from servolab import report
 
 THETA, TL = 5, 1  # columns of theta = K1/J and Tl/J
 
@@ -47,12 +54,13 @@ def test_fig1_finite_time_law_is_faster_than_proposed(cached_run):
     assert _settle(sharp, TL, 1.0) < _settle(pr, TL, 1.0)
     for t in (0.5, 1.0):
         assert np.linalg.norm(sharp.H1[sharp.at(t)]) < 0.5 * np.linalg.norm(pr.H1[pr.at(t)])
-    assert max(_settle(ft, THETA, 10.0), _settle(pr, THETA, 10.0)) < 0.1
+    assert max(_settle(ft, THETA, 10.0), _settle(pr, THETA, 10.0)) < 0.05  # README: 50 ms
 
 
 def test_fig1_gradient_is_inaccurate(cached_run):
+    """README: "the gradient law (25) ends about 60 % off in theta"."""
     res = cached_run("sim-a", law="gradient")
-    assert _rel(res.theta_hat[-1, THETA], 10.0) > 0.30
+    assert 0.55 < _rel(res.theta_hat[-1, THETA], 10.0) < 0.65
 
 
 def test_fig2_proposed_tracks_the_jump(cached_run):
@@ -104,3 +112,128 @@ def test_only_the_sum_of_the_two_x2_weights_is_learnt(cached_run):
     # near-collinear friction column tanh(100 x2) - tanh(x2) takes a share of the -x2 signal)
     for r in (res, equal):
         assert _rel(r.theta_hat[-1, [0, 4]].sum(), 2.8) < 0.05
+
+
+def test_reproduction_page_is_what_the_code_gives(cached_run):
+    """docs/reproduction.md is written by servolab.report; the committed page must match."""
+    committed = (Path(__file__).resolve().parents[1] / "docs" / "reproduction.md").read_text()
+    computed = report.page(report.compute(run=cached_run))
+    if committed != computed:
+        diff = "".join(
+            difflib.unified_diff(
+                committed.splitlines(True), computed.splitlines(True), "committed", "computed"
+            )
+        )
+        pytest.fail(
+            "docs/reproduction.md differs from what the code gives; run "
+            f"`python -m servolab.report --write docs/reproduction.md`:\n{diff}"
+        )
+
+
+def test_readme_the_section_v_regressor_is_not_pe(cached_run):
+    """README: lambda_min(P1) is zero up to round-off (< 1e-15) after 0.5 s; alpha1/J and
+    alpha2/J do not converge to (0, 0.7)."""
+    for law in ("proposed", "finite-time", "gradient"):
+        res = cached_run("sim-a", law=law)
+        assert np.abs(res.pe_margin[res.t > 0.5]).max() < 1e-15, law
+        a1, a2 = res.theta_hat[-1, 2], res.theta_hat[-1, 3]
+        assert abs(a1) > 0.05 or abs(a2 - 0.7) > 0.05, law
+
+
+def test_readme_projection_is_inactive_in_the_proposed_and_finite_time_runs(cached_run):
+    for name in ("sim-a", "sim-b"):
+        for law in ("proposed", "finite-time"):
+            res = cached_run(name, law=law)
+            assert res.theta_hat[:, THETA].min() > res.scenario.theta_min, (name, law)
+
+
+def test_readme_error_control_redoes_at_most_66_steps_in_the_papers_runs(cached_run):
+    """README: "In the paper's runs the error control redoes at most 66 of 75 000 steps"."""
+    for name, law in (
+        ("sim-a", "proposed"),
+        ("sim-a", "finite-time"),
+        ("sim-a", "gradient"),
+        ("sim-b", "proposed"),
+        ("sim-b", "sigma"),
+    ):
+        res = cached_run(name, law=law)
+        n_steps = round(res.scenario.t_final / res.scenario.rk4_step)
+        assert n_steps == 75_000 and res.extra["steps_redone"] <= 66, (name, law)
+
+
+def test_readme_fast_engine_within_1_8e_5_of_blocks_at_15_s(cached_run):
+    """README: at t = 15 s the fast engine is within 1.8e-5 of the blocks engine (proposed
+    law, sim-a; every law: benchmarks/engines.py --agreement sim-a). About 20 s."""
+    fast = cached_run("sim-a", law="proposed")
+    blocks = cached_run("sim-a", engine="blocks", law="proposed")
+    assert blocks.t[-1] == 15.0
+    assert np.abs(fast.theta_hat[-1] - blocks.theta_hat[-1]).max() < 1.8e-5
+
+
+def test_fig2a_the_jump_shows_without_noise_and_hides_under_it(cached_run):
+    """Caption of Fig. 2(a): the jump raises the noise-free error more than a hundredfold,
+    and that rise stays below the noise's own level."""
+    from servolab.plots import moving_rms
+
+    clean = cached_run("sim-b", law="proposed", noise_amplitude=0.0)
+    noisy = cached_run("sim-b", law="proposed")
+    rc = moving_rms(clean)
+    before, after = (clean.t > 2.0) & (clean.t < 2.9), (clean.t > 3.0) & (clean.t < 5.0)
+    assert rc[after].max() > 100 * rc[before].max()
+    assert np.sqrt(np.mean(clean.e1[after] ** 2)) < np.sqrt(np.mean(noisy.e1[after] ** 2))
+
+
+def test_fig5b_band_on_u_comes_from_the_speed_estimate():
+    """Caption of Fig. 5(b)/6(b): with the true speed instead of Levant's differentiator of
+    the quantised encoder, u is smooth (its band a tenth or less)."""
+    from servolab import experiments as ex
+
+    sc = sl.scenarios.get("exp-2", law="proposed", controller="adaptive")
+    default, exact = ex.simulate_sampled(sc), ex.simulate_sampled(sc, velocity="exact")
+    assert report.band(exact) < 0.1 * report.band(default)
+
+
+def _readme_block(after: str, lang: str) -> str:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    rest = text[text.index(after) :]
+    start = rest.index(f"```{lang}\n") + len(lang) + 4
+    return rest[start : rest.index("```", start)]
+
+
+def test_readme_example_runs_and_prints_what_it_says():
+    code = _readme_block("## A short example", "python")
+    said = _readme_block("## A short example", "text").splitlines()
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "README.md", "exec"), {})
+    printed = out.getvalue().splitlines()
+    assert len(printed) == len(said) == 3
+    assert printed[0] == said[0] and printed[2] == said[2]
+    # the second line is the round-off of a zero eigenvalue: its digits vary by machine
+    match = re.fullmatch(r"lambda_min\(P1\) at 15 s: (-?\de[-+]\d\d)", printed[1])
+    assert match and abs(float(match.group(1))) < 1e-15, printed[1]
+    assert said[1].startswith("lambda_min(P1) at 15 s: ")
+    assert abs(float(said[1].split(": ")[1])) < 1e-15
+
+
+def test_figure_captions_say_what_the_runs_show(cached_run):
+    """The "Observe" parts of plots.CAPTIONS, at the strength they are worded."""
+    from servolab import experiments as ex
+    from servolab.sweep import settling_time
+
+    for law in ("proposed", "finite-time"):  # fig1b: theta within 50 ms, Tl/J within 1 s
+        r = cached_run("sim-a", law=law)
+        assert _settle(r, THETA, 10.0) < 0.05 and _settle(r, TL, 1.0) < 1.0, law
+    r = cached_run("sim-b", law="proposed")  # fig2b: the jump followed within about 2 s
+    after = r.t >= 3.0
+    for j in (THETA, TL):
+        t = settling_time(r.t[after], r.theta_hat[after, j], r.theta_true[after, j], 0.05)
+        assert t - 3.0 < 2.5, j
+    sig = cached_run("sim-b", law="sigma")  # fig2b: sigma-modification stays near Theta_hat(0)
+    dev = np.abs(sig.theta_hat[sig.t >= 1.0] - np.asarray(sig.scenario.theta0)).max()
+    assert dev < 0.2
+    runs = ex.run_experiment("exp-1")  # fig4c: no estimate converges; theta_hat ends near 6
+    for label in ("sigma-mod (27)", "proposed (21)"):
+        res = runs[label]
+        off = np.abs(res.theta_hat[-1] - res.theta_true[-1]) / np.abs(res.theta_true[-1])
+        assert off.min() > 0.05 and 5.5 < res.theta_hat[-1, -1] < 6.5, label
