@@ -10,7 +10,6 @@ proposed law (21)) on the three experiments and draws the analogues of Fig. 4-6.
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -18,7 +17,6 @@ from typing import Any
 import numpy as np
 
 from servolab import digital, scenarios
-from servolab.params import Scenario
 from servolab.result import Result
 from servolab.sampled import simulate_sampled
 
