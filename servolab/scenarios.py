@@ -103,3 +103,10 @@ def get(name: str, **overrides) -> Scenario:
     except KeyError:
         raise ScenarioError(f"unknown scenario {name!r}; choose one of {names()}") from None
     return make().replace(**overrides) if overrides else make()
+
+
+def controller_overrides(law: str) -> dict[str, str]:
+    """Scenario overrides for a law name; ``"pid"`` selects the PID controller."""
+    if law == "pid":
+        return {"controller": "pid"}
+    return {"law": law}

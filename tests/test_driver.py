@@ -156,11 +156,13 @@ def test_watchdog_trips_when_the_host_stops_commanding(emu):
         assert s.armed and not s.tripped and s.u_applied == pytest.approx(0.7)
 
 
-def test_version_mismatch_is_refused(emu):
+def test_a_version_1_device_is_refused_with_both_versions_named(emu):
+    """A v1 device answers a v2 HELLO with a v1 INFO (same layout): the host stops."""
     info = emu.firmware.info()
-    emu.firmware.info = lambda: pr.Info(info.version + 1, *list(info.__dict__.values())[1:])
-    with pytest.raises(DeviceError, match="speaks protocol version 2"):
+    emu.firmware.info = lambda: pr.Info(1, *list(info.__dict__.values())[1:])
+    with pytest.raises(DeviceError, match="device speaks protocol 1, this host speaks 2"):
         Rig(emu.url).open()
+    assert not emu.firmware.armed
 
 
 def test_no_device_there():

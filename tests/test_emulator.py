@@ -54,7 +54,7 @@ def test_hello_info_and_handshake():
     assert info.device_name == "servolab-emu"
     assert fw.handshake and not fw.armed
     m = _telemetry(fw.tick(0.0, 5))
-    assert m.flags == pr.FLAG_HANDSHAKE and m.count == 5 and m.cmd_seq == pr.NO_COMMAND
+    assert m.flags == pr.FLAG_HANDSHAKE and m.count == 5 and m.cmd_seq == 0
 
 
 def test_arm_needs_a_handshake_with_the_same_version():
@@ -65,6 +65,7 @@ def test_arm_needs_a_handshake_with_the_same_version():
     assert pr.decode(reply[:-1]).version == pr.PROTOCOL_VERSION  # the device says its own
     fw.receive(pr.Arm().frame(), 0.0)
     assert not fw.armed and not fw.handshake
+    assert _telemetry(fw.tick(0.0, 0)).flags == pr.FLAG_ARM_REJECTED
 
 
 def test_command_is_applied_at_the_next_tick_and_clamped():
@@ -75,6 +76,7 @@ def test_command_is_applied_at_the_next_tick_and_clamped():
     assert fw.output == 0.0  # not before the tick
     m1 = _telemetry(fw.tick(T, 0))
     assert (m1.applied_mv, m1.cmd_seq, m1.seq) == (2500, m0.seq, m0.seq + 1)
+    assert m1.flags & pr.FLAG_COMMAND and not m0.flags & pr.FLAG_COMMAND
     m2 = _telemetry(fw.tick(2 * T, 0))  # no new command: hold
     assert (m2.applied_mv, m2.cmd_seq) == (2500, m0.seq)
     fw.receive(pr.Command(m2.seq, -25000).frame(), 2 * T + 0.001)
@@ -89,7 +91,7 @@ def test_commands_are_ignored_unless_armed():
     fw.receive(pr.Hello().frame(), 0.0)
     fw.receive(pr.Command(0, 3000).frame(), 0.001)
     m = _telemetry(fw.tick(T, 0))
-    assert m.applied_mv == 0 and m.cmd_seq == pr.NO_COMMAND
+    assert m.applied_mv == 0 and m.cmd_seq == 0 and not m.flags & pr.FLAG_COMMAND
     assert (m.bad_cobs, m.bad_crc, m.bad_type) == (0, 0, 0)  # not an error either
 
 
@@ -115,7 +117,7 @@ def test_watchdog_trips_and_stays_safe_until_rearmed():
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.integers(10, 200), st.lists(st.floats(0.0, 0.03), min_size=1, max_size=20))
+@given(st.integers(20, 200), st.lists(st.floats(0.0, 0.03), min_size=1, max_size=20))
 def test_watchdog_bound(watchdog_ms, gaps):
     """The output is zero at most watchdog + one period after the last valid command, and
     never while commands keep arriving faster than the watchdog."""
@@ -282,8 +284,9 @@ def test_emulator_homes_the_table_on_hello():
 
 
 def test_emulator_validates_its_rate():
-    with pytest.raises(ValueError, match="rate_hz"):
-        Emulator(rate_hz=0.0)
+    for bad in (0.0, -1.0, math.nan, 1001.0):
+        with pytest.raises(ValueError, match=r"rate_hz=.*1\.\.1000"):
+            Emulator(rate_hz=bad)
 
 
 # -- catching up after the emulator's own stall (explicit times, no I/O) ---------------
@@ -305,7 +308,7 @@ def test_on_schedule_an_unanswered_tick_runs_at_its_time():
     # a period later, no command yet: the host is late, the device does not wait for it
     assert emu._tick_due(T, T + 0.1 * T)
     m1 = _telemetry(emu.firmware.tick(T, 0))
-    assert m1.cmd_seq == pr.NO_COMMAND
+    assert not m1.flags & pr.FLAG_COMMAND
 
 
 def test_after_a_stall_the_next_tick_waits_for_the_answer_then_the_gate():

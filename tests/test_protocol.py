@@ -100,13 +100,13 @@ def test_message_sizes_are_the_documented_ones():
 
 
 def test_documented_conformance_vectors():
-    """The table of docs/protocol.md section 9: payload, CRC and wire bytes agree."""
+    """The table of docs/protocol.md section 11: payload, CRC and wire bytes agree."""
     rows = re.findall(
         r"^\| [A-Z][^|]*\| `([0-9a-f ]+)` \| `([0-9A-F]{4})` \| `([0-9a-f ]+)` \|$",
         DOC.read_text(),
         flags=re.MULTILINE,
     )
-    assert len(rows) == 6
+    assert len(rows) == 10
     seen = set()
     for payload_hex, crc_hex, wire_hex in rows:
         payload, wire = bytes.fromhex(payload_hex), bytes.fromhex(wire_hex)
@@ -121,7 +121,7 @@ def test_documented_conformance_vectors():
 def test_telemetry_vector_fields():
     m = pr.decode(
         bytes.fromhex(
-            "02 82 01 03 04 d3 0a bc 72 30 ff ff ef 1f f6 3c 01 04 04 d2 09 01 01 02 01 01 03 1f 95"
+            "02 82 01 03 04 d3 0a bc 72 30 ff ff ef 1f f6 3c 01 04 04 d2 19 01 01 02 01 01 03 28 ee"
         )
     )
     assert m == pr.Telemetry(
@@ -130,9 +130,32 @@ def test_telemetry_vector_fields():
         count=-4321,
         applied_mv=-2500,
         cmd_seq=1234,
-        flags=pr.FLAG_ARMED | pr.FLAG_HANDSHAKE,
+        flags=pr.FLAG_ARMED | pr.FLAG_HANDSHAKE | pr.FLAG_COMMAND,
         bad_crc=1,
     )
+
+
+def test_version_and_flag_bits_are_the_documented_ones():
+    """Protocol 2's version byte and the six flag bits of section 5."""
+    assert pr.PROTOCOL_VERSION == 2
+    bits = [pr.FLAG_ARMED, pr.FLAG_WATCHDOG_TRIPPED, pr.FLAG_SATURATED, pr.FLAG_HANDSHAKE]
+    bits += [pr.FLAG_COMMAND, pr.FLAG_ARM_REJECTED]
+    assert bits == [1 << i for i in range(6)]
+    assert pr.watchdog_range(10_000) == (20, 10_000)
+    assert pr.watchdog_range(20_000) == (40, 10_000)  # two periods of 20 ms
+    assert pr.watchdog_range(10_500) == (21, 10_000)  # rounded up
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(-(2**31), 2**31 - 1))
+def test_seq_diff_is_the_modular_difference(b, d):
+    a = (b + d) % 2**32
+    assert pr.seq_diff(a, b) == d
+
+
+def test_a_16_character_name_has_no_terminator():
+    full = pr.Info(name=b"0123456789abcdef")
+    assert pr.decode(full.frame()[:-1]).device_name == "0123456789abcdef"
+    assert pr.Info(name=b"emu".ljust(16, b"\0")).device_name == "emu"
 
 
 def test_decode_errors_have_the_right_kind():

@@ -54,11 +54,22 @@ def _rows(path: Path) -> int:
         return 0
 
 
-def _wait_rows(path: Path, n: int, timeout: float = 30.0) -> None:
+def _wait_rows(
+    path: Path, n: int, timeout: float = 30.0, proc: subprocess.Popen | None = None
+) -> None:
     t0 = time.perf_counter()
     while _rows(path) < n:
         assert time.perf_counter() - t0 < timeout, f"{path} has {_rows(path)} rows"
+        assert proc is None or proc.poll() is None, proc.communicate()
         time.sleep(0.02)
+
+
+def _wait_armed(emu: Emulator, timeout: float = 120.0) -> None:
+    """Until the host armed the emulator (it compiles before it connects)."""
+    t0 = time.perf_counter()
+    while not emu.firmware.armed:
+        assert time.perf_counter() - t0 < timeout, "never armed"
+        time.sleep(0.002)
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -171,13 +182,20 @@ def test_emulator_killed_mid_run_then_restarted(tmp_path):
 
 def test_device_stops_talking(tmp_path):
     log = tmp_path / "mute.csv"
+    muted_at = []
+
+    def mute_a_second_after_arming(emu):
+        _wait_armed(emu)
+        time.sleep(1.0)
+        emu.faults.mute = True
+        muted_at.append(time.perf_counter())
+
     with Emulator() as emu:
-        timer = threading.Timer(1.0, lambda: setattr(emu.faults, "mute", True))
+        timer = threading.Thread(target=mute_a_second_after_arming, args=(emu,))
         timer.start()
-        t0 = time.perf_counter()
         with pytest.raises(LinkLost, match="no telemetry") as info:
             run("exp-1", "proposed", emu.url, 10.0, log, watchdog_ms=CALM_WATCHDOG_MS)
-        muted = time.perf_counter() - t0 - 1.0
+        muted = time.perf_counter() - muted_at[0]
         timer.join()
     stats = info.value.stats
     assert stats.error.startswith("link lost") and stats.samples == _rows(log)
@@ -235,20 +253,27 @@ def test_ctrl_c_stops_safely_and_keeps_the_log(tmp_path):
             "--quiet",
         )
         try:
-            _wait_rows(log, 50)
+            # generous deadlines (a loaded machine; the runner compiles before it
+            # connects), but a runner that died fails at once
+            _wait_rows(log, 50, timeout=180.0, proc=runner)
             assert emu.firmware.armed
             runner.send_signal(signal.SIGINT)
-            out, err = runner.communicate(timeout=10)
+            out, err = runner.communicate(timeout=60)
         finally:
             _stop(runner)
         assert runner.returncode == commands.EXIT_INTERRUPTED, (out, err)
         assert "interrupted" in err and "samples" in out
         t0 = time.perf_counter()
-        while emu.firmware.armed or emu.firmware.output != 0.0:
-            assert time.perf_counter() - t0 < 2.0
+        while emu.session_end is None:  # the emulator notices the closed connection
+            assert time.perf_counter() - t0 < 10.0
             time.sleep(0.01)
-        assert not emu.firmware.tripped  # stopped by the host, not by the watchdog
-    assert _rows(log) >= 50
+        # how the host left the device: its safe stop (0 V, DISARM), not the watchdog,
+        # and not a connection that merely closed while armed
+        assert emu.session_end == {"armed": False, "tripped": False, "output_mv": 0}
+        assert not emu.firmware.armed and emu.firmware.output == 0.0
+    rows = list(csv.reader(open(log)))
+    assert len(rows) > 50 and rows[0][: len(LOG_COLUMNS)] == list(LOG_COLUMNS)
+    assert all(len(r) == len(rows[0]) for r in rows)  # the log is kept, every row whole
 
 
 # -- the command line -----------------------------------------------------------------
@@ -284,7 +309,7 @@ def test_register_adds_emulate_and_run():
         "pid",
         "socket://h:1",
         3.0,
-        "x.csv",
+        Path("x.csv"),
     )
     assert a.func is commands.cmd_run
     for bad in (
@@ -319,15 +344,15 @@ def test_run_exit_codes(monkeypatch, capsys):
 
 
 def test_emulate_over_a_pty_from_the_command_line(tmp_path):
-    proc = _cli("emulate", "--pty", "--rate-hz", "200", "--watchdog-ms", "80")
+    proc = _cli("emulate", "--pty", "--watchdog-ms", "80")
     try:
         line = proc.stdout.readline()
         m = re.search(r"device at (/dev/\S+)", line)
         assert m, line
         with Rig(m.group(1)) as rig:
-            assert rig.period == pytest.approx(0.005) and rig.watchdog_ms == 80
+            assert rig.period == pytest.approx(0.01) and rig.watchdog_ms == 80
             stats = run("exp-1", "proposed", rig, 0.5, tmp_path / "pty.csv")
-            assert stats.samples == 101  # 0.5 s at 200 Hz
+            assert stats.samples == 51  # 0.5 s at 100 Hz
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=10)
         assert proc.returncode == 0 and "stopped" in out

@@ -14,7 +14,7 @@ See ``docs/protocol.md`` (the wire protocol, enough to write the firmware) and
 from __future__ import annotations
 
 from servolab.hardware.driver import Rig, Sample
-from servolab.hardware.emulator import Emulator, Faults
+from servolab.hardware.emulator import Emulator, Faults, VirtualPort, check_speedup
 from servolab.hardware.errors import (
     DeviceError,
     HardwareError,
@@ -34,6 +34,7 @@ __all__ = [
     "ProtocolError",
     "Rig",
     "Sample",
+    "VirtualPort",
     "WatchdogTripped",
     "read_log",
     "run",
@@ -42,32 +43,55 @@ __all__ = [
 
 
 class EmulatedRig(Rig):
-    """A :class:`Rig` connected to an :class:`Emulator` it owns (stopped on close)."""
+    """A :class:`Rig` connected to an :class:`Emulator` it owns (stopped on close).
 
-    def __init__(self, emulator: Emulator, **kwargs):
-        super().__init__(emulator.url, **kwargs)
+    With a :class:`~servolab.hardware.emulator.VirtualPort` (``setup(speedup=N)``) the
+    emulator does not serve: the port steps it in device time, in this thread.
+    """
+
+    def __init__(self, emulator: Emulator, port=None, **kwargs):
+        super().__init__(emulator.url if port is None else port.url, port=port, **kwargs)
         self.emulator = emulator
+        self.virtual = port
 
     def close(self) -> None:
         """Close the link and stop the emulator."""
         super().close()
         self.emulator.stop()
 
+    @property
+    def device_time(self) -> float | None:
+        """Device time of the latest tick [s] (faster-than-real-time rigs only)."""
+        return None if self.virtual is None else self.virtual.device_time
+
 
 def setup(
-    connected: bool = False, url: str | None = None, scenario: str = "exp-1", **kwargs
+    connected: bool = False,
+    url: str | None = None,
+    scenario: str = "exp-1",
+    *,
+    speedup: float | None = None,
+    seq_start: int = 0,
+    **kwargs,
 ) -> Rig:
     """An open rig: the physical turntable at ``url``, or an emulated one.
 
     Parameters
     ----------
     connected : bool
-        True: the device at ``url``. False: start :class:`Emulator` (plant of
-        ``scenario``) in a background thread on a free local port and connect to it.
+        True: the device at ``url``. False: an emulated rig (plant of ``scenario``).
     url : str, optional
         pyserial URL of the rig (``connected=True`` only).
     scenario : str
         Plant of the emulated rig.
+    speedup : float, optional
+        None: the emulator runs in real time in a background thread on a free local port
+        (the host's timing is tried as on the rig). A number >= 1 (``math.inf``: as fast
+        as possible): the same firmware and plant are stepped in device time in this
+        process, at most ``speedup`` times real time, every command on time (TCLab's
+        name); a 15 s exp-1 takes about a second. :func:`run` takes either rig.
+    seq_start : int
+        The emulated device's first ``seq`` (near 2^32 to try the wrap).
     **kwargs
         Passed to :class:`Rig` (``link_timeout``, ``diff_gain``, ...).
 
@@ -82,8 +106,15 @@ def setup(
                 "setup(connected=True) needs the rig's url, e.g. "
                 "url='/dev/ttyUSB0' or url='socket://192.168.1.20:5555'"
             )
+        if speedup is not None:
+            raise ValueError(f"speedup={speedup!r}: a physical rig runs in real time only")
         return Rig(url, **kwargs).open()
-    emu = Emulator(scenario).start()
+    if speedup is not None:
+        check_speedup(speedup)
+    emu = Emulator(scenario, seq_start=seq_start)
+    if speedup is not None:
+        return EmulatedRig(emu, VirtualPort(emu, speedup), **kwargs).open()
+    emu.start()
     try:
         return EmulatedRig(emu, **kwargs).open()
     except BaseException:

@@ -3,21 +3,30 @@
 :func:`register` adds them to the ``servolab`` parser (``servolab/cli.py`` calls it);
 :func:`main` runs them on their own (``python -m servolab.hardware emulate ...``).
 
-Exit codes of ``run``: 0 done, 3 link lost, 4 watchdog tripped, 5 other device error
-(cannot open, no handshake, version), 130 interrupted.
+Exit codes of ``run``: 0 done, 2 bad argument (one line, before anything connects),
+3 link lost, 4 watchdog tripped, 5 other device error (cannot open, no handshake,
+version, period), 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import signal
 import sys
 from collections.abc import Sequence
 
 from servolab.errors import ScenarioError
+from servolab.hardware import checks
 from servolab.hardware.errors import DeviceError, HardwareError, LinkLost, WatchdogTripped
+from servolab.params import LAWS as _ADAPTIVE_LAWS
 
+#: The laws ``run`` takes, ``pid`` included: the one list (``servolab.hardware.checks``
+#: and the help text read it; to be replaced by the shared list of ``servolab.params``).
+LAWS = (*_ADAPTIVE_LAWS, "pid")
+
+EXIT_USAGE = 2
 EXIT_LINK_LOST = 3
 EXIT_WATCHDOG = 4
 EXIT_DEVICE = 5
@@ -38,7 +47,16 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     """``servolab emulate``: serve the emulated turntable until interrupted."""
     from servolab.hardware.emulator import Emulator
 
-    emu = Emulator(args.scenario, rate_hz=args.rate_hz, watchdog_ms=args.watchdog_ms)
+    try:
+        emu = Emulator(
+            args.scenario,
+            rate_hz=args.rate_hz,
+            watchdog_ms=args.watchdog_ms,
+            seq_start=args.seq_start,
+        )
+    except ValueError as exc:  # e.g. a watchdog shorter than two periods of this rate
+        print(f"servolab emulate: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     what = (
         f"{emu.scenario.name} plant, {args.rate_hz:g} Hz, watchdog {args.watchdog_ms} ms, "
         f"{emu.plant.counts_per_rev} counts/rev"
@@ -82,6 +100,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     code = 0
     try:
+        checks.log_path(args.json)
+    except ValueError as exc:
+        print(f"servolab run: error: --json: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
         stats = run(
             args.name,
             args.law,
@@ -92,6 +115,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             watchdog_ms=args.watchdog_ms,
             link_timeout=args.link_timeout,
         )
+    except ValueError as exc:  # an argument the parser could not check (none expected)
+        print(f"servolab run: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except (LinkLost, WatchdogTripped, DeviceError, HardwareError, KeyboardInterrupt) as exc:
         stats = getattr(exc, "stats", None)
         code = (
@@ -112,7 +138,41 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json and stats is not None:
         with open(args.json, "w") as fh:
             json.dump(stats.summary(), fh, indent=2)
+    _exit_promptly()
     return code
+
+
+def _exit_promptly() -> None:
+    """Let the process end at once after a run.
+
+    The interpreter's final garbage collections over the compiled kernels took 1.5-1.7 s
+    here (a dead link must be reported and the process gone within 2 s); objects moved to
+    the permanent generation are not traversed at exit.
+    """
+    gc.freeze()
+
+
+def _arg(check):
+    """An argparse ``type`` from a check of :mod:`servolab.hardware.checks`."""
+
+    def convert(text: str):
+        try:
+            return check(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    convert.__name__ = check.__name__  # argparse names the type in its message
+    return convert
+
+
+def _one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Argument errors as one line on stderr and exit 2 (no usage block)."""
+
+    def error(message: str):
+        parser.exit(EXIT_USAGE, f"{parser.prog}: error: {message}\n")
+
+    parser.error = error
+    return parser
 
 
 def register(subparsers) -> None:
@@ -124,6 +184,7 @@ def register(subparsers) -> None:
         "(section V plant, Stribeck friction, position ripple, encoder, voltage limit). "
         "Serves one host at a time and keeps running when a host disconnects.",
     )
+    _one_line_errors(p)
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument(
         "--listen",
@@ -134,30 +195,57 @@ def register(subparsers) -> None:
     where.add_argument(
         "--pty", action="store_true", help="create a pseudo-terminal and print its device path"
     )
-    p.add_argument("--watchdog-ms", type=int, default=50, help="watchdog time [ms] (default 50)")
-    p.add_argument("--rate-hz", type=float, default=100.0, help="sampling rate [Hz] (default 100)")
-    p.add_argument("--scenario", default="exp-1", help="plant preset (default exp-1)")
+    p.add_argument(
+        "--watchdog-ms",
+        type=_arg(checks.watchdog_ms),
+        default=50,
+        help="default watchdog time [ms], 20..10000 and at least two periods (default 50)",
+    )
+    p.add_argument(
+        "--rate-hz", type=_arg(checks.rate_hz), default=100.0, help="sampling rate, 1..1000 Hz"
+    )
+    p.add_argument(
+        "--seq-start",
+        type=_arg(checks.seq_start),
+        default=0,
+        help="seq of the first sample of each connection, 0..4294967295 (try the wrap)",
+    )
+    p.add_argument(
+        "--scenario", type=_arg(checks.scenario), default="exp-1", help="plant preset (exp-1)"
+    )
     p.set_defaults(func=cmd_emulate)
 
     p = subparsers.add_parser(
         "run",
         help="run a scenario's controller on a (real or emulated) turntable",
         description="The discrete controller of scenario NAME in real time, paced by the "
-        "device's telemetry; every sample is logged. Exit codes: 0 done, 3 link lost, "
-        "4 watchdog tripped, 5 device error, 130 interrupted.",
+        "device's telemetry; every sample is logged. Exit codes: 0 done, 2 bad argument, "
+        "3 link lost, 4 watchdog tripped, 5 device error, 130 interrupted.",
     )
-    p.add_argument("name", help="scenario, e.g. exp-1")
-    p.add_argument("--law", help="proposed, sigma, gradient, emod, finite-time, or pid")
+    _one_line_errors(p)
+    p.add_argument("name", type=_arg(checks.scenario), help="scenario, e.g. exp-1")
+    p.add_argument("--law", type=_arg(checks.law), help=f"one of {', '.join(LAWS)}")
     p.add_argument(
-        "--device", required=True, help="pyserial URL: /dev/ttyUSB0, socket://HOST:PORT, a pty path"
+        "--device",
+        required=True,
+        type=_arg(checks.device_url),
+        help="pyserial URL: /dev/ttyUSB0, socket://HOST:PORT, a pty path",
     )
-    p.add_argument("--duration", type=float, help="seconds (default: the scenario's t_final)")
-    p.add_argument("--log", help="CSV log, one row a sample (flushed as it goes)")
+    p.add_argument(
+        "--duration", type=_arg(checks.duration), help="seconds (default: the scenario's t_final)"
+    )
+    p.add_argument(
+        "--log", type=_arg(checks.log_path), help="CSV log, one row a sample (flushed as it goes)"
+    )
     p.add_argument("--json", help="write the loop statistics to this JSON file")
-    p.add_argument("--watchdog-ms", type=int, help="arm the device with this watchdog [ms]")
+    p.add_argument(
+        "--watchdog-ms",
+        type=_arg(checks.watchdog_ms),
+        help="arm the device with this watchdog, 20..10000 ms (default: the device's)",
+    )
     p.add_argument(
         "--link-timeout",
-        type=float,
+        type=_arg(checks.link_timeout),
         help="seconds without telemetry before giving up (default 20 periods)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -173,7 +261,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``emulate`` or ``run``; returns the exit code."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # a bad argument (exit 2, one line) or --help (exit 0)
+        return int(exc.code or 0)
     try:
         return int(args.func(args) or 0)
     except ScenarioError as exc:

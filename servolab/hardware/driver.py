@@ -20,6 +20,7 @@ import serial
 from servolab import discrete
 from servolab.hardware import protocol as pr
 from servolab.hardware.errors import DeviceError, LinkLost, WatchdogTripped
+from servolab.hardware.gaps import fill_gap
 
 #: Default link timeout in sampling periods ("a few periods"; see ``docs/lab.md``).
 LINK_TIMEOUT_PERIODS = 20
@@ -49,7 +50,7 @@ class Sample:
     Attributes
     ----------
     seq : int
-        The device's sample number (unwrapped).
+        The device's sample number, unwrapped (``seq mod 2^32`` is the wire value).
     t : float
         Device time [s] since the first sample this driver received (unwrapped).
     q : float
@@ -59,7 +60,8 @@ class Sample:
     u_applied : float
         The voltage the device applies from this sample on [V].
     cmd_seq : int or None
-        The sample the applied command answered (None: no command is applied).
+        The sample the applied command answered, unwrapped like ``seq`` (None: the
+        ``COMMAND`` flag is clear, no command is applied).
     flags : int
         Status flags (``protocol.FLAG_*``).
     count : int
@@ -68,6 +70,8 @@ class Sample:
         ``time.perf_counter()`` on the host when the frame was read.
     device_errors : dict
         The device's counts of bad frames it received: ``cobs``, ``crc``, ``type``.
+    t_us : int
+        ``t`` in microseconds, exact (differences of it are the device's own).
     """
 
     seq: int
@@ -80,6 +84,7 @@ class Sample:
     count: int
     received: float
     device_errors: dict[str, int]
+    t_us: int = 0
 
     @property
     def armed(self) -> bool:
@@ -95,6 +100,15 @@ class Sample:
     def saturated(self) -> bool:
         """The applied command was clamped to the device's limit."""
         return bool(self.flags & pr.FLAG_SATURATED)
+
+    @property
+    def arm_rejected(self) -> bool:
+        """The device did not accept the last ARM."""
+        return bool(self.flags & pr.FLAG_ARM_REJECTED)
+
+
+def _is_tm(msg: pr.Message) -> bool:
+    return isinstance(msg, pr.Telemetry)
 
 
 class Rig:
@@ -114,6 +128,9 @@ class Rig:
         How long to wait for the device's INFO on connect [s].
     diff_gain : float
         L of the speed differentiator [rad/s^2].
+    port : object, optional
+        An already made pyserial-like port to use instead of opening ``url`` (e.g.
+        :class:`servolab.hardware.emulator.VirtualPort`).
 
     Examples
     --------
@@ -132,8 +149,10 @@ class Rig:
         link_timeout: float | None = None,
         hello_timeout: float = 2.0,
         diff_gain: float = discrete.DEFAULT_DIFF_GAIN,
+        port=None,
     ):
         self.url = url
+        self._given_port = port
         self.baudrate = baudrate
         self.hello_timeout = float(hello_timeout)
         self.diff_gain = float(diff_gain)
@@ -143,7 +162,8 @@ class Rig:
         self.reader = pr.FrameReader(pr.DEVICE_TO_HOST)
         self._armed = False
         self._arm_acked = False
-        self._queue: list[pr.Telemetry] = []
+        self._watchdog_ms: int | None = None
+        self._queue: list[tuple[pr.Telemetry, float]] = []
         self._reset_counters()
 
     def _reset_counters(self) -> None:
@@ -155,7 +175,7 @@ class Rig:
         self._last_full: int | None = None
         self._last_q = 0.0
         self._last_time_us: int | None = None
-        self._t = 0.0
+        self._t_us = 0  # device time since the first sample, unwrapped [us]
         self._last_rx = time.perf_counter()
         self._last_sample: Sample | None = None
         self._diff: discrete.Differentiator | None = None
@@ -166,7 +186,7 @@ class Rig:
         if self._port is not None:
             return self
         try:
-            port = serial.serial_for_url(
+            port = self._given_port or serial.serial_for_url(
                 self.url, baudrate=self.baudrate, timeout=0, write_timeout=0.5
             )
         except (serial.SerialException, OSError, ValueError) as exc:
@@ -184,12 +204,14 @@ class Rig:
         """(Re)start the session: HELLO, wait for INFO, check the version.
 
         The device answers disarmed (and the emulator homes its table); the sample
-        counters and the speed differentiator start afresh.
+        counters, the bad-frame counters and the speed differentiator start afresh.
+        Telemetry and bad frames from before the INFO are not counted.
         """
         port = self._port
         if port is None:
             raise DeviceError(f"{self.url!r} is not open: call open() or use `with Rig(...)`")
         self._armed = False
+        self._watchdog_ms = None
         try:
             port.reset_input_buffer()
         except (serial.SerialException, OSError):
@@ -197,6 +219,7 @@ class Rig:
         self.reader.resync()
         self._reset_counters()
         self._queue.clear()
+        self.info = None
         deadline = time.perf_counter() + self.hello_timeout
         next_hello = 0.0
         while True:
@@ -218,20 +241,30 @@ class Rig:
                     f"{self.url!r} closed the connection during the handshake (is another "
                     f"host connected to it?): {exc}"
                 ) from exc
-            for msg in msgs:
+            for i, msg in enumerate(msgs):
                 if isinstance(msg, pr.Info):
-                    if msg.version != pr.PROTOCOL_VERSION:
-                        raise DeviceError(
-                            f"{self.url!r} speaks protocol version {msg.version}; this host "
-                            f"speaks {pr.PROTOCOL_VERSION}"
-                        )
-                    self.info = msg
-                    self._diff = discrete.Differentiator(self.period, self.diff_gain)
-                    self._diff.update(0.0)  # compile (or load) it now, then start afresh
-                    self._diff.reset()
-                    self._queue.clear()  # telemetry from before the handshake
-                    self._last_rx = time.perf_counter()
+                    self._accept_info(msg)
+                    self._queue = [(m, self._last_rx) for m in msgs[i + 1 :] if _is_tm(m)]
                     return
+
+    def _accept_info(self, msg: pr.Info) -> None:
+        if msg.version != pr.PROTOCOL_VERSION:
+            raise DeviceError(
+                f"{self.url!r}: device speaks protocol {msg.version}, this host speaks "
+                f"{pr.PROTOCOL_VERSION} (update the device's firmware or use a servolab "
+                "of its version)"
+            )
+        if not 1000 <= msg.period_us <= 1_000_000 or msg.counts_per_rev < 1:
+            raise DeviceError(
+                f"{self.url!r} reports period_us={msg.period_us}, counts_per_rev="
+                f"{msg.counts_per_rev}; protocol 2 allows 1000..1000000 us and >= 1 count"
+            )
+        self.info = msg
+        self._diff = discrete.Differentiator(self.period, self.diff_gain)
+        self._diff.update(0.0)  # compile (or load) it now, then start afresh
+        self._diff.reset()
+        self.reader.errors = dict.fromkeys(self.reader.errors, 0)  # counted from here
+        self._last_rx = time.perf_counter()
 
     def close(self) -> None:
         """Close the port (no safe stop: see :meth:`stop`)."""
@@ -277,8 +310,14 @@ class Rig:
 
     @property
     def watchdog_ms(self) -> int:
-        """The device's watchdog time [ms] (as reported at connect or set by :meth:`arm`)."""
-        return self._need_info().watchdog_ms
+        """The watchdog time in force [ms]: set by :meth:`arm`, else the device's default."""
+        info = self._need_info()
+        return self._watchdog_ms or info.watchdog_ms
+
+    @property
+    def watchdog_range(self) -> tuple[int, int]:
+        """Smallest and largest watchdog time [ms] an ARM may set on this device."""
+        return pr.watchdog_range(self._need_info().period_us)
 
     @property
     def link_timeout(self) -> float:
@@ -305,8 +344,12 @@ class Rig:
         except (serial.SerialException, OSError) as exc:
             raise LinkLost(f"link lost: cannot write to {self.url}: {exc}") from exc
 
-    def _receive(self, timeout: float) -> list[pr.Message]:
-        """Wait up to ``timeout`` for bytes; return the messages they complete."""
+    def _receive(self, timeout: float, drain: bool = False) -> list[pr.Message]:
+        """Wait up to ``timeout`` for bytes; return the messages they complete.
+
+        ``drain``: also read everything else already waiting (the newest sample is then
+        among the messages).
+        """
         port = self._port
         if port is None:
             raise LinkLost(f"link lost: {self.url} is closed")
@@ -322,6 +365,8 @@ class Rig:
                 else:
                     select.select([fd], [], [], timeout)
                 data = port.read(4096)
+            while drain and data and getattr(port, "in_waiting", 0):
+                data += port.read(65536)
         except (serial.SerialException, OSError) as exc:
             raise LinkLost(
                 f"link lost: the device at {self.url} closed the connection ({exc})"
@@ -330,36 +375,92 @@ class Rig:
             return []
         return self.reader.feed(data)
 
-    def _sample(self, m: pr.Telemetry, received: float) -> Sample:
+    def _sample(self, m: pr.Telemetry, received: float) -> Sample | None:
+        """The sample of a TELEMETRY, unwrapped; None for a duplicate or an older one."""
         if self._last_seq is None:
             seq = m.seq
         else:
-            step = (m.seq - self._last_seq) & 0xFFFFFFFF
-            if step > 0x7FFFFFFF:  # older than the last one: a duplicate, ignore its order
-                step = 0
+            step = pr.seq_diff(m.seq, self._last_seq)
+            if step <= 0:  # a duplicate or older than the last one: not a new sample
+                return None
             seq = self._seq_full + step
-            self.missed += max(0, step - 1)
+            self.missed += step - 1
         if self._last_time_us is not None:
-            self._t += ((m.time_us - self._last_time_us) & 0xFFFFFFFF) * 1e-6
+            self._t_us += (m.time_us - self._last_time_us) % pr.SEQ_MOD
         self._last_seq, self._seq_full, self._last_time_us = m.seq, seq, m.time_us
         q = m.count * self.rad_per_count
-        gap = seq - self._last_full if self._last_full is not None else 1
-        for j in range(1, min(gap, 1000)):  # missed samples: interpolate for the differentiator
-            self._diff.update(self._last_q + (q - self._last_q) * j / gap)
+        if self._last_full is not None:  # missed samples: fill in for the differentiator
+            for (qj,) in fill_gap((self._last_q,), (q,), seq - self._last_full):
+                self._diff.update(qj)
         self._last_full, self._last_q = seq, q
         qdot = self._diff.update(q)
+        has_cmd = bool(m.flags & pr.FLAG_COMMAND)
         return Sample(
             seq=seq,
-            t=self._t,
+            t=self._t_us * 1e-6,
+            t_us=self._t_us,
             q=q,
             qdot=qdot,
             u_applied=m.applied_mv / 1000.0,
-            cmd_seq=None if m.cmd_seq == pr.NO_COMMAND else m.cmd_seq,
+            cmd_seq=seq - (m.seq - m.cmd_seq) % pr.SEQ_MOD if has_cmd else None,
             flags=m.flags,
             count=m.count,
             received=received,
             device_errors={"cobs": m.bad_cobs, "crc": m.bad_crc, "type": m.bad_type},
         )
+
+    def _wait_for_telemetry(self, drain: bool) -> None:
+        """Fill the queue with at least one TELEMETRY (all that is waiting if ``drain``)."""
+        while True:
+            left = self._last_rx + self.link_timeout - time.perf_counter()
+            msgs = self._receive(max(0.0, left), drain=drain)  # what is waiting counts, even late
+            now = time.perf_counter()
+            for msg in msgs:
+                if isinstance(msg, pr.Telemetry):
+                    self._queue.append((msg, now))
+                elif isinstance(msg, pr.Info):  # only HELLO is answered by INFO
+                    self._armed = False
+                    raise DeviceError(
+                        f"unsolicited INFO from {self.url}: the device restarted its session "
+                        "(another HELLO reached it, or it was reset) and is disarmed"
+                    )
+            if self._queue:
+                self._last_rx = now
+                return
+            if left <= 0:
+                gap = now - self._last_rx
+                self._armed = False
+                raise LinkLost(
+                    f"link lost: no telemetry from {self.url} for {gap * 1e3:.0f} ms (the "
+                    f"device sends a sample every {self.period * 1e3:g} ms; link timeout "
+                    f"{self.link_timeout * 1e3:.0f} ms)"
+                )
+
+    def read_all(self) -> list[Sample]:
+        """Every new sample waiting, in order (blocks until there is one).
+
+        Reads everything the link holds, so the last sample is the newest the device
+        sent. Duplicates and older samples are dropped.
+
+        Raises
+        ------
+        LinkLost
+            No telemetry for :attr:`link_timeout`, or the link closed.
+        WatchdogTripped
+            The device reports its watchdog tripped while this host had it armed.
+        DeviceError
+            The device is no longer armed (reset, or another host), or sent an INFO.
+        """
+        self._need_info()
+        samples: list[Sample] = []
+        while not samples:
+            if not self._queue:
+                self._wait_for_telemetry(drain=True)
+            queued, self._queue = self._queue, []
+            samples = [s for s in (self._sample(m, rx) for m, rx in queued) if s is not None]
+        self.samples += len(samples)
+        self._check(samples[-1])
+        return samples
 
     def read(self, latest: bool = True) -> Sample:
         """The next telemetry sample (blocks until it arrives).
@@ -368,7 +469,8 @@ class Rig:
         ----------
         latest : bool
             If several samples are waiting, return the newest (the older ones still
-            feed the differentiator and are counted in ``skipped``).
+            feed the differentiator and are counted in ``skipped``); False: the oldest
+            not yet returned.
 
         Raises
         ------
@@ -376,30 +478,26 @@ class Rig:
             No telemetry for :attr:`link_timeout`, or the link closed.
         WatchdogTripped
             The device reports its watchdog tripped while this host had it armed.
+        DeviceError
+            The device is no longer armed (reset, or another host), or sent an INFO.
         """
         self._need_info()
-        while not self._queue:
-            left = self._last_rx + self.link_timeout - time.perf_counter()
-            for msg in self._receive(max(0.0, left)):  # what is waiting counts, even late
-                if isinstance(msg, pr.Telemetry):
-                    self._queue.append(msg)
-            if self._queue:
-                self._last_rx = time.perf_counter()
-            elif left <= 0:
-                gap = time.perf_counter() - self._last_rx
-                self._armed = False
-                raise LinkLost(
-                    f"link lost: no telemetry from {self.url} for {gap * 1e3:.0f} ms (the "
-                    f"device sends a sample every {self.period * 1e3:g} ms; link timeout "
-                    f"{self.link_timeout * 1e3:.0f} ms)"
-                )
-        received = self._last_rx
-        msgs = self._queue[:] if latest else self._queue[:1]
-        del self._queue[: len(msgs)]
-        samples = [self._sample(m, received) for m in msgs]
-        self.samples += len(samples)
-        self.skipped += len(samples) - 1
-        s = samples[-1]
+        if latest:
+            samples = self.read_all()
+            self.skipped += len(samples) - 1
+            return samples[-1]
+        while True:
+            if not self._queue:
+                self._wait_for_telemetry(drain=False)
+            m, rx = self._queue.pop(0)
+            s = self._sample(m, rx)
+            if s is not None:
+                self.samples += 1
+                self._check(s)
+                return s
+
+    def _check(self, s: Sample) -> None:
+        """Remember ``s`` as the last sample; raise on a trip or a lost arm."""
         self._last_sample = s
         if self._armed and s.tripped:
             self._armed = False
@@ -413,7 +511,6 @@ class Rig:
             raise DeviceError(f"the device at {self.url} is no longer armed (was it reset?)")
         if s.armed:
             self._arm_acked = True
-        return s
 
     @property
     def last(self) -> Sample | None:
@@ -435,23 +532,35 @@ class Rig:
         mv = max(-info.u_limit_mv, min(info.u_limit_mv, mv))
         if seq is None:
             seq = self._last_sample.seq if self._last_sample is not None else 0
-        self._send(pr.Command(seq & 0xFFFFFFFF, mv).frame())
+        self._send(pr.Command(seq % pr.SEQ_MOD, mv).frame())
         return mv / 1000.0
 
-    def arm(self, watchdog_ms: int | None = None, timeout: float | None = None) -> None:
+    def check_watchdog(self, watchdog_ms: int | None) -> int:
+        """The ARM field for ``watchdog_ms`` (None: 0, the device's default); raises
+        ``ValueError`` naming the allowed range (``docs/protocol.md`` section 13)."""
+        if watchdog_ms is None:
+            return 0
+        lo, hi = self.watchdog_range
+        if isinstance(watchdog_ms, bool) or not isinstance(watchdog_ms, int):
+            raise ValueError(f"watchdog_ms={watchdog_ms!r} must be an integer in {lo}..{hi} ms")
+        if not lo <= watchdog_ms <= hi:
+            raise ValueError(
+                f"watchdog_ms={watchdog_ms} must be in {lo}..{hi} ms on this device "
+                f"(at least 20 ms and two periods of {self.period * 1e3:g} ms)"
+            )
+        return watchdog_ms
+
+    def arm(self, watchdog_ms: int | None = None, timeout: float | None = None) -> Sample:
         """Enable the output (clears a trip) and wait until the telemetry shows it armed.
 
-        ``watchdog_ms`` sets the device's watchdog (default: keep its own).
+        ``watchdog_ms`` sets the device's watchdog (default: the device's default, INFO's
+        ``watchdog_ms``). ARM is resent after every sample that shows neither ``ARMED``
+        nor ``ARM_REJECTED``, for at most ``timeout`` (default max(0.5 s, 20 periods)).
+        Returns the newest armed sample: everything older was read and dropped, so the
+        first command answers a fresh sample.
         """
-        info = self._need_info()
-        wd = 0 if watchdog_ms is None else int(watchdog_ms)
-        if not 0 <= wd <= 0xFFFF:
-            raise ValueError(f"watchdog_ms={watchdog_ms!r} must be in 1..65535")
+        wd = self.check_watchdog(watchdog_ms)
         self._send(pr.Arm(wd).frame())
-        if wd:
-            self.info = pr.Info(
-                info.version, info.period_us, info.counts_per_rev, info.u_limit_mv, wd, info.name
-            )
         self._armed, self._arm_acked = False, False
         deadline = time.perf_counter() + (
             timeout if timeout is not None else max(0.5, 20 * self.period)
@@ -459,8 +568,15 @@ class Rig:
         while True:
             s = self.read()
             if s.armed:
+                self._watchdog_ms = wd or None
                 self._armed = self._arm_acked = True
-                return
+                return s
+            if s.arm_rejected:
+                lo, hi = self.watchdog_range
+                raise DeviceError(
+                    f"the device at {self.url} rejected ARM with watchdog_ms={wd} "
+                    f"(0 = default, or {lo}..{hi} ms; and it needs a handshake first)"
+                )
             if time.perf_counter() > deadline:
                 raise DeviceError(f"the device at {self.url} did not arm (flags 0x{s.flags:02X})")
             # keep the arm alive if the device missed it (e.g. a corrupted frame)

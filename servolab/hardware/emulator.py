@@ -30,7 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from servolab import discrete, engine, scenarios
+from servolab.hardware import checks
 from servolab.hardware import protocol as pr
+from servolab.kernels import controllers
 from servolab.params import Scenario
 
 #: Name the emulator reports in INFO.
@@ -63,7 +65,10 @@ def _alive(sock: socket.socket) -> bool:
 
 # -- firmware ---------------------------------------------------------------------------
 class Firmware:
-    """The device side of the protocol, driven by explicit times ``now`` [s].
+    """The device side of protocol version 2, driven by explicit times ``now`` [s].
+
+    Section 6 of ``docs/protocol.md`` (what power-on, HELLO, ARM, DISARM and a trip
+    change) is :meth:`power_on`, :meth:`receive` and :meth:`tick`.
 
     Parameters
     ----------
@@ -74,9 +79,11 @@ class Firmware:
     u_limit : float
         Output voltage limit [V]; commands are clamped to it.
     watchdog_ms : int
-        Default watchdog time [ms] (an ARM may set another).
+        Default watchdog time [ms] (HELLO restores it; an ARM may set another).
     name : str
         Reported in INFO (at most 16 ASCII bytes).
+    seq_start : int
+        ``seq`` of the first tick after power-on (any u32; tests start near the wrap).
     """
 
     def __init__(
@@ -86,29 +93,38 @@ class Firmware:
         u_limit: float = 10.0,
         watchdog_ms: int = 50,
         name: str = DEVICE_NAME,
+        seq_start: int = 0,
     ):
-        if not 1 <= watchdog_ms <= 0xFFFF:
-            raise ValueError(f"watchdog_ms={watchdog_ms!r} must be in 1..65535")
+        if not (math.isfinite(period) and 1e-3 <= period <= 1.0):
+            raise ValueError(f"period={period!r} s must be in 0.001..1 (1..1000 Hz)")
         self.period = float(period)
+        self.period_us = int(round(self.period * 1e6))
+        lo, hi = pr.watchdog_range(self.period_us)
+        if not (isinstance(watchdog_ms, int) and lo <= watchdog_ms <= hi):
+            raise ValueError(
+                f"watchdog_ms={watchdog_ms!r} must be an integer in {lo}..{hi} "
+                f"(at least 20 ms and two periods of {self.period * 1e3:g} ms)"
+            )
+        if not (isinstance(seq_start, int) and 0 <= seq_start < pr.SEQ_MOD):
+            raise ValueError(f"seq_start={seq_start!r} must be an integer in 0..{pr.SEQ_MOD - 1}")
         self.counts_per_rev = int(counts_per_rev)
         self.u_limit_mv = int(round(min(u_limit, MAX_VOLTS) * 1000))
         self.default_watchdog_ms = int(watchdog_ms)
         self.name = name.encode("ascii")[:16].ljust(16, b"\x00")
+        self.seq_start = int(seq_start)
         self.on_hello = None  # called on every HELLO (the emulator homes its plant)
-        self.new_session()
+        self.power_on()
 
-    def new_session(self) -> None:
-        """Power-on state: disarmed, zero output, no handshake, counters and seq at zero."""
+    def power_on(self) -> None:
+        """Power-on state: disarmed, zero output, no handshake, counters zero,
+        ``seq`` at ``seq_start``."""
         self.reader = pr.FrameReader(pr.HOST_TO_DEVICE)
-        self.seq = 0
+        self.seq = self.seq_start
         self.handshake = False
-        self.armed = False
         self.tripped = False
-        self.saturated = False
+        self.arm_rejected = False
         self.watchdog_ms = self.default_watchdog_ms
-        self.output_mv = 0
-        self.cmd_seq = pr.NO_COMMAND
-        self.pending: tuple[int, int] | None = None
+        self._zero()
         self.last_command = -math.inf
         self.trip_time: float | None = None
 
@@ -117,48 +133,84 @@ class Firmware:
         """The output voltage applied now [V]."""
         return self.output_mv / 1000.0
 
+    @property
+    def has_command(self) -> bool:
+        """A command is being applied (``cmd_seq`` names it)."""
+        return self.cmd_seq is not None
+
     def info(self) -> pr.Info:
         """The INFO message this device sends in answer to HELLO."""
         return pr.Info(
             pr.PROTOCOL_VERSION,
-            int(round(self.period * 1e6)),
+            self.period_us,
             self.counts_per_rev,
             self.u_limit_mv,
-            self.watchdog_ms,
+            self.default_watchdog_ms,
             self.name,
         )
 
     def _zero(self) -> None:
+        """Disarmed, zero output, no command, nothing pending, not saturated."""
         self.armed = False
         self.output_mv = 0
-        self.cmd_seq = pr.NO_COMMAND
-        self.pending = None
+        self.cmd_seq: int | None = None
+        self.saturated = False
+        self.pending: tuple[int, int] | None = None
+
+    def _hello(self, msg: pr.Hello) -> bytes:
+        self._zero()
+        self.tripped = self.arm_rejected = False
+        self.watchdog_ms = self.default_watchdog_ms
+        self.handshake = msg.version == pr.PROTOCOL_VERSION
+        if self.on_hello is not None:
+            self.on_hello()
+        return self.info().frame()
+
+    def _arm(self, msg: pr.Arm, now: float) -> None:
+        lo, hi = pr.watchdog_range(self.period_us)
+        w = msg.watchdog_ms
+        if not self.handshake or (w != 0 and not lo <= w <= hi):
+            self.arm_rejected = True
+            return
+        self._zero()
+        self.watchdog_ms = w or self.default_watchdog_ms
+        self.armed, self.tripped, self.arm_rejected, self.trip_time = True, False, False, None
+        self.last_command = now
+
+    def _messages(self, data: bytes):
+        """The valid messages of ``data``, one frame at a time (so that the counters a
+        HELLO resets count exactly the frames after it)."""
+        parts = data.split(b"\x00")
+        for i, part in enumerate(parts):
+            yield from self.reader.feed(part if i == len(parts) - 1 else part + b"\x00")
 
     def receive(self, data: bytes, now: float) -> list[bytes]:
         """Bytes from the host at time ``now``; returns frames to send back at once (INFO)."""
         replies = []
-        for msg in self.reader.feed(data):
+        for msg in self._messages(data):
             if isinstance(msg, pr.Hello):
-                self._zero()
-                self.tripped = False
-                self.handshake = msg.version == pr.PROTOCOL_VERSION
-                replies.append(self.info().frame())
-                if self.on_hello is not None:
-                    self.on_hello()
+                replies.append(self._hello(msg))
+                self.reader.errors = dict.fromkeys(self.reader.errors, 0)  # counted per session
             elif isinstance(msg, pr.Arm):
-                if self.handshake:
-                    if msg.watchdog_ms:
-                        self.watchdog_ms = msg.watchdog_ms
-                    self.armed, self.tripped, self.trip_time = True, False, None
-                    self.pending = None
-                    self.last_command = now
+                self._arm(msg, now)
             elif isinstance(msg, pr.Command):
                 if self.armed:
                     self.pending = (msg.seq, msg.millivolts)
                     self.last_command = now
             elif isinstance(msg, pr.Disarm):
-                self._zero()
+                self._zero()  # a trip stays visible
         return replies
+
+    def flags(self) -> int:
+        """The TELEMETRY flags of the present state."""
+        return (
+            (pr.FLAG_ARMED if self.armed else 0)
+            | (pr.FLAG_WATCHDOG_TRIPPED if self.tripped else 0)
+            | (pr.FLAG_SATURATED if self.saturated else 0)
+            | (pr.FLAG_HANDSHAKE if self.handshake else 0)
+            | (pr.FLAG_COMMAND if self.cmd_seq is not None else 0)
+            | (pr.FLAG_ARM_REJECTED if self.arm_rejected else 0)
+        )
 
     def tick(self, now: float, count: int, watchdog_now: float | None = None) -> bytes:
         """Sample at time ``now``: watchdog, apply the latest command, TELEMETRY frame.
@@ -174,28 +226,23 @@ class Firmware:
         if self.armed and self.pending is not None:
             seq, mv = self.pending
             self.pending = None
-            self.saturated = abs(mv) > self.u_limit_mv
-            self.output_mv = max(-self.u_limit_mv, min(self.u_limit_mv, mv))
+            limit = self.u_limit_mv
+            self.output_mv = int(controllers.saturate(float(mv), float(limit)))
+            self.saturated = self.output_mv != mv
             self.cmd_seq = seq
-        flags = (
-            (pr.FLAG_ARMED if self.armed else 0)
-            | (pr.FLAG_WATCHDOG_TRIPPED if self.tripped else 0)
-            | (pr.FLAG_SATURATED if self.saturated and self.armed else 0)
-            | (pr.FLAG_HANDSHAKE if self.handshake else 0)
-        )
         e = self.reader.errors
         frame = pr.Telemetry(
             self.seq,
-            int(round(now * 1e6)) & 0xFFFFFFFF,
+            int(round(now * 1e6)) % pr.SEQ_MOD,
             int(count),
             self.output_mv,
-            self.cmd_seq,
-            flags,
+            0 if self.cmd_seq is None else self.cmd_seq,
+            self.flags(),
             e["cobs"] & 0xFFFF,
             e["crc"] & 0xFFFF,
             e["type"] & 0xFFFF,
         ).frame()
-        self.seq = (self.seq + 1) & 0xFFFFFFFF
+        self.seq = (self.seq + 1) % pr.SEQ_MOD
         return frame
 
 
@@ -223,8 +270,9 @@ class EmulatedPlant:
         n = 3 if scenario.has_armature else 2
         self._work = [np.empty(n) for _ in range(5)]
         self.x = np.zeros(n)
-        self.step(0.0, 1e-3)  # compile (or load) the kernel now, not in the first tick
+        self.step(0.0, 1e-3)  # compile (or load) the kernels now, not in the first tick
         self.reset()
+        self.count()
 
     def reset(self) -> None:
         """Home the table: back to the scenario's initial state."""
@@ -232,12 +280,12 @@ class EmulatedPlant:
         self.x[0], self.x[1] = self.scenario.q0, self.scenario.qdot0
 
     def count(self) -> int:
-        """The encoder count now (nearest count)."""
-        return int(math.floor(self.x[0] / self.resolution + 0.5))
+        """The encoder count now (nearest count, :func:`servolab.discrete.encoder_position`)."""
+        return round(discrete.encoder_position(float(self.x[0]), self.resolution) / self.resolution)
 
     def step(self, volts: float, period: float) -> None:
         """Integrate over ``period`` with ``volts`` held (the plant sees at most u_limit)."""
-        u = max(-self.scenario.u_limit, min(self.scenario.u_limit, volts))
+        u = controllers.saturate(float(volts), float(self.scenario.u_limit))
         discrete.zoh_plant_step(
             self.x, u, period, self.substeps, self._pp, self._fcode, self._fp, *self._work
         )
@@ -278,19 +326,23 @@ class Emulator:
         Fault injection (tests).
     record : bool
         Keep every TELEMETRY sent in ``sent`` (tests).
+    seq_start : int
+        ``seq`` of the first sample of each power-on (each TCP connection); near 2^32
+        to try a host on the wrap.
 
     Notes
     -----
-    A TCP connection is one session: the firmware starts afresh (disarmed, seq 0) and the
-    plant is homed. A second host that connects while one is served is disconnected at
-    once. Over a pty there is one session. Every HELLO homes the plant (the emulated table
-    goes back to the scenario's initial state, as if the rig had been homed). If the
-    process is descheduled (a busy desktop, or a virtual machine paused by its host), it
-    catches up without outrunning the host: each overdue sample is sent as soon as the
-    host has answered the previous one (or after ``CATCH_UP_GATE`` periods), each with its
-    own device time, so the device-clocked sequence of samples and commands is what a real
-    device would have seen. Beyond ``MAX_CATCH_UP`` samples behind, samples are skipped.
-    The stall is not counted against the watchdog.
+    A TCP connection is a power-on: the firmware starts afresh (disarmed, ``seq`` at
+    ``seq_start``) and the plant is homed. A second host that connects while one is
+    served is disconnected at once. Over a pty there is one session. Every HELLO homes
+    the plant (the emulated table goes back to the scenario's initial state, as if the
+    rig had been homed). If the process is descheduled (a busy desktop, or a virtual
+    machine paused by its host), it catches up without outrunning the host: each overdue
+    sample is sent as soon as the host has answered the previous one (or after
+    ``CATCH_UP_GATE`` periods), each with its own device time, so the device-clocked
+    sequence of samples and commands is what a real device would have seen. Beyond
+    ``MAX_CATCH_UP`` samples behind, samples are skipped. The stall is not counted
+    against the watchdog.
     """
 
     def __init__(
@@ -301,15 +353,19 @@ class Emulator:
         substeps: int = 10,
         faults: Faults | None = None,
         record: bool = False,
+        seq_start: int = 0,
     ):
         sc = scenarios.get(scenario) if isinstance(scenario, str) else scenario
-        if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 10000.0):
-            raise ValueError(f"rate_hz={rate_hz!r} must be in 1..10000")
+        rate_hz = checks.rate_hz(rate_hz)
         self.scenario = sc
         self.period = 1.0 / rate_hz
+        self.firmware = Firmware(
+            self.period, 1, sc.u_limit, watchdog_ms, seq_start=seq_start
+        )  # checks the arguments before the plant compiles
         self.plant = EmulatedPlant(sc, substeps)
-        self.firmware = Firmware(self.period, self.plant.counts_per_rev, sc.u_limit, watchdog_ms)
+        self.firmware.counts_per_rev = self.plant.counts_per_rev
         self.firmware.on_hello = self._on_hello
+        self._hold = True
         self.faults = faults or Faults()
         self._rng = random.Random(self.faults.seed)
         self.record = record
@@ -317,6 +373,9 @@ class Emulator:
         self.lateness: deque[float] = deque(maxlen=100_000)  # tick run time - schedule [s]
         self.injected = {"corrupt": 0, "truncate": 0, "garbage": 0}
         self.sessions = 0
+        #: How the last host left the device (``armed``, ``tripped``, ``output_mv`` when
+        #: its connection closed): a safe stop leaves it disarmed, untripped, at 0 mV.
+        self.session_end: dict | None = None
         self.rejected = 0
         self.stalls = 0
         self._stalled_for = 0.0  # this session's stalls in all [s]
@@ -410,7 +469,21 @@ class Emulator:
         )
 
     def _on_hello(self) -> None:
-        self.plant.reset()  # every session starts from the scenario's initial state
+        self.plant.reset()  # every session starts from the scenario's initial state ...
+        self._hold = True  # ... and stays there until armed (see _step_plant)
+
+    def _step_plant(self) -> None:
+        """One period of the plant with the device's output held.
+
+        After a HELLO the table is held at the scenario's initial state until the device
+        is first armed (a brake, as it were): with the load torque it would otherwise
+        creep by an amount that depends on how long the host took to arm, and every
+        run would start differently.
+        """
+        if self.firmware.armed:
+            self._hold = False
+        if not self._hold:
+            self.plant.step(self.firmware.output, self.period)
 
     def _close(self) -> None:
         if self._listener is not None:
@@ -449,7 +522,7 @@ class Emulator:
 
     def _tick(self, now: float, t0: float) -> bytes:
         frame = self.firmware.tick(now, self.plant.count(), self._watchdog_clock(t0))
-        self.plant.step(self.firmware.output, self.period)
+        self._step_plant()
         return frame
 
     def _watchdog_clock(self, t0: float) -> float:
@@ -535,7 +608,7 @@ class Emulator:
         if n <= 0:
             return next_tick
         for _ in range(n):  # the physics goes on; these samples are lost
-            self.plant.step(self.firmware.output, self.period)
+            self._step_plant()
         self.firmware.seq = (self.firmware.seq + n) & 0xFFFFFFFF
         return next_tick + n * self.period
 
@@ -566,8 +639,8 @@ class Emulator:
                     conn.setblocking(False)
                     conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
                     client = conn
-                    self.firmware.new_session()
-                    self.plant.reset()
+                    self.firmware.power_on()
+                    self._on_hello()  # homed and held
                     self.sessions += 1
                     t0 = next_tick = time.perf_counter()
                     self._stalled_for = 0.0
@@ -586,8 +659,14 @@ class Emulator:
 
     def _drop(self, client: socket.socket) -> None:
         client.close()
-        self.firmware.new_session()  # disarmed, zero output
+        self._end_session()
         return None
+
+    def _end_session(self) -> None:
+        """The host is gone: note how it left the device, then power off (disarmed)."""
+        fw = self.firmware
+        self.session_end = {"armed": fw.armed, "tripped": fw.tripped, "output_mv": fw.output_mv}
+        fw.power_on()
 
     def _send(self, client: socket.socket | None, data: bytes) -> socket.socket | None:
         if client is None:
@@ -598,7 +677,7 @@ class Emulator:
             pass
         except OSError:
             client.close()
-            self.firmware.new_session()
+            self._end_session()
             return None
         return client
 
@@ -632,3 +711,101 @@ class Emulator:
         except OSError as exc:  # nobody reading: the bytes are lost, as on a UART
             if exc.errno not in (errno.EAGAIN, errno.EIO):
                 raise
+
+
+# -- faster than real time ------------------------------------------------------------
+class VirtualPort:
+    """The emulated device behind a pyserial-like port, stepped in device time in-process.
+
+    No thread and no socket: a :meth:`read` that finds nothing waiting runs the next tick
+    of the emulator's firmware and plant (as :class:`Emulator` does in real time), and a
+    :meth:`write` reaches the firmware at the device time of the latest tick, so every
+    command is on time. The samples are those of the real-time emulator for the same
+    scenario and faults when no command there is late. Device time runs at most
+    ``speedup`` times faster than wall time (``math.inf``: as fast as the host goes).
+
+    Parameters
+    ----------
+    emulator : Emulator
+        Its firmware, plant and faults are used (it must not be serving).
+    speedup : float
+        Device seconds per wall second, at most (>= 1, or ``math.inf``).
+    """
+
+    def __init__(self, emulator: Emulator, speedup: float = math.inf):
+        check_speedup(speedup)
+        self.emulator = emulator
+        self.speedup = float(speedup)
+        self.url = f"virtual://{emulator.scenario.name}?speedup={speedup:g}"
+        self.is_open = True
+        self._rx = bytearray()
+        self._k = 0  # ticks since power-on
+        self._now = 0.0  # device time of the latest tick [s]
+        self._wall0: float | None = None
+        emulator.firmware.power_on()
+        emulator._on_hello()  # homed and held
+        emulator.sessions = 1
+
+    @property
+    def device_time(self) -> float:
+        """Device time of the latest tick [s]."""
+        return self._now
+
+    def _tick(self) -> None:
+        emu = self.emulator
+        now = self._k * emu.period
+        if self._wall0 is None:
+            self._wall0 = time.perf_counter()
+        elif math.isfinite(self.speedup):
+            ahead = now / self.speedup - (time.perf_counter() - self._wall0)
+            if ahead > 0:
+                time.sleep(ahead)
+        frame = emu.firmware.tick(now, emu.plant.count())
+        emu._step_plant()
+        self._now = now
+        self._k += 1
+        if not emu.faults.mute:
+            self._rx += emu._outgoing(frame)
+
+    # pyserial's interface, as far as Rig uses it
+    def read(self, size: int = 1) -> bytes:
+        """Waiting bytes (the next tick's telemetry if none), at most ``size``."""
+        if not self.is_open:
+            raise OSError("virtual port is closed")
+        if not self._rx:
+            self._tick()
+        out = bytes(self._rx[:size])
+        del self._rx[:size]
+        return out
+
+    def write(self, data: bytes) -> int:
+        """Bytes to the firmware, at the device time of the latest tick."""
+        if not self.is_open:
+            raise OSError("virtual port is closed")
+        if not self.emulator.faults.deaf:
+            for reply in self.emulator.firmware.receive(bytes(data), self._now):
+                self._rx += reply
+        return len(data)
+
+    def reset_input_buffer(self) -> None:
+        """Drop what the device sent and the host did not read."""
+        self._rx.clear()
+
+    def flush(self) -> None:
+        """Nothing to flush: a write reaches the firmware at once."""
+
+    def close(self) -> None:
+        """Close: the device disarms (as the emulator does when a host disconnects)."""
+        if self.is_open:
+            self.is_open = False
+            self.emulator.firmware.power_on()
+
+
+def check_speedup(speedup: float) -> None:
+    """``speedup`` must be a number >= 1 (``math.inf``: unpaced); ``ValueError`` otherwise."""
+    ok = isinstance(speedup, (int, float)) and not isinstance(speedup, bool)
+    if not (ok and speedup >= 1 and not math.isnan(speedup)):
+        raise ValueError(
+            f"speedup={speedup!r} must be a number >= 1 (device seconds per wall second; "
+            "math.inf: as fast as possible)"
+        )

@@ -17,25 +17,43 @@ from typing import ClassVar
 from servolab.hardware.errors import ProtocolError
 
 #: Protocol version exchanged in HELLO / INFO.
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 #: Largest payload (type byte and body) of any message [bytes].
 MAX_PAYLOAD = 64
 #: Largest encoded frame without its delimiter: payload + CRC + one COBS overhead byte.
 MAX_ENCODED = MAX_PAYLOAD + 2 + 1
-#: ``cmd_seq`` of a TELEMETRY frame when no host command is being applied.
-NO_COMMAND = 0xFFFFFFFF
+#: Sequence numbers and device time are u32 and wrap.
+SEQ_MOD = 1 << 32
+#: Watchdog times an ARM may set [ms] (0: the device's default); also at least two periods.
+WATCHDOG_MIN_MS = 20
+WATCHDOG_MAX_MS = 10000
 
 # status flags of TELEMETRY
 FLAG_ARMED = 0x01
 FLAG_WATCHDOG_TRIPPED = 0x02
 FLAG_SATURATED = 0x04
 FLAG_HANDSHAKE = 0x08
+FLAG_COMMAND = 0x10  # cmd_seq names the command being applied (version 2)
+FLAG_ARM_REJECTED = 0x20  # the last ARM was not accepted (version 2)
 FLAG_NAMES = {
     FLAG_ARMED: "armed",
     FLAG_WATCHDOG_TRIPPED: "watchdog-tripped",
     FLAG_SATURATED: "saturated",
     FLAG_HANDSHAKE: "handshake",
+    FLAG_COMMAND: "command",
+    FLAG_ARM_REJECTED: "arm-rejected",
 }
+
+
+def seq_diff(a: int, b: int) -> int:
+    """``a - b`` for wrapping u32 numbers, in -2^31..2^31-1 (``docs/protocol.md`` section 4)."""
+    d = (a - b) % SEQ_MOD
+    return d - SEQ_MOD if d >= SEQ_MOD // 2 else d
+
+
+def watchdog_range(period_us: int) -> tuple[int, int]:
+    """Smallest and largest watchdog time [ms] an ARM may set on a device of this period."""
+    return max(WATCHDOG_MIN_MS, -(-2 * int(period_us) // 1000)), WATCHDOG_MAX_MS
 
 
 # -- CRC-16/CCITT-FALSE ---------------------------------------------------------------
@@ -166,7 +184,7 @@ class Hello(Message):
 
 @dataclass(frozen=True)
 class Arm(Message):
-    """Host -> device 0x02: enable the output (clears a trip); watchdog time [ms], 0 = keep."""
+    """Host -> device 0x02: enable the output (clears a trip); watchdog [ms], 0 = default."""
 
     TYPE: ClassVar[int] = 0x02
     FORMAT: ClassVar[str] = ">H"
@@ -206,8 +224,8 @@ class Info(Message):
 
     @property
     def device_name(self) -> str:
-        """The name as text (NUL padding removed)."""
-        return self.name.rstrip(b"\x00").decode("ascii", "replace")
+        """The name as text: the bytes up to the first NUL, or all 16 (no terminator)."""
+        return self.name.split(b"\x00", 1)[0].decode("ascii", "replace")
 
 
 @dataclass(frozen=True)
@@ -220,7 +238,7 @@ class Telemetry(Message):
     time_us: int = 0
     count: int = 0
     applied_mv: int = 0
-    cmd_seq: int = NO_COMMAND
+    cmd_seq: int = 0  # valid only with FLAG_COMMAND
     flags: int = 0
     bad_cobs: int = 0
     bad_crc: int = 0

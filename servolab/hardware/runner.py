@@ -1,27 +1,32 @@
 """The real-time loop: a scenario's discrete controller on the rig, paced by its telemetry.
 
-:func:`run` is what ``servolab run`` and the notebooks call. Each telemetry sample is
-answered with a command at once; every sample is logged (and flushed) as it goes, so a
-Ctrl-C, a crash or a dead link loses nothing that happened before it. Every received
-sample is processed in order (the discrete integrators need every step); a sample that
-never arrived intact is filled in for the controller by linear interpolation between
-its neighbours (it shows as a gap in the log's ``seq``).
+:func:`run` is what ``servolab run`` and the notebooks call. It reads as the loop; its
+pieces are :class:`RunLog` (the CSV, flushed per row, so a Ctrl-C, a crash or a dead
+link loses nothing that happened before it), :class:`LoopStats` (what the run did),
+:func:`safe_stop` and :func:`servolab.hardware.gaps.fill_gap` (samples that never
+arrived). The order of a safe first run (``docs/protocol.md`` section 7.2): compile
+before connecting, arm, answer the newest armed sample first, keep the garbage
+collector out of the armed loop.
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import statistics
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from servolab import discrete, scenarios
-from servolab.experiments import controller_overrides
-from servolab.hardware.driver import Rig
-from servolab.hardware.errors import HardwareError
+from servolab.hardware import checks
+from servolab.hardware.driver import Rig, Sample
+from servolab.hardware.errors import DeviceError, HardwareError
+from servolab.hardware.gaps import fill_gap
 from servolab.params import Scenario
 
 #: Fixed leading columns of the run log (then ``theta_hat[<name>]`` per parameter).
@@ -41,7 +46,11 @@ LOG_COLUMNS = (
     "late",
     "latency_ms",
     "flags",
+    "answered",
 )
+#: Log columns that hold integers (written and read as integers; ``cmd_seq`` is empty
+#: when no command was applied, ``u`` and ``latency_ms`` when the sample was not answered).
+INT_COLUMNS = ("seq", "cmd_seq", "late", "flags", "answered")
 
 
 @dataclass
@@ -69,6 +78,32 @@ class LoopStats:
     rms_e1_last_3s: float = math.nan
     theta_hat_final: list[float] = field(default_factory=list)
     error: str | None = None
+    unanswered: int = 0
+    _errors: list[tuple[float, float]] = field(default_factory=list, repr=False)
+
+    def record(self, t: float, e1: float, latency: float | None, late: bool) -> None:
+        """One sample stepped at device time ``t``: its error, whether it was answered
+        (``latency`` None: it was stale) and whether the previous answer was late."""
+        self.samples += 1
+        self.late_commands += late
+        if latency is None:
+            self.unanswered += 1
+        else:
+            self.latencies.append(latency)
+        self._errors.append((t, e1))
+
+    def finish(self, rig: Rig, base: dict[str, int], wall_time: float) -> None:
+        """Link counters since ``base`` (the armed start), the RMS error, the wall time."""
+        self.wall_time = wall_time
+        c = {k: v - base.get(k, 0) for k, v in rig.counters().items()}
+        self.missed_samples, self.skipped_samples = c["missed"], c["skipped"]
+        self.host_bad_frames = {k[4:]: v for k, v in c.items() if k.startswith("bad_")}
+        if rig.last is not None:
+            self.device_bad_frames = dict(rig.last.device_errors)
+        if self._errors:
+            self.duration = self._errors[-1][0]
+            tail = [e for tt, e in self._errors if tt >= self.duration - 3.0 - 1e-6]
+            self.rms_e1_last_3s = math.sqrt(sum(e * e for e in tail) / len(tail))
 
     @property
     def median_latency(self) -> float:
@@ -99,6 +134,7 @@ class LoopStats:
             "late_commands": self.late_commands,
             "missed_samples": self.missed_samples,
             "skipped_samples": self.skipped_samples,
+            "unanswered_samples": self.unanswered,
             "duration_s": self.duration,
             "wall_time_s": self.wall_time,
             "median_latency_ms": self.median_latency * 1e3,
@@ -121,7 +157,7 @@ class LoopStats:
             f"servolab run: {self.scenario} law={self.law} on {self.device}",
             f"  samples {self.samples} ({self.duration:.2f} s of device time, "
             f"{self.wall_time:.2f} s wall), late commands {self.late_commands}, "
-            f"missed samples {self.missed_samples}, skipped {self.skipped_samples}",
+            f"missed samples {self.missed_samples}, stale (not answered) {self.unanswered}",
             f"  host latency (telemetry in -> command out): median "
             f"{self.median_latency * 1e3:.3f} ms, p99 {self.p99_latency * 1e3:.3f} ms, "
             f"worst {self.worst_latency * 1e3:.3f} ms",
@@ -141,11 +177,85 @@ def resolve_scenario(scenario: str | Scenario, law: str | None) -> Scenario:
     sc = scenarios.get(scenario) if isinstance(scenario, str) else scenario
     if not isinstance(sc, Scenario):
         raise TypeError(f"scenario must be a name or a Scenario, not {type(sc).__name__}")
-    return sc.replace(**controller_overrides(law)) if law else sc
+    return sc.replace(**scenarios.controller_overrides(checks.law(law))) if law else sc
 
 
-def _fmt(v: float) -> str:
+def _fmt(v: float | int | None) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, int):
+        return str(v)
     return f"{v:.9g}"
+
+
+class RunLog:
+    """The CSV log of a run: a header, then one row a sample, flushed per row.
+
+    Parameters
+    ----------
+    path : path
+        The file (checked by :func:`servolab.hardware.checks.log_path`).
+    param_names : list of str
+        Names of the estimates (``theta_hat[<name>]`` columns).
+    """
+
+    def __init__(self, path: str | Path, param_names: list[str]):
+        self.path = Path(path)
+        self._fh = open(self.path, "w", buffering=1, encoding="ascii")  # noqa: SIM115
+        self._fh.write(",".join(LOG_COLUMNS + tuple(f"theta_hat[{n}]" for n in param_names)))
+        self._fh.write("\n")
+        self._fh.flush()
+
+    def write(self, row: tuple, theta_hat) -> None:
+        """One sample: ``row`` in ``LOG_COLUMNS`` order (ints for ``INT_COLUMNS``)."""
+        self._fh.write(",".join(map(_fmt, row)) + "," + ",".join(map(_fmt, theta_hat)) + "\n")
+        self._fh.flush()
+
+    def close(self) -> None:
+        """Close the file (safe to call twice)."""
+        self._fh.close()
+
+
+def safe_stop(rig: Rig, own: bool) -> None:
+    """Zero command and DISARM; close the link if this run opened it. Never raises."""
+    if own:
+        rig.stop()
+    elif rig.is_open:
+        try:
+            rig.write(0.0)
+            rig.disarm()
+        except HardwareError:
+            pass
+
+
+@contextlib.contextmanager
+def no_gc_pauses() -> Iterator[None]:
+    """Keep the cyclic garbage collector out of the armed loop.
+
+    Collects once, moves every surviving object to the permanent generation
+    (``gc.freeze``) and disables automatic collection; restores both on exit. A gen-2
+    collection of a process holding the compiled kernels was seen taking 333 ms (issue
+    13), more than six periods; the loop itself makes no reference cycles.
+    """
+    was_enabled = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()
+
+
+def check_period(rig: Rig, ctl: discrete.DiscreteController, sc: Scenario) -> None:
+    """The device must sample at the period the controller was built for."""
+    if abs(rig.period - ctl.period) > 0.5e-6:
+        raise DeviceError(
+            f"device samples every {rig.period * 1e3:g} ms; scenario {sc.name} is built for "
+            f"{ctl.period * 1e3:g} ms (its gains and discretisation are for that period)"
+        )
 
 
 def run(
@@ -166,13 +276,14 @@ def run(
     ----------
     scenario : str or Scenario
         E.g. ``"exp-1"``; its gains, law and Theta_hat(0) (the reference starts at the
-        first sample, the position is measured from where the table is then).
+        first armed sample, the position is measured from where the table is then).
     law : str or None
-        ``"proposed"``, ``"sigma"``, ... or ``"pid"`` (the PID controller); None keeps
-        the scenario's.
+        One of ``commands.LAWS`` (``"proposed"``, ``"sigma"``, ... or ``"pid"``, the PID
+        controller); None keeps the scenario's.
     device : str or Rig
         A pyserial URL (opened and closed here) or an open :class:`Rig` (e.g. from
-        :func:`servolab.hardware.setup`; left open, at zero output and disarmed).
+        :func:`servolab.hardware.setup`, real time or faster; left open, at zero output
+        and disarmed).
     duration : float, optional
         Seconds of device time (default the scenario's ``t_final``).
     log : path, optional
@@ -180,7 +291,7 @@ def run(
     progress : bool
         A line on stderr every second.
     watchdog_ms : int, optional
-        Watchdog time to arm the device with (default: the device's).
+        Watchdog time to arm the device with, 20..10000 ms (default: the device's).
     link_timeout : float, optional
         Seconds without telemetry before :class:`LinkLost` (URL devices only).
     diff_gain : float
@@ -192,136 +303,112 @@ def run(
 
     Raises
     ------
+    ValueError
+        A bad argument (one line naming it), before anything connects.
     LinkLost, WatchdogTripped, DeviceError
         After the safe stop and with the log closed; the exception's ``stats`` attribute
         holds the :class:`LoopStats` up to the fault.
     """
     sc = resolve_scenario(scenario, law)
-    duration = sc.t_final if duration is None else float(duration)
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration={duration!r} must be a finite number of seconds > 0")
+    duration = checks.duration(sc.t_final if duration is None else duration)
+    watchdog_ms = None if watchdog_ms is None else checks.watchdog_ms(watchdog_ms)
+    link_timeout = None if link_timeout is None else checks.link_timeout(link_timeout)
+    log = checks.log_path(log)
     own = isinstance(device, str)
+    if own:
+        checks.device_url(device)
+    elif not isinstance(device, Rig):
+        raise TypeError(f"device must be a URL or a Rig, not {type(device).__name__}")
+    ctl = discrete.DiscreteController(sc)
+    ctl.warm_up()  # compile (or load) before connecting: nothing waits on the JIT
     rig = Rig(device, link_timeout=link_timeout, diff_gain=diff_gain) if own else device
     law_name = "pid" if sc.controller_name == "pid" else sc.law
     stats = LoopStats(
         scenario=sc.name, law=law_name, device=rig.url, log=None if log is None else str(log)
     )
-    names = sc.param_names
+    out = RunLog(log, sc.param_names) if log is not None else None
     base: dict[str, int] = {}
-    fh = None
     wall0 = time.perf_counter()
-    errors: list[tuple[float, float]] = []  # (t, e1)
     try:
-        if log is not None:
-            fh = open(log, "w", buffering=1, encoding="ascii")  # noqa: SIM115 - closed below
-            fh.write(",".join(LOG_COLUMNS + tuple(f"theta_hat[{n}]" for n in names)) + "\n")
-            fh.flush()
         if own:
             rig.open()
         else:
             rig.handshake()  # a fresh session (the emulator homes its table)
-        ctl = discrete.DiscreteController(sc, rig.period)
-        ctl.warm_up()  # the JIT must not eat the first samples
-        p_ulim = rig.u_limit
-        rig.arm(watchdog_ms)
-        base = rig.counters()  # the statistics are of the armed run
-        first = rig.read(latest=False)
-        t0, q_zero = first.t, first.q
-        prev = (first.seq - 1, 0.0, 0.0, first.qdot, first.u_applied)
-        answered: int | None = None
-        next_progress = 1.0
-        smp = first
-        while True:
-            t = smp.t - t0
-            if t > duration + 0.5 * rig.period:
-                break
-            q = smp.q - q_zero
-            gap = smp.seq - prev[0]
-            for j in range(1, min(gap, 1000)):  # samples that never arrived: fill in
-                f = j / gap
-                ctl.step(
-                    prev[1] + f * (t - prev[1]),
-                    prev[2] + f * (q - prev[2]),
-                    prev[3] + f * (smp.qdot - prev[3]),
-                    prev[4],
-                )
-            prev = (smp.seq, t, q, smp.qdot, smp.u_applied)
+        check_period(rig, ctl, sc)
+        with no_gc_pauses():
+            first = rig.arm(watchdog_ms)  # the newest armed sample: nothing stale
+            base = rig.counters()  # the statistics are of the armed run
+            _loop(rig, ctl, first, duration, stats, out, progress)
+        stats.theta_hat_final = ctl.theta_hat.tolist()
+    except (HardwareError, KeyboardInterrupt) as exc:
+        stats.error = "interrupted (Ctrl-C)" if isinstance(exc, KeyboardInterrupt) else str(exc)
+        exc.stats = stats
+        raise
+    finally:
+        safe_stop(rig, own)
+        if out is not None:
+            out.close()
+        stats.finish(rig, base, time.perf_counter() - wall0)
+    return stats
+
+
+def _loop(
+    rig: Rig,
+    ctl: discrete.DiscreteController,
+    first: Sample,
+    duration: float,
+    stats: LoopStats,
+    out: RunLog | None,
+    progress: bool,
+) -> None:
+    """Answer every newest sample at once; step the controller through every sample."""
+    t0_us, q_zero = first.t_us, first.q
+    end = duration + 0.5 * rig.period
+    prev: tuple | None = None  # (seq, t, q, qdot, u_applied) of the last sample stepped
+    next_progress = 1.0
+    batch = [first]
+    while True:
+        for i, smp in enumerate(batch):
+            t, q = (smp.t_us - t0_us) * 1e-6, smp.q - q_zero  # exact device time
+            if t > end:
+                return
+            if prev is not None:  # samples that never arrived: fill in for the integrators
+                for tj, qj, qdj in fill_gap(prev[1:4], (t, q, smp.qdot), smp.seq - prev[0]):
+                    ctl.step(tj, qj, qdj, prev[4])
             u = ctl.step(t, q, smp.qdot, smp.u_applied)
-            u_sent = rig.write(u, smp.seq)
-            latency = time.perf_counter() - smp.received
-            late = answered is not None and smp.cmd_seq != answered
-            answered = smp.seq
-            stats.samples += 1
-            stats.late_commands += late
-            stats.latencies.append(latency)
+            newest = i == len(batch) - 1  # an older one is stale: never answered
+            u_sent = rig.write(u, smp.seq) if newest else None
+            latency = time.perf_counter() - smp.received if newest else None
+            late = prev is not None and smp.cmd_seq != prev[0]
+            prev = (smp.seq, t, q, smp.qdot, smp.u_applied)
             sig = ctl.last()
             e1 = q - sig["q_ref"]
-            errors.append((t, e1))
-            if fh is not None:
-                row = (
-                    t,
-                    smp.seq,
-                    smp.t,
-                    q,
-                    smp.qdot,
-                    sig["q_ref"],
-                    e1,
-                    sig["e2"],
-                    sig["s"],
-                    u_sent,
-                    smp.u_applied,
-                    -1 if smp.cmd_seq is None else smp.cmd_seq,
-                    int(late),
-                    latency * 1e3,
-                    smp.flags,
-                )
-                fh.write(",".join(map(_fmt, row)) + "," + ",".join(map(_fmt, ctl.theta_hat)) + "\n")
-                fh.flush()
+            stats.record(t, e1, latency, late)
+            if out is not None:
+                out.write(
+                    (t, smp.seq, smp.t, q, smp.qdot, sig["q_ref"], e1, sig["e2"], sig["s"],
+                     u_sent, smp.u_applied, smp.cmd_seq, int(late),
+                     None if latency is None else latency * 1e3, smp.flags, int(newest)),
+                    ctl.theta_hat,
+                )  # fmt: skip
             if progress and t >= next_progress:
                 print(
-                    f"  t = {t:5.1f} s  e1 = {e1:+.4f} rad  u = {u_sent:+.3f} V "
-                    f"(limit {p_ulim:g} V)",
+                    f"  t = {t:5.1f} s  e1 = {e1:+.4f} rad  u = {u:+.3f} V "
+                    f"(limit {rig.u_limit:g} V)",
                     file=sys.stderr,
                     flush=True,
                 )
                 next_progress += 1.0
-            smp = rig.read(latest=False)
-        stats.theta_hat_final = ctl.theta_hat.tolist()
-    except HardwareError as exc:
-        stats.error = str(exc)
-        exc.stats = stats
-        raise
-    except KeyboardInterrupt as exc:
-        stats.error = "interrupted (Ctrl-C)"
-        exc.stats = stats
-        raise
-    finally:
-        if own:
-            rig.stop()
-        elif rig.is_open:
-            try:
-                rig.write(0.0)
-                rig.disarm()
-            except HardwareError:
-                pass
-        if fh is not None:
-            fh.close()
-        stats.wall_time = time.perf_counter() - wall0
-        c = rig.counters()
-        c = {k: v - base.get(k, 0) for k, v in c.items()}
-        stats.missed_samples, stats.skipped_samples = c["missed"], c["skipped"]
-        stats.host_bad_frames = {k[4:]: v for k, v in c.items() if k.startswith("bad_")}
-        if rig.last is not None:
-            stats.device_bad_frames = dict(rig.last.device_errors)
-        if errors:
-            stats.duration = errors[-1][0]
-            tail = [e for tt, e in errors if tt >= errors[-1][0] - 3.0 - 1e-6]
-            stats.rms_e1_last_3s = math.sqrt(sum(e * e for e in tail) / len(tail))
-    return stats
+        batch = rig.read_all()
 
 
 def read_log(path: str | Path):
-    """A run log as a ``pandas.DataFrame`` indexed by ``t``."""
+    """A run log as a ``pandas.DataFrame`` indexed by ``t`` (integer columns as integers;
+    ``cmd_seq`` is a nullable integer, empty where no command was applied)."""
     import pandas as pd
 
-    return pd.read_csv(path, index_col="t")
+    frame = pd.read_csv(path, index_col="t", dtype={c: "Int64" for c in INT_COLUMNS})
+    for c in INT_COLUMNS:
+        if c in frame and not frame[c].isna().any():
+            frame[c] = frame[c].astype("int64")
+    return frame

@@ -1,0 +1,122 @@
+"""Arguments of ``run`` and ``emulate``, checked before anything connects.
+
+Each check returns the value it accepts or raises ``ValueError`` with one line that names
+the bad value and what is allowed; ``servolab run|emulate`` turn that into exit 2, the
+API (:func:`servolab.hardware.run`, :class:`~servolab.hardware.Emulator`) raises it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from urllib.parse import urlsplit
+
+from servolab import scenarios
+from servolab.hardware import protocol as pr
+
+#: Sampling rates the emulator runs at [Hz] (``period_us`` 1000..1000000).
+MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 1000.0
+
+
+def _number(name: str, value) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{name}={value!r} is not a number")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r} is not a number") from None
+
+
+def duration(value) -> float:
+    """Seconds of device time: a finite number > 0."""
+    x = _number("duration", value)
+    if not (math.isfinite(x) and x > 0):
+        raise ValueError(f"duration={value!r}: seconds, a finite number > 0")
+    return x
+
+
+def link_timeout(value) -> float:
+    """Seconds without telemetry before giving up: a finite number > 0."""
+    x = _number("link_timeout", value)
+    if not (math.isfinite(x) and x > 0):
+        raise ValueError(f"link_timeout={value!r}: seconds, a finite number > 0")
+    return x
+
+
+def watchdog_ms(value) -> int:
+    """An ARM's watchdog time [ms]: an integer in 20..10000 (the device may ask more:
+    at least two of its periods)."""
+    lo, hi = pr.WATCHDOG_MIN_MS, pr.WATCHDOG_MAX_MS
+    x = _number("watchdog_ms", value)
+    if not (math.isfinite(x) and x == int(x) and lo <= x <= hi):
+        raise ValueError(f"watchdog_ms={value!r}: an integer number of ms in {lo}..{hi}")
+    return int(x)
+
+
+def rate_hz(value) -> float:
+    """The emulator's sampling rate [Hz], in 1..1000."""
+    x = _number("rate_hz", value)
+    if not (math.isfinite(x) and MIN_RATE_HZ <= x <= MAX_RATE_HZ):
+        raise ValueError(f"rate_hz={value!r}: Hz, in {MIN_RATE_HZ:g}..{MAX_RATE_HZ:g}")
+    return x
+
+
+def seq_start(value) -> int:
+    """The emulator's first ``seq``: an integer in 0..2^32-1."""
+    x = _number("seq_start", value)
+    if not (math.isfinite(x) and x == int(x) and 0 <= x < pr.SEQ_MOD):
+        raise ValueError(f"seq_start={value!r}: an integer in 0..{pr.SEQ_MOD - 1}")
+    return int(x)
+
+
+def law(value: str | None) -> str | None:
+    """A law name (``commands.LAWS``: the adaptive laws and ``pid``), or None."""
+    from servolab.hardware.commands import LAWS  # the one list
+
+    if value is not None and value not in LAWS:
+        raise ValueError(f"law={value!r}: one of {', '.join(LAWS)}")
+    return value
+
+
+def scenario(value: str) -> str:
+    """A preset scenario name."""
+    if value not in scenarios.names():
+        raise ValueError(f"scenario {value!r}: one of {', '.join(scenarios.names())}")
+    return value
+
+
+def log_path(value) -> Path | None:
+    """A CSV file to write: its directory exists and it is not a directory itself."""
+    if value is None:
+        return None
+    path = Path(value)
+    if path.is_dir():
+        raise ValueError(f"log {str(value)!r} is a directory; give a file name, e.g. run.csv")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise ValueError(f"log {str(value)!r}: directory {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ValueError(f"log {str(value)!r}: not writable")
+    return path
+
+
+def device_url(value: str) -> str:
+    """A pyserial URL; ``socket://HOST:PORT`` needs a host and a port in 1..65535."""
+    if not isinstance(value, str) or not value:
+        raise ValueError(
+            f"device {value!r}: a pyserial URL, e.g. /dev/ttyUSB0 or socket://HOST:PORT"
+        )
+    if value.startswith("socket://"):
+        try:
+            parts = urlsplit(value)
+            port = parts.port
+        except ValueError:
+            port = None
+            parts = None
+        if parts is None or not parts.hostname or port is None or not 1 <= port <= 65535:
+            raise ValueError(
+                f"device {value!r}: socket:// needs a host and a port in 1..65535, "
+                "e.g. socket://127.0.0.1:5555"
+            )
+    return value
