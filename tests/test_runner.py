@@ -20,8 +20,18 @@ import numpy as np
 import pytest
 from hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
-from servolab.hardware import Emulator, LinkLost, Rig, WatchdogTripped, commands, read_log, run
-from servolab.hardware.runner import LOG_COLUMNS
+from servolab.discrete import DiscreteController
+from servolab.hardware import (
+    DeviceError,
+    Emulator,
+    LinkLost,
+    Rig,
+    WatchdogTripped,
+    commands,
+    read_log,
+    run,
+)
+from servolab.hardware.runner import LOG_COLUMNS, resolve_scenario
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
@@ -90,6 +100,8 @@ def test_exp1_proposed_tracks_better_than_pid_on_the_emulator(tmp_path):
     on a busy CI machine would trip the defaults (both have their own tests)."""
     emus = [_emulator() for _ in range(2)]
     results, errors = {}, []
+    for law in ("proposed", "pid"):  # compile here, not in one thread while the other runs
+        DiscreteController(resolve_scenario("exp-1", law)).warm_up()
 
     def one(law, url):
         try:
@@ -369,3 +381,15 @@ def test_loop_stats_report(tmp_path):
     s = stats.summary()
     assert s["samples"] == 31 and s["median_latency_ms"] > 0 and len(s["theta_hat_final"]) == 5
     assert stats.worst_latency >= stats.p99_latency >= stats.median_latency > 0
+
+
+def test_a_device_period_the_scenario_was_not_built_for(capsys):
+    """exp-1's controller is built for 10 ms: a 20 ms device is refused before arming
+    (it used to run silently at 20 ms)."""
+    with Emulator(rate_hz=50.0) as emu:
+        with pytest.raises(DeviceError, match="device samples every 20 ms; scenario exp-1 is "):
+            run("exp-1", "pid", emu.url, 1.0)
+        assert not emu.firmware.armed and emu.firmware.reader.frames >= 1  # no ARM came
+        code = commands.main(["run", "exp-1", "--device", emu.url, "--quiet"])
+    assert code == commands.EXIT_DEVICE
+    assert "built for 10 ms" in capsys.readouterr().err

@@ -79,12 +79,17 @@ class LoopStats:
     theta_hat_final: list[float] = field(default_factory=list)
     error: str | None = None
     unanswered: int = 0
+    received_at: list[float] = field(default_factory=list, repr=False)
     _errors: list[tuple[float, float]] = field(default_factory=list, repr=False)
 
-    def record(self, t: float, e1: float, latency: float | None, late: bool) -> None:
+    def record(
+        self, t: float, e1: float, latency: float | None, late: bool, received: float
+    ) -> None:
         """One sample stepped at device time ``t``: its error, whether it was answered
-        (``latency`` None: it was stale) and whether the previous answer was late."""
+        (``latency`` None: it was stale), whether the previous answer was late, and when
+        the host read it (``time.perf_counter()``; ``received_at``, one per log row)."""
         self.samples += 1
+        self.received_at.append(received)
         self.late_commands += late
         if latency is None:
             self.unanswered += 1
@@ -383,7 +388,7 @@ def _loop(
             prev = (smp.seq, t, q, smp.qdot, smp.u_applied)
             sig = ctl.last()
             e1 = q - sig["q_ref"]
-            stats.record(t, e1, latency, late)
+            stats.record(t, e1, latency, late, smp.received)
             if out is not None:
                 out.write(
                     (t, smp.seq, smp.t, q, smp.qdot, sig["q_ref"], e1, sig["e2"], sig["s"],
