@@ -196,9 +196,11 @@ def test_device_stops_talking(tmp_path):
     log = tmp_path / "mute.csv"
     muted_at = []
 
-    def mute_a_second_after_arming(emu):
+    def mute_a_second_after_arming(emu):  # 100 samples of device time
         _wait_armed(emu)
-        time.sleep(1.0)
+        armed_at = emu.firmware.seq
+        while emu.firmware.seq - armed_at < 100:
+            time.sleep(0.001)
         emu.faults.mute = True
         muted_at.append(time.perf_counter())
 
@@ -211,7 +213,7 @@ def test_device_stops_talking(tmp_path):
         timer.join()
     stats = info.value.stats
     assert stats.error.startswith("link lost") and stats.samples == _rows(log)
-    assert 90 <= stats.samples <= 101
+    assert 95 <= stats.samples <= 105
     assert muted < 0.2 + 0.3 + MARGIN  # link timeout 20 periods, pyserial close 0.3 s
 
 
@@ -389,7 +391,7 @@ def test_a_device_period_the_scenario_was_not_built_for(capsys):
     with Emulator(rate_hz=50.0) as emu:
         with pytest.raises(DeviceError, match="device samples every 20 ms; scenario exp-1 is "):
             run("exp-1", "pid", emu.url, 1.0)
-        assert not emu.firmware.armed and emu.firmware.reader.frames >= 1  # no ARM came
+        assert emu.firmware.arms == 0 and emu.sessions == 1  # no ARM was accepted
         code = commands.main(["run", "exp-1", "--device", emu.url, "--quiet"])
     assert code == commands.EXIT_DEVICE
     assert "built for 10 ms" in capsys.readouterr().err

@@ -21,6 +21,7 @@ from servolab import discrete
 from servolab.hardware import protocol as pr
 from servolab.hardware.errors import DeviceError, LinkLost, WatchdogTripped
 from servolab.hardware.gaps import fill_gap
+from servolab.kernels import controllers
 
 #: Default link timeout in sampling periods ("a few periods"; see ``docs/lab.md``).
 LINK_TIMEOUT_PERIODS = 20
@@ -529,8 +530,7 @@ class Rig:
         v = float(volts)
         if not math.isfinite(v):
             raise ValueError(f"command {volts!r} V is not a finite number")
-        mv = int(round(max(-self.u_limit, min(self.u_limit, v)) * 1000.0))
-        mv = max(-info.u_limit_mv, min(info.u_limit_mv, mv))
+        mv = int(round(controllers.saturate(v * 1000.0, float(info.u_limit_mv))))
         if seq is None:
             seq = self._last_sample.seq if self._last_sample is not None else 0
         self._send(pr.Command(seq % pr.SEQ_MOD, mv).frame())

@@ -113,6 +113,7 @@ class Firmware:
         self.name = name.encode("ascii")[:16].ljust(16, b"\x00")
         self.seq_start = int(seq_start)
         self.on_hello = None  # called on every HELLO (the emulator homes its plant)
+        self.arms = 0  # ARMs accepted since this object was made (tests)
         self.power_on()
 
     def power_on(self) -> None:
@@ -176,6 +177,7 @@ class Firmware:
         self.watchdog_ms = w or self.default_watchdog_ms
         self.armed, self.tripped, self.arm_rejected, self.trip_time = True, False, False, None
         self.last_command = now
+        self.arms += 1
 
     def _messages(self, data: bytes):
         """The valid messages of ``data``, one frame at a time (so that the counters a
