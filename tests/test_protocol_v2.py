@@ -269,3 +269,41 @@ def test_on_a_trip_the_host_raises_and_does_not_rearm():
         assert not rig.armed and rig._port.emulator.firmware.tripped
         rig.read()
         assert rig._port.emulator.firmware.tripped  # nobody re-armed it
+
+
+def test_the_host_resends_arm_after_a_sample_that_shows_neither_armed_nor_rejected():
+    emu = Emulator()
+    port = VirtualPort(emu)
+    real_write, dropped = port.write, []
+
+    def lossy(data: bytes) -> int:  # the link loses the first ARM
+        if data.startswith(pr.Arm(0).frame()[:2]) and not dropped:
+            dropped.append(data)
+            return len(data)
+        return real_write(data)
+
+    port.write = lossy
+    with Rig("virtual", port=port).open() as rig:
+        s = rig.arm()
+        assert dropped and s.armed and emu.firmware.arms == 1
+        assert not emu.firmware.arm_rejected
+
+
+def test_the_host_does_not_count_bad_frames_from_before_the_info():
+    emu = Emulator()
+    port = VirtualPort(emu)
+    real_write = port.write
+
+    def noisy(data: bytes) -> int:  # garbage on the line between HELLO and INFO
+        n = real_write(data)
+        if pr.Hello().frame() in data:
+            port._rx[:0] = b"\xff\x13\x37\x00" + pr.encode_frame(b"\x42\x00")
+        return n
+
+    port.write = noisy
+    with Rig("virtual", port=port).open() as rig:
+        assert rig.reader.frames >= 1  # the INFO came after the garbage
+        assert rig.counters()["bad_cobs"] == rig.counters()["bad_type"] == 0
+        port._rx += b"\xff\x13\x37\x00"  # after the INFO: counted
+        rig.read()
+        assert rig.counters()["bad_cobs"] == 1

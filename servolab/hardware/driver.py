@@ -186,7 +186,9 @@ class Rig:
         """Open the port, handshake (HELLO -> INFO, version check); returns ``self``."""
         if self._port is not None:
             return self
-        discrete.Differentiator(0.01, self.diff_gain).update(0.0)  # compile before connecting
+        # compile (or load: 10-20 ms each) the kernels of read and write before connecting
+        discrete.Differentiator(0.01, self.diff_gain).update(0.0)
+        controllers.saturate(0.0, 1.0)
         try:
             port = self._given_port or serial.serial_for_url(
                 self.url, baudrate=self.baudrate, timeout=0, write_timeout=0.5
