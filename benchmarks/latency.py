@@ -9,9 +9,11 @@ Targets (issue 13): median host latency below 1 ms, and every late command coinc
 with a stall of the machine measured in the same run: the count of late commands NOT so
 explained is printed, and its target is 0.
 
-A busy-loop probe runs in its own process during the whole run and notes every gap of
-more than ``STALL_MS`` in its loop (time the machine took the CPU away from a process
-that never sleeps: other processes, or a virtual machine's vCPU preempted by its host).
+A busy-loop probe per CPU (pinned to it, in the SCHED_IDLE class so that it never
+delays the host or the emulator: two ordinary busy loops made the run itself 8 times
+later) runs in its own process during the whole run and notes every gap of more than
+``STALL_MS`` in its loop: time that CPU was not available (other processes used it, or a
+virtual machine's vCPU was preempted by its host).
 A late command at sample k+1 (the answer to sample k was not applied at tick k+1) is
 *explained* when such a gap overlaps the window from two periods before the host read
 sample k to the moment it read sample k+1. For comparison the benchmark also prints how
@@ -100,9 +102,13 @@ def cpu_gaps(seconds: float = 3.0) -> np.ndarray:
 STALL_MS = 5.0
 
 
-def _probe_main(path: str, seconds: float) -> None:
-    """The busy-loop probe process: append each gap > STALL_MS as "start end" (perf_counter
-    seconds, CLOCK_MONOTONIC: the same clock as the host's) to ``path``."""
+def _probe_main(path: str, seconds: float, cpu: int) -> None:
+    """A busy-loop probe process pinned to ``cpu``: append each gap > STALL_MS as "start
+    end" (perf_counter seconds, CLOCK_MONOTONIC: the same clock as the host's) to ``path``."""
+    if cpu >= 0:
+        os.sched_setaffinity(0, {cpu})
+    if hasattr(os, "SCHED_IDLE"):  # runs only when nothing else wants the CPU: it never
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))  # delays host/emulator
     limit = STALL_MS * 1e-3
     with open(path, "w", buffering=1) as fh:
         t0 = last = time.perf_counter()
@@ -112,10 +118,16 @@ def _probe_main(path: str, seconds: float) -> None:
             last = now
 
 
-def _start_probe(seconds: float) -> tuple[subprocess.Popen, Path]:
-    path = Path(tempfile.mkdtemp(prefix="servolab-probe-")) / "gaps.txt"
-    proc = subprocess.Popen([sys.executable, __file__, "--probe", str(path), str(seconds)])
-    return proc, path
+def _start_probes(seconds: float) -> list[tuple[subprocess.Popen, Path]]:
+    """One probe per CPU this process may use (a stall of any of them is seen)."""
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [-1]
+    folder = Path(tempfile.mkdtemp(prefix="servolab-probe-"))
+    out = []
+    for cpu in cpus:
+        path = folder / f"gaps-{cpu}.txt"
+        cmd = [sys.executable, __file__, "--probe", str(path), str(seconds), str(cpu)]
+        out.append((subprocess.Popen(cmd), path))
+    return out
 
 
 def _read_gaps(path: Path) -> np.ndarray:
@@ -128,7 +140,7 @@ def _read_gaps(path: Path) -> np.ndarray:
 
 def explain_late(
     late_rows: np.ndarray, received: np.ndarray, gaps: np.ndarray, period: float
-) -> tuple[int, float]:
+) -> tuple[list[int], float]:
     """Late commands not explained by a probe gap, and the chance that a window of the
     same length at a random place of the run overlaps a gap (the baseline).
 
@@ -139,12 +151,13 @@ def explain_late(
     def overlaps(lo: float, hi: float) -> bool:
         return bool(np.any((gaps[:, 0] < hi) & (gaps[:, 1] > lo))) if gaps.size else False
 
-    unexplained = 0
+    unexplained = []
     widths = []
     for j in late_rows:
         lo, hi = received[j - 1] - 2 * period, received[j]
         widths.append(hi - lo)
-        unexplained += not overlaps(lo, hi)
+        if not overlaps(lo, hi):
+            unexplained.append(int(j))
     if received.size < 2:
         return unexplained, float("nan")
     width = float(np.median(widths)) if widths else 3 * period
@@ -204,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
                 gc_pauses.append((time.perf_counter() - started.get("t", 0.0)) * 1e3)
 
         gc.callbacks.append(_timer)
-    probe, gaps_path = _start_probe(args.duration + 120.0)
+    probes = _start_probes(args.duration + 120.0)
     emu = None
     url = args.device
     if url is None:
@@ -225,8 +238,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"stopped by: {exc}")
         wall = time.perf_counter() - t0
     finally:
-        probe.kill()
-        probe.wait()
+        for probe, _ in probes:
+            probe.kill()
+            probe.wait()
         emu_says = ""
         if emu is not None:
             emu.terminate()
@@ -266,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
             f"  of which {quick} answered within 1 ms of reading the sample: those samples "
             f"waited for the host process to run, or the answer waited for the device"
         )
-    gaps = _read_gaps(gaps_path)
+    gaps = np.concatenate([_read_gaps(path) for _, path in probes])
     received = np.asarray(stats.received_at)
     late_rows = np.flatnonzero(frame["late"].to_numpy() == 1)
     period = float(np.median(np.diff(frame.index))) if len(frame) > 1 else 0.01
@@ -276,15 +290,30 @@ def main(argv: list[str] | None = None) -> int:
     )
     g_ms = (in_run[:, 1] - in_run[:, 0]) * 1e3 if in_run.size else np.zeros(0)
     print(
-        f"busy-loop probe during the run: {g_ms.size} stalls > {STALL_MS:g} ms, longest "
-        f"{g_ms.max() if g_ms.size else 0:.1f} ms, {g_ms.sum() / 10 / max(wall, 1e-9):.1f} % "
-        f"of the time; a random window of a late command's length overlaps one "
+        f"busy-loop probes during the run ({len(probes)}, one per CPU): {g_ms.size} stalls > "
+        f"{STALL_MS:g} ms, longest {g_ms.max() if g_ms.size else 0:.1f} ms, "
+        f"{g_ms.sum() / 10 / max(wall, 1e-9) / len(probes):.1f} % of the time; a random "
+        f"window of a late command's length overlaps one "
         f"{100 * chance:.1f} % of the time"
     )
     print(
-        f"late commands not explained by a stall of the machine: {unexplained} "
+        f"late commands not explained by a stall of the machine: {len(unexplained)} "
         f"(of {late_rows.size})"
     )
+    if chance > 0.5:
+        print(
+            "  (the CPUs are busy most of the time here: a late command that meets a stall "
+            "says little; on a quiet machine any late command is unexplained and worth a look)"
+        )
+    if unexplained:  # when the host read the sample answered late, against the device clock
+        offset = received - frame.index.to_numpy()
+        base = float(np.median(offset))
+        for j in unexplained[:10]:
+            print(
+                f"  t = {frame.index[j]:.2f} s: the answered sample was read "
+                f"{(offset[j - 1] - base) * 1e3:+.1f} ms from the usual, answered in "
+                f"{frame['latency_ms'].iloc[j - 1]:.2f} ms"
+            )
     if args.gc:
         p = np.asarray(gc_pauses)
         print(
@@ -294,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
     if emu_says:
         print(f"emulator: {emu_says.splitlines()[-1]}")
     ok_median = lat.size > 0 and float(np.median(lat)) < 1.0
-    ok_late = unexplained == 0 and stats.error is None
+    ok_late = not unexplained and stats.error is None
     print(
         f"target median < 1 ms: {'met' if ok_median else 'NOT met'}; "
         f"target every late command explained by a measured stall: "
@@ -304,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 4 and sys.argv[1] == "--probe":
-        _probe_main(sys.argv[2], float(sys.argv[3]))
+    if len(sys.argv) == 5 and sys.argv[1] == "--probe":
+        _probe_main(sys.argv[2], float(sys.argv[3]), int(sys.argv[4]))
     else:
         sys.exit(main())
