@@ -239,8 +239,11 @@ def no_gc_pauses() -> Iterator[None]:
 
     Collects once, moves every surviving object to the permanent generation
     (``gc.freeze``) and disables automatic collection; restores both on exit. A gen-2
-    collection of a process holding the compiled kernels was seen taking 333 ms (issue
-    13), more than six periods; the loop itself makes no reference cycles.
+    collection of a process holding the compiled kernels took 262 ms here (224 000
+    tracked objects; 333 ms was seen at a stall, issue 13), 0.006 ms after the freeze.
+    The loop adds one tracked tuple per sample (the error history), so left on, the
+    collector would run a gen-0 pass every 7 s and, after some minutes, a gen-2 one; the
+    loop makes no reference cycles.
     """
     was_enabled = gc.isenabled()
     gc.collect()
