@@ -32,7 +32,8 @@ def test_same_samples_as_the_real_time_emulator(tmp_path):
     best = None
     for attempt in range(2):  # a second try if the first was late too early
         log = tmp_path / f"real{attempt}.csv"
-        with hardware.setup(connected=False) as rig:
+        # the emulator thread shares this process: calm watchdog and link timeout
+        with hardware.setup(connected=False, link_timeout=2.0) as rig:
             hardware.run("exp-1", "proposed", rig, 2.0, log, watchdog_ms=CALM_WATCHDOG_MS)
         b = hardware.read_log(log)
         n = _on_time_prefix(b)
