@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
+from servolab import hardware
 from servolab.discrete import DiscreteController
 from servolab.hardware import (
     DeviceError,
@@ -31,6 +32,7 @@ from servolab.hardware import (
     read_log,
     run,
 )
+from servolab.hardware.emulator import VirtualPort
 from servolab.hardware.runner import LOG_COLUMNS, resolve_scenario
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -395,3 +397,36 @@ def test_a_device_period_the_scenario_was_not_built_for(capsys):
         code = commands.main(["run", "exp-1", "--device", emu.url, "--quiet"])
     assert code == commands.EXIT_DEVICE
     assert "built for 10 ms" in capsys.readouterr().err
+
+
+class _StallsOnce(hardware.EmulatedRig):
+    """A host descheduled once for three periods: three samples wait when it reads again
+    (a faster-than-real-time rig, so it is exact)."""
+
+    def __init__(self):
+        emu = Emulator()
+        super().__init__(emu, VirtualPort(emu))
+        self.reads = 0
+
+    def read_all(self):
+        self.reads += 1
+        if self.reads == 50:
+            for _ in range(3):
+                self.virtual._tick()
+        return super().read_all()
+
+
+def test_after_a_stall_every_sample_is_stepped_and_only_the_newest_answered(tmp_path):
+    with _StallsOnce().open() as rig:
+        stats = run("exp-1", "pid", rig, 1.0, tmp_path / "stall.csv")
+    log = read_log(tmp_path / "stall.csv")
+    np.testing.assert_array_equal(np.diff(log["seq"]), 1)  # every sample stepped
+    stale = np.flatnonzero(log["answered"].to_numpy() == 0)
+    assert stale.size == 2 == stats.unanswered  # the two older of the batch of three
+    newest = stale[-1] + 1
+    assert log["u"].iloc[stale].isna().all() and log["latency_ms"].iloc[stale].isna().all()
+    assert log["cmd_seq"].iloc[newest + 1] == log["seq"].iloc[newest]  # answered in time
+    # late: the second and third of the batch (the answer before the stall was applied at
+    # the first, then held)
+    assert stats.late_commands == int(log["late"].sum()) == 2
+    assert list(log["late"].iloc[stale[0] : newest + 2]) == [0, 1, 1, 0]
