@@ -414,9 +414,15 @@ class Rig:
         )
 
     def _wait_for_telemetry(self, drain: bool) -> None:
-        """Fill the queue with at least one TELEMETRY (all that is waiting if ``drain``)."""
+        """Fill the queue with at least one TELEMETRY (all that is waiting if ``drain``).
+
+        The link timeout runs from the last telemetry or from this call, whichever is
+        later: a host that was busy between two reads (a collection, a notebook cell)
+        does not blame the link for its own absence.
+        """
+        since = max(self._last_rx, time.perf_counter())
         while True:
-            left = self._last_rx + self.link_timeout - time.perf_counter()
+            left = since + self.link_timeout - time.perf_counter()
             msgs = self._receive(max(0.0, left), drain=drain)  # what is waiting counts, even late
             now = time.perf_counter()
             for msg in msgs:

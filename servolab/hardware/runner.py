@@ -237,8 +237,9 @@ def safe_stop(rig: Rig, own: bool) -> None:
 def no_gc_pauses() -> Iterator[None]:
     """Keep the cyclic garbage collector out of the armed loop.
 
-    Collects once, moves every surviving object to the permanent generation
-    (``gc.freeze``) and disables automatic collection; restores both on exit. A gen-2
+    Moves every object to the permanent generation (``gc.freeze``; :func:`run` collects
+    once before connecting, since that collection holds the interpreter for a quarter
+    of a second) and disables automatic collection; restores both on exit. A gen-2
     collection of a process holding the compiled kernels took 262 ms here (224 000
     tracked objects; 333 ms was seen at a stall, issue 13), 0.006 ms after the freeze.
     The loop adds one tracked tuple per sample (the error history), so left on, the
@@ -246,7 +247,6 @@ def no_gc_pauses() -> Iterator[None]:
     loop makes no reference cycles.
     """
     was_enabled = gc.isenabled()
-    gc.collect()
     gc.freeze()
     gc.disable()
     try:
@@ -329,6 +329,7 @@ def run(
         raise TypeError(f"device must be a URL or a Rig, not {type(device).__name__}")
     ctl = discrete.DiscreteController(sc)
     ctl.warm_up()  # compile (or load) before connecting: nothing waits on the JIT
+    gc.collect()  # ... nor on a full collection (no_gc_pauses keeps them out after it)
     rig = Rig(device, link_timeout=link_timeout, diff_gain=diff_gain) if own else device
     law_name = "pid" if sc.controller_name == "pid" else sc.law
     stats = LoopStats(
