@@ -29,6 +29,7 @@ parts:
       - file: docs/law_comparison
       - file: docs/lab
       - file: docs/protocol
+      - file: docs/firmware
   - caption: Reference
     chapters:
       - file: api

@@ -32,13 +32,6 @@ CONTROLLERS = {
 RMS_WINDOW = 3.0
 
 
-def controller_overrides(law: str) -> dict[str, str]:
-    """Scenario overrides for a law name; ``"pid"`` selects the PID controller."""
-    if law == "pid":
-        return {"controller": "pid"}
-    return {"law": law}
-
-
 def rms_last(res: Result, window: float = RMS_WINDOW) -> float:
     """RMS of the true tracking error e1 over the last ``window`` seconds of ``res``."""
     return res.e1_rms(after=float(res.t[-1]) - window + 1e-9)

@@ -102,8 +102,3 @@ def test_bad_arguments():
         ex.simulate_sampled("exp-1")
     with pytest.raises(ValueError, match="substeps"):
         ex.simulate_sampled(sc, substeps=0)
-
-
-def test_controller_overrides():
-    assert ex.controller_overrides("pid") == {"controller": "pid"}
-    assert ex.controller_overrides("sigma") == {"law": "sigma"}

@@ -19,9 +19,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hardware_timing import CALM_WATCHDOG_MS, MARGIN
+from servolab.discrete import DiscreteController
 
-from servolab.hardware import Emulator, LinkLost, Rig, WatchdogTripped, commands, read_log, run
-from servolab.hardware.runner import LOG_COLUMNS
+from servolab import hardware
+from servolab.hardware import (
+    DeviceError,
+    Emulator,
+    LinkLost,
+    Rig,
+    WatchdogTripped,
+    commands,
+    read_log,
+    run,
+)
+from servolab.hardware.emulator import VirtualPort
+from servolab.hardware.runner import LOG_COLUMNS, resolve_scenario
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
@@ -54,11 +66,22 @@ def _rows(path: Path) -> int:
         return 0
 
 
-def _wait_rows(path: Path, n: int, timeout: float = 30.0) -> None:
+def _wait_rows(
+    path: Path, n: int, timeout: float = 30.0, proc: subprocess.Popen | None = None
+) -> None:
     t0 = time.perf_counter()
     while _rows(path) < n:
         assert time.perf_counter() - t0 < timeout, f"{path} has {_rows(path)} rows"
+        assert proc is None or proc.poll() is None, proc.communicate()
         time.sleep(0.02)
+
+
+def _wait_armed(emu: Emulator, timeout: float = 120.0) -> None:
+    """Until the host armed the emulator (it compiles before it connects)."""
+    t0 = time.perf_counter()
+    while not emu.firmware.armed:
+        assert time.perf_counter() - t0 < timeout, "never armed"
+        time.sleep(0.002)
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -79,6 +102,8 @@ def test_exp1_proposed_tracks_better_than_pid_on_the_emulator(tmp_path):
     on a busy CI machine would trip the defaults (both have their own tests)."""
     emus = [_emulator() for _ in range(2)]
     results, errors = {}, []
+    for law in ("proposed", "pid"):  # compile here, not in one thread while the other runs
+        DiscreteController(resolve_scenario("exp-1", law)).warm_up()
 
     def one(law, url):
         try:
@@ -171,17 +196,26 @@ def test_emulator_killed_mid_run_then_restarted(tmp_path):
 
 def test_device_stops_talking(tmp_path):
     log = tmp_path / "mute.csv"
+    muted_at = []
+
+    def mute_a_second_after_arming(emu):  # 100 samples of device time
+        _wait_armed(emu)
+        armed_at = emu.firmware.seq
+        while emu.firmware.seq - armed_at < 100:
+            time.sleep(0.001)
+        emu.faults.mute = True
+        muted_at.append(time.perf_counter())
+
     with Emulator() as emu:
-        timer = threading.Timer(1.0, lambda: setattr(emu.faults, "mute", True))
+        timer = threading.Thread(target=mute_a_second_after_arming, args=(emu,))
         timer.start()
-        t0 = time.perf_counter()
         with pytest.raises(LinkLost, match="no telemetry") as info:
             run("exp-1", "proposed", emu.url, 10.0, log, watchdog_ms=CALM_WATCHDOG_MS)
-        muted = time.perf_counter() - t0 - 1.0
+        muted = time.perf_counter() - muted_at[0]
         timer.join()
     stats = info.value.stats
     assert stats.error.startswith("link lost") and stats.samples == _rows(log)
-    assert 90 <= stats.samples <= 101
+    assert 95 <= stats.samples <= 105
     assert muted < 0.2 + 0.3 + MARGIN  # link timeout 20 periods, pyserial close 0.3 s
 
 
@@ -235,20 +269,27 @@ def test_ctrl_c_stops_safely_and_keeps_the_log(tmp_path):
             "--quiet",
         )
         try:
-            _wait_rows(log, 50)
+            # generous deadlines (a loaded machine; the runner compiles before it
+            # connects), but a runner that died fails at once
+            _wait_rows(log, 50, timeout=180.0, proc=runner)
             assert emu.firmware.armed
             runner.send_signal(signal.SIGINT)
-            out, err = runner.communicate(timeout=10)
+            out, err = runner.communicate(timeout=60)
         finally:
             _stop(runner)
         assert runner.returncode == commands.EXIT_INTERRUPTED, (out, err)
         assert "interrupted" in err and "samples" in out
         t0 = time.perf_counter()
-        while emu.firmware.armed or emu.firmware.output != 0.0:
-            assert time.perf_counter() - t0 < 2.0
+        while emu.session_end is None:  # the emulator notices the closed connection
+            assert time.perf_counter() - t0 < 10.0
             time.sleep(0.01)
-        assert not emu.firmware.tripped  # stopped by the host, not by the watchdog
-    assert _rows(log) >= 50
+        # how the host left the device: its safe stop (0 V, DISARM), not the watchdog,
+        # and not a connection that merely closed while armed
+        assert emu.session_end == {"armed": False, "tripped": False, "output_mv": 0}
+        assert not emu.firmware.armed and emu.firmware.output == 0.0
+    rows = list(csv.reader(open(log)))
+    assert len(rows) > 50 and rows[0][: len(LOG_COLUMNS)] == list(LOG_COLUMNS)
+    assert all(len(r) == len(rows[0]) for r in rows)  # the log is kept, every row whole
 
 
 # -- the command line -----------------------------------------------------------------
@@ -284,7 +325,7 @@ def test_register_adds_emulate_and_run():
         "pid",
         "socket://h:1",
         3.0,
-        "x.csv",
+        Path("x.csv"),
     )
     assert a.func is commands.cmd_run
     for bad in (
@@ -319,15 +360,15 @@ def test_run_exit_codes(monkeypatch, capsys):
 
 
 def test_emulate_over_a_pty_from_the_command_line(tmp_path):
-    proc = _cli("emulate", "--pty", "--rate-hz", "200", "--watchdog-ms", "80")
+    proc = _cli("emulate", "--pty", "--watchdog-ms", "80")
     try:
         line = proc.stdout.readline()
         m = re.search(r"device at (/dev/\S+)", line)
         assert m, line
         with Rig(m.group(1)) as rig:
-            assert rig.period == pytest.approx(0.005) and rig.watchdog_ms == 80
+            assert rig.period == pytest.approx(0.01) and rig.watchdog_ms == 80
             stats = run("exp-1", "proposed", rig, 0.5, tmp_path / "pty.csv")
-            assert stats.samples == 101  # 0.5 s at 200 Hz
+            assert stats.samples == 51  # 0.5 s at 100 Hz
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=10)
         assert proc.returncode == 0 and "stopped" in out
@@ -344,3 +385,48 @@ def test_loop_stats_report(tmp_path):
     s = stats.summary()
     assert s["samples"] == 31 and s["median_latency_ms"] > 0 and len(s["theta_hat_final"]) == 5
     assert stats.worst_latency >= stats.p99_latency >= stats.median_latency > 0
+
+
+def test_a_device_period_the_scenario_was_not_built_for(capsys):
+    """exp-1's controller is built for 10 ms: a 20 ms device is refused before arming
+    (it used to run silently at 20 ms)."""
+    with Emulator(rate_hz=50.0) as emu:
+        with pytest.raises(DeviceError, match="device samples every 20 ms; scenario exp-1 is "):
+            run("exp-1", "pid", emu.url, 1.0)
+        assert emu.firmware.arms == 0 and emu.sessions == 1  # no ARM was accepted
+        code = commands.main(["run", "exp-1", "--device", emu.url, "--quiet"])
+    assert code == commands.EXIT_DEVICE
+    assert "built for 10 ms" in capsys.readouterr().err
+
+
+class _StallsOnce(hardware.EmulatedRig):
+    """A host descheduled once for three periods: three samples wait when it reads again
+    (a faster-than-real-time rig, so it is exact)."""
+
+    def __init__(self):
+        emu = Emulator()
+        super().__init__(emu, VirtualPort(emu))
+        self.reads = 0
+
+    def read_all(self):
+        self.reads += 1
+        if self.reads == 50:
+            for _ in range(3):
+                self.virtual._tick()
+        return super().read_all()
+
+
+def test_after_a_stall_every_sample_is_stepped_and_only_the_newest_answered(tmp_path):
+    with _StallsOnce().open() as rig:
+        stats = run("exp-1", "pid", rig, 1.0, tmp_path / "stall.csv")
+    log = read_log(tmp_path / "stall.csv")
+    np.testing.assert_array_equal(np.diff(log["seq"]), 1)  # every sample stepped
+    stale = np.flatnonzero(log["answered"].to_numpy() == 0)
+    assert stale.size == 2 == stats.unanswered  # the two older of the batch of three
+    newest = stale[-1] + 1
+    assert log["u"].iloc[stale].isna().all() and log["latency_ms"].iloc[stale].isna().all()
+    assert log["cmd_seq"].iloc[newest + 1] == log["seq"].iloc[newest]  # answered in time
+    # late: the second and third of the batch (the answer before the stall was applied at
+    # the first, then held)
+    assert stats.late_commands == int(log["late"].sum()) == 2
+    assert list(log["late"].iloc[stale[0] : newest + 2]) == [0, 1, 1, 0]
