@@ -175,7 +175,7 @@ def test_plant_block_can_be_driven_by_a_users_own_controller():
 def test_closed_loop_accepts_a_replacement_block():
     sc = sl.scenarios.get("sim-a", t_final=0.3)
     loop = sl.blocks.closed_loop(sc, controller=sl.blocks.controller(sc.replace(k1=80.0)))
-    assert loop.syslist[4].params["cpar"][1] == 80.0
+    assert loop.syslist[4].params["k1"] == 80.0
     with pytest.raises(ValueError, match="unknown block"):
         sl.blocks.closed_loop(sc, motor=sl.blocks.plant(sc))
 
