@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hardware_timing import CALM_WATCHDOG_MS, MARGIN
-from servolab.discrete import DiscreteController
+from servolab.digital import DiscreteController
 
 from servolab import hardware
 from servolab.hardware import (

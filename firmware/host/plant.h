@@ -1,6 +1,6 @@
 /* The emulated turntable of the section VI experiments: the same equations and
  * integration as servolab.hardware.emulator.EmulatedPlant (servolab/kernels/plant.py,
- * friction.py, discrete.zoh_plant_step), in double precision, for the host build and
+ * friction.py, kernels/plant.py zoh_step), in double precision, for the host build and
  * the simavr harness. */
 #ifndef SL_PLANT_H
 #define SL_PLANT_H
