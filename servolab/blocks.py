@@ -395,17 +395,19 @@ def closed_loop(
         the loop is self-contained): any of ``q_ref``, ``qd_ref``, ``qdd_ref`` (the
         reference block then gives way: a reference signal not listed is zero, so
         ``inputs=["q_ref"]`` is a set-point input), ``Td`` (a disturbance torque [N m]
-        added to the scenario's) and ``noise`` (added to the measured position [rad]).
+        added to the scenario's) and ``noise`` (added to the measured position [rad]);
+        ``"reference"`` stands for all three reference signals.
     """
     sc = _default(sc)
     unknown = sorted(set(replacements) - set(SUBSYSTEMS))
     if unknown:
         raise ScenarioError(f"unknown block(s) {unknown}; blocks are {list(SUBSYSTEMS)}")
-    inputs = list(inputs)
+    inputs = [r for s in inputs for r in (LOOP_INPUTS[:3] if s == "reference" else [s])]
     bad = [s for s in inputs if s not in LOOP_INPUTS] or len(set(inputs)) != len(inputs)
     if bad:
         raise ScenarioError(
-            f"closed_loop inputs={inputs!r}: each at most once, from {list(LOOP_INPUTS)}"
+            f"closed_loop inputs={inputs!r}: each at most once, from {list(LOOP_INPUTS)} "
+            "('reference' for all three of the reference)"
         )
     refs = [s for s in inputs if s in LOOP_INPUTS[:3]]
     plant_inputs = ["u"] + [s for s in ("Td", "noise") if s in inputs]

@@ -146,6 +146,12 @@ def test_a_set_point_through_the_reference_input_is_tracked():
     assert r.outputs[loop.output_labels.index("q")][-1] == pytest.approx(0.2, abs=2e-3)
 
 
+def test_reference_stands_for_the_three_reference_signals():
+    loop = blocks.closed_loop(inputs=["reference", "Td", "noise"])
+    assert loop.input_labels == ["q_ref", "qd_ref", "qdd_ref", "Td", "noise"]
+    assert "reference" not in [s.name for s in loop.syslist]
+
+
 def test_loop_inputs_are_checked():
     with pytest.raises(ScenarioError, match="'torque'"):
         blocks.closed_loop(inputs=["torque"])

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hardware_timing import CALM_WATCHDOG_MS, MARGIN
-from servolab.digital import DiscreteController
 
 from servolab import hardware
+from servolab.digital import DiscreteController
 from servolab.hardware import (
     DeviceError,
     Emulator,
