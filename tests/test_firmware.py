@@ -17,7 +17,7 @@ import pytest
 from firmware_devices import DEVICE, ENV, ROOT, make, start
 from hardware_timing import CALM_WATCHDOG_MS
 
-from servolab import engine, scenarios
+from servolab import model, scenarios
 from servolab.hardware import protocol as pr
 from servolab.hardware.emulator import EmulatedPlant
 
@@ -47,8 +47,8 @@ def test_avr_build_reports_flash_and_ram_within_the_chip():
 def _plant_args(name: str) -> list[str]:
     """The command line that gives servolab-device the plant of scenario ``name``."""
     sc = scenarios.get(name)
-    pk = engine.pack(sc)
-    code = int(pk.ints[engine.I_FRICTION])
+    pk = model.pack(sc)
+    code = int(pk.ints[model.I_FRICTION])
     n_fp = {0: 3, 1: 6, 2: 5}[code]
     res = sc.encoder_resolution or 2 * np.pi / 2**20
     return [
