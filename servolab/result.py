@@ -115,8 +115,13 @@ class Result:
 
     @cached_property
     def pe_margin(self) -> np.ndarray:
-        """lambda_min(P1) at each sample, the excitation test of Lemma 2."""
-        return np.array([excitation.pe_margin(P) for P in self.P1])
+        """lambda_min(P1) at each sample, the excitation test of Lemma 2.
+
+        :func:`servolab.kernels.excitation.pe_margin` of every sample, computed as one
+        batched ``eigvalsh`` over the (n, p, p) stack (the same LAPACK routine on the
+        same symmetrised matrices, without a Python call per sample).
+        """
+        return excitation.pe_margins(self.P1)
 
     def at(self, time: float) -> int:
         """Index of the sample nearest to ``time``."""

@@ -17,3 +17,13 @@ def pe_margin(P1: np.ndarray) -> float:
     """
     S = 0.5 * (P1 + P1.T)
     return np.linalg.eigvalsh(S)[0]
+
+
+def pe_margins(P1: np.ndarray) -> np.ndarray:
+    """:func:`pe_margin` of each matrix of a (n, p, p) stack, in one batched call.
+
+    Not compiled: one ``np.linalg.eigvalsh`` on the whole stack (LAPACK per matrix, no
+    Python loop) is what a sampled run needs, and it keeps the compiled engines small.
+    """
+    S = 0.5 * (P1 + np.swapaxes(P1, -1, -2))
+    return np.linalg.eigvalsh(S)[..., 0]
