@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import TypeVar
 
 import numba
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 F = TypeVar("F", bound=Callable)
 _PACKAGE = Path(__file__).resolve().parent
@@ -74,3 +76,42 @@ def engine_function(fn: F) -> F:
     step: inlining them would multiply the compile time for no gain.
     """
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+def inlined_engine_function(fn: F) -> F:
+    """Compile an engine-level function that is inlined (numba IR) into its callers.
+
+    For the closed-loop right-hand side, which has one call site (the stage loop of the
+    RK4 step): a call of a compiled function reference-counts each array argument, and
+    the right-hand side takes about twenty of them four times a step.
+    """
+    return numba.njit(cache=True, nogil=True, inline="always")(fn)
+
+
+@intrinsic
+def borrow(typingctx, arr):
+    """A view of the array ``arr`` that does not own it (no reference count).
+
+    numba counts references to an array's memory atomically at every view, tuple
+    unpacking and call boundary: in the fast engine's loop that was about 80 % of the
+    run time (``perf``). A borrowed view has the same data, shape and strides but no
+    memory-info pointer, so reference counting is a no-op on it and on every view of
+    it. The caller must keep ``arr`` alive while the view is used: borrow only the
+    arguments of a compiled function, inside it (the caller holds them for the call).
+    """
+    if not isinstance(arr, numba.types.Array):
+        return None
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(arr)(context, builder, value=args[0])
+        out = context.make_array(arr)(context, builder)
+        out.meminfo = cgutils.get_null_value(out.meminfo.type)
+        out.parent = cgutils.get_null_value(out.parent.type)
+        out.nitems = src.nitems
+        out.itemsize = src.itemsize
+        out.data = src.data
+        out.shape = src.shape
+        out.strides = src.strides
+        return out._getvalue()
+
+    return arr(arr), codegen

@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from servolab import model as md
-from servolab._jit import engine_function, kernel
+from servolab._jit import borrow, engine_function, inlined_engine_function, kernel
 from servolab.kernels import controllers as ck
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
@@ -55,7 +55,7 @@ def loop_signals(t, t_hold, x, model, psi):
     return xd, q_meas, e1, s, u
 
 
-@engine_function
+@inlined_engine_function
 def closed_loop_rate(t, t_hold, x, dx, model, psi, H1):
     """Closed-loop derivative: controller, plant (1)-(3), filter bank (13)-(14), law.
 
@@ -191,12 +191,45 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, tol, model):
     X = np.empty((n_out, n))
     S = np.empty((n_out, 5))
     PSI = np.empty((n_out, p))
-    psi = np.empty(p)
-    work = (psi, np.empty(p), np.empty((4, n)), np.empty(n))
-    xn = np.empty(n)
-    xm = np.empty(n)
-    xa = np.empty(n)
-    x = x0.copy()
+    work = (np.empty(p), np.empty(p), np.empty((4, n)), np.empty(n))
+    bufs = np.empty((4, n))
+    bufs[0] = x0
+    j, status, t_end, i_bad, v_bad, n_redone = _march(
+        n_steps, h, every, bound, band, n_sub, tol, model, X, S, PSI, work, bufs
+    )
+    if status:
+        return X[:j], S[:j], PSI[:j], status, t_end, i_bad, v_bad, n_redone
+    return X, S, PSI, 0, t_final, -1, 0.0, n_redone
+
+
+@engine_function
+def _borrowed_model(model):
+    """``model`` with every array borrowed (:func:`servolab._jit.borrow`)."""
+    return md.Model(
+        borrow(model.ints), borrow(model.cpar), borrow(model.epar), borrow(model.pp0),
+        borrow(model.pp1), borrow(model.fp0), borrow(model.fp1), borrow(model.beta),
+        borrow(model.centers), borrow(model.widths), borrow(model.gamma),
+        borrow(model.target), borrow(model.noise),
+    )  # fmt: skip
+
+
+@engine_function
+def _march(n_steps, h, every, bound, band, n_sub, tol, model_in, X_in, S_in, PSI_in, work_in,
+           bufs_in):  # fmt: skip
+    """The loop of :func:`integrate`, on borrowed views of its arguments.
+
+    The caller owns every array (and holds it for the call): here they are borrowed
+    (:func:`servolab._jit.borrow`), so that the millions of views and calls of the loop
+    count no references. ``bufs_in`` is (4, n): the state (row 0, holding x0) and three
+    work states. Returns ``(samples stored, status, time, index, value, n_redone)``.
+    """
+    model = _borrowed_model(model_in)
+    X, S, PSI = borrow(X_in), borrow(S_in), borrow(PSI_in)
+    work = (borrow(work_in[0]), borrow(work_in[1]), borrow(work_in[2]), borrow(work_in[3]))
+    bufs = borrow(bufs_in)
+    x, xn, xm, xa = bufs[0], bufs[1], bufs[2], bufs[3]
+    psi = work[0]
+    n = x.shape[0]
     n_redone = 0
     j = 0
     for step in range(n_steps + 1):
@@ -229,7 +262,7 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, tol, model):
             v = xn[i]
             x[i] = v
             if not math.isfinite(v):
-                return X[:j], S[:j], PSI[:j], 1, t + h, i, v, n_redone
+                return j, 1, t + h, i, v, n_redone
             if abs(v) > bound:
-                return X[:j], S[:j], PSI[:j], 2, t + h, i, v, n_redone
-    return X, S, PSI, 0, t_final, -1, 0.0, n_redone
+                return j, 2, t + h, i, v, n_redone
+    return j, 0, 0.0, -1, 0.0, n_redone
