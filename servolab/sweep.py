@@ -1,8 +1,11 @@
 """``sweep``: many runs in parallel, one table row per run.
 
-Runs go to a local process pool by default, to any ``concurrent.futures.Executor``, or to
-a ``dask.distributed`` client, so a study can move to a cluster unchanged. A run that
-diverges becomes a row that says so.
+By default the runs of the compiled engines go to threads of this process, one per core:
+the engines release the GIL while they integrate (``nogil``), so the cores run scenarios
+side by side without starting and feeding worker processes (the ``blocks`` engine, which
+holds the GIL, goes to a process pool). Any ``concurrent.futures.Executor`` or a
+``dask.distributed`` client takes the same runs and gives the same rows, so a study can
+move to a cluster unchanged. A run that diverges becomes a row that says so.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ import dataclasses
 import math
 import os
 from collections.abc import Iterable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from typing import Any
 
 import numpy as np
@@ -20,6 +23,8 @@ from servolab.errors import SimulationDiverged
 from servolab.kernels.excitation import pe_margin
 from servolab.params import Scenario
 
+#: Engines whose compiled loop releases the GIL: the default executor runs them on threads.
+THREADED_ENGINES = frozenset({"fast", "sampled"})
 #: Fields never reported as "varying" (they do not describe the study).
 _QUIET_FIELDS = {"description"}
 
@@ -83,6 +88,12 @@ def _progress_bar(total: int, enabled: bool):
     return tqdm(total=total, disable=not enabled or total < 2, desc="sweep", unit="run")
 
 
+def _local_pool(engine: str, workers: int) -> Executor:
+    if engine in THREADED_ENGINES:
+        return ThreadPoolExecutor(workers, thread_name_prefix="servolab-sweep")
+    return ProcessPoolExecutor(workers)
+
+
 def sweep(
     scenarios: Iterable[Scenario],
     engine: str = "fast",
@@ -97,8 +108,9 @@ def sweep(
     scenarios : iterable of Scenario
     engine : {"fast", "blocks"}
     executor : concurrent.futures.Executor or dask.distributed.Client, optional
-        Where the runs go. Default: a ``ProcessPoolExecutor`` over the local cores
-        (``max_workers``, default ``os.cpu_count()``).
+        Where the runs go. Default: the local cores (``max_workers``, default
+        ``os.cpu_count()``): threads for the compiled engines (``THREADED_ENGINES``,
+        which release the GIL), a ``ProcessPoolExecutor`` for ``"blocks"``.
     progress : bool
         Show a progress bar (tqdm) when there is more than one run.
 
@@ -129,7 +141,7 @@ def sweep(
                 bar.update()
         else:
             own = executor is None
-            pool: Executor = executor or ProcessPoolExecutor(max_workers or os.cpu_count())
+            pool: Executor = executor or _local_pool(engine, max_workers or os.cpu_count())
             try:
                 futures = {pool.submit(run_row, sc, engine): i for i, sc in enumerate(scs)}
                 for fut in as_completed(futures):

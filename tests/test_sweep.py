@@ -6,10 +6,11 @@ import math
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import servolab as sl
-from servolab.sweep import settling_time, varying_fields
+from servolab.sweep import _local_pool, settling_time, varying_fields
 
 
 def _study():
@@ -35,20 +36,27 @@ def _check_table(table, scs):
     assert np.isnan(table.loc[3, "e1_rms"])
 
 
-def test_sweep_on_a_process_pool_of_two_workers():
+def test_default_threads_give_the_rows_of_a_process_pool():
+    """The default local path (threads over the GIL-free engine) == worker processes."""
     scs = _study()
     with ProcessPoolExecutor(2) as pool:
-        table = sl.sweep(scs, executor=pool, progress=False)
-    _check_table(table, scs)
-
-
-def test_sweep_default_pool_and_thread_executor_agree():
-    scs = _study()
+        processes = sl.sweep(scs, executor=pool, progress=False)
     default = sl.sweep(scs, progress=False)
+    _check_table(processes, scs)
+    _check_table(default, scs)
+    pd.testing.assert_frame_equal(default, processes)
+
+
+def test_default_local_executor_follows_the_engine():
+    assert isinstance(_local_pool("fast", 2), ThreadPoolExecutor)
+    assert isinstance(_local_pool("blocks", 2), ProcessPoolExecutor)  # holds the GIL
+
+
+def test_a_users_thread_executor_gives_the_same_rows():
+    scs = _study()[:2]
     with ThreadPoolExecutor(2) as pool:
         threads = sl.sweep(scs, executor=pool, progress=False)
-    _check_table(default, scs)
-    np.testing.assert_allclose(default["theta_hat[theta]"][:3], threads["theta_hat[theta]"][:3])
+    pd.testing.assert_frame_equal(threads, sl.sweep(scs, executor=None, progress=False))
 
 
 @pytest.mark.slow
