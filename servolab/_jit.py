@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -44,6 +46,46 @@ def _cache_dir() -> str:
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = _cache_dir()
+
+
+#: Rough first-compile time [s] of each engine, measured by ``benchmarks/engines.py``
+#: (2 loaded cores); the first-use message quotes it.
+COMPILE_SECONDS = {"fast": 45, "sampled": 40}
+_announced: set[str] = set()
+_announce_lock = threading.Lock()
+
+
+def in_disk_cache(fn) -> bool:
+    """Whether numba's disk cache holds compiled code of the dispatcher ``fn``."""
+    cache = getattr(fn, "_cache", None)
+    index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+    return bool(fn.signatures) or (index is not None and os.path.exists(index))
+
+
+def announce_first_use(engine: str, functions) -> bool:
+    """Say on stderr, once per process, that ``engine`` is about to be compiled.
+
+    Nothing is printed when every one of ``functions`` (the engine's compiled entry
+    points) is already in this process or in the disk cache, or when numba is
+    disabled. Returns whether the line was printed.
+    """
+    if numba.config.DISABLE_JIT:
+        return False
+    with _announce_lock:
+        if engine in _announced:
+            return False
+        _announced.add(engine)
+        if all(in_disk_cache(fn) for fn in functions):
+            return False
+        seconds = COMPILE_SECONDS.get(engine, 30)
+        print(
+            f"servolab: compiling the {engine} engine with numba (about {seconds} s on a "
+            f"2-core machine); this happens once, later runs load it from "
+            f"{numba.config.CACHE_DIR}",
+            file=sys.stderr,
+            flush=True,
+        )
+        return True
 
 
 #: Modules whose compiled functions get the kernels inlined (see :func:`kernel`).

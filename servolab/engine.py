@@ -266,3 +266,7 @@ def _march(n_steps, h, every, bound, band, n_sub, tol, model_in, X_in, S_in, PSI
             if abs(v) > bound:
                 return j, 2, t + h, i, v, n_redone
     return j, 0, 0.0, -1, 0.0, n_redone
+
+
+#: The engine's compiled entry points (:func:`servolab._jit.announce_first_use`).
+COMPILED = (integrate, _march)

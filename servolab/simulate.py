@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 
 from servolab import model as md
+from servolab._jit import announce_first_use
 from servolab.errors import ScenarioError, SimulationDiverged
 from servolab.params import Scenario
 from servolab.result import Result
@@ -41,8 +42,9 @@ def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
     if engine not in ENGINES:
         raise ScenarioError(f"engine={engine!r} is not known; choose one of {list(ENGINES)}")
     if engine == "sampled":
-        from servolab.sampled import simulate_sampled
+        from servolab.sampled import sampled_loop, simulate_sampled
 
+        announce_first_use("sampled", [sampled_loop])
         return simulate_sampled(scenario, **options)
     if options:
         raise ScenarioError(
@@ -61,6 +63,7 @@ def _raise_diverged(sc: Scenario, time: float, index: int, value: float, reason:
 def _simulate_fast(sc: Scenario) -> Result:
     from servolab import engine as fast
 
+    announce_first_use("fast", fast.COMPILED)
     every = int(round(sc.sample_dt / sc.rk4_step))
     X, S, PSI, status, t_bad, i_bad, v_bad, n_redone = fast.integrate(
         md.initial_state(sc),
