@@ -55,6 +55,7 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, Any] = {"engine": engine, "runs": [], "figures": []}
     for figure, name, laws, tracked_law, error in SECTION_V:
+        _say(progress, f"{figure}: {name}, laws {', '.join(laws)} ({engine} engine)")
         results = []
         for law in laws:
             t0 = time.perf_counter()
@@ -76,10 +77,15 @@ def reproduce(
             fig.savefig(path, dpi=120)
             plt.close(fig)
             summary["figures"].append(path.name)
+        _say(progress, f"{figure}: wrote {figure}*.png")
     if experiments:
         from servolab import experiments as exp  # section VI, sampled-data
+        from servolab._jit import announce_first_use
+        from servolab.sampled import sampled_loop
 
-        _say(progress, "section VI: sampled-data experiments exp-1..3")
+        _say(progress, "fig4-6: section VI, sampled-data experiments exp-1..3")
+        if progress:  # the sampled-data engine is compiled once, for all three
+            announce_first_use("sampled", [sampled_loop])
         summary["experiments"] = exp.reproduce_experiments(out, progress=progress)
         summary["figures"] += sorted(p.name for p in out.glob("fig[456]*.png"))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
