@@ -6,13 +6,19 @@ here is asserted (timings are noisy).
 
 Measured:
 
+0. sim-a (15 s, proposed) through ``sl.simulate`` returning its full Result including
+   ``res.pe_margin`` (lambda_min(P1) at every sample) against a C program of the same
+   fused loop (``benchmarks/c_reference/loop.c``, compiled here with ``cc -O3
+   -march=native``; skipped with a message where there is no C compiler): both
+   alternately, several repeats, medians; the ratio is the target (at most 2x).
 1. sim-a (15 s, proposed) through a plain python-control interconnect as a new user
    would write it (``input_output_response`` with its default RK45 tolerances), the
    ``blocks`` engine (RK45 at the scenario's tolerances) and the ``fast`` engine; each
    one's largest estimate error at t = 15 s against a tightly converged run (fast engine,
    step / 4).
-2. Compile time on first use (fresh numba cache) and the start of a second process with
-   the cache (import + first 15 s run).
+2. Compile time on first use (fresh numba cache), per compiled function, and the start
+   of a second process with the cache (import + first 15 s run); the median time of one
+   ``DiscreteController.step`` (the 100 Hz controller).
 3. A 200-run Monte Carlo of sim-b (noise seeds 0..199) through ``sweep`` on the local cores.
 4. Memory: peak Python allocation of a run against the bytes its Result returns, for two
    solver steps (no growth with the number of steps).
@@ -24,7 +30,10 @@ Measured:
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -37,6 +46,8 @@ import numpy as np
 
 import servolab as sl
 
+HERE = os.path.dirname(os.path.abspath(__file__))
+C_SOURCE = os.path.join(HERE, "c_reference", "loop.c")
 LAWS = ["gradient", "sigma", "emod", "proposed", "finite-time"]
 
 
@@ -52,6 +63,113 @@ def naive_interconnect(sc):
     t = np.linspace(0.0, sc.t_final, int(round(sc.t_final / sc.sample_dt)) + 1)
     resp = ct.input_output_response(sys_, t, 0.0, sl.blocks.initial_state(sc))
     return resp.outputs[-sc.n_params :, -1]
+
+
+def build_c(out_dir: str) -> str | None:
+    """Compile the C reference; None (and a message) if there is no C compiler."""
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        print("   no C compiler (cc) found: the C reference is skipped")
+        return None
+    exe = os.path.join(out_dir, "loop")
+    cmd = [cc, "-O3", "-march=native", C_SOURCE, "-o", exe, "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode:
+        print(f"   {' '.join(cmd)} failed: the C reference is skipped\n{proc.stderr}")
+        return None
+    return exe
+
+
+def run_c(exe: str, repeats: int = 3) -> tuple[float, np.ndarray]:
+    """Median seconds of one 15 s run of the C reference, and its Theta_hat(15)."""
+    out = subprocess.run([exe, str(repeats)], capture_output=True, text=True, check=True)
+    words = out.stdout.split()
+    return float(words[1]), np.array([float(w) for w in words[words.index("theta") + 1 :]])
+
+
+def versus_c(sc, repeats: int = 7) -> None:
+    """Section 0: the fast engine (full Result and pe_margin) against the C reference."""
+
+    def full_run():
+        res = sl.simulate(sc)
+        res.pe_margin  # noqa: B018 - lambda_min(P1) at every sample, computed here
+        return res
+
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = build_c(tmp)
+        if exe is None:
+            return
+        full_run()
+        t_c, t_py, ratios = [], [], []
+        for _ in range(repeats):  # alternate, so that both see the same load
+            c, theta_c = run_c(exe)
+            res, f = timed(full_run)
+            t_c.append(c)
+            t_py.append(f)
+            ratios.append(f / c)
+    print(
+        f"   C reference (cc -O3 -march=native): median {np.median(t_c):.4f} s "
+        f"(min {min(t_c):.4f})\n"
+        f"   fast engine, sl.simulate + pe_margin: median {np.median(t_py):.4f} s "
+        f"(min {min(t_py):.4f})\n"
+        f"   ratio fast/C: median {np.median(ratios):.2f}x over {repeats} alternating "
+        f"pairs (target <= 2x); |Theta_hat(15) C - fast| = "
+        f"{np.max(np.abs(theta_c - res.theta_hat[-1])):.1e}\n"
+    )
+
+
+#: Run in a fresh process on an empty cache: the first-call time of each compiled
+#: function, callees first (so that each time is that function's own compile).
+COMPILE_PROBE = """
+import json, time
+import numpy as np
+t0 = time.perf_counter()
+import servolab as sl
+from servolab import model as md, engine as fast, digital, sampled
+times = {"import servolab": time.perf_counter() - t0}
+sc = sl.scenarios.get("sim-a", t_final=0.01)
+m, x = md.pack(sc), md.initial_state(sc)
+n, p = x.size, sc.n_params
+work = (np.empty(p), np.empty(p), np.empty((4, n)), np.empty(n))
+def probe(name, fn, *args):
+    t = time.perf_counter(); fn(*args); times[name] = time.perf_counter() - t
+probe("engine.rk4_step (+ closed_loop_rate, kernels inlined)", fast.rk4_step,
+      0.0, x, 1e-4, np.empty(n), m, work)
+probe("engine.projected_step", fast.projected_step, 0.0, x, 1e-4, np.empty(n), m, work,
+      np.empty(n))
+probe("engine._borrowed_model", fast._borrowed_model, m)
+probe("engine._march", fast._march, 1, 1e-4, 1, 1e6, 0.005, 20, 1e-4, m,
+      np.empty((2, n)), np.empty((2, 5)), np.empty((2, p)), work, np.zeros((4, n)))
+probe("engine.integrate", fast.integrate, x, 0.01, 2e-4, 5, 1e6, 0.005, 20, 1e-4, m)
+t = time.perf_counter(); sl.simulate(sc); times["first simulate (fast), after the above"] = (
+    time.perf_counter() - t)
+t = time.perf_counter(); sl.simulate(sl.scenarios.get("exp-1", t_final=0.05), "sampled")
+times["sampled engine, first simulate"] = time.perf_counter() - t
+t = time.perf_counter(); digital.DiscreteController(sl.scenarios.get("exp-1")).warm_up()
+times["DiscreteController.step, first call"] = time.perf_counter() - t
+print(json.dumps(times))
+"""
+
+
+def compile_times(cache_dir: str) -> dict[str, float]:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run(
+        [sys.executable, "-c", COMPILE_PROBE], env=env, check=True, capture_output=True, text=True
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def step_median_us(n: int = 20000) -> float:
+    """Median time of one DiscreteController.step [us] (exp-1, the 100 Hz loop)."""
+    ctl = sl.digital.DiscreteController(sl.scenarios.get("exp-1"))
+    ctl.warm_up()
+    times = np.empty(n)
+    clock = time.perf_counter
+    for k in range(n):
+        t0 = clock()
+        ctl.step(k * 0.01, 0.1 * math.sin(k * 0.01), 0.1 * math.cos(k * 0.01))
+        times[k] = clock() - t0
+    return float(np.median(times) * 1e6)
 
 
 def startup(cache_dir: str) -> float:
@@ -70,21 +188,8 @@ def result_bytes(res) -> int:
     return sum(v.nbytes for v in vars(res).values() if isinstance(v, np.ndarray))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="skip the agreement table (5.)")
-    ap.add_argument("--runs", type=int, default=200, help="Monte Carlo runs (default 200)")
-    ap.add_argument("--jobs", type=int, default=1, help="processes for table 5 (default 1)")
-    ap.add_argument(
-        "--agreement", choices=["sim-a", "sim-b"], help="only table 5, for this scenario"
-    )
-    args = ap.parse_args()
-    if args.agreement:
-        agreement(args.jobs, (args.agreement,))
-        return
-    sc = sl.scenarios.get("sim-a", law="proposed")
-    print(f"servolab {sl.__version__}, python-control {ct.__version__}, {os.cpu_count()} cores\n")
-
+def blocks_vs_fast(sc) -> None:
+    """Section 1: python-control as a user writes it, the blocks engine, the fast engine."""
     print("1. sim-a, 15 s, proposed law")
     sl.simulate(sc.replace(t_final=0.01))  # compile both engines outside the timing
     sl.simulate(sc.replace(t_final=0.01), "blocks")
@@ -108,19 +213,49 @@ def main() -> None:
         print(f"   {name:44s} {secs:9.2f} {secs / t_fast:7.1f}x {np.max(np.abs(est - ref)):18.2e}")
     print(f"   ratio blocks/fast = {t_blocks / t_fast:.1f}x (target >= 50x)\n")
 
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="skip the agreement table (5.)")
+    ap.add_argument(
+        "--no-blocks", action="store_true", help="skip 1. (the blocks and python-control runs)"
+    )
+    ap.add_argument("--runs", type=int, default=200, help="Monte Carlo runs (default 200)")
+    ap.add_argument("--jobs", type=int, default=1, help="processes for table 5 (default 1)")
+    ap.add_argument(
+        "--agreement", choices=["sim-a", "sim-b"], help="only table 5, for this scenario"
+    )
+    args = ap.parse_args()
+    if args.agreement:
+        agreement(args.jobs, (args.agreement,))
+        return
+    sc = sl.scenarios.get("sim-a", law="proposed")
+    print(f"servolab {sl.__version__}, python-control {ct.__version__}, {os.cpu_count()} cores\n")
+
+    print("0. sim-a, 15 s, proposed law: fast engine vs a C reference of the same loop")
+    versus_c(sc)
+
+    if not args.no_blocks:
+        blocks_vs_fast(sc)
     print("2. compile and start-up")
     with tempfile.TemporaryDirectory() as cache:
         first = startup(cache)
         second = startup(cache)
-    print(f"   first process, empty numba cache: {first:.1f} s (compiles the kernels)")
-    print(f"   second process, with the cache:  {second:.2f} s (target < 2 s)\n")
+    with tempfile.TemporaryDirectory() as cache:
+        per_function = compile_times(cache)
+    print(f"   first process, empty numba cache: {first:.1f} s (import + compile + sim-a)")
+    print(f"   second process, with the cache:  {second:.2f} s (target < 1 s)")
+    print("   first call of each compiled function on an empty cache (callees first):")
+    for name, secs in per_function.items():
+        print(f"     {name:58s} {secs:6.2f} s")
+    print(f"   DiscreteController.step: median {step_median_us():.1f} us (was ~3 us)\n")
 
     print(f"3. Monte Carlo: {args.runs} runs of sim-b (seeds 0..{args.runs - 1}) via sweep")
     scs = [sl.scenarios.get("sim-b", seed=i) for i in range(args.runs)]
     table, t_mc = timed(sl.sweep, scs, progress=False)
     th = table["theta_hat[theta]"]
     print(
-        f"   {t_mc:.1f} s on {os.cpu_count()} cores (target < 40 s); "
+        f"   {t_mc:.1f} s on {os.cpu_count()} cores (target <= 8 s); "
         f"{int(table['diverged'].sum())} diverged; theta_hat(15) = {th.mean():.4f} "
         f"+- {th.std():.4f} (true 8)\n"
     )

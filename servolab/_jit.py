@@ -50,7 +50,7 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 #: Rough first-compile time [s] of each engine, measured by ``benchmarks/engines.py``
 #: (2 loaded cores); the first-use message quotes it.
-COMPILE_SECONDS = {"fast": 45, "sampled": 40}
+COMPILE_SECONDS = {"fast": 20, "sampled": 15}
 _announced: set[str] = set()
 _announce_lock = threading.Lock()
 
@@ -92,9 +92,19 @@ def announce_first_use(engine: str, functions) -> bool:
 INLINE_KERNELS_INTO = frozenset({"servolab.engine"})
 
 
+#: Kernels called, not inlined, even in the fast engine: the laws beyond the paper's
+#: common ones and the general (non-diagonal) gain, whose code (allocations, BLAS calls)
+#: would multiply the engine's compile time for runs that do not use them. Their array
+#: arguments are borrowed in the engine's loop, so a call costs little.
+CALLED_NOT_INLINED = frozenset({"drem_law", "composite_law", "finite_time_law", "_apply_gain"})
+
+
 def _into_the_engine(expr, caller_ir, callee_ir) -> bool:
     """numba inlining cost model: inline a kernel only into the fast engine."""
-    return caller_ir.func_id.modname in INLINE_KERNELS_INTO
+    return (
+        caller_ir.func_id.modname in INLINE_KERNELS_INTO
+        and callee_ir.func_id.func_name not in CALLED_NOT_INLINED
+    )
 
 
 def kernel(fn: F) -> F:
