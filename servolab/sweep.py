@@ -1,9 +1,9 @@
 """``sweep``: many runs in parallel, one table row per run.
 
-By default the runs of the compiled engines go to threads of this process, one per core:
-the engines release the GIL while they integrate (``nogil``), so the cores run scenarios
-side by side without starting and feeding worker processes (the ``blocks`` engine, which
-holds the GIL, goes to a process pool). Any ``concurrent.futures.Executor`` or a
+By default the runs of the fast engine go to threads of this process, one per core: its
+compiled loop releases the GIL while it integrates (``nogil``), so the cores run scenarios
+side by side without starting and feeding worker processes (other engines, whose Python
+parts hold the GIL longer, go to a process pool). Any ``concurrent.futures.Executor`` or a
 ``dask.distributed`` client takes the same runs and gives the same rows, so a study can
 move to a cluster unchanged. A run that diverges becomes a row that says so.
 """
@@ -23,8 +23,8 @@ from servolab.errors import SimulationDiverged
 from servolab.kernels.excitation import pe_margin
 from servolab.params import Scenario
 
-#: Engines whose compiled loop releases the GIL: the default executor runs them on threads.
-THREADED_ENGINES = frozenset({"fast", "sampled"})
+#: Engines whose compiled loop releases the GIL (tested): the default executor uses threads.
+THREADED_ENGINES = frozenset({"fast"})
 #: Fields never reported as "varying" (they do not describe the study).
 _QUIET_FIELDS = {"description"}
 
@@ -109,8 +109,8 @@ def sweep(
     engine : {"fast", "blocks"}
     executor : concurrent.futures.Executor or dask.distributed.Client, optional
         Where the runs go. Default: the local cores (``max_workers``, default
-        ``os.cpu_count()``): threads for the compiled engines (``THREADED_ENGINES``,
-        which release the GIL), a ``ProcessPoolExecutor`` for ``"blocks"``.
+        ``os.cpu_count()``): threads for the fast engine (``THREADED_ENGINES``, which
+        releases the GIL), a ``ProcessPoolExecutor`` otherwise.
     progress : bool
         Show a progress bar (tqdm) when there is more than one run.
 
