@@ -248,7 +248,7 @@ def main() -> None:
     print("   first call of each compiled function on an empty cache (callees first):")
     for name, secs in per_function.items():
         print(f"     {name:58s} {secs:6.2f} s")
-    print(f"   DiscreteController.step: median {step_median_us():.1f} us (was ~3 us)\n")
+    print(f"   DiscreteController.step: median {step_median_us():.1f} us (target: near 3 us)\n")
 
     print(f"3. Monte Carlo: {args.runs} runs of sim-b (seeds 0..{args.runs - 1}) via sweep")
     scs = [sl.scenarios.get("sim-b", seed=i) for i in range(args.runs)]

@@ -11,6 +11,12 @@ crawl, and the stiffest linear mode of the paper's runs (the filter pole -1/k = 
 sub-steps where it needs it (near q_dot = 0; where its embedded error estimate is above
 ``Scenario.rk4_tol``) and is split where theta_hat meets the bound of its projection:
 see :func:`integrate`. Only the output samples are stored.
+
+Speed: the right-hand side is inlined into the RK4 step with the kernels it calls (the
+heavy laws beyond the paper stay calls: :data:`servolab._jit.CALLED_NOT_INLINED`), and the
+loop (:func:`_march`) works on borrowed views of its arrays
+(:func:`servolab._jit.borrow`), so that no view or call of the loop counts references.
+``benchmarks/engines.py`` times it against a C program of the same loop.
 """
 
 from __future__ import annotations
