@@ -201,7 +201,6 @@ def main(argv: list[str] | None = None) -> int:
     import gc
 
     from servolab.digital import DiscreteController
-
     from servolab.hardware import HardwareError, read_log, run
     from servolab.hardware import runner as runner_mod
 

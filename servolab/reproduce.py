@@ -90,6 +90,7 @@ def reproduce(
         "captions": {},
     }
     for figure, name, laws, tracked_law, error in SECTION_V:
+        _say(progress, f"{figure}: {name}, laws {', '.join(laws)} ({engine} engine)")
         preset = scenarios.get(name)
         summary["scenarios"][name] = provenance.scenario_fields(preset)
         warm = provenance.warm_up(
@@ -128,10 +129,15 @@ def reproduce(
             plots.save(fig, path)
             summary["figures"].append(path.name)
             summary["captions"][path.stem] = captions[panel]
+        _say(progress, f"{figure}: wrote {figure}*.png")
     if experiments:
         from servolab import experiments as exp  # section VI, sampled-data
+        from servolab._jit import announce_first_use
+        from servolab.sampled import sampled_loop
 
-        _say(progress, "section VI: sampled-data experiments exp-1..3")
+        _say(progress, "fig4-6: section VI, sampled-data experiments exp-1..3")
+        if progress:  # the sampled-data engine is compiled once, for all three
+            announce_first_use("sampled", [sampled_loop])
         summary["experiments"] = exp.reproduce_experiments(out, progress=progress)
         for name in sorted(p.name for p in out.glob("fig[456]*.png")):
             summary["figures"].append(name)
