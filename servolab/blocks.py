@@ -13,9 +13,7 @@ units)::
 Any block can be replaced by a user's own system with the same signal names, e.g.
 ``ct.interconnect([my_controller, sl.blocks.plant(), ...], ...)``.
 
-Parameters
-----------
-A block's ``params`` are the scenario's values under their field names (the paper's
+**Parameters.** A block's ``params`` are the scenario's values under their field names (the paper's
 symbols: ``J``, ``KE``, ``KT``, ``Ra``, ``Tl``, ``Tc``, ``B``, ``beta``, ``Lambda``,
 ``k1``, ``k2``, ``k``, ``l``, ``kappa``, ``gamma``, ``theta0``, ...; :data:`PARAMS`
 lists them per block, ``book/api.md`` with units). As in python-control, a value can be
