@@ -13,9 +13,9 @@ sub-steps where it needs it (near q_dot = 0; where its embedded error estimate i
 see :func:`integrate`. Only the output samples are stored.
 
 Speed: the right-hand side is inlined into the RK4 step with the kernels it calls (the
-heavy laws beyond the paper stay calls: :data:`servolab._jit.CALLED_NOT_INLINED`), and the
-loop (:func:`_march`) works on borrowed views of its arrays
-(:func:`servolab._jit.borrow`), so that no view or call of the loop counts references.
+heavy laws beyond the paper stay calls: ``servolab._jit.CALLED_NOT_INLINED``), and the
+loop (``_march``) works on borrowed views of its arrays
+(``servolab._jit.borrow``), so that no view or call of the loop counts references.
 ``benchmarks/engines.py`` times it against a C program of the same loop.
 """
 
@@ -210,7 +210,7 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, tol, model):
 
 @engine_function
 def _borrowed_model(model):
-    """``model`` with every array borrowed (:func:`servolab._jit.borrow`)."""
+    """``model`` with every array borrowed (``servolab._jit.borrow``)."""
     return md.Model(
         borrow(model.ints), borrow(model.cpar), borrow(model.epar), borrow(model.pp0),
         borrow(model.pp1), borrow(model.fp0), borrow(model.fp1), borrow(model.beta),
@@ -225,7 +225,7 @@ def _march(n_steps, h, every, bound, band, n_sub, tol, model_in, X_in, S_in, PSI
     """The loop of :func:`integrate`, on borrowed views of its arguments.
 
     The caller owns every array (and holds it for the call): here they are borrowed
-    (:func:`servolab._jit.borrow`), so that the millions of views and calls of the loop
+    (``servolab._jit.borrow``), so that the millions of views and calls of the loop
     count no references. ``bufs_in`` is (4, n): the state (row 0, holding x0) and three
     work states. Returns ``(samples stored, status, time, index, value, n_redone)``.
     """
@@ -274,5 +274,5 @@ def _march(n_steps, h, every, bound, band, n_sub, tol, model_in, X_in, S_in, PSI
     return j, 0, 0.0, -1, 0.0, n_redone
 
 
-#: The engine's compiled entry points (:func:`servolab._jit.announce_first_use`).
+#: The engine's compiled entry points (``servolab._jit.announce_first_use``).
 COMPILED = (integrate, _march)

@@ -1,9 +1,9 @@
 """Section VI as sampled-data simulations: the turntable experiments exp-1, exp-2, exp-3.
 
-:func:`simulate_sampled` runs one scenario the way the rig runs it (continuous plant,
-zero-order hold, quantised encoder, a sample of command delay, the voltage limit, the
-speed from Levant's differentiator, the controller at 100 Hz):
-:func:`servolab.sampled.simulate_sampled`. :func:`reproduce_experiments` runs the three
+:func:`servolab.sampled.simulate_sampled` (``simulate(sc, engine="sampled")``) runs one
+scenario the way the rig runs it (continuous plant, zero-order hold, quantised encoder, a
+sample of command delay, the voltage limit, the speed from Levant's differentiator, the
+controller at 100 Hz). :func:`reproduce_experiments` runs the three
 controllers of section VI (PID, (10) with the sigma-modification (27), (10) with the
 proposed law (21)) on the three experiments and draws the analogues of Fig. 4-6.
 """

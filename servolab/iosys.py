@@ -39,7 +39,7 @@ class ServoBlock(ct.NonlinearIOSystem):
     """A ``ct.NonlinearIOSystem`` whose params are named scenario values (module docstring).
 
     Before a simulation, linearisation or evaluation python-control hands the block its
-    params (:meth:`_update_params`); the block then validates the new values through
+    params (``_update_params``); the block then validates the new values through
     :meth:`Scenario.replace <servolab.params.Scenario.replace>` and packs the scenario
     once (:func:`servolab.model.pack`) for its update and output functions.
     """

@@ -60,7 +60,7 @@ def controller_block(
     outputs ``u`` [V], ``s``, ``q_ref`` and ``theta_hat[i]``; states as
     :func:`servolab.model.controller_state_names`. Its update and output call
     :func:`servolab.digital.controller_step`. Params: those of the continuous
-    reference, estimator and controller blocks (:data:`CONTROLLER_PARAMS`).
+    reference, estimator and controller blocks (``CONTROLLER_PARAMS``).
     """
     T = digital.period_of(sc, period)
     p = sc.n_params
@@ -146,7 +146,7 @@ def sampled_plant_block(
     this sample; it reaches the plant ``sc.delay_samples`` samples later, limited to
     ``u_limit``); outputs ``q`` (encoder reading [rad]), ``q_true``, ``qdot_true``.
     Between samples the plant (1)-(3) is integrated with ``substeps`` RK4 steps. Params:
-    the continuous plant's (:data:`PLANT_PARAMS`, with ``encoder_resolution``
+    the continuous plant's (``PLANT_PARAMS``, with ``encoder_resolution``
     [rad/count]) and ``u_limit`` [V].
     """
     T = digital.period_of(sc, period)

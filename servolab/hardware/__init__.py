@@ -89,7 +89,8 @@ def setup(
         (the host's timing is tried as on the rig). A number >= 1 (``math.inf``: as fast
         as possible): the same firmware and plant are stepped in device time in this
         process, at most ``speedup`` times real time, every command on time (TCLab's
-        name); a 15 s exp-1 takes about a second. :func:`run` takes either rig.
+        name); a 15 s exp-1 takes about a second.
+        :func:`~servolab.hardware.runner.run` takes either rig.
     seq_start : int
         The emulated device's first ``seq`` (near 2^32 to try the wrap).
     **kwargs
