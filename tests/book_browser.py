@@ -33,8 +33,8 @@ CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "chrome")
 #: what the browser asks for by itself, not the page (a page without a declared icon)
 BROWSER_OWN = ("/favicon.ico",)
 
-#: what the page says after scripts ran: the text a reader sees outside code and typeset
-#: math, the math left untypeset, broken images, figures in cell outputs, error markers
+#: what the page says after scripts ran: the text a reader sees outside code (API signatures,
+#: ``.sig``, are code) and typeset math, the math left untypeset, broken images, figures in cell outputs, error markers
 INSPECT_JS = r"""
 (async (errorMarkers) => {
   const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
@@ -45,7 +45,7 @@ INSPECT_JS = r"""
     new Promise((r) => { img.addEventListener("load", r); img.addEventListener("error", r); })));
   await document.fonts.ready;
   await sleep(150);
-  const skip = "pre, code, script, style, textarea, kbd, samp, mjx-container, .highlight";
+  const skip = "pre, code, script, style, textarea, kbd, samp, mjx-container, .highlight, .sig";
   const walker = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT, {
     acceptNode: (n) => n.parentElement && n.parentElement.closest(skip) ?
       NodeFilter.FILTER_REJECT : NodeFilter.FILTER_ACCEPT });
