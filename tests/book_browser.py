@@ -33,8 +33,9 @@ CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "chrome")
 #: what the browser asks for by itself, not the page (a page without a declared icon)
 BROWSER_OWN = ("/favicon.ico",)
 
-#: what the page says after scripts ran: the text a reader sees outside code (API signatures,
-#: ``.sig``, are code) and typeset math, the math left untypeset, broken images, figures in cell outputs, error markers
+#: what the page says after scripts ran: the text a reader sees outside code (API
+#: signatures, ``.sig``, are code too) and typeset math, the math left untypeset, broken
+#: images, figures in cell outputs, error markers
 INSPECT_JS = r"""
 (async (errorMarkers) => {
   const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
