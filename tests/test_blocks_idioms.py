@@ -200,3 +200,16 @@ def test_linearising_the_paper_closed_loop_at_rest_warns():
     loop = blocks.closed_loop(sc)
     with pytest.warns(RuntimeWarning, match="sgn"):
         ct.linearize(loop, blocks.initial_state(sc), [])
+
+
+def test_why_the_paper_loop_keeps_the_exact_sgn(cached_run):
+    """The plant docstring: a 1e-4 width moves Theta_hat(15) of sim-a (proposed) by about
+    1.6e-4, a 1e-3 width by up to 1e-2: beyond the engines' 1.8e-5 agreement."""
+    exact = cached_run("sim-a", law="proposed").theta_hat[-1]
+    moved = {
+        w: np.max(np.abs(sl.simulate(sl.scenarios.get("sim-a", friction_width=w)).theta_hat[-1]
+                         - exact))
+        for w in (1e-4, 1e-3)
+    }  # fmt: skip
+    assert 1.2e-4 < moved[1e-4] < 2e-4
+    assert 5e-3 < moved[1e-3] <= 1e-2
