@@ -188,12 +188,13 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
     return u
 
 
-# -- Python API -------------------------------------------------------------------
-def work_arrays(p: int) -> tuple:
-    """Work arrays of :func:`controller_step` for ``p`` parameters."""
+@kernel
+def work_arrays(p: int):
+    """Work arrays of :func:`controller_step` for ``p`` parameters (compiled code too)."""
     return (np.empty(p), np.empty(p), np.empty(p), np.empty((p, p)), np.empty(p), np.empty(p))
 
 
+# -- Python API -------------------------------------------------------------------
 def period_of(sc: Scenario, period: float | None = None) -> float:
     """The sampling period: ``period``, else ``sc.sample_period``, else 0.01 s."""
     T = period if period is not None else (sc.sample_period or DEFAULT_PERIOD)

@@ -7,6 +7,11 @@ class ScenarioError(ValueError):
     """A scenario field has a value that is not allowed; the message names both."""
 
 
+def divergence_reason(status: int, bound: float) -> str:
+    """What a compiled engine's ``status`` means: 1 non-finite, 2 beyond ``bound``."""
+    return "became non-finite" if status == 1 else f"exceeded divergence_bound={bound:g}"
+
+
 class SimulationDiverged(ArithmeticError):
     """A simulation produced a non-finite or exploding signal.
 

@@ -81,7 +81,7 @@ class ServoBlock(ct.NonlinearIOSystem):
         return self.scenario.replace(**{f: params[f] for f in self.fields if f in params})
 
     def linearize(self, x0, u0=None, *args, **kwargs):  # noqa: D102 - python-control's
-        if self.name == "plant" or "qdot" in self.state_labels:
+        if "qdot" in self.state_labels:  # a plant, whatever its name
             _warn_at_sgn(self, np.atleast_1d(x0), kwargs.get("params"))
         return super().linearize(x0, u0, *args, **kwargs)
 
@@ -120,7 +120,7 @@ class ServoLoop(ct.InterconnectedSystem):
         x0 = np.atleast_1d(np.asarray(x0, dtype=float))
         start = 0
         for s in self.syslist:
-            if isinstance(s, ServoBlock) and s.name == "plant":
+            if isinstance(s, ServoBlock) and "qdot" in s.state_labels:
                 merged = {**self.params, **(kwargs.get("params") or {})}
                 _warn_at_sgn(s, x0[start : start + s.nstates], merged)
             start += s.nstates

@@ -176,8 +176,9 @@ def initial_state(sc: Scenario) -> np.ndarray:
 
 def initial_controller_state(sc: Scenario) -> np.ndarray:
     """Digital controller state at sample 0: Theta_hat(0); filters, P1, Q1, delays zero."""
-    x = np.zeros(controller_layout(sc)["u_delay"].stop)
-    x[controller_layout(sc)["theta_hat"]] = sc.theta0
+    lay = controller_layout(sc)
+    x = np.zeros(lay["u_delay"].stop)
+    x[lay["theta_hat"]] = sc.theta0
     return x
 
 

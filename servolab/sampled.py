@@ -17,7 +17,7 @@ import numpy as np
 from servolab import digital
 from servolab import model as md
 from servolab._jit import kernel
-from servolab.errors import ScenarioError, SimulationDiverged
+from servolab.errors import ScenarioError, SimulationDiverged, divergence_reason
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import loop as lp
@@ -90,7 +90,7 @@ def sampled_loop(xp0, xc0, n_samples, settings, model):
     PSI = np.empty((n_samples, p))
     xp = xp0.copy()
     xc = xc0.copy()
-    work = (np.empty(p), np.empty(p), np.empty(p), np.empty((p, p)), np.empty(p), np.empty(p))
+    work = digital.work_arrays(p)
     psi = work[0]
     sig = np.empty(6)
     k = np.empty((4, n_plant))
@@ -225,12 +225,8 @@ def simulate_sampled(
     if status:
         bad = np.flatnonzero(~np.isfinite(XP[-1]) | (np.abs(XP[-1]) > sc.divergence_bound))
         signal = md.PLANT_STATES[int(bad[0])] if bad.size else "controller state"
-        reason = (
-            "became non-finite"
-            if status == 1
-            else f"exceeded divergence_bound={sc.divergence_bound:g}"
-        )
-        raise SimulationDiverged((k_bad + 1) * T, signal, math.nan, reason + " (sampled)")
+        reason = divergence_reason(status, sc.divergence_bound) + " (sampled)"
+        raise SimulationDiverged((k_bad + 1) * T, signal, math.nan, reason)
     sig = {name: S[:, j].copy() for j, name in enumerate(LOOP_SIGNALS)}
     core = md.controller_layout(sc)["e_int"].stop  # the controller's part of the loop state
     X = np.hstack([XP, XC[:, :core]])

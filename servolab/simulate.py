@@ -8,7 +8,7 @@ import numpy as np
 
 from servolab import model as md
 from servolab._jit import announce_first_use
-from servolab.errors import ScenarioError, SimulationDiverged
+from servolab.errors import ScenarioError, SimulationDiverged, divergence_reason
 from servolab.params import Scenario
 from servolab.result import Result
 
@@ -77,12 +77,7 @@ def _simulate_fast(sc: Scenario) -> Result:
         md.pack(sc),
     )
     if status:
-        reason = (
-            "became non-finite"
-            if status == 1
-            else f"exceeded divergence_bound={sc.divergence_bound:g}"
-        )
-        _raise_diverged(sc, t_bad, i_bad, v_bad, reason)
+        _raise_diverged(sc, t_bad, i_bad, v_bad, divergence_reason(status, sc.divergence_bound))
     t = np.arange(X.shape[0]) * sc.sample_dt
     sig = {name: S[:, j].copy() for j, name in enumerate(fast.SIGNALS)}
     result = Result.from_states(sc, "fast", t, X, sig, PSI)
