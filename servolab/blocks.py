@@ -408,19 +408,17 @@ def closed_loop(
             "('reference' for all three of the reference)"
         )
     refs = [s for s in inputs if s in LOOP_INPUTS[:3]]
+    rest = [r for r in LOOP_INPUTS[:3] if r not in refs]  # reference signals made inside
     plant_inputs = ["u"] + [s for s in ("Td", "noise") if s in inputs]
     makers = {
-        "reference": (lambda s: _zero_reference([r for r in LOOP_INPUTS[:3] if r not in refs]))
-        if refs
-        else reference,
+        "reference": (lambda s: _zero_reference(rest)) if refs else reference,
         "plant": lambda s: plant(s, inputs=plant_inputs),
         "filters": filters,
         "estimator": estimator,
         "controller": controller,
     }
-    syslist = [replacements.get(n) or makers[n](sc) for n in SUBSYSTEMS]
-    if refs and len(refs) == 3:
-        syslist = [s for s in syslist if s.name != "reference"]
+    wanted = [n for n in SUBSYSTEMS if n != "reference" or rest]
+    syslist = [replacements.get(n) or makers[n](sc) for n in wanted]
     p = sc.n_params
     outputs = ["q", "qdot", "q_ref", "u", "s"] + _vec("theta_hat", p)
     outlist = [o if o != "q_ref" or "q_ref" not in refs else "controller.q_ref" for o in outputs]
