@@ -1,10 +1,11 @@
 """Compare today's fast engine against saved Theta_hat trajectories (a speed change's check).
 
 ``python benchmarks/compare_baseline.py BASELINE.npz`` runs every law of sim-a and sim-b
-and prints, per run, the largest |Theta_hat(15) - saved| and the largest difference over
-the whole trajectory; it exits 1 if any Theta_hat(15) is off by more than ``--tol``
-(default 1e-5). ``--write BASELINE.npz`` saves the current values in the same format
-(keys ``"<scenario>/<law>/theta"``, ``".../u"``, ``".../q"``).
+(fast engine) and the three controllers of section VI on exp-1 and exp-2 (fast and
+sampled engines), and prints, per run, the largest |Theta_hat(15) - saved| and the
+largest difference over the whole trajectory; it exits 1 if any Theta_hat(15) is off
+by more than ``--tol`` (default 1e-5). ``--write BASELINE.npz`` saves the current
+values in the same format (keys ``"<scenario>/<law>/theta"``, ``".../u"``, ``".../q"``).
 """
 
 from __future__ import annotations
@@ -19,10 +20,19 @@ import servolab as sl
 LAWS = ["gradient", "sigma", "emod", "proposed", "finite-time", "drem", "drem-ft", "composite"]
 
 
+#: Section VI: each controller on two experiments, through both engines that run them.
+CONTROLLERS = ["adaptive", "finite-time", "pid"]
+
+
 def runs():
     for name in ("sim-a", "sim-b"):
         for law in LAWS:
             yield f"{name}/{law}", sl.simulate(sl.scenarios.get(name, law=law))
+    for name in ("exp-1", "exp-2"):
+        for ctrl in CONTROLLERS:
+            sc = sl.scenarios.get(name, controller=ctrl)
+            for engine in ("fast", "sampled"):
+                yield f"{name}/{ctrl}/{engine}", sl.simulate(sc, engine)
 
 
 def main() -> int:

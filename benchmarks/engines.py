@@ -16,8 +16,10 @@ Measured:
    ``blocks`` engine (RK45 at the scenario's tolerances) and the ``fast`` engine; each
    one's largest estimate error at t = 15 s against a tightly converged run (fast engine,
    step / 4).
-2. Compile time on first use (fresh numba cache), per compiled function, and the start
-   of a second process with the cache (import + first 15 s run); the median time of one
+2. Compile time on first use (fresh numba cache): the first process (import, compile of
+   sim-a's configuration and its 15 s run), each compiled function (the fast engine's loop
+   is one per configuration: ``servolab.engine.compiled``), and the start of a second
+   process with the cache (import + first 15 s run); the median time of one
    ``DiscreteController.step`` (the 100 Hz controller).
 3. A 200-run Monte Carlo of sim-b (noise seeds 0..199) through ``sweep`` on the local cores.
 4. Memory: peak Python allocation of a run against the bytes its Result returns, for two
@@ -125,23 +127,28 @@ import json, time
 import numpy as np
 t0 = time.perf_counter()
 import servolab as sl
-from servolab import model as md, engine as fast, digital, sampled
+from servolab import model as md, engine as fast, digital
 times = {"import servolab": time.perf_counter() - t0}
 sc = sl.scenarios.get("sim-a", t_final=0.01)
 m, x = md.pack(sc), md.initial_state(sc)
+loop = fast.compiled(md.config_of(m))
 n, p = x.size, sc.n_params
-work = (np.empty(p), np.empty(p), np.empty((4, n)), np.empty(n))
 def probe(name, fn, *args):
     t = time.perf_counter(); fn(*args); times[name] = time.perf_counter() - t
-probe("engine.rk4_step (+ closed_loop_rate, kernels inlined)", fast.rk4_step,
-      0.0, x, 1e-4, np.empty(n), m, work)
-probe("engine.projected_step", fast.projected_step, 0.0, x, 1e-4, np.empty(n), m, work,
-      np.empty(n))
 probe("engine._borrowed_model", fast._borrowed_model, m)
-probe("engine._march", fast._march, 1, 1e-4, 1, 1e6, 0.005, 20, 1e-4, m,
-      np.empty((2, n)), np.empty((2, 5)), np.empty((2, p)), work, np.zeros((4, n)))
-probe("engine.integrate", fast.integrate, x, 0.01, 2e-4, 5, 1e6, 0.005, 20, 1e-4, m)
+probe(f"engine march, {md.config_text(loop.config)}", loop.march, 1, 1e-4, 1, 1e6, 0.005,
+      20, 1e-4, m, np.empty((2, n)), np.empty((2, 5)), np.empty((2, p)),
+      fast.work_arrays(n, p), np.zeros((4, n)))
+for sig in loop.march.overloads:
+    t = loop.march.get_metadata(sig)["timers"]
+    times["  of which LLVM"] = t["llvm_lock"]
 t = time.perf_counter(); sl.simulate(sc); times["first simulate (fast), after the above"] = (
+    time.perf_counter() - t)
+t = time.perf_counter(); sl.simulate(sc.replace(law="gradient"))
+times["first simulate of a second law (gradient): its own configuration"] = (
+    time.perf_counter() - t)
+t = time.perf_counter(); sl.simulate(sc).pe_margin
+times["Result.pe_margin (kernels.excitation.warm_margins), first call"] = (
     time.perf_counter() - t)
 t = time.perf_counter(); sl.simulate(sl.scenarios.get("exp-1", t_final=0.05), "sampled")
 times["sampled engine, first simulate"] = time.perf_counter() - t
@@ -243,11 +250,14 @@ def main() -> None:
         second = startup(cache)
     with tempfile.TemporaryDirectory() as cache:
         per_function = compile_times(cache)
-    print(f"   first process, empty numba cache: {first:.1f} s (import + compile + sim-a)")
+    print(
+        f"   first process, empty numba cache: {first:.1f} s (import + compile + sim-a; "
+        "target: the compile <= 10 s)"
+    )
     print(f"   second process, with the cache:  {second:.2f} s (target < 1 s)")
     print("   first call of each compiled function on an empty cache (callees first):")
     for name, secs in per_function.items():
-        print(f"     {name:58s} {secs:6.2f} s")
+        print(f"     {name:66s} {secs:6.2f} s")
     print(f"   DiscreteController.step: median {step_median_us():.1f} us (target: near 3 us)\n")
 
     print(f"3. Monte Carlo: {args.runs} runs of sim-b (seeds 0..{args.runs - 1}) via sweep")

@@ -23,7 +23,9 @@ from pathlib import Path
 from typing import TypeVar
 
 import numba
+from numba import types
 from numba.core import cgutils
+from numba.core.caching import FunctionCache
 from numba.extending import intrinsic
 
 F = TypeVar("F", bound=Callable)
@@ -50,8 +52,8 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 #: Rough first-compile time [s] of each engine, measured by ``benchmarks/engines.py``
 #: (2 loaded cores); the first-use message quotes it.
-COMPILE_SECONDS = {"fast": 20, "sampled": 15}
-_announced: set[str] = set()
+COMPILE_SECONDS = {"fast": 15, "sampled": 15}
+_announced: set[tuple[str, str]] = set()
 _announce_lock = threading.Lock()
 
 
@@ -62,25 +64,32 @@ def in_disk_cache(fn) -> bool:
     return bool(fn.signatures) or (index is not None and os.path.exists(index))
 
 
-def announce_first_use(engine: str, functions) -> bool:
-    """Say on stderr, once per process, that ``engine`` is about to be compiled.
+def announce_first_use(engine: str, functions, what: str = "") -> bool:
+    """Say on stderr, once per process, that ``engine`` (for ``what``) is to be compiled.
 
-    Nothing is printed when every one of ``functions`` (the engine's compiled entry
-    points) is already in this process or in the disk cache, or when numba is
-    disabled. Returns whether the line was printed.
+    ``what`` names a configuration of an engine that is compiled per configuration (the
+    fast engine: :func:`servolab.engine.compiled`); each is announced once. Nothing is
+    printed when every one of ``functions`` (the compiled entry points) is already in
+    this process or in the disk cache, or when numba is disabled. Returns whether the
+    line was printed.
     """
     if numba.config.DISABLE_JIT:
         return False
     with _announce_lock:
-        if engine in _announced:
+        if (engine, what) in _announced:
             return False
-        _announced.add(engine)
+        _announced.add((engine, what))
         if all(in_disk_cache(fn) for fn in functions):
             return False
         seconds = COMPILE_SECONDS.get(engine, 30)
+        scope = (
+            f" for {what} with numba (about {seconds} s on a 2-core machine); each "
+            "configuration is compiled once"
+            if what
+            else f" with numba (about {seconds} s on a 2-core machine); this happens once"
+        )
         print(
-            f"servolab: compiling the {engine} engine with numba (about {seconds} s on a "
-            f"2-core machine); this happens once, later runs load it from "
+            f"servolab: compiling the {engine} engine{scope}, later runs load it from "
             f"{numba.config.CACHE_DIR}",
             file=sys.stderr,
             flush=True,
@@ -92,11 +101,11 @@ def announce_first_use(engine: str, functions) -> bool:
 INLINE_KERNELS_INTO = frozenset({"servolab.engine"})
 
 
-#: Kernels called, not inlined, even in the fast engine: the laws beyond the paper's
-#: common ones and the general (non-diagonal) gain, whose code (allocations, BLAS calls)
-#: would multiply the engine's compile time for runs that do not use them. Their array
-#: arguments are borrowed in the engine's loop, so a call costs little.
-CALLED_NOT_INLINED = frozenset({"drem_law", "composite_law", "finite_time_law", "_apply_gain"})
+#: Kernels called, not inlined, even in the fast engine: the laws beyond the paper
+#: and the product with a general (non-diagonal) gain, whose code (allocations) would
+#: lengthen the compile of every law that has them as a branch. Their array arguments
+#: are borrowed in the engine's loop, so a call costs little.
+CALLED_NOT_INLINED = frozenset({"drem_law", "composite_law", "_general_gain"})
 
 
 def _into_the_engine(expr, caller_ir, callee_ir) -> bool:
@@ -114,9 +123,7 @@ def kernel(fn: F) -> F:
     into nothing else. A call between compiled functions reference-counts each array
     argument (about sixty per right-hand side); inlining halves the fast engine's time.
     Everywhere else (the blocks, the discrete-time controller, the emulator) a kernel
-    stays a plain call, so their first compile is not lengthened by it. The fast
-    engine's own composition ``engine.loop_signals`` (five calls per RK4 step) is
-    compiled with this decorator too, so it is inlined into the engine's callers alike.
+    stays a plain call, so their first compile is not lengthened by it.
     """
     return numba.njit(cache=True, nogil=True, inline=_into_the_engine)(fn)
 
@@ -124,8 +131,7 @@ def kernel(fn: F) -> F:
 def engine_function(fn: F) -> F:
     """Compile an engine-level function (numba ``njit``, cached, not inlined).
 
-    Used for the right-hand side and the integrator, which are called several times per
-    step: inlining them would multiply the compile time for no gain.
+    For helpers of the fast engine that are the same for every configuration.
     """
     return numba.njit(cache=True, nogil=True)(fn)
 
@@ -133,11 +139,12 @@ def engine_function(fn: F) -> F:
 def inlined_engine_function(fn: F) -> F:
     """Compile an engine-level function that is inlined (numba IR) into its callers.
 
-    For the closed-loop right-hand side, which has one call site (the stage loop of the
-    RK4 step): a call of a compiled function reference-counts each array argument, and
-    the right-hand side takes about twenty of them four times a step.
+    For the fast engine's closed-loop right-hand side and RK4 step, each with one call
+    site: a call of a compiled function reference-counts each array argument, and the
+    right-hand side takes about twenty of them four times a step. They are closures of
+    one configuration (:mod:`servolab.engine`), never compiled on their own.
     """
-    return numba.njit(cache=True, nogil=True, inline="always")(fn)
+    return numba.njit(nogil=True, inline="always")(fn)
 
 
 @intrinsic
@@ -167,3 +174,112 @@ def borrow(typingctx, arr):
         return out._getvalue()
 
     return arr(arr), codegen
+
+
+def _literal(n) -> int:
+    """The value of a compile-time integer constant (numba ``IntegerLiteral``)."""
+    return n.literal_value if isinstance(n, types.IntegerLiteral) else -1
+
+
+def _borrowed_c_view(context, builder, src_type, src_value, dest_type, shape):
+    """A borrowed view (see :func:`borrow`) of C-contiguous data, of constant ``shape``.
+
+    ``shape`` is a list of ints (compile-time constants) or LLVM values (run time).
+    """
+    src = context.make_array(src_type)(context, builder, value=src_value)
+    out = context.make_array(dest_type)(context, builder)
+    intp = context.get_value_type(types.intp)
+    dims = [d if not isinstance(d, int) else intp(d) for d in shape]
+    itemsize = context.get_abi_sizeof(context.get_data_type(dest_type.dtype))
+    strides, acc = [], intp(itemsize)
+    for d in reversed(dims):
+        strides.insert(0, acc)
+        acc = builder.mul(acc, d)
+    nitems = intp(1)
+    for d in dims:
+        nitems = builder.mul(nitems, d)
+    out.meminfo = cgutils.get_null_value(out.meminfo.type)
+    out.parent = cgutils.get_null_value(out.parent.type)
+    out.nitems = nitems
+    out.itemsize = src.itemsize
+    out.data = src.data
+    out.shape = cgutils.pack_array(builder, dims)
+    out.strides = cgutils.pack_array(builder, strides)
+    return out._getvalue()
+
+
+@intrinsic
+def fixed(typingctx, arr, n):
+    """A borrowed view of ``arr`` (C-contiguous) whose rows have the constant length ``n``.
+
+    ``n`` must be a compile-time constant (a global or a closure variable of the
+    compiled function). For a 1-D ``arr`` the view is ``arr[:n]``, for a 2-D one its
+    first dimension stays. Every slice of the view at constant bounds then has a
+    constant length too, so the kernels' loops over it have constant trip counts, which
+    the compiler unrolls and vectorises: the fast engine is compiled per state size for
+    this (:mod:`servolab.engine`). The caller guarantees ``n`` <= the true length, and
+    must keep ``arr`` alive (as for :func:`borrow`).
+    """
+    if not (isinstance(arr, types.Array) and arr.layout == "C" and arr.ndim in (1, 2)):
+        return None
+    if _literal(n) < 0:
+        return None
+    width = _literal(n)
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(arr)(context, builder, value=args[0])
+        shape = [width] if arr.ndim == 1 else [cgutils.unpack_tuple(builder, src.shape)[0], width]
+        return _borrowed_c_view(context, builder, arr, args[0], arr, shape)
+
+    return arr(arr, n), codegen
+
+
+@intrinsic
+def square(typingctx, vec, p):
+    """A borrowed (p, p) C view of the first p*p entries of the 1-D C array ``vec``.
+
+    For P1 and its rate in the closed-loop state (row major): ``vec.reshape((p, p))``
+    without numba's run-time reshape call. ``p`` must be a compile-time constant; the
+    caller guarantees ``vec`` has p*p entries and keeps it alive.
+    """
+    if not (isinstance(vec, types.Array) and vec.ndim == 1 and vec.layout == "C"):
+        return None
+    if _literal(p) < 0:
+        return None
+    size = _literal(p)
+    ret = types.Array(vec.dtype, 2, "C")
+
+    def codegen(context, builder, signature, args):
+        return _borrowed_c_view(context, builder, vec, args[0], ret, [size, size])
+
+    return ret(vec, p), codegen
+
+
+class _KeyedCache(FunctionCache):
+    """numba's disk cache of a function, keyed by ``key`` instead of its closure variables.
+
+    numba keys a closure's cache entry by a pickle of its closure variables; the
+    compiled functions a specialised engine's closure calls pickle with a random id, so
+    that key would change in every process. ``key`` (a description of everything the
+    closure variables are made from) is stable.
+    """
+
+    def __init__(self, py_func, key: str):
+        super().__init__(py_func)
+        self._key = key
+
+    def _index_key(self, sig, codegen):
+        code = hashlib.sha256(self._py_func.__code__.co_code).hexdigest()
+        return (sig, codegen.magic_tuple(), (code, self._key))
+
+
+def specialised_function(fn: F, name: str) -> F:
+    """Compile a closure made for one configuration (numba ``njit``), cached under ``name``.
+
+    ``name`` must describe the configuration completely: it names the cache files (one
+    index per configuration) and keys the cache entry (:class:`_KeyedCache`).
+    """
+    fn.__qualname__ = f"{fn.__qualname__.split('.<locals>')[0]}.{name}"
+    dispatcher = numba.njit(nogil=True)(fn)
+    dispatcher._cache = _KeyedCache(fn, name)
+    return dispatcher

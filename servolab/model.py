@@ -71,6 +71,46 @@ class Model(NamedTuple):
     noise: np.ndarray
 
 
+class Config(NamedTuple):
+    """What the fast engine is compiled for: the integer settings of a :class:`Model`.
+
+    The codes of the law (:mod:`servolab.kernels.laws`), controller
+    (:mod:`~servolab.kernels.controllers`), basis (:mod:`~servolab.kernels.regressor`)
+    and plant friction (:mod:`~servolab.kernels.friction`), the projection (0/1), the
+    number of plant states and of parameters: ``Model.ints`` in the order of ``I_*``.
+    """
+
+    law: int
+    controller: int
+    basis: int
+    friction: int
+    projection: int
+    n_plant: int
+    p: int
+
+
+def config_of(model: Model) -> Config:
+    """The :class:`Config` of a packed scenario."""
+    return Config(*(int(v) for v in model.ints))
+
+
+def _code_names(config: Config) -> list[str]:
+    names = zip((lk.CODES, ck.CODES, xk.CODES, frk.CODES), config[:4], strict=True)
+    return [next(k for k, v in codes.items() if v == c) for codes, c in names]
+
+
+def config_name(config: Config) -> str:
+    """A name of ``config`` that is an identifier, e.g. ``proposed_adaptive_linear_...``."""
+    words = _code_names(config) + [f"proj{config.projection}", f"n{config.n_plant}"]
+    return "_".join(w.replace("-", "") for w in [*words, f"p{config.p}"])
+
+
+def config_text(config: Config) -> str:
+    """``config`` in words, e.g. ``law proposed, controller adaptive, basis linear, p = 6``."""
+    law, ctrl, basis, friction = _code_names(config)
+    return f"law {law}, controller {ctrl}, basis {basis}, p = {config.p}"
+
+
 class SampledSettings(NamedTuple):
     """The sampled-data loop's own settings (:mod:`servolab.sampled`), as one argument.
 

@@ -117,9 +117,10 @@ class Result:
     def pe_margin(self) -> np.ndarray:
         """lambda_min(P1) at each sample, the excitation test of Lemma 2.
 
-        :func:`servolab.kernels.excitation.pe_margin` of every sample, computed as one
-        batched ``eigvalsh`` over the (n, p, p) stack (the same LAPACK routine on the
-        same symmetrised matrices, without a Python call per sample).
+        :func:`servolab.kernels.excitation.pe_margin` of every sample, computed along the
+        run by :func:`~servolab.kernels.excitation.pe_margins` (warm-started inverse
+        iteration, each value certified to within 64 round-offs of trace(P1); LAPACK's
+        ``eigvalsh`` for the samples it cannot certify).
         """
         return excitation.pe_margins(self.P1)
 

@@ -63,7 +63,9 @@ def _raise_diverged(sc: Scenario, time: float, index: int, value: float, reason:
 def _simulate_fast(sc: Scenario) -> Result:
     from servolab import engine as fast
 
-    announce_first_use("fast", fast.COMPILED)
+    model = md.pack(sc)
+    loop = fast.compiled(md.config_of(model))
+    announce_first_use("fast", [loop.march], md.config_text(loop.config))
     every = int(round(sc.sample_dt / sc.rk4_step))
     X, S, PSI, status, t_bad, i_bad, v_bad, n_redone = fast.integrate(
         md.initial_state(sc),
@@ -74,7 +76,7 @@ def _simulate_fast(sc: Scenario) -> Result:
         sc.refine_band,
         sc.refine_substeps,
         sc.rk4_tol,
-        md.pack(sc),
+        model,
     )
     if status:
         _raise_diverged(sc, t_bad, i_bad, v_bad, divergence_reason(status, sc.divergence_bound))

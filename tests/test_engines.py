@@ -74,13 +74,12 @@ def test_error_estimate_of_a_step_falls_as_h_cubed():
     sc = sl.scenarios.get("sim-a")
     model = sl.model.pack(sc)
     x = sl.model.initial_state(sc)
-    n, p, h = x.size, sc.n_params, sc.rk4_step
-    work = (np.empty(p), np.empty(p), np.empty((4, n)), np.empty(n))
-    xn = np.empty(n)
+    h = sc.rk4_step
+    xn = np.empty(x.size)
     for step in range(2500):  # to t = 0.5 s, away from the friction jump at rest
-        sl.engine.rk4_step(step * h, x, h, xn, model, work)
+        sl.engine.rk4_step(step * h, x, h, xn, model)
         x[:] = xn
-    errs = [sl.engine.rk4_step(0.5, x, s, xn, model, work) for s in (8e-4, 4e-4, 2e-4, 1e-4)]
+    errs = [sl.engine.rk4_step(0.5, x, s, xn, model) for s in (8e-4, 4e-4, 2e-4, 1e-4)]
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert np.all((ratios > 7) & (ratios < 9)), ratios
 

@@ -1,8 +1,9 @@
-"""The first ``simulate`` on an empty cache says, once, that it compiles; later ones do not.
+"""The first ``simulate`` on an empty cache says that it compiles; later ones do not.
 
 Runs the fast engine in fresh processes with their own (empty) cache folder: the first
-compiles (tens of seconds here) and prints one line on stderr, the second loads the cache
-and prints nothing.
+compiles two configurations (the proposed and the gradient law, about ten seconds each
+here) and prints one line on stderr for each, the second loads the cache and prints
+nothing.
 """
 
 from __future__ import annotations
@@ -13,9 +14,17 @@ import sys
 
 RUN = """
 import servolab as sl
+from servolab import engine, model as md
 sc = sl.scenarios.get("sim-a", t_final=0.01)
 sl.simulate(sc)
+sl.simulate(sc)
 sl.simulate(sc.replace(law="gradient"))
+for law in ("proposed", "gradient"):  # compiled here (not loaded): the typed code is known
+    loop = engine.compiled(md.config_of(md.pack(sc.replace(law=law))))
+    cres = next(iter(loop.march.overloads.values()))
+    if hasattr(cres.type_annotation, "typemap"):
+        types = " ".join(str(t) for t in cres.type_annotation.typemap.values())
+        print(law, "drem_law" in types, "composite_law" in types, "_general_gain" in types)
 print("ran")
 """
 
@@ -28,14 +37,20 @@ def _run(tmp_path) -> str:
     proc = subprocess.run(
         [sys.executable, "-c", RUN], env=env, capture_output=True, text=True, timeout=600
     )
-    assert proc.returncode == 0 and proc.stdout.strip() == "ran", proc.stderr[-3000:]
-    return proc.stderr
+    assert proc.returncode == 0 and proc.stdout.strip().endswith("ran"), proc.stderr[-3000:]
+    return proc.stdout, proc.stderr
 
 
-def test_compile_message_once_on_first_use_and_never_after(tmp_path):
-    first = _run(tmp_path)
-    assert first.count(MESSAGE) == 1, first
-    line = next(s for s in first.splitlines() if MESSAGE in s)
-    assert "once" in line and " s " in line and str(tmp_path / "cache") in line
-    second = _run(tmp_path)
+def test_compile_message_once_per_configuration_and_never_after(tmp_path):
+    typed, first = _run(tmp_path)
+    # each configuration compiles only its own law: the other laws' branches (here the
+    # two laws the engine calls rather than inlines) are gone; the general-gain branch,
+    # which depends on Gamma's values, stays
+    assert typed.split("\n")[:2] == ["proposed False False True", "gradient False False True"]
+    lines = [s for s in first.splitlines() if MESSAGE in s]
+    assert len(lines) == 2, first
+    assert "law proposed" in lines[0] and "law gradient" in lines[1], lines
+    for line in lines:
+        assert "once" in line and " s " in line and str(tmp_path / "cache") in line
+    second = _run(tmp_path)[1]
     assert MESSAGE not in second, second

@@ -41,18 +41,27 @@ def _gain(gamma: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
 
 
 @kernel
+def _general_gain(gamma: np.ndarray, out: np.ndarray) -> None:
+    """out <- Gamma out for any (p, p) Gamma (a temporary copy of ``out``)."""
+    _gain(gamma, out.copy(), out)
+
+
+@kernel
 def _apply_gain(gamma: np.ndarray, out: np.ndarray) -> None:
     """out <- Gamma out, the common last step of every law.
 
     Elementwise when Gamma is diagonal (the paper's choice: no temporary array in the
-    right-hand side), a matrix product otherwise.
+    right-hand side), :func:`_general_gain` otherwise.
     """
     p = out.shape[0]
+    diagonal = True
     for i in range(p):
         for j in range(p):
             if i != j and gamma[i, j] != 0.0:
-                out[:] = gamma @ out.copy()
-                return
+                diagonal = False
+    if not diagonal:
+        _general_gain(gamma, out)
+        return
     for i in range(p):
         out[i] *= gamma[i, i]
 
@@ -134,7 +143,10 @@ def finite_time_law(
     discontinuity at H1 = 0 that a numerical integrator cannot follow.
     """
     p = psi.shape[0]
-    norm = math.sqrt(np.dot(H1, H1) + delta * delta)
+    sq = 0.0
+    for j in range(p):
+        sq += H1[j] * H1[j]
+    norm = math.sqrt(sq + delta * delta)
     c = kappa / norm if norm > 0.0 else 0.0
     for j in range(p):
         acc = 0.0

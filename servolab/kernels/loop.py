@@ -18,6 +18,7 @@ from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
 from servolab.kernels import regressor as xk
+from servolab.kernels.controllers import ADAPTIVE, PID  # bare: see control_output
 
 C_LAMBDA, C_K1, C_K2, C_WIDTH, C_FLOOR, C_KP, C_KI, C_KD, C_ULIM = range(9)
 N_CPAR = 9
@@ -43,14 +44,17 @@ def control_output(
     """Control error (5), then (10), (30) or the PID, then the voltage limit.
 
     ``q``, ``qdot`` are the measured signals. Fills ``psi`` with the regressor (12) at
-    the applied input and returns ``(e1, e2, s, u)``.
+    the applied input and returns ``(e1, e2, s, u)``. The controller codes are compared
+    as bare names (``PID``, not ``ck.PID``): where ``ctrl`` is a compile-time constant
+    (the fast engine, :mod:`servolab.engine`) numba then drops the other controllers'
+    branches before it compiles them.
     """
     e1, e2, s = fk.control_error(q, qdot, xd, xd_dot, cpar[C_LAMBDA])
-    if ctrl == ck.PID:
+    if ctrl == PID:
         u = ck.pid_control(-e1, e_int, -e2, cpar[C_KP], cpar[C_KI], cpar[C_KD])
     else:
         xk.regressor(q, qdot, 0.0, basis, beta, centers, widths, psi)
-        if ctrl == ck.ADAPTIVE:
+        if ctrl == ADAPTIVE:
             u = ck.adaptive_control(
                 s, e2, xd_ddot, psi, theta_hat, cpar[C_K1], cpar[C_LAMBDA], 0.0, cpar[C_FLOOR]
             )
@@ -68,7 +72,7 @@ def control_output(
                 cpar[C_FLOOR],
             )
     u = ck.saturate(u, cpar[C_ULIM])
-    if ctrl == ck.PID:
+    if ctrl == PID:
         xk.regressor(q, qdot, u, basis, beta, centers, widths, psi)
     else:  # Psi at u = 0 is already there: only its input entry changes
         xk.set_input(psi, u)
