@@ -78,6 +78,49 @@ def test_leakage_and_pe_margin():
     assert abs(excitation.pe_margin(P1) - np.linalg.eigvalsh(P1)[0]) < 1e-12
 
 
+def test_pe_margins_along_a_stack_are_lapacks_to_the_certified_tolerance():
+    """Warm-started and certified lambda_min (kernels.excitation.warm_margins) against
+    eigvalsh: a slowly turning PD stack, an exactly singular one (two equal columns, as
+    sim-a's Psi), a cluster, a zero matrix, an indefinite one and a NaN."""
+    rng = np.random.default_rng(3)
+    p, n = 6, 400
+    Q, _ = np.linalg.qr(rng.normal(size=(p, p)))
+    lam = np.array([1e-4, 2e-3, 0.1, 0.5, 1.0, 3.0])
+    stack = []
+    for i in range(n):  # eigenvectors turn and lambda_min crosses lambda_2 on the way
+        c, s = np.cos(0.01 * i), np.sin(0.01 * i)
+        R = np.eye(p)
+        R[:2, :2] = [[c, -s], [s, c]]
+        V = Q @ R
+        w = lam.copy()
+        w[0] = 1e-4 + 4e-3 * i / n
+        stack.append(V @ np.diag(w) @ V.T)
+    B = rng.normal(size=(p, 3))
+    B[:, 0] = B[:, 2]
+    stack.append(B @ B.T)  # rank 2 (two of its three columns are equal)
+    X = rng.normal(size=(10, p))
+    X[:, 4] = X[:, 0]
+    stack.append(X.T @ X)  # exactly singular: e0 - e4 is a null vector
+    stack.append(np.diag([1.0, 1.0 + 1e-13, 2.0, 3.0, 4.0, 5.0]))
+    stack.append(np.zeros((p, p)))
+    stack.append(np.diag([-1.0, 1.0, 2.0, 3.0, 4.0, 5.0]))
+    bad = np.eye(p)
+    bad[2, 3] = np.nan
+    stack.append(bad)
+    P = np.array(stack)
+    out = excitation.pe_margins(P)
+    ref = np.linalg.eigvalsh(0.5 * (P[:-1] + np.swapaxes(P[:-1], 1, 2)))[:, 0]
+    scale = np.maximum(np.abs(np.trace(P[:-1], axis1=1, axis2=2)), 1.0)
+    assert np.all(np.abs(out[:-1] - ref) <= 2 * excitation.CERTIFY * scale)
+    assert abs(out[n + 1]) < 1e-15 and out[-3] == 0.0 and out[-2] == -1.0
+    assert np.isnan(out[-1])
+    # along a run, the warm start certifies nearly every sample without LAPACK
+    run = sl.simulate(sl.scenarios.get("sim-b", t_final=3.0))
+    margins, ok = np.empty(run.t.size), np.zeros(run.t.size, dtype=bool)
+    by_lapack = excitation.warm_margins(np.ascontiguousarray(run.P1), margins, ok)
+    assert ok.all() and by_lapack < 0.01 * run.t.size
+
+
 def test_finite_time_law_is_31_for_large_h1_and_bounded():
     rng = np.random.default_rng(2)
     p = 6
