@@ -52,7 +52,7 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 #: Rough first-compile time [s] of each engine, measured by ``benchmarks/engines.py``
 #: (2 loaded cores); the first-use message quotes it.
-COMPILE_SECONDS = {"fast": 15, "sampled": 15}
+COMPILE_SECONDS = {"fast": 12, "sampled": 15}
 _announced: set[tuple[str, str]] = set()
 _announce_lock = threading.Lock()
 
@@ -280,6 +280,86 @@ def specialised_function(fn: F, name: str) -> F:
     index per configuration) and keys the cache entry (:class:`_KeyedCache`).
     """
     fn.__qualname__ = f"{fn.__qualname__.split('.<locals>')[0]}.{name}"
-    dispatcher = numba.njit(nogil=True)(fn)
+    dispatcher = numba.njit(nogil=True, pipeline_class=PruningCompiler)(fn)
     dispatcher._cache = _KeyedCache(fn, name)
     return dispatcher
+
+
+# -- pruning while inlining ------------------------------------------------------------
+# numba inlines every call of an inlinable function first and prunes the branches that
+# are dead (their condition is a compile-time constant) afterwards: the fast engine of one
+# configuration would inline the kernels of every law, controller and basis and then
+# drop all but one, and copying the grown IR (quadratic in its size) was a third of the
+# compile. The pass below prunes before each round of inlining, so the kernels of a dead
+# branch are never inlined. It uses numba's documented compiler-extension API
+# (``pipeline_class``, ``register_pass``) and numba's own inlining step.
+from numba.core import compiler as _compiler  # noqa: E402
+from numba.core import inline_closurecall as _icc  # noqa: E402
+from numba.core import ir as _ir  # noqa: E402
+from numba.core import postproc as _postproc  # noqa: E402
+from numba.core import untyped_passes as _up  # noqa: E402
+from numba.core.analysis import compute_cfg_from_blocks, dead_branch_prune  # noqa: E402
+from numba.core.compiler_machinery import register_pass  # noqa: E402
+from numba.core.ir_utils import build_definitions, guard, simplify_CFG  # noqa: E402
+
+
+def _untyped_pipeline(state, name="untyped"):
+    """numba's untyped pipeline with :class:`_PruneThenInline` for its inlining pass."""
+    pm = _compiler.DefaultPassBuilder.define_untyped_pipeline(state, name)
+    _swap_inlining(pm)
+    return pm
+
+
+def _swap_inlining(pm):
+    pm.passes = [
+        (_PruneThenInline if cls is _up.InlineInlinables else cls, text) for cls, text in pm.passes
+    ]
+    pm.finalize()
+
+
+@register_pass(mutates_CFG=True, analysis_only=False)
+class _PruneThenInline(_up.InlineInlinables):
+    """numba's ``InlineInlinables``, one level at a time, pruning dead branches first."""
+
+    _name = "servolab_prune_then_inline"
+
+    def run_pass(self, state):
+        worker = _icc.InlineWorker(
+            state.typingctx, state.targetctx, state.locals, state.pipeline, state.flags,
+            validator=_icc.callee_ir_validator,
+        )  # fmt: skip
+        worker._compiler_pipeline = _untyped_pipeline  # the callees are pruned alike
+        func_ir = state.func_ir
+        modified = False
+        while True:
+            func_ir._definitions = build_definitions(func_ir.blocks)
+            dead_branch_prune(func_ir, state.args)
+            inlined = False
+            for label, block in list(func_ir.blocks.items()):
+                if func_ir.blocks.get(label) is not block:
+                    continue
+                for i, instr in enumerate(block.body):
+                    expr = instr.value if isinstance(instr, _ir.Assign) else None
+                    if isinstance(expr, _ir.Expr) and expr.op == "call":
+                        if guard(self._do_work, state, None, block, i, expr, worker):
+                            inlined = True
+                            break
+            if not inlined:
+                break
+            modified = True
+        if modified:
+            cfg = compute_cfg_from_blocks(func_ir.blocks)
+            for dead in cfg.dead_nodes():
+                del func_ir.blocks[dead]
+            _postproc.PostProcessor(func_ir).run()
+            func_ir.blocks = simplify_CFG(func_ir.blocks)
+        return True
+
+
+class PruningCompiler(_compiler.CompilerBase):
+    """numba's nopython compiler with :class:`_PruneThenInline` (``pipeline_class``)."""
+
+    def define_pipelines(self):
+        pm = _compiler.DefaultPassBuilder.define_nopython_pipeline(self.state)
+        _swap_inlining(pm)
+        return [pm]

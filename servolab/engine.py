@@ -15,13 +15,13 @@ see :func:`integrate`. Only the output samples are stored.
 Speed: the loop is compiled once per :class:`~servolab.model.Config` (law, controller,
 basis, plant friction, projection and the state's size), with these as compile-time
 constants (:func:`compiled`). numba then drops the branches of the other laws and
-controllers before it types them (``tests/test_first_use.py`` checks it), so a
-configuration compiles only the code it runs, and the loops over the state have
-constant lengths (``servolab._jit.fixed``), which LLVM unrolls. The right-hand side and
-the RK4 step are inlined into the loop, with one copy of the right-hand side (the
-samples' signals are those of the first stage of a step, not a second evaluation), and
-the loop runs on borrowed views of its arrays (``servolab._jit.borrow``: no reference
-counting). ``benchmarks/engines.py`` times it
+controllers before it inlines and types them (``servolab._jit.PruningCompiler``;
+``tests/test_first_use.py`` checks it), so a configuration compiles only the code it
+runs, and the loops over the state have constant lengths (``servolab._jit.fixed``),
+which LLVM unrolls. The RK4 step is written into the loop and the right-hand side is
+inlined into it once (the samples' signals are those of the first stage of a step, not
+a second evaluation), and the loop runs on borrowed views of its arrays
+(``servolab._jit.borrow``: no reference counting). ``benchmarks/engines.py`` times it
 against a C program of the same loop.
 """
 
@@ -120,35 +120,25 @@ def _build(config: md.Config) -> Loop:
         dx[i_ei] = -e1 if is_pid else 0.0
 
     @inlined_engine_function
-    def rk4_step(t, x, h, xnew, model, work, keep):
-        """One classical Runge-Kutta step of ``closed_loop_rate`` from ``x`` into ``xnew``.
+    def rk4_step(t, x, h, xnew, model, work):
+        """One RK4 step of ``closed_loop_rate`` from ``x`` into ``xnew``, for ``Loop.rk4_step``.
 
-        Returns an estimate of the step's local error, free of charge: the midpoint
-        solution ``x + h k2`` shares the stages and is second-order, so
-        ``h/6 (k1 - 4 k2 + 2 k3 + k4)`` (RK4 minus midpoint) is its local error, O(h^3).
-        The estimate is the largest entry of it over the plant and Theta_hat, each
-        relative to ``1 + |x_i|``: the signals a run reports. It is conservative: RK4's
-        own error is smaller by a factor O(h).
-
-        ``work`` = (psi, H1, k, xs, sig) are preallocated buffers, ``k`` of shape (4, n):
-        the stage rates of :func:`servolab.kernels.rk4.rk4_stage`. With ``keep`` the
-        first stage writes the signals at (t, x) to ``sig``.
+        The step of ``march`` (where it is written into the loop, so that the compiled
+        loop holds one copy of the right-hand side and compiles faster); returns its
+        error estimate (:func:`~servolab.kernels.rk4.rk4_error`, the largest over the
+        plant and Theta_hat).
         """
         psi, H1, k, xs, sig = work
         for stage in range(4):
             xe = x if stage == 0 else xs
-            closed_loop_rate(
-                rk4.rk4_time(t, h, stage), t, xe, k[stage], model, psi, H1, sig,
-                keep and stage == 0,
-            )  # fmt: skip
+            closed_loop_rate(rk4.rk4_time(t, h, stage), t, xe, k[stage], model, psi, H1, sig, False)
             rk4.rk4_stage(stage, x, h, k, xs, xnew)
         err = 0.0
         for i in range(n_plant + p):
-            j = i if i < n_plant else i_th + i - n_plant
-            e = abs(k[0, j] - 4.0 * k[1, j] + 2.0 * k[2, j] + k[3, j]) / (1.0 + abs(x[j]))
+            e = rk4.rk4_error(x, h, k, i if i < n_plant else i_th + i - n_plant)
             if not e <= err:  # a NaN wins too
                 err = e
-        return h / 6.0 * err
+        return err
 
     def march(n_steps, h, every, bound, band, n_sub, tol, model_in, X_in, S_in, PSI_in,
               work_in, bufs_in):  # fmt: skip
@@ -160,9 +150,10 @@ def _build(config: md.Config) -> Loop:
         x0) and three work states. Returns ``(samples stored, status, time, index,
         value, n_redone)``.
 
-        A step of the grid is taken as jobs of one loop, with one ``rk4_step`` (inlined:
-        one copy of the right-hand side in the compiled loop): ``m = -1`` the whole step
-        from ``x``, then ``m = 0 .. m_sub - 1`` the sub-steps it is redone in, if any.
+        A step of the grid is taken as jobs of one loop, with one RK4 step written in it
+        (one copy of the right-hand side in the compiled loop, inlined once): ``m = -1``
+        the whole step from ``x``, then ``m = 0 .. m_sub - 1`` the sub-steps it is redone
+        in, if any.
         Each job stops where theta_hat[-1] meets the bound of its projection: the exact
         solution slides along theta_hat[-1] = theta_min once it reaches it, but a whole
         step that crosses the bound ends below it (the rate is clamped only at the bound,
@@ -182,7 +173,7 @@ def _build(config: md.Config) -> Loop:
                 fixed(work_in[3], n), fixed(work_in[4], n_sig))  # fmt: skip
         bufs = fixed(bufs_in, n)
         x, xn, xm, xa = bufs[0], bufs[1], bufs[2], bufs[3]
-        sig = work[4]
+        psi, H1, k, xs, sig = work
         theta_min = model.epar[md.E_THMIN]
         n_redone = 0
         j = 0
@@ -198,7 +189,21 @@ def _build(config: md.Config) -> Loop:
                 phase, splits, done = 0, 0, 0.0
                 tq, xq, hq = t0, src, hs
                 while True:
-                    e = rk4_step(tq, xq, hq, xn, model, work, keep and m < 0 and phase == 0)
+                    # one RK4 step (kernels.rk4) from xq over hq; with `first` its first
+                    # stage keeps the sample's signals
+                    first = keep and m < 0 and phase == 0
+                    for stage in range(4):
+                        xe = xq if stage == 0 else xs
+                        closed_loop_rate(
+                            rk4.rk4_time(tq, hq, stage), tq, xe, k[stage], model, psi, H1, sig,
+                            first and stage == 0,
+                        )  # fmt: skip
+                        rk4.rk4_stage(stage, xq, hq, k, xs, xn)
+                    e = 0.0  # its error estimate: the largest over the plant and Theta_hat
+                    for i in range(n_plant + p):
+                        ei = rk4.rk4_error(xq, hq, k, i if i < n_plant else i_th + i - n_plant)
+                        if not ei <= e:  # a NaN wins too
+                            e = ei
                     if phase == 0:
                         if m < 0:
                             err = e
@@ -262,7 +267,7 @@ def _build(config: md.Config) -> Loop:
         model = _borrowed_model(model_in)
         work = (fixed(work_in[0], p), fixed(work_in[1], p), fixed(work_in[2], n),
                 fixed(work_in[3], n), fixed(work_in[4], n_sig))  # fmt: skip
-        return rk4_step(t, fixed(x_in, n), h, fixed(xnew_in, n), model, work, False)
+        return rk4_step(t, fixed(x_in, n), h, fixed(xnew_in, n), model, work)
 
     name = md.config_name(config)
     return Loop(

@@ -44,14 +44,15 @@ def warm_margins(P1: np.ndarray, out: np.ndarray, ok: np.ndarray) -> int:
     A numerical method for the test of Lemma 2 along a run, not an equation: inverse
     iteration on P1 - NEAR lambda_prev I (or P1 + SHIFT trace(P1) I) started from the
     eigenvector of the previous sample (P1 changes little from one sample to the next,
-    so one or two iterations converge), its Rayleigh quotient lam (>= lambda_min), and a certificate: a Cholesky
-    factor of P1 - (lam - c) I exists, c = CERTIFY trace(P1), only if lambda_min > lam - c
-    (:func:`~servolab.kernels.laws.cholesky_lower`). So ``out[s]`` is lambda_min to
-    within c, as LAPACK's is to within its round-off. A sample with no certificate after
-    ``MAX_ITERATIONS`` (a trace that is not positive, the smallest eigenvalue changing
-    places with another) is solved by LAPACK (``eigh``), whose eigenvector starts the
-    next. ``ok[s]`` is False where P1[s] has a non-finite entry (``out[s]`` is then not
-    set). Returns the number of samples LAPACK solved.
+    so one or two iterations converge), its Rayleigh quotient lam (>= lambda_min), and
+    a certificate: a Cholesky factor of P1 - (lam - c) I exists, c = CERTIFY trace(P1),
+    only if lambda_min > lam - c (:func:`~servolab.kernels.laws.cholesky_lower`). So
+    ``out[s]`` is lambda_min to within c, as LAPACK's is to within its round-off. A
+    sample with no certificate after ``MAX_ITERATIONS`` (a trace that is not positive,
+    the smallest eigenvalue changing places with another) is solved by LAPACK
+    (``eigh``), whose eigenvector starts the next. ``ok[s]`` is False where P1[s] has a
+    non-finite entry (``out[s]`` is then not set). Returns the number of samples LAPACK
+    solved.
     """
     n, p = P1.shape[0], P1.shape[1]
     A = np.empty((p, p))

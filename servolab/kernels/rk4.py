@@ -48,3 +48,14 @@ def rk4_stage(
     else:
         for i in range(n):
             xnew[i] = x[i] + h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+
+
+@kernel
+def rk4_error(x: np.ndarray, h: float, k: np.ndarray, i: int) -> float:
+    """Estimate of the local error of entry ``i`` of the step, relative to ``1 + |x_i|``.
+
+    Free of charge: the midpoint solution ``x + h k[1]`` shares the stages and is
+    second order, so ``h/6 (k0 - 4 k1 + 2 k2 + k3)`` (RK4 minus midpoint) is its local
+    error, O(h^3). It is conservative: RK4's own error is smaller by a factor O(h).
+    """
+    return h / 6.0 * (abs(k[0, i] - 4.0 * k[1, i] + 2.0 * k[2, i] + k[3, i]) / (1.0 + abs(x[i])))
