@@ -52,7 +52,7 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 #: Rough first-compile time [s] of each engine, measured by ``benchmarks/engines.py``
 #: (2 loaded cores); the first-use message quotes it.
-COMPILE_SECONDS = {"fast": 12, "sampled": 15}
+COMPILE_SECONDS = {"fast": 8, "sampled": 15}
 _announced: set[tuple[str, str]] = set()
 _announce_lock = threading.Lock()
 

@@ -65,7 +65,8 @@ class Result:
 
         ``X`` is (n, state size) with rows at ``t``; ``signals`` holds ``q_ref``,
         ``q_meas``, ``u`` and ``s``; ``psi`` the regressor (n, p). Every engine builds its
-        Result here.
+        Result here. The state arrays of the Result are views of ``X`` (no copy: the
+        Result keeps ``X`` and holds nothing twice).
         """
         n_plant, p, n = md.n_plant(scenario), scenario.n_params, t.size
         lay = md.state_layout(n_plant, p)
@@ -73,19 +74,19 @@ class Result:
             scenario=scenario,
             engine=engine,
             t=t,
-            q=X[:, 0].copy(),
-            qdot=X[:, 1].copy(),
+            q=X[:, 0],
+            qdot=X[:, 1],
             q_ref=signals["q_ref"],
             q_meas=signals["q_meas"],
             u=signals["u"],
             s=signals["s"],
-            theta_hat=X[:, lay["theta_hat"]].copy(),
+            theta_hat=X[:, lay["theta_hat"]],
             psi=psi,
-            psi_f=X[:, lay["psi_f"]].copy(),
-            x2f=X[:, lay["x2f"]][:, 0].copy(),
-            P1=X[:, lay["P1"]].reshape(n, p, p).copy(),
-            Q1=X[:, lay["Q1"]].copy(),
-            extra={"i_a": X[:, 2].copy()} if n_plant == 3 else {},
+            psi_f=X[:, lay["psi_f"]],
+            x2f=X[:, lay["x2f"]][:, 0],
+            P1=X[:, lay["P1"]].reshape(n, p, p),
+            Q1=X[:, lay["Q1"]],
+            extra={"i_a": X[:, 2]} if n_plant == 3 else {},
         )
 
     @property

@@ -81,7 +81,7 @@ def _simulate_fast(sc: Scenario) -> Result:
     if status:
         _raise_diverged(sc, t_bad, i_bad, v_bad, divergence_reason(status, sc.divergence_bound))
     t = np.arange(X.shape[0]) * sc.sample_dt
-    sig = {name: S[:, j].copy() for j, name in enumerate(fast.SIGNALS)}
+    sig = {name: S[:, j] for j, name in enumerate(fast.SIGNALS)}
     result = Result.from_states(sc, "fast", t, X, sig, PSI)
     result.extra["steps_redone"] = int(n_redone)  # for their error estimate (engine.integrate)
     return result

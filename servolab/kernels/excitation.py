@@ -116,7 +116,7 @@ def pe_margins(P1: np.ndarray) -> np.ndarray:
     :func:`warm_margins` along the stack (about 0.3 us a sample for p = 6 along a run);
     NaN for a matrix with a non-finite entry (LAPACK would return a number).
     """
-    P1 = np.ascontiguousarray(P1, dtype=float)
+    P1 = np.asarray(P1, dtype=float)  # a Result's P1 is a view of its state array: as it is
     out = np.empty(P1.shape[0])
     ok = np.zeros(P1.shape[0], dtype=np.bool_)
     if P1.shape[0]:
