@@ -54,6 +54,8 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 #: (2 loaded cores); the first-use message quotes it.
 COMPILE_SECONDS = {"fast": 8, "sampled": 15}
 _announced: set[tuple[str, str]] = set()
+#: The environment variable that silences the first-use line when it is ``0``.
+NOTICE_VARIABLE = "SERVOLAB_COMPILE_NOTICE"
 _announce_lock = threading.Lock()
 
 
@@ -71,9 +73,10 @@ def announce_first_use(engine: str, functions, what: str = "") -> bool:
     fast engine: :func:`servolab.engine.compiled`); each is announced once. Nothing is
     printed when every one of ``functions`` (the compiled entry points) is already in
     this process or in the disk cache, or when numba is disabled. Returns whether the
-    line was printed.
+    line was printed. ``SERVOLAB_COMPILE_NOTICE=0`` in the environment silences it (the
+    book build sets it: a page should not show its build machine's compiles).
     """
-    if numba.config.DISABLE_JIT:
+    if numba.config.DISABLE_JIT or os.environ.get(NOTICE_VARIABLE) == "0":
         return False
     with _announce_lock:
         if (engine, what) in _announced:

@@ -31,8 +31,9 @@ print("ran")
 MESSAGE = "servolab: compiling the fast engine"
 
 
-def _run(tmp_path) -> str:
-    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT")}
+def _run(tmp_path, **set_vars: str) -> tuple[str, str]:
+    drop = ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT", "SERVOLAB_COMPILE_NOTICE")
+    env = {k: v for k, v in os.environ.items() if k not in drop} | set_vars
     env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
     proc = subprocess.run(
         [sys.executable, "-c", RUN], env=env, capture_output=True, text=True, timeout=600
@@ -54,3 +55,10 @@ def test_compile_message_once_per_configuration_and_never_after(tmp_path):
         assert "once" in line and " s " in line and str(tmp_path / "cache") in line
     second = _run(tmp_path)[1]
     assert MESSAGE not in second, second
+
+
+def test_compile_notice_can_be_silenced(tmp_path):
+    """``SERVOLAB_COMPILE_NOTICE=0`` (set by the book build): compiles, says nothing."""
+    typed, err = _run(tmp_path, SERVOLAB_COMPILE_NOTICE="0")
+    assert MESSAGE not in err, err
+    assert typed.split("\n")[:2] == ["proposed False False True", "gradient False False True"]

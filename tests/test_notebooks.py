@@ -9,6 +9,7 @@ notebook with nbclient.
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -23,6 +24,8 @@ NOTEBOOK_DIR = ROOT / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 #: wall-clock limit of one notebook [s]
 TIMEOUT = 120.0
+#: silences servolab's compile notices in the notebooks' kernels, as the book build does
+NOTICE = "SERVOLAB_COMPILE_NOTICE"
 #: output types and texts that mean a cell failed
 ERROR_MARKERS = ("Traceback (most recent call last)",)
 
@@ -111,7 +114,15 @@ def execute(path: Path, cache_dir: Path) -> tuple[nbformat.NotebookNode, float, 
         resources={"metadata": {"path": str(path.parent)}},
     )
     start = time.perf_counter()
-    client.execute()
+    quiet = os.environ.get(NOTICE)
+    os.environ[NOTICE] = "0"  # the kernel inherits it: the outputs the book shows, as its build
+    try:
+        client.execute()
+    finally:
+        if quiet is None:
+            os.environ.pop(NOTICE)
+        else:
+            os.environ[NOTICE] = quiet
     seconds = time.perf_counter() - start
     cache.cache_notebook_bundle(
         CacheBundleIn(nb, str(path), data={"execution_seconds": seconds}),

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import importlib
+import os
 import re
 
 _LITERAL = re.compile(r"(``.*?``)")
@@ -54,7 +55,7 @@ def canonical_name(target: str) -> str | None:
         except AttributeError:
             return None
         if hasattr(obj, "__module__") and hasattr(obj, "__qualname__"):
-            owner, tail = obj, rest[n + 1:]
+            owner, tail = obj, rest[n + 1 :]
     if owner is None:
         return None
     name = ".".join([owner.__module__, owner.__qualname__, *tail])
@@ -70,8 +71,9 @@ def resolve_reexports(app, env, node, contnode):
         return None
     retry = node.deepcopy()
     retry["reftarget"] = name
-    return env.get_domain("py").resolve_xref(env, node["refdoc"], app.builder,
-                                             node["reftype"], name, retry, contnode)
+    return env.get_domain("py").resolve_xref(
+        env, node["refdoc"], app.builder, node["reftype"], name, retry, contnode
+    )
 
 
 def drop_duplicate_scripts(app, pagename, templatename, context, doctree):
@@ -89,6 +91,9 @@ def drop_duplicate_scripts(app, pagename, templatename, context, doctree):
 
 
 def setup(app):
+    # The notebooks' kernels inherit this: a page does not show the compile notices of the
+    # machine that built it (servolab._jit.announce_first_use).
+    os.environ.setdefault("SERVOLAB_COMPILE_NOTICE", "0")
     app.connect("autodoc-process-docstring", escape_bars)
     app.connect("missing-reference", resolve_reexports)
     app.connect("html-page-context", drop_duplicate_scripts)
