@@ -141,7 +141,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from servolab.simulate import simulate
 
     compile_s = provenance.warm_up(
-        args.engine, lambda: simulate(provenance.short(sc), engine=args.engine)
+        provenance.compiled_kind(args.engine, sc),
+        lambda: simulate(provenance.short(sc), engine=args.engine),
     )
     t0 = time.perf_counter()
     res = simulate(sc, engine=args.engine)

@@ -91,6 +91,19 @@ def warm_up(kind: str, run: Callable[[], Any]) -> float:
     return time.perf_counter() - t0
 
 
+def compiled_kind(engine: str, scenario: Scenario) -> str:
+    """What a run of ``scenario`` compiles, as a :func:`warm_up` kind.
+
+    The fast engine is compiled per configuration (:func:`servolab.engine.compiled`),
+    the other engines once.
+    """
+    if engine != "fast":
+        return engine
+    from servolab import model as md
+
+    return f"fast {md.config_name(md.config_of(md.pack(scenario)))}"
+
+
 def short(scenario: Scenario, samples: int = 10) -> Scenario:
     """``scenario`` cut to a few output samples (for :func:`warm_up`)."""
     return scenario.replace(t_final=min(scenario.t_final, samples * scenario.sample_dt))

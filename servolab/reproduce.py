@@ -75,8 +75,9 @@ def reproduce(
     -------
     dict
         What ``summary.json`` holds: ``versions``, ``engine``, ``compile_seconds`` (per
-        engine), ``scenarios`` (every field of each preset used), ``runs`` (one entry per
-        run: :meth:`~servolab.result.Result.summary` plus ``figure``, ``overrides`` and
+        engine: the first short calls of each configuration it compiled or loaded),
+        ``scenarios`` (every field of each preset used), ``runs`` (one entry per run:
+        :meth:`~servolab.result.Result.summary` plus ``figure``, ``overrides`` and
         ``run_seconds``), ``figures`` and ``captions``, and ``experiments`` (section VI).
     """
     out = output_dir(out)
@@ -93,14 +94,16 @@ def reproduce(
         _say(progress, f"{figure}: {name}, laws {', '.join(laws)} ({engine} engine)")
         preset = scenarios.get(name)
         summary["scenarios"][name] = provenance.scenario_fields(preset)
-        warm = provenance.warm_up(
-            engine, lambda p=preset: simulate(provenance.short(p), engine=engine)
-        )
-        if warm:
-            summary["compile_seconds"][engine] = round(warm, 2)
         results = []
         for law in laws:
             sc = scenarios.get(name, law=law)
+            warm = provenance.warm_up(
+                provenance.compiled_kind(engine, sc),
+                lambda s=sc: simulate(provenance.short(s), engine=engine),
+            )
+            if warm:  # the fast engine compiles per configuration: the sum of them
+                total = summary["compile_seconds"].get(engine, 0.0) + warm
+                summary["compile_seconds"][engine] = round(total, 2)
             t0 = time.perf_counter()
             res = simulate(sc, engine=engine)
             seconds = time.perf_counter() - t0
