@@ -184,12 +184,12 @@ def _literal(n) -> int:
     return n.literal_value if isinstance(n, types.IntegerLiteral) else -1
 
 
-def _borrowed_c_view(context, builder, src_type, src_value, dest_type, shape):
-    """A borrowed view (see :func:`borrow`) of C-contiguous data, of constant ``shape``.
+def _borrowed_c_view(context, builder, src, dest_type, shape):
+    """A borrowed view (see :func:`borrow`) of the C-contiguous array ``src``, of ``shape``.
 
-    ``shape`` is a list of ints (compile-time constants) or LLVM values (run time).
+    ``src`` is the source's array structure (``context.make_array``); ``shape`` a list of
+    ints (compile-time constants) or LLVM values (run time).
     """
-    src = context.make_array(src_type)(context, builder, value=src_value)
     out = context.make_array(dest_type)(context, builder)
     intp = context.get_value_type(types.intp)
     dims = [d if not isinstance(d, int) else intp(d) for d in shape]
@@ -232,7 +232,7 @@ def fixed(typingctx, arr, n):
     def codegen(context, builder, signature, args):
         src = context.make_array(arr)(context, builder, value=args[0])
         shape = [width] if arr.ndim == 1 else [cgutils.unpack_tuple(builder, src.shape)[0], width]
-        return _borrowed_c_view(context, builder, arr, args[0], arr, shape)
+        return _borrowed_c_view(context, builder, src, arr, shape)
 
     return arr(arr, n), codegen
 
@@ -253,7 +253,8 @@ def square(typingctx, vec, p):
     ret = types.Array(vec.dtype, 2, "C")
 
     def codegen(context, builder, signature, args):
-        return _borrowed_c_view(context, builder, vec, args[0], ret, [size, size])
+        src = context.make_array(vec)(context, builder, value=args[0])
+        return _borrowed_c_view(context, builder, src, ret, [size, size])
 
     return ret(vec, p), codegen
 

@@ -120,6 +120,16 @@ def _build(config: md.Config) -> Loop:
         dx[i_ei] = -e1 if is_pid else 0.0
 
     @inlined_engine_function
+    def step_error(x, h, k):
+        """The error estimate of a step: the largest over the plant and Theta_hat."""
+        err = 0.0
+        for i in range(n_plant + p):
+            e = rk4.rk4_error(x, h, k, i if i < n_plant else i_th + i - n_plant)
+            if not e <= err:  # a NaN wins too
+                err = e
+        return err
+
+    @inlined_engine_function
     def rk4_step(t, x, h, xnew, model, work):
         """One RK4 step of ``closed_loop_rate`` from ``x`` into ``xnew``, for ``Loop.rk4_step``.
 
@@ -133,12 +143,7 @@ def _build(config: md.Config) -> Loop:
             xe = x if stage == 0 else xs
             closed_loop_rate(rk4.rk4_time(t, h, stage), t, xe, k[stage], model, psi, H1, sig, False)
             rk4.rk4_stage(stage, x, h, k, xs, xnew)
-        err = 0.0
-        for i in range(n_plant + p):
-            e = rk4.rk4_error(x, h, k, i if i < n_plant else i_th + i - n_plant)
-            if not e <= err:  # a NaN wins too
-                err = e
-        return err
+        return step_error(x, h, k)
 
     def march(n_steps, h, every, bound, band, n_sub, tol, model_in, X_in, S_in, PSI_in,
               work_in, bufs_in):  # fmt: skip
@@ -199,11 +204,7 @@ def _build(config: md.Config) -> Loop:
                             first and stage == 0,
                         )  # fmt: skip
                         rk4.rk4_stage(stage, xq, hq, k, xs, xn)
-                    e = 0.0  # its error estimate: the largest over the plant and Theta_hat
-                    for i in range(n_plant + p):
-                        ei = rk4.rk4_error(xq, hq, k, i if i < n_plant else i_th + i - n_plant)
-                        if not ei <= e:  # a NaN wins too
-                            e = ei
+                    e = step_error(xq, hq, k)
                     if phase == 0:
                         if m < 0:
                             err = e
