@@ -121,7 +121,7 @@ class Result:
         :func:`servolab.kernels.excitation.pe_margin` of every sample, computed along the
         run by :func:`~servolab.kernels.excitation.pe_margins` (warm-started inverse
         iteration, each value certified to within 64 round-offs of trace(P1); LAPACK's
-        ``eigvalsh`` for the samples it cannot certify).
+        ``eigh`` for the samples it cannot certify; NaN where P1 is not finite).
         """
         return excitation.pe_margins(self.P1)
 

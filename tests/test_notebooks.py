@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from unittest import mock
 
 import nbformat
 import pytest
@@ -114,15 +115,8 @@ def execute(path: Path, cache_dir: Path) -> tuple[nbformat.NotebookNode, float, 
         resources={"metadata": {"path": str(path.parent)}},
     )
     start = time.perf_counter()
-    quiet = os.environ.get(NOTICE)
-    os.environ[NOTICE] = "0"  # the kernel inherits it: the outputs the book shows, as its build
-    try:
+    with mock.patch.dict(os.environ, {NOTICE: "0"}):  # the kernel inherits it, as in the book
         client.execute()
-    finally:
-        if quiet is None:
-            os.environ.pop(NOTICE)
-        else:
-            os.environ[NOTICE] = quiet
     seconds = time.perf_counter() - start
     cache.cache_notebook_bundle(
         CacheBundleIn(nb, str(path), data={"execution_seconds": seconds}),
