@@ -30,17 +30,16 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numba import njit
 from scipy.integrate import solve_ivp
 
 #: number of parameters, Theta = [K2/J, Tl/J, a1/J, a2/J, a3/J, K1/J]
 P = 6
 # state layout of the reference (its own): q, x2, x2f, Psi_f, P1 (row major), Q1, Theta_hat
 IQ, IV, IXF = 0, 1, 2
-IPF = slice(3, 3 + P)
-IP1 = slice(3 + P, 3 + P + P * P)
-IQ1 = slice(3 + P + P * P, 3 + 2 * P + P * P)
-ITH = slice(3 + 2 * P + P * P, 3 + 3 * P + P * P)
+PF0, P10, Q10, TH0 = 3, 3 + P, 3 + P + P * P, 3 + 2 * P + P * P  # first index of each
 N_STATE = 3 + 3 * P + P * P
+IPF, IP1, IQ1, ITH = slice(PF0, P10), slice(P10, Q10), slice(Q10, TH0), slice(TH0, N_STATE)
 LAWS = ("proposed", "gradient", "finite-time")
 
 
@@ -114,41 +113,17 @@ class Sticking(RuntimeError):
 # ---------------------------------------------------------------------------------------
 # the paper's equations
 # ---------------------------------------------------------------------------------------
+# Compiled with numba (a compiler, not servolab code): DOP853 at rtol 1e-11 evaluates the
+# right-hand side about 35 000 times a simulated second, and as plain Python that was most of
+# the test suite's reference time. The functions take the run's numbers as one float array
+# (``prm``, laid out below by :func:`numbers`), since numba takes no dataclasses.
 
-
-def desired(c: Case, t: float) -> tuple[float, float, float]:
-    """x_d, x_d', x_d''."""
-    w = c.ref_omega
-    return (
-        c.ref_amplitude * math.sin(w * t),
-        c.ref_amplitude * w * math.cos(w * t),
-        -c.ref_amplitude * w * w * math.sin(w * t),
-    )
-
-
-def regressor(c: Case, x2: float, u: float) -> np.ndarray:
-    """Psi (12) of section V: [-x2, -1, -(tanh b1x2 - tanh b2x2), -tanh b3x2, -x2, u]."""
-    b1, b2, b3 = c.beta
-    return np.array(
-        [-x2, -1.0, -(math.tanh(b1 * x2) - math.tanh(b2 * x2)), -math.tanh(b3 * x2), -x2, u]
-    )
-
-
-def control_error(c: Case, t: float, q_meas: float, x2: float) -> tuple[float, float, float]:
-    """(5): e1 = x1 - x_d, e2 = x2 - x_d', s = Lambda e1 + e2, and x_d''."""
-    xd, xd1, xd2 = desired(c, t)
-    e1, e2 = q_meas - xd, x2 - xd1
-    return c.Lambda * e1 + e2, e2, xd2
-
-
-def control(c: Case, t: float, q_meas: float, x2: float, th: np.ndarray) -> tuple[float, float]:
-    """(10) (or (30) for the finite-time law, with sat(s/w)): returns (u, s)."""
-    s, e2, xd2 = control_error(c, t, q_meas, x2)
-    known = th[:5] @ regressor(c, x2, 0.0)[:5]  # W1^ phi1 - W2^ phi2
-    bracket = -c.k1 * s - known - c.Lambda * e2 + xd2
-    if c.law == "finite-time":
-        bracket -= c.k2 * min(1.0, max(-1.0, s / c.switch_width))
-    return bracket / th[5], s
+#: indices into ``prm``
+(LAW, AMP, OMEGA, LAMBDA, K1C, K2C, WIDTH, B1, B2, B3, KF, ELL, KAPPA, DELTA, THMIN,
+ J, K1, K2, TL, TC, BV, SIGN, NOISE, CLAMPED) = range(24)  # fmt: skip
+G0 = 24  # gamma: prm[G0:G0 + P]
+N_NUMBERS = G0 + P
+LAW_CODES = {"proposed": 0.0, "gradient": 1.0, "finite-time": 2.0}
 
 
 @dataclass
@@ -161,41 +136,107 @@ class Mode:
     clamped: bool  # theta_hat[5] held at theta_min by the projection
 
 
-def law_rate(
-    c: Case, psi: np.ndarray, s: float, P1: np.ndarray, Q1: np.ndarray, th: np.ndarray
-) -> np.ndarray:
+def numbers(c: Case, m: Mode) -> np.ndarray:
+    """The run ``c`` in the segment mode ``m`` as the float array ``prm``."""
+    pl = m.plant
+    prm = np.empty(N_NUMBERS)
+    prm[LAW], prm[AMP], prm[OMEGA] = LAW_CODES[c.law], c.ref_amplitude, c.ref_omega
+    prm[LAMBDA], prm[K1C], prm[K2C], prm[WIDTH] = c.Lambda, c.k1, c.k2, c.switch_width
+    prm[B1], prm[B2], prm[B3] = c.beta
+    prm[KF], prm[ELL], prm[KAPPA], prm[DELTA], prm[THMIN] = (
+        c.k, c.ell, c.kappa, c.ft_delta, c.theta_min,
+    )  # fmt: skip
+    prm[J], prm[K1], prm[K2] = pl.J, pl.KT / pl.Ra, pl.KT * pl.KE / pl.Ra
+    prm[TL], prm[TC], prm[BV] = pl.Tl, pl.Tc, pl.B
+    prm[SIGN], prm[NOISE], prm[CLAMPED] = m.sign, m.noise, float(m.clamped)
+    prm[G0:] = c.gamma
+    return prm
+
+
+@njit(cache=True)
+def desired(prm, t):
+    """x_d = A sin(w t), x_d', x_d''."""
+    a, w = prm[AMP], prm[OMEGA]
+    return a * math.sin(w * t), a * w * math.cos(w * t), -a * w * w * math.sin(w * t)
+
+
+@njit(cache=True)
+def regressor(prm, x2, u):
+    """Psi (12) of section V: [-x2, -1, -(tanh b1x2 - tanh b2x2), -tanh b3x2, -x2, u]."""
+    psi = np.empty(P)
+    psi[0], psi[1] = -x2, -1.0
+    psi[2] = -(math.tanh(prm[B1] * x2) - math.tanh(prm[B2] * x2))
+    psi[3], psi[4], psi[5] = -math.tanh(prm[B3] * x2), -x2, u
+    return psi
+
+
+@njit(cache=True)
+def control_error(prm, t, q_meas, x2):
+    """(5): e1 = x1 - x_d, e2 = x2 - x_d', s = Lambda e1 + e2; returns (s, e2, x_d'')."""
+    xd, xd1, xd2 = desired(prm, t)
+    e1, e2 = q_meas - xd, x2 - xd1
+    return prm[LAMBDA] * e1 + e2, e2, xd2
+
+
+@njit(cache=True)
+def control(prm, t, q_meas, x2, th):
+    """(10) (or (30) for the finite-time law, with sat(s/w)): returns (u, s)."""
+    s, e2, xd2 = control_error(prm, t, q_meas, x2)
+    phi = regressor(prm, x2, 0.0)
+    known = 0.0  # W1^ phi1 - W2^ phi2
+    for i in range(P - 1):
+        known += th[i] * phi[i]
+    bracket = -prm[K1C] * s - known - prm[LAMBDA] * e2 + xd2
+    if prm[LAW] == 2.0:
+        bracket -= prm[K2C] * min(1.0, max(-1.0, s / prm[WIDTH]))
+    return bracket / th[P - 1], s
+
+
+@njit(cache=True)
+def law_rate(prm, psi, s, P1, Q1, th):
     """(25) gradient, (21) proposed, (31) finite-time (before the projection)."""
-    g = np.asarray(c.gamma)
-    if c.law == "gradient":
+    g = prm[G0 : G0 + P]
+    if prm[LAW] == 1.0:
         return g * psi * s
     H1 = P1 @ th - Q1  # (15)
-    if c.law == "proposed":
-        return g * (psi * s - c.kappa * H1)
-    norm = math.sqrt(H1 @ H1 + c.ft_delta**2)
-    return g * (psi * s - c.kappa * (P1.T @ H1) / norm)
+    if prm[LAW] == 0.0:
+        return g * (psi * s - prm[KAPPA] * H1)
+    norm = math.sqrt(H1 @ H1 + prm[DELTA] ** 2)
+    return g * (psi * s - prm[KAPPA] * (P1.T @ H1) / norm)
+
+
+@njit(cache=True)
+def rate_of(t, x, prm):
+    """The closed loop: (10)/(30), (3), (13), (14), the law, the projection."""
+    x2, x2f = x[IV], x[IXF]
+    psif = x[PF0:P10]
+    P1 = np.ascontiguousarray(x[P10:Q10]).reshape(P, P)
+    Q1, th = x[Q10:TH0], x[TH0:N_STATE]
+    u, s = control(prm, t, x[IQ] + prm[NOISE], x2, th)
+    psi = regressor(prm, x2, u)
+    dx = np.empty(N_STATE)
+    dx[IQ] = x2
+    friction = prm[TC] * prm[SIGN] + prm[BV] * x2
+    dx[IV] = (prm[K1] * u - prm[K2] * x2 - prm[TL] - friction) / prm[J]
+    yf = (x2 - x2f) / prm[KF]
+    dx[IXF] = yf
+    dx[PF0:P10] = (psi - psif) / prm[KF]
+    dP1 = np.empty((P, P))
+    for i in range(P):
+        for j in range(P):
+            dP1[i, j] = psif[i] * psif[j] - prm[ELL] * P1[i, j]
+    dx[P10:Q10] = dP1.ravel()
+    dx[Q10:TH0] = psif * yf - prm[ELL] * Q1
+    dth = law_rate(prm, psi, s, P1, Q1, th)
+    if prm[CLAMPED] != 0.0:
+        dth[P - 1] = 0.0
+    dx[TH0:N_STATE] = dth
+    return dx
 
 
 def rate(t: float, x: np.ndarray, c: Case, m: Mode) -> np.ndarray:
-    """The closed loop: (10)/(30), (3), (13), (14), the law, the projection."""
-    pl = m.plant
-    x2, x2f = x[IV], x[IXF]
-    psif, P1, Q1, th = x[IPF], x[IP1].reshape(P, P), x[IQ1], x[ITH]
-    u, s = control(c, t, x[IQ] + m.noise, x2, th)
-    psi = regressor(c, x2, u)
-    K1, K2 = pl.KT / pl.Ra, pl.KT * pl.KE / pl.Ra
-    dx = np.empty(N_STATE)
-    dx[IQ] = x2
-    dx[IV] = (K1 * u - K2 * x2 - pl.Tl - pl.Tc * m.sign - pl.B * x2) / pl.J
-    yf = (x2 - x2f) / c.k
-    dx[IXF] = yf
-    dx[IPF] = (psi - psif) / c.k
-    dx[IP1] = (psif[:, None] * psif - c.ell * P1).ravel()
-    dx[IQ1] = psif * yf - c.ell * Q1
-    dth = law_rate(c, psi, s, P1, Q1, th)
-    if m.clamped:
-        dth[5] = 0.0
-    dx[ITH] = dth
-    return dx
+    """:func:`rate_of` for the run ``c`` in the mode ``m``."""
+    return rate_of(t, x, numbers(c, m))
 
 
 def acceleration(x: np.ndarray, c: Case, m: Mode, t: float, sign: float) -> float:
@@ -273,35 +314,34 @@ def _event(fun, direction: float):
     return fun
 
 
-def _s_level(c: Case, m: Mode, level: float):
+def _s_level(prm: np.ndarray, level: float):
     """Event ``s - level`` (the kinks of sat(s/w) in (30))."""
-    return lambda tt, xx: control_error(c, tt, xx[IQ] + m.noise, xx[IV])[0] - level
+    return lambda tt, xx: control_error(prm, tt, xx[IQ] + prm[NOISE], xx[IV])[0] - level
 
 
-def _release(c: Case, m: Mode):
-    """Event: the law's rate of theta_hat[5] (before the projection) turns positive."""
-
-    def g(tt, xx):
-        th, x2 = xx[ITH], xx[IV]
-        u, s = control(c, tt, xx[IQ] + m.noise, x2, th)
-        P1 = xx[IP1].reshape(P, P)
-        return law_rate(c, regressor(c, x2, u), s, P1, xx[IQ1], th)[5]
-
-    return g
+@njit(cache=True)
+def release_rate(tt, xx, prm):
+    """The law's rate of theta_hat[5] before the projection (its release event)."""
+    th, x2 = xx[TH0:N_STATE], xx[IV]
+    u, s = control(prm, tt, xx[IQ] + prm[NOISE], x2, th)
+    P1 = np.ascontiguousarray(xx[P10:Q10]).reshape(P, P)
+    return law_rate(prm, regressor(prm, x2, u), s, P1, xx[Q10:TH0], th)[P - 1]
 
 
-def _events(c: Case, m: Mode, t: float, x: np.ndarray, s_dir: dict) -> tuple[list, list]:
+def _events(
+    c: Case, m: Mode, prm: np.ndarray, t: float, x: np.ndarray, s_dir: dict
+) -> tuple[list, list]:
     """Terminal events of a segment and what each one means."""
     events = [_event(lambda tt, xx: xx[IV], -m.sign)]
     kinds: list = ["reversal"]
     if c.law == "finite-time":
         for sgn in (1.0, -1.0):
-            g = _s_level(c, m, sgn * c.switch_width)
+            g = _s_level(prm, sgn * c.switch_width)
             # from above the level the first crossing is downwards, and vice versa
             events.append(_event(g, s_dir[sgn] or (-1.0 if g(t, x) > 0 else 1.0)))
             kinds.append(("s", sgn))
     if m.clamped:
-        events.append(_event(_release(c, m), 1.0))
+        events.append(_event(lambda tt, xx: release_rate(tt, xx, prm), 1.0))
         kinds.append("release")
     else:
         events.append(_event(lambda tt, xx: xx[ITH][5] - c.theta_min, -1.0))
@@ -345,9 +385,10 @@ def simulate(c: Case, t_eval: np.ndarray, rtol: float = 1e-12, atol: float = 1e-
         while t < t_end:
             segments += 1
             m = replace(mode)
-            events, kinds = _events(c, m, t, x, s_dir)
+            prm = numbers(c, m)
+            events, kinds = _events(c, m, prm, t, x, s_dir)
             sol = solve_ivp(
-                lambda tt, xx, m=m: rate(tt, xx, c, m),
+                lambda tt, xx, prm=prm: rate_of(tt, xx, prm),
                 (t, t_end),
                 x,
                 method="DOP853",
@@ -384,11 +425,12 @@ def simulate(c: Case, t_eval: np.ndarray, rtol: float = 1e-12, atol: float = 1e-
             elif kind == "release":
                 mode.clamped = False
             else:  # s crossed +-w in the direction of s': its next crossing is the other way
-                _, e2, xd2 = control_error(c, t, x[IQ] + mode.noise, x[IV])
+                _, e2, xd2 = control_error(numbers(c, mode), t, x[IQ] + mode.noise, x[IV])
                 ds = c.Lambda * e2 + rate(t, x, c, mode)[IV] - xd2
                 s_dir[kind[1]] = -math.copysign(1.0, ds)
         t = t_end
     u, s = np.empty(t_eval.size), np.empty(t_eval.size)
+    prm = numbers(c, mode)  # (10) and (30) read no plant constant
     for i, (ti, xi) in enumerate(zip(t_eval, out, strict=True)):
-        u[i], s[i] = control(c, ti, xi[IQ] + held(noise, c, ti), xi[IV], xi[ITH])
+        u[i], s[i] = control(prm, ti, xi[IQ] + held(noise, c, ti), xi[IV], xi[ITH])
     return RefResult(t=t_eval, x=out, u=u, s=s, reversals=reversals, segments=segments, nfev=nfev)

@@ -94,13 +94,17 @@ def book(tmp_path_factory):
     jb = shutil.which("jupyter-book")
     if jb is None:
         pytest.fail("jupyter-book is not installed (it is part of the docs extra)")
-    nbtests.warm_up_kernels()
+    nbtests.warm_up_kernels(nbtests.session_dir(tmp_path_factory))
+    cache_dir = nbtests.shared_cache_dir(tmp_path_factory)
+    # The notebooks first, each once per session (the notebook tests may be executing some
+    # of them in another worker): the build then finds them all in the cache.
+    nbtests.execute_all(nbtests.NOTEBOOKS[::-1], cache_dir)
     out = tmp_path_factory.mktemp("book")
     yaml = _yaml()
     config = yaml.safe_load((BOOK / "_config.yml").read_text())
     # The same configuration, with the session's shared notebook cache; the local extension
     # paths become absolute since they are relative to the configuration file.
-    config["execute"]["cache"] = str(nbtests.shared_cache_dir(tmp_path_factory))
+    config["execute"]["cache"] = str(cache_dir)
     sphinx = config.setdefault("sphinx", {})
     sphinx["local_extensions"] = {
         name: str(BOOK / path) for name, path in sphinx.get("local_extensions", {}).items()

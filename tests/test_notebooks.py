@@ -1,14 +1,17 @@
 """The course notebooks: committed clean, well formed, and each one executes in under 120 s.
 
 Each notebook is executed once per test session. The book build (``tests/test_book.py``) and
-this file share one jupyter-cache folder in the session's temporary directory: whichever runs
-first executes a notebook and stores the executed copy there, the other reuses it (the cache
-matches a notebook by the hash of its code cells). Running this file alone executes every
-notebook with nbclient.
+this file share one jupyter-cache folder in the session's temporary directory (the parent of
+the pytest-xdist workers' own): whichever process comes first executes a notebook, holding a
+lock on it, and stores the executed copy there; the others wait for the lock and reuse it (the
+cache matches a notebook by the hash of its code cells). Running this file alone executes
+every notebook with nbclient.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import re
 import subprocess
@@ -58,20 +61,53 @@ for step in steps:
 """
 
 
-def warm_up_kernels() -> None:
-    """Compile the kernels once, in a subprocess started in ``notebooks/``."""
-    subprocess.run(
-        [sys.executable, "-c", WARM_UP],
-        cwd=NOTEBOOK_DIR,
-        check=True,
-        capture_output=True,
-        timeout=600,
-    )
+def session_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder of this test session that every pytest-xdist worker shares: the session's
+    base temporary folder (a worker's own is a folder in it, named for the worker)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@contextlib.contextmanager
+def locked(path: Path, *, wait: bool = True):
+    """Hold an exclusive lock on the file ``path`` (made if missing) across processes;
+    yields whether it is held (``wait=False``: False at once if another process holds it)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def warm_up_kernels(shared: Path | None = None) -> None:
+    """Compile the kernels once, in a subprocess started in ``notebooks/``; with ``shared``
+    (:func:`session_dir`), once per test session whatever the number of workers."""
+    marker = None if shared is None else shared / "kernels-warm"
+    with contextlib.ExitStack() as stack:
+        if marker is not None:
+            stack.enter_context(locked(shared / "kernels-warm.lock"))
+            if marker.exists():
+                return
+        subprocess.run(
+            [sys.executable, "-c", WARM_UP],
+            cwd=NOTEBOOK_DIR,
+            check=True,
+            capture_output=True,
+            timeout=600,
+        )
+        if marker is not None:
+            marker.touch()
 
 
 def shared_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The jupyter-cache folder shared by the notebook tests and the book build."""
-    return tmp_path_factory.getbasetemp() / "notebook-cache"
+    return session_dir(tmp_path_factory) / "notebook-cache"
 
 
 def error_outputs(nb: nbformat.NotebookNode) -> list[str]:
@@ -88,13 +124,36 @@ def error_outputs(nb: nbformat.NotebookNode) -> list[str]:
     return found
 
 
+def _lock_file(path: Path, cache_dir: Path) -> Path:
+    return cache_dir.parent / "notebook-locks" / f"{path.stem}.lock"
+
+
 def execute(path: Path, cache_dir: Path) -> tuple[nbformat.NotebookNode, float, str]:
     """The executed notebook, its run time [s] and where it came from.
 
-    A copy executed earlier in this session (by the book build or another test) is taken
-    from the shared cache; otherwise the notebook runs here with nbclient, in its own
-    folder, and is added to the cache.
+    A copy executed earlier in this session (by the book build or another test, in this
+    process or another) is taken from the shared cache; otherwise the notebook runs here with
+    nbclient, in its own folder, and is added to the cache. A lock per notebook makes a
+    second process wait for the first one's copy instead of executing it again.
     """
+    with locked(_lock_file(path, cache_dir)):
+        return _execute(path, cache_dir)
+
+
+def execute_all(paths: list[Path], cache_dir: Path) -> None:
+    """Make sure every notebook of ``paths`` is in the shared cache: first those that no
+    other process is executing now, then (waiting for them) the rest."""
+    pending = list(paths)
+    for path in list(pending):
+        with locked(_lock_file(path, cache_dir), wait=False) as held:
+            if held:
+                _execute(path, cache_dir)
+                pending.remove(path)
+    for path in pending:
+        execute(path, cache_dir)
+
+
+def _execute(path: Path, cache_dir: Path) -> tuple[nbformat.NotebookNode, float, str]:
     from jupyter_cache import get_cache
     from jupyter_cache.base import CacheBundleIn
     from nbclient import NotebookClient
@@ -128,7 +187,7 @@ def execute(path: Path, cache_dir: Path) -> tuple[nbformat.NotebookNode, float, 
 
 @pytest.fixture(scope="module")
 def cache_dir(tmp_path_factory):
-    warm_up_kernels()
+    warm_up_kernels(session_dir(tmp_path_factory))
     return shared_cache_dir(tmp_path_factory)
 
 
