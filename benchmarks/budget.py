@@ -27,6 +27,8 @@ import xml.etree.ElementTree as ET
 from collections import defaultdict
 from pathlib import Path
 
+import yaml
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -35,6 +37,8 @@ from engines import build_c, run_c  # noqa: E402
 #: budgets on a quiet 2-core machine [s]
 BUDGET = {"suite": 8 * 60, "derivations": 20, "book": 3 * 60}
 PARTS = ("suite", "derivations", "book")
+#: the book's execution timeout per cell [s]
+CELL_TIMEOUT = yaml.safe_load((ROOT / "book" / "_config.yml").read_text())["execute"]["timeout"]
 
 
 def fresh_env(tmp: str) -> dict[str, str]:
@@ -107,11 +111,37 @@ def derivations(tmp: str) -> float:
     return seconds
 
 
+def cell_seconds(cache_dir: Path) -> list[tuple[float, str]]:
+    """(seconds, "notebook cell i") of every code cell the book's build executed, from the
+    execution timestamps nbclient records in each cell's metadata."""
+    from datetime import datetime
+
+    from jupyter_cache import get_cache
+
+    cache = get_cache(str(cache_dir))
+    found = []
+    for record in cache.list_cache_records():
+        nb = cache.get_cache_bundle(record.pk).nb
+        name = Path(record.uri).name
+        for i, cell in enumerate(nb.cells):
+            stamps = cell.get("metadata", {}).get("execution", {})
+            begin, end = stamps.get("iopub.execute_input"), stamps.get("shell.execute_reply")
+            if begin and end:
+                span = datetime.fromisoformat(end[:26]) - datetime.fromisoformat(begin[:26])
+                found.append((span.total_seconds(), f"{name} cell {i}"))
+    return sorted(found, reverse=True)
+
+
 def book(tmp: str) -> float:
     out = Path(tmp) / "book"
     cmd = ["jupyter-book", "build", "book", "--path-output", str(out), "-W", "-n", "--keep-going"]
     seconds, code = timed_run(cmd, fresh_env(tmp), Path(tmp) / "book.log")
     print(f"book: {seconds:.0f} s (exit {code}; every notebook executed, empty caches)")
+    cells = cell_seconds(out / "_build" / ".jupyter_cache")
+    limit = CELL_TIMEOUT / 4
+    print(f"  slowest cells (limit: a quarter of the {CELL_TIMEOUT} s cell timeout, {limit} s):")
+    for s, where in cells[:5]:
+        print(f"      {s:7.1f}  {where}{'  OVER' if s > limit else ''}")
     return seconds
 
 

@@ -11,6 +11,11 @@ matplotlib.use("Agg")
 
 import servolab as sl  # noqa: E402
 
+pytest_plugins = ["pytester"]
+
+# the suite's own rules: long files first, no skip in CI
+from suite_rules import pytest_collection_modifyitems, pytest_runtest_makereport  # noqa: E402, F401
+
 
 @functools.cache
 def run(name: str, engine: str = "fast", **overrides):

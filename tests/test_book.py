@@ -111,7 +111,19 @@ def book(tmp_path_factory):
     }
     config_path = out / "_config.yml"
     config_path.write_text(yaml.safe_dump(config, sort_keys=False))
-    proc = subprocess.run(
+    # A CPU-bound process beside the build, which still executes the cells of the
+    # derivations report: the book must build on a busy machine.
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        proc = _build(jb, config_path, out)
+    finally:
+        hog.kill()
+        hog.wait()
+    return proc, out / "_build" / "html"
+
+
+def _build(jb: str, config_path: Path, out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
         [
             jb,
             "build",
@@ -129,7 +141,6 @@ def book(tmp_path_factory):
         text=True,
         timeout=BUILD_TIMEOUT,
     )
-    return proc, out / "_build" / "html"
 
 
 def execution_reports(html: Path) -> str:

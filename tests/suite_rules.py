@@ -1,0 +1,52 @@
+"""The test suite's own rules, as pytest hooks (tests/conftest.py uses them).
+
+* pytest-xdist runs the suite a file per worker at a time (``--dist loadfile`` in
+  pyproject.toml, so that the runs a file caches stay in one process) and hands the files
+  out in collection order: the long ones (:data:`SLOW_FILES`) go first, so that no worker
+  starts a long file when the others are nearly done.
+* With ``CI`` set nothing may skip: CI installs every tool, so a skip there is a failure.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+#: Seconds each long test file takes on a quiet 2-core machine with an empty cache (measured
+#: with ``python benchmarks/budget.py``).
+SLOW_FILES = {
+    "test_book.py": 200,
+    "test_notebooks.py": 120,
+    "test_reference.py": 60,
+    "test_paper_claims.py": 50,
+    "test_engines.py": 45,
+    "test_derivations.py": 40,
+    "test_first_use.py": 30,
+    "test_first_run.py": 25,
+    "test_runner.py": 25,
+    "test_conformance.py": 25,
+    "test_digital.py": 20,
+    "test_firmware.py": 20,
+    "test_emulator.py": 20,
+    "test_rbf_basis.py": 15,
+    "test_derivations_mutations.py": 15,
+}
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Long files first (:data:`SLOW_FILES`), each file's tests in their own order."""
+    rank = {item.path.name: -SLOW_FILES.get(item.path.name, 0) for item in items}
+    items.sort(key=lambda item: rank[item.path.name])
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """With ``CI`` set nothing may skip: a skip there (a missing tool, a missing package) is
+    reported as a failure that names the reason, since CI installs everything."""
+    outcome = yield
+    report = outcome.get_result()
+    if os.environ.get("CI") and report.skipped and not hasattr(report, "wasxfail"):
+        reason = report.longrepr[-1] if isinstance(report.longrepr, tuple) else report.longrepr
+        report.outcome = "failed"
+        report.longrepr = f"skipped with CI set ({reason}): in CI nothing may skip"

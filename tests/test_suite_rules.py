@@ -1,0 +1,42 @@
+"""The suite's own rules (tests/suite_rules.py): in CI nothing skips; long files go first."""
+
+from __future__ import annotations
+
+import pytest
+
+#: a conftest with the suite's rules only (tests/ is on the path)
+CONFTEST = "from suite_rules import pytest_collection_modifyitems, pytest_runtest_makereport\n"
+
+
+@pytest.mark.parametrize("ci", [True, False])
+def test_a_skip_fails_in_ci_and_skips_elsewhere(pytester, monkeypatch, ci):
+    pytester.makeconftest(CONFTEST)
+    pytester.makepyfile(
+        test_tool="import pytest\n\ndef test_needs_a_tool():\n    pytest.skip('no tool here')\n"
+    )
+    if ci:
+        monkeypatch.setenv("CI", "true")
+    else:
+        monkeypatch.delenv("CI", raising=False)
+    result = pytester.runpytest("-p", "no:xdist", "-p", "no:cacheprovider")
+    if ci:
+        result.assert_outcomes(failed=1)
+        result.stdout.fnmatch_lines(["*skipped with CI set*no tool here*nothing may skip*"])
+    else:
+        result.assert_outcomes(skipped=1)
+
+
+def test_long_files_are_handed_out_first(pytester):
+    pytester.makeconftest(CONFTEST)
+    pytester.makepyfile(
+        test_aaa="def test_a():\n    pass\n",
+        test_book="def test_b():\n    pass\n",
+        test_reference="def test_r():\n    pass\n",
+    )
+    result = pytester.runpytest("-p", "no:xdist", "-p", "no:cacheprovider", "--co", "-q")
+    lines = [line for line in result.stdout.lines if "::" in line]
+    assert [line.split("::")[0] for line in lines] == [
+        "test_book.py",
+        "test_reference.py",
+        "test_aaa.py",
+    ]
