@@ -2,8 +2,8 @@
 
 Run from the repository root::
 
-    python benchmarks/budget.py                # suite + derivations + book (about 10 min)
-    python benchmarks/budget.py --only suite   # or derivations, book; --hog: a CPU hog beside
+    python benchmarks/budget.py                # suite, derivations, book, cells (~15 min)
+    python benchmarks/budget.py --only suite   # or derivations, book, cells; --hog: a CPU hog
 
 Every part runs in a fresh process on an EMPTY numba cache (a new ``XDG_CACHE_HOME``), as
 on a new machine: the suite as the README's test command runs it (``python -m pytest``,
@@ -12,12 +12,15 @@ types it, and the book as ``jupyter-book build book`` with a new execution cache
 notebook executed). The machine's speed is printed first, as the time of the C reference
 loop (``benchmarks/c_reference/loop.c``, 15 s of sim-a; 0.037-0.13 s on the machines met so
 far), so that times from different machines can be compared. Budgets (issue on the checks'
-budget, quiet 2-core machine): suite <= 8 min, derivations <= 20 s, book <= 3 min.
+budget, quiet 2-core machine): suite <= 8 min, derivations <= 20 s, book <= 3 min, and no
+notebook cell over a quarter of the book's cell timeout ("cells": the slowest cell, from an
+execution of every notebook with nbclient's cell timings on an empty numba cache).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -35,8 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from engines import build_c, run_c  # noqa: E402
 
 #: budgets on a quiet 2-core machine [s]
-BUDGET = {"suite": 8 * 60, "derivations": 20, "book": 3 * 60}
-PARTS = ("suite", "derivations", "book")
+BUDGET = {"suite": 8 * 60, "derivations": 20, "book": 3 * 60, "cells": 30}
+PARTS = ("suite", "derivations", "book", "cells")
 #: the book's execution timeout per cell [s]
 CELL_TIMEOUT = yaml.safe_load((ROOT / "book" / "_config.yml").read_text())["execute"]["timeout"]
 
@@ -111,25 +114,25 @@ def derivations(tmp: str) -> float:
     return seconds
 
 
-def cell_seconds(cache_dir: Path) -> list[tuple[float, str]]:
-    """(seconds, "notebook cell i") of every code cell the book's build executed, from the
-    execution timestamps nbclient records in each cell's metadata."""
-    from datetime import datetime
-
-    from jupyter_cache import get_cache
-
-    cache = get_cache(str(cache_dir))
-    found = []
-    for record in cache.list_cache_records():
-        nb = cache.get_cache_bundle(record.pk).nb
-        name = Path(record.uri).name
-        for i, cell in enumerate(nb.cells):
-            stamps = cell.get("metadata", {}).get("execution", {})
-            begin, end = stamps.get("iopub.execute_input"), stamps.get("shell.execute_reply")
-            if begin and end:
-                span = datetime.fromisoformat(end[:26]) - datetime.fromisoformat(begin[:26])
-                found.append((span.total_seconds(), f"{name} cell {i}"))
-    return sorted(found, reverse=True)
+CELLS = """
+import json, sys, time
+from datetime import datetime
+from pathlib import Path
+import nbformat
+from nbclient import NotebookClient
+found = []
+for path in sorted(Path("notebooks").glob("*.ipynb")):
+    nb = nbformat.read(path, 4)
+    NotebookClient(nb, timeout=600, kernel_name="python3", record_timing=True,
+                   resources={"metadata": {"path": str(path.parent)}}).execute()
+    for i, cell in enumerate(nb.cells):
+        stamps = cell.get("metadata", {}).get("execution", {})
+        begin, end = stamps.get("iopub.execute_input"), stamps.get("shell.execute_reply")
+        if begin and end:
+            span = datetime.fromisoformat(end[:26]) - datetime.fromisoformat(begin[:26])
+            found.append((span.total_seconds(), f"{path.name} cell {i}"))
+json.dump(sorted(found, reverse=True), sys.stdout)
+"""
 
 
 def book(tmp: str) -> float:
@@ -137,12 +140,30 @@ def book(tmp: str) -> float:
     cmd = ["jupyter-book", "build", "book", "--path-output", str(out), "-W", "-n", "--keep-going"]
     seconds, code = timed_run(cmd, fresh_env(tmp), Path(tmp) / "book.log")
     print(f"book: {seconds:.0f} s (exit {code}; every notebook executed, empty caches)")
-    cells = cell_seconds(out / "_build" / ".jupyter_cache")
-    limit = CELL_TIMEOUT / 4
-    print(f"  slowest cells (limit: a quarter of the {CELL_TIMEOUT} s cell timeout, {limit} s):")
-    for s, where in cells[:5]:
-        print(f"      {s:7.1f}  {where}{'  OVER' if s > limit else ''}")
     return seconds
+
+
+def cells(tmp: str) -> float:
+    """Every notebook executed once more, on an empty numba cache, as the book executes it:
+    the slowest cells against a quarter of the book's cell timeout."""
+    env = fresh_env(tmp) | {"SERVOLAB_COMPILE_NOTICE": "0"}
+    start = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-c", CELLS], cwd=ROOT, env=env, capture_output=True, text=True
+    )
+    seconds = time.perf_counter() - start
+    if proc.returncode:
+        print(f"cells: the notebooks failed to execute\n{proc.stderr[-3000:]}")
+        return seconds
+    found = json.loads(proc.stdout)
+    limit = CELL_TIMEOUT / 4
+    print(
+        f"cells: every notebook in {seconds:.0f} s; the slowest cells (limit: a quarter of "
+        f"the {CELL_TIMEOUT} s cell timeout, {limit:g} s):"
+    )
+    for s, where in found[:6]:
+        print(f"      {s:7.1f}  {where}{'  OVER' if s > limit else ''}")
+    return max(s for s, _ in found)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -161,8 +182,10 @@ def main(argv: list[str] | None = None) -> int:
                     times[part] = suite(tmp, args.pytest_args.split())
                 elif part == "derivations":
                     times[part] = derivations(tmp)
-                else:
+                elif part == "book":
                     times[part] = book(tmp)
+                else:
+                    times[part] = cells(tmp)
     finally:
         if hog is not None:
             hog.kill()

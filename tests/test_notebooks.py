@@ -177,6 +177,10 @@ def _execute(path: Path, cache_dir: Path) -> tuple[nbformat.NotebookNode, float,
     with mock.patch.dict(os.environ, {NOTICE: "0"}):  # the kernel inherits it, as in the book
         client.execute()
     seconds = time.perf_counter() - start
+    # nbclient stamps each cell's metadata with its execution times; jupyter-cache hashes the
+    # cells' metadata, so a copy stored with them would never match the notebook again
+    for cell in nb.cells:
+        cell.metadata.pop("execution", None)
     cache.cache_notebook_bundle(
         CacheBundleIn(nb, str(path), data={"execution_seconds": seconds}),
         check_validity=False,
