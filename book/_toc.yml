@@ -10,6 +10,7 @@ parts:
       - file: docs/troubleshooting
   - caption: Course notebooks
     chapters:
+      - file: course_guide
       - file: notebooks/01_servo_and_friction
       - file: notebooks/02_adaptive_laws
       - file: notebooks/03_robustness
