@@ -400,3 +400,13 @@ def test_the_exercise_cells_are_appended_after_the_notebooks_own_cells():
         )
         assert all(c["id"].startswith(f"{path.name[:2]}-course-") for c in cells[start:])
         assert not any(c["id"].startswith(f"{path.name[:2]}-course-") for c in cells[:start])
+
+
+def test_the_course_guide_lists_every_session_and_exercise():
+    guide = (ROOT / "book" / "course_guide.md").read_text(encoding="utf-8")
+    assert "file: course_guide" in (ROOT / "book" / "_toc.yml").read_text()
+    for path in NOTEBOOKS:
+        assert f"(notebooks/{path.name})" in guide, path.name
+    for ex in course.exercises():
+        assert f"| {ex.id} " in guide, ex.id
+    assert "python -m servolab.course student" in guide and "speedup" in guide.lower()
