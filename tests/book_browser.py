@@ -322,3 +322,26 @@ def screenshot_dir() -> Path | None:
         return None
     Path(folder).mkdir(parents=True, exist_ok=True)
     return Path(folder)
+
+
+#: the folded solutions of the current page (``<details>`` under "Show the solution"): how
+#: many, and whether each is closed with its code hidden, then open with it shown once its
+#: summary is clicked (the fold is plain HTML: no script is needed, so it works offline)
+FOLDS_JS = r"""
+(() => {
+  const folds = Array.from(document.querySelectorAll("details"))
+    .filter((d) => (d.querySelector("summary") || {}).textContent.includes("Show the solution"));
+  // a closed <details> hides its content with content-visibility: checkVisibility sees it
+  const state = (d) => ({ open: d.open, code_shown: Array.from(d.querySelectorAll("pre"))
+    .some((p) => p.checkVisibility() && p.getBoundingClientRect().height > 0) });
+  const before = folds.map(state);
+  folds.forEach((d) => d.querySelector("summary").click());
+  return { count: folds.length, before: before, after: folds.map(state) };
+})()
+"""
+
+
+def folded_solutions(tab: OfflineBrowser) -> dict:
+    """:data:`FOLDS_JS` on the page open in ``tab``."""
+    result = tab.call("Runtime.evaluate", {"expression": FOLDS_JS, "returnByValue": True})
+    return result["result"]["value"]

@@ -361,3 +361,26 @@ def test_every_page_reads_offline(book, chromium, tmp_path_factory):
         f"{page}: {len(found)} problems\n  " + "\n  ".join(found[:12])
         for page, found in problems.items()
     )
+
+
+@pytest.mark.slow
+def test_solutions_are_folded_offline(book, chromium):
+    """A notebook page shows each exercise's solution folded (closed, its code hidden) under
+    "Show the solution", and a click opens it, from the disk with the network off."""
+    import nbformat
+
+    proc, html = book
+    assert proc.returncode == 0, "the build failed: see test_book_builds_with_warnings_as_errors"
+    nb = nbformat.read(ROOT / "notebooks" / "02_adaptive_laws.ipynb", as_version=4)
+    solutions = [c for c in nb.cells if "solution" in c.metadata.get("tags", [])]
+    page = (html / "notebooks" / "02_adaptive_laws.html").as_uri()
+    with browser.OfflineBrowser(chromium) as tab:
+        report = tab.visit(page, local=html.as_uri(), error_markers=HTML_ERROR_MARKERS)
+        folds = browser.folded_solutions(tab)
+        shots = browser.screenshot_dir()
+        if shots is not None:
+            tab.screenshot(shots / "folded_solutions_opened.png")
+    assert not report.external_requests and not report.console_errors
+    assert folds["count"] == len(solutions) >= 3, folds
+    assert all(not f["open"] and not f["code_shown"] for f in folds["before"]), folds
+    assert all(f["open"] and f["code_shown"] for f in folds["after"]), folds
