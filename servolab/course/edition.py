@@ -1,7 +1,7 @@
 """The student edition: the notebooks without their solutions, outputs cleared, checks kept.
 
 A code cell tagged ``solution`` (metadata ``exercise: "NN.k"``) becomes the exercise's stub
-(:attr:`servolab.course.Exercise.stub`: the variable the check reads, set to ``...``, or a
+(:attr:`servolab.course.core.Exercise.stub`: the variable the check reads, set to ``...``, or a
 function whose body is ``...``), so that its check says "not yet" instead of failing with a
 NameError. A markdown cell tagged ``solution`` is dropped. Cells tagged ``check`` stay.
 
