@@ -10,8 +10,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from servolab.hardware import Rig
 
 
 @dataclass(frozen=True)
@@ -37,7 +41,7 @@ class Track:
 
 def track(
     controller: Callable[..., float],
-    rig,
+    rig: Rig,
     amplitude: float,
     omega: float,
     duration: float,
