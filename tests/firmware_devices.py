@@ -134,9 +134,16 @@ class Device:
         return self.exit_report
 
 
-def start(name: str, seq_start: int | None = None) -> Device:
-    """Start device ``name`` (one of :data:`DEVICES`), optionally at ``seq_start``."""
+#: The devices whose rate and default watchdog are set at start (``--rate-hz``,
+#: ``--watchdog-ms``); the AVR build's period is a compile-time constant.
+RATE_DEVICES = ("python", "c-host")
+
+
+def start(name: str, seq_start: int | None = None, extra: tuple[str, ...] = ()) -> Device:
+    """Start device ``name`` (one of :data:`DEVICES`), optionally at ``seq_start``, with
+    ``extra`` arguments (``RATE_DEVICES``: ``--rate-hz``, ``--watchdog-ms``)."""
     seq = [] if seq_start is None else ["--seq-start", str(seq_start)]
+    seq += list(extra)
     if name == "python":
         from servolab.hardware import protocol
 

@@ -15,7 +15,7 @@ import time
 
 import pytest
 import serial
-from firmware_devices import DEVICES, TCP_DEVICES, start
+from firmware_devices import DEVICES, RATE_DEVICES, TCP_DEVICES, start
 from hardware_timing import CALM_WATCHDOG_MS
 
 from servolab.hardware import protocol as pr
@@ -412,3 +412,118 @@ def test_one_host_at_a_time_and_a_disconnection_disarms(tcp_device):
         assert t.flags == HANDSHAKE and t.applied_mv == 0
     finally:
         third.close()
+
+
+def _session(url: str, first_telemetry: bool) -> pr.Telemetry | None:
+    """One fast session on a plain socket (pyserial's close sleeps 0.3 s): connect, HELLO,
+    wait for INFO, DISARM, close. Returns the connection's first TELEMETRY if asked
+    (read before the HELLO)."""
+    host, port = url.removeprefix("socket://").rsplit(":", 1)
+    reader = pr.FrameReader(pr.DEVICE_TO_HOST)
+    first = None
+    with socket.create_connection((host, int(port)), timeout=2.0) as sock:
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sent = False
+        deadline = time.monotonic() + 2.0
+        while True:
+            if not sent and (first is not None or not first_telemetry):
+                sock.sendall(b"\x00" + pr.Hello().frame())
+                sent = True
+            data = sock.recv(4096)
+            assert data, "the device closed the connection"
+            for m in reader.feed(data):
+                if isinstance(m, pr.Telemetry) and first is None and first_telemetry:
+                    first = m
+                if isinstance(m, pr.Info) and sent:
+                    assert m.version == VERSION
+                    sock.sendall(pr.Disarm().frame())
+                    return first
+            assert time.monotonic() < deadline, "no INFO"
+
+
+def test_a_fast_reconnect_is_served_every_time(tcp_device):
+    """Connect, HELLO, DISARM, close, at once again, 200 times (issue 23, defect 4: the C
+    device read the old host's last bytes without noticing its end of connection and
+    closed 7 newcomers of 60 as second hosts). Every connection is a power-on (section
+    7.3): its first TELEMETRY has seq and time_us near their start (every 25th time)."""
+    for i in range(200):
+        try:
+            first = _session(tcp_device.url, first_telemetry=i % 25 == 0)
+        except (AssertionError, OSError) as exc:
+            raise AssertionError(f"connection {i + 1} of 200 was not served: {exc}") from exc
+        if first is not None:  # seq and time_us count from this connection
+            assert first.seq < 100 and first.time_us < 1_000_000, (i, first)
+            assert first.flags == 0, (i, first)
+
+
+def _rated(name: str, rate_hz: int, watchdog_ms: int):
+    return start(name, extra=("--rate-hz", str(rate_hz), "--watchdog-ms", str(watchdog_ms)))
+
+
+@pytest.mark.parametrize("name", RATE_DEVICES)
+def test_a_default_watchdog_under_two_periods_rounded_up_is_refused(name):
+    """At 30 Hz two periods are 66.666 ms: the smallest watchdog is 67 (issue 23,
+    defect 3: the C device accepted 66, and one late sample then tripped it)."""
+    import subprocess
+    import sys
+
+    from firmware_devices import DEVICE, ROOT, make
+
+    if name == "c-host":
+        make("host")
+        argv = [str(DEVICE), "--listen", "127.0.0.1:0"]
+    else:
+        argv = [sys.executable, "-m", "servolab.hardware", "emulate", "--listen", "127.0.0.1:0"]
+    r = subprocess.run(
+        [*argv, "--rate-hz", "30", "--watchdog-ms", "66"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+    )
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    (line,) = r.stderr.strip().splitlines()
+    assert "66" in line and "67" in line, line
+
+
+@pytest.mark.parametrize("name", RATE_DEVICES)
+@pytest.mark.parametrize("rate_hz, smallest", [(30, 67), (1000, 20)])
+def test_watchdog_range_and_trip_where_the_period_is_not_a_whole_ms(name, rate_hz, smallest):
+    """Section 13 at 30 Hz (33 333 us: two periods 66.666 ms, rounded up to 67) and at
+    1000 Hz (two periods 2 ms: the 20 ms floor): one below the smallest is rejected, the
+    smallest accepted; with it one unanswered sample is tolerated, and after the last
+    answer the trip comes within the watchdog and one period (section 8), in device
+    time."""
+    d = _rated(name, rate_hz, smallest)
+    lk = Link(d.url)
+    try:
+        info = lk.hello()
+        period = info.period_us
+        assert period == round(1e6 / rate_hz) and info.watchdog_ms == smallest
+        lk.send(pr.Arm(smallest - 1).frame())
+        for _ in range(3):
+            t = lk.next()
+        assert t.flags == HANDSHAKE | ARM_REJECTED
+        for _attempt in range(5):
+            lk.arm(smallest)
+            try:
+                for _ in range(3):
+                    k, n = lk.answer(400)
+            except AssertionError:
+                continue  # this test process was descheduled: the device rightly tripped
+            seen = [n]
+            while not seen[-1].flags & TRIPPED:
+                seen.append(lk.next())
+                assert len(seen) < 1000, "no trip"
+            trip = seen[-1]
+            since = (trip.time_us - k.time_us) & 0xFFFFFFFF
+            assert smallest * 1000 < since <= smallest * 1000 + period + 1000, since
+            # two periods of silence fit in the smallest watchdog: the first two samples
+            # after the answer's one are never the trip
+            assert all(t.flags & ARMED for t in seen[:2]) and len(seen) >= 3
+            break
+        else:
+            pytest.fail("5 attempts in a row had late answers")
+    finally:
+        lk.close()
+        d.stop()

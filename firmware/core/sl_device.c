@@ -93,13 +93,19 @@ uint8_t sl_flags(const sl_device *d)
                      (d->arm_rejected ? SL_FLAG_ARM_REJECTED : 0));
 }
 
+uint32_t sl_min_watchdog_ms(uint32_t period_us)
+{
+    /* two periods rounded UP to a whole ms (docs/protocol.md sections 7.2 and 13): at
+     * 30 Hz 66.666 ms is 67, since with 66 one late sample trips; 2ul: 32-bit on AVR */
+    uint32_t lo = (2ul * period_us + 999ul) / 1000ul;
+    return lo < SL_WATCHDOG_MIN_MS ? SL_WATCHDOG_MIN_MS : lo;
+}
+
 /* ARM: accepted with a handshake and a watchdog time of 0 (the default) or in
  * max(20 ms, 2 periods)..10000 ms; otherwise nothing changes but ARM_REJECTED. */
 static void arm(sl_device *d, uint16_t w, uint32_t now_us)
 {
-    uint32_t lo = 2u * d->cfg.period_us / 1000u;
-    if (lo < SL_WATCHDOG_MIN_MS)
-        lo = SL_WATCHDOG_MIN_MS;
+    uint32_t lo = sl_min_watchdog_ms(d->cfg.period_us);
     if (!d->handshake || (w != 0 && (w < lo || w > SL_WATCHDOG_MAX_MS))) {
         d->arm_rejected = 1;
         return;

@@ -85,6 +85,8 @@ void sl_rx(sl_device *d, const uint8_t *bytes, size_t n, uint32_t now_us);
 /* One sample at device time now_us with the encoder count latched at that time:
  * watchdog, apply, sample, send TELEMETRY (docs/protocol.md section 7). */
 void sl_tick(sl_device *d, uint32_t now_us, int32_t count);
+/* The smallest watchdog an ARM may set [ms]: max(20, two periods rounded up). */
+uint32_t sl_min_watchdog_ms(uint32_t period_us);
 /* Current TELEMETRY flags. */
 uint8_t sl_flags(const sl_device *d);
 

@@ -70,6 +70,23 @@ static void write_bytes(void *ctx, const uint8_t *bytes, uint8_t n)
         l->dropped += (unsigned long)(n - (w > 0 ? w : 0));
 }
 
+/* Whether the host on fd has closed its end: its remaining bytes are handled first
+ * (its safe stop, typically), stamped at device time dev_ns. */
+static int host_gone(sl_device *dev, int fd, long long dev_ns)
+{
+    uint8_t buf[4096];
+    for (;;) {
+        ssize_t got = read(fd, buf, sizeof buf);
+        if (got > 0) {
+            sl_rx(dev, buf, (size_t)got, (uint32_t)(dev_ns / 1000LL));
+            continue;
+        }
+        if (got == 0)
+            return 1;
+        return errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR;
+    }
+}
+
 static long long mono_ns(void)
 {
     struct timespec ts;
@@ -314,10 +331,13 @@ int main(int argc, char **argv)
     cfg.period_us = (uint32_t)llround(1e6 / rate_hz);
     cfg.counts_per_rev = pl.counts_per_rev;
     cfg.u_limit_mv = (uint16_t)llround(u_limit * 1000.0);
-    if (cfg.watchdog_ms < 2u * cfg.period_us / 1000u) {
-        char w[16];
+    if (cfg.watchdog_ms < sl_min_watchdog_ms(cfg.period_us)) {
+        char w[16], allowed[96];
         snprintf(w, sizeof w, "%u", (unsigned)cfg.watchdog_ms);
-        return bad("--watchdog-ms", w, "at least two periods of --rate-hz");
+        snprintf(allowed, sizeof allowed,
+                 "at least two periods of --rate-hz, rounded up: %lu..10000 at %g Hz",
+                 (unsigned long)sl_min_watchdog_ms(cfg.period_us), rate_hz);
+        return bad("--watchdog-ms", w, allowed);
     }
     if (steps)
         return plant_steps(&pl, cfg.period_us * 1e-6);
@@ -327,7 +347,7 @@ int main(int argc, char **argv)
         if (lfd == -2)
             return bad("--listen", listen_spec, "HOST:PORT with a port in 0..65535");
         if (lfd < 0)
-            return 1;
+            return 2; /* the port is taken (or not ours): one line said why */
     } else {
         master = open_pty(&slave, url, sizeof url);
         if (master < 0) {
@@ -395,6 +415,14 @@ int main(int argc, char **argv)
         }
         if (lfd >= 0) {
             int c = accept(lfd, NULL, NULL);
+            if (c >= 0 && client >= 0 && host_gone(&dev, client, now - t0 - lost)) {
+                /* the old host sent its last bytes and closed, and the newcomer came
+                 * before this loop read that end of connection: the old session ends
+                 * here (issue 23, defect 4: it used to be rejected as a second host) */
+                close(client);
+                client = lk.fd = -1;
+                sl_power_on(&dev, seq_start);
+            }
             if (c >= 0 && client >= 0) {
                 close(c); /* one host at a time */
                 rejected++;

@@ -347,6 +347,19 @@ static void test_arm_range(void)
         arm(40, 21000);
         CHECK_EQ(tick(40000, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARMED);
     }
+    { /* at 30 Hz (33333 us, not a whole ms) two periods are 66.666 ms: rounded UP to
+       * 67 (66 would trip on one late sample); issue 23, defect 3 */
+        sl_config c = EMU;
+        sl_board board = {fb_set, fb_write, NULL, &fb};
+        c.period_us = 33333;
+        c.watchdog_ms = 67;
+        sl_init(&dev, &c, &board, 0);
+        hello(SL_PROTOCOL_VERSION, 0);
+        arm(66, 0);
+        CHECK_EQ(tick(33333, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARM_REJECTED);
+        arm(67, 34000);
+        CHECK_EQ(tick(66666, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARMED);
+    }
 }
 
 static void test_command_applied_at_next_tick_and_clamped(void)
