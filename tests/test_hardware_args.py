@@ -46,6 +46,10 @@ RUN_CASES = [
     (["--log", "/tmp"], "'/tmp' is a directory", "file name"),
     (["--law", "nosuch"], "law='nosuch'", "pid"),
     (["--link-timeout", "0"], "link_timeout='0'", "> 0"),
+    (["--link-timeout", "1e-9"], "link_timeout='1e-9'", "0.002..3600"),  # issue 23
+    (["--max-e1", "0"], "max_e1='0'", "> 0"),
+    (["--max-saturated", "1.5"], "max_saturated='1.5'", "(0, 1]"),
+    (["--plot"], "--plot", "--log"),
 ]
 
 
@@ -92,6 +96,8 @@ def test_the_law_list_is_one_and_has_pid(capsys):
         (["--seq-start", "4294967296"], "seq_start='4294967296'", "4294967295"),
         (["--scenario", "nosuch"], "'nosuch'", "exp-1"),
         (["--rate-hz", "1", "--watchdog-ms", "50"], "watchdog_ms=50", "2000..10000"),
+        # two periods of 33.333 ms rounded up (issue 23, defect 3)
+        (["--rate-hz", "30", "--watchdog-ms", "66"], "watchdog_ms=66", "67..10000"),
     ],
 )
 def test_bad_emulate_arguments(extra, named, allowed, capsys):
@@ -132,3 +138,33 @@ def test_from_a_shell_no_traceback():
     assert proc.stderr.strip() == (
         "servolab run: error: argument --duration: duration='-1': seconds, a finite number > 0"
     )
+
+
+def test_a_url_pyserial_does_not_open_is_a_bad_argument(capsys):
+    """``--device http://...`` exited 5 after compiling (issue 23, defect 6)."""
+    assert _exit_code(["run", "exp-1", "--device", "http://127.0.0.1:80", "--quiet"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "http://" in line and "socket://" in line and "/dev/ttyUSB0" in line
+
+
+def test_a_taken_port_is_one_line_and_exit_2(listener, capsys):
+    url, _ = listener
+    port = url.rsplit(":", 1)[1]
+    assert _exit_code(["emulate", "--listen", f"127.0.0.1:{port}"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert f"cannot listen on 127.0.0.1:{port}" in line
+
+
+def test_a_closed_port_is_one_clear_error_and_no_statistics(capsys):
+    """Nothing listening: exit 5 with one line, no statistics block of NaNs (it used to
+    print one, and the error twice)."""
+    ls = socket.socket()
+    ls.bind(("127.0.0.1", 0))
+    port = ls.getsockname()[1]
+    ls.close()
+    argv = ["run", "exp-1", "--law", "pid", "--device", f"socket://127.0.0.1:{port}"]
+    assert _exit_code([*argv, "--quiet"]) == commands.EXIT_DEVICE
+    out, err = capsys.readouterr()
+    assert "nan" not in out and "samples" not in out
+    (line,) = err.strip().splitlines()
+    assert "cannot open" in line and "exit 5" in line

@@ -6,9 +6,10 @@ from __future__ import annotations
 import socket
 import time
 
+import numpy as np
 import pytest
 
-from servolab.hardware import DeviceError, Emulator, Rig, WatchdogTripped
+from servolab.hardware import DeviceError, Emulator, Rig, WatchdogTripped, read_log, run
 from servolab.hardware import protocol as pr
 from servolab.hardware.emulator import Firmware, VirtualPort
 
@@ -307,3 +308,141 @@ def test_the_host_does_not_count_bad_frames_from_before_the_info():
         port._rx += b"\xff\x13\x37\x00"  # after the INFO: counted
         rig.read()
         assert rig.counters()["bad_cobs"] == 1
+
+
+# -- the answers of issue 23 (docs/protocol.md, the questions left open) ---------------
+class _SlowFirstInfo(VirtualPort):
+    """A device whose answer to the first HELLO is late: it comes with the second's."""
+
+    def __init__(self, emu):
+        super().__init__(emu)
+        self.held: bytes | None = None
+        self.hellos = 0
+
+    def write(self, data: bytes) -> int:
+        if pr.Hello().frame() in data:
+            self.hellos += 1
+            before = len(self._rx)
+            n = super().write(data)
+            if self.hellos == 1:  # hold the INFO back
+                self.held = bytes(self._rx[before:])
+                del self._rx[before:]
+            elif self.held is not None:
+                self._rx[before:before] = self.held
+                self.held = None
+            return n
+        return super().write(data)
+
+
+def test_a_retried_hello_brings_two_infos_and_the_second_is_not_a_restart():
+    """Section 7.1: up to one INFO per HELLO sent may arrive before the first ARMED
+    sample; they are answers, not a restart. After ARMED any INFO stops the run."""
+    port = _SlowFirstInfo(Emulator())
+    with Rig("virtual", port=port).open() as rig:
+        assert port.hellos == 2
+        s = rig.arm()
+        for _ in range(3):
+            rig.write(0.0, s.seq)
+            s = rig.read()
+        assert s.armed
+        port.write(pr.Hello().frame())  # now a HELLO from elsewhere: a restart
+        with pytest.raises(DeviceError, match="unsolicited INFO"):
+            rig.read()
+
+
+def test_the_first_command_answers_the_newest_armed_sample_of_a_backlog():
+    """Section 7.2 item 8: the host drains what is waiting (a read that does not block)
+    and answers the newest armed sample; the older ones are dropped, not answered."""
+    emu = Emulator()
+    port = VirtualPort(emu)
+    with Rig("virtual", port=port).open() as rig:
+        real_write = port.write
+
+        def arm_then_backlog(data: bytes) -> int:
+            n = real_write(data)
+            if any(isinstance(m, pr.Arm) for m in pr.FrameReader(pr.HOST_TO_DEVICE).feed(data)):
+                for _ in range(7):  # seven samples pile up while the host is away
+                    port._tick()
+            return n
+
+        port.write = arm_then_backlog
+        s = rig.arm(500)
+        assert s.seq == port._k - 1 and s.armed  # the newest of the seven
+        assert rig.counters()["skipped"] >= 6
+
+
+def test_a_missed_sample_is_not_a_late_command(tmp_path):
+    """Section 10: when sample k+1 never arrives, the answer to k is judged at the next
+    sample received: on time if it names k (the device applied it at k+1 and held it)."""
+    emu = Emulator()
+    port = VirtualPort(emu)
+    real_tick, ticks = port._tick, []
+
+    def lossy_tick():
+        real_tick()
+        ticks.append(1)
+        if len(ticks) == 40:  # this TELEMETRY is lost on the line
+            port._rx.clear()
+            real_tick()
+
+    port._tick = lossy_tick
+    with Rig("virtual", port=port).open() as rig:
+        stats = run("exp-1", "pid", rig, 0.5, tmp_path / "m.csv")
+    log = read_log(tmp_path / "m.csv")
+    gap = int(np.flatnonzero(np.diff(log["seq"]) == 2)[0]) + 1
+    assert stats.missed_samples == 1 and stats.late_commands == 0
+    assert log["cmd_seq"].iloc[gap] == log["seq"].iloc[gap - 1] and log["late"].iloc[gap] == 0
+
+
+def test_the_safe_stop_command_answers_the_newest_sample():
+    """Section 7.3 item 10: the 0 V COMMAND of a safe stop carries the seq of the newest
+    sample received (the device applies any seq; it is an ordinary answer)."""
+    emu = Emulator(seq_start=pr.SEQ_MOD - 3)
+    port = VirtualPort(emu)
+    sent: list[bytes] = []
+    real_write = port.write
+    port.write = lambda data: (sent.append(bytes(data)), real_write(data))[1]
+    rig = Rig("virtual", port=port).open()
+    s = rig.arm()
+    for _ in range(6):  # through the wrap
+        rig.write(1.0, s.seq)
+        s = rig.read()
+    rig.stop()
+    msgs = pr.FrameReader(pr.HOST_TO_DEVICE).feed(b"".join(sent))
+    *_, cmd, disarm = msgs
+    assert isinstance(disarm, pr.Disarm) and isinstance(cmd, pr.Command)
+    assert (cmd.seq, cmd.millivolts) == (s.seq % pr.SEQ_MOD, 0) and s.seq > pr.SEQ_MOD
+
+
+def test_an_info_name_is_read_up_to_its_first_nul():
+    """Section 5: bytes after the first 0x00 of the name MUST be 0x00; a host that gets
+    others reads the name up to the first 0x00 and ignores the rest."""
+    info = pr.Info(name=b"rig-7\x00junk\x00\x00\x00\x00\x00\x00\x00")
+    again = pr.decode(info.frame()[:-1])
+    assert again.device_name == "rig-7"
+
+
+def test_a_cmd_seq_after_seq_unwraps_after_it():
+    """Section 10: cmd_seq unwraps by the signed difference: a cmd_seq after seq (a host
+    that answered a sample it never received) is after it, not 2^32 samples before."""
+    with _virtual_rig() as rig:
+        s = rig.arm()
+        rig.write(0.5, s.seq + 5)  # a future seq: the device applies it anyway
+        n = rig.read()
+        assert n.cmd_seq == s.seq + 5 and n.u_applied == 0.5
+
+
+def test_arm_rejected_while_armed_leaves_the_run_going():
+    """Section 6: a rejected ARM while armed changes nothing but ARM_REJECTED, which
+    stays set until an accepted ARM or HELLO; the run goes on, and a new arm() waits
+    for a sample that shows the accepted ARM (ARMED, not rejected, no command)."""
+    with _virtual_rig() as rig:
+        s = rig.arm()
+        rig.write(1.0, s.seq)
+        rig._send(pr.Arm(5).frame())  # out of range: rejected
+        for _ in range(3):
+            s = rig.read()
+            rig.write(1.0, s.seq)
+        assert s.armed and s.arm_rejected and s.u_applied == 1.0
+        s = rig.arm()
+        assert s.armed and not s.arm_rejected and s.cmd_seq is None

@@ -18,6 +18,10 @@ from servolab.params import LAW_CHOICES
 
 #: Sampling rates the emulator runs at [Hz] (``period_us`` 1000..1000000).
 MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 1000.0
+#: Link timeouts a host may set [s] (after the handshake also: at least two periods).
+MIN_LINK_TIMEOUT_S, MAX_LINK_TIMEOUT_S = 0.002, 3600.0
+#: URL schemes ``serial.serial_for_url`` opens (anything without ``://`` is a device path).
+URL_SCHEMES = ("socket", "rfc2217", "loop", "spy", "alt", "hwgrep", "cp2110")
 
 
 def _number(name: str, value) -> float:
@@ -38,10 +42,16 @@ def duration(value) -> float:
 
 
 def link_timeout(value) -> float:
-    """Seconds without telemetry before giving up: a finite number > 0."""
+    """Seconds without telemetry before giving up: in ``MIN_LINK_TIMEOUT_S`` ..
+    ``MAX_LINK_TIMEOUT_S`` (two periods of the fastest device the protocol allows up to
+    an hour; :func:`servolab.hardware.run` also asks two of the device's periods)."""
     x = _number("link_timeout", value)
-    if not (math.isfinite(x) and x > 0):
-        raise ValueError(f"link_timeout={value!r}: seconds, a finite number > 0")
+    lo, hi = MIN_LINK_TIMEOUT_S, MAX_LINK_TIMEOUT_S
+    if not (math.isfinite(x) and lo <= x <= hi):
+        raise ValueError(
+            f"link_timeout={value!r}: seconds, a finite number > 0 in {lo:g}..{hi:g} "
+            "(and at least two periods of the device)"
+        )
     return x
 
 
@@ -105,6 +115,12 @@ def device_url(value: str) -> str:
     if not isinstance(value, str) or not value:
         raise ValueError(
             f"device {value!r}: a pyserial URL, e.g. /dev/ttyUSB0 or socket://HOST:PORT"
+        )
+    scheme, sep, _ = value.partition("://")
+    if sep and scheme not in URL_SCHEMES:
+        raise ValueError(
+            f"device {value!r}: {scheme}:// is not a pyserial URL; give a device path "
+            f"(/dev/ttyUSB0, a pty) or one of {', '.join(s + '://' for s in URL_SCHEMES)}"
         )
     if value.startswith("socket://"):
         try:

@@ -1,11 +1,14 @@
-"""The ``servolab emulate`` and ``servolab run`` sub-commands.
+"""The ``servolab emulate``, ``servolab run`` and ``servolab monitor`` sub-commands.
 
 :func:`register` adds them to the ``servolab`` parser (``servolab/cli.py`` calls it);
 :func:`main` runs them on their own (``python -m servolab.hardware emulate ...``).
 
-Exit codes of ``run``: 0 done, 2 bad argument (one line, before anything connects),
-3 link lost, 4 watchdog tripped, 5 other device error (cannot open, no handshake,
-version, period), 130 interrupted.
+Exit codes of ``run`` (:data:`EXIT_CODES`; every one after the safe stop: 0 V, DISARM,
+every received sample logged, the statistics printed when the device was armed):
+0 done, 2 bad argument (one line, before anything is armed), 3 link lost, 4 watchdog
+tripped, 5 other device error (cannot open, no handshake, version, period, ARM
+rejected, unsolicited INFO, disarmed by someone else), 6 runaway guard, 7 the
+controller raised, 128 + N stopped by signal N (129 SIGHUP, 130 SIGINT, 143 SIGTERM).
 """
 
 from __future__ import annotations
@@ -13,13 +16,23 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import os
 import signal
+import subprocess
 import sys
 from collections.abc import Sequence
 
 from servolab.errors import ScenarioError
 from servolab.hardware import checks
-from servolab.hardware.errors import DeviceError, HardwareError, LinkLost, WatchdogTripped
+from servolab.hardware.errors import (
+    ControllerFailed,
+    HardwareError,
+    LinkLost,
+    RunawayTripped,
+    RunStopped,
+    WatchdogTripped,
+)
+from servolab.hardware.signals import STOP_SIGNALS, SignalStop
 from servolab.params import LAW_CHOICES
 
 #: The laws ``run`` takes, ``pid`` included: servolab's one list (``params.LAW_CHOICES``).
@@ -29,7 +42,39 @@ EXIT_USAGE = 2
 EXIT_LINK_LOST = 3
 EXIT_WATCHDOG = 4
 EXIT_DEVICE = 5
-EXIT_INTERRUPTED = 130
+EXIT_RUNAWAY = 6
+EXIT_CONTROLLER = 7
+EXIT_INTERRUPTED = 128 + signal.SIGINT
+EXIT_SIGNAL_BASE = 128
+
+#: What each exit status of ``servolab run`` means (``docs/lab.md`` has the table).
+EXIT_CODES = {
+    0: "done",
+    EXIT_USAGE: "bad argument",
+    EXIT_LINK_LOST: "link lost",
+    EXIT_WATCHDOG: "watchdog tripped",
+    EXIT_DEVICE: "device error",
+    EXIT_RUNAWAY: "runaway guard",
+    EXIT_CONTROLLER: "controller raised",
+    **{EXIT_SIGNAL_BASE + int(s): f"stopped by {s.name}" for s in STOP_SIGNALS},
+}
+
+
+def exit_code(exc: BaseException) -> int:
+    """The exit status of ``servolab run`` for the exception that ended the run."""
+    if isinstance(exc, RunStopped):
+        return EXIT_SIGNAL_BASE + exc.signum
+    if isinstance(exc, KeyboardInterrupt):
+        return EXIT_INTERRUPTED
+    for kind, code in (
+        (LinkLost, EXIT_LINK_LOST),
+        (WatchdogTripped, EXIT_WATCHDOG),
+        (RunawayTripped, EXIT_RUNAWAY),
+        (ControllerFailed, EXIT_CONTROLLER),
+    ):
+        if isinstance(exc, kind):
+            return code
+    return EXIT_DEVICE
 
 
 def parse_listen(text: str) -> tuple[str, int]:
@@ -75,70 +120,135 @@ def cmd_emulate(args: argparse.Namespace) -> int:
             print(
                 f"servolab emulate: error: cannot listen on {host}:{port}: {exc}", file=sys.stderr
             )
-            return 2
+            return EXIT_USAGE
         h, p = emu.address
         print(f"servolab emulate: listening on {h}:{p} ({what}); device URL {emu.url}", flush=True)
 
-    def _terminate(signum, frame):
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, _terminate)
-    try:
-        emu.serve_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    # SIGINT, SIGTERM and SIGHUP stop it, however it was started (a background start
+    # inherits SIGINT ignored)
+    with SignalStop():
+        try:
+            emu.serve_forever()
+        except (KeyboardInterrupt, RunStopped):
+            pass
     print(f"servolab emulate: stopped after {emu.sessions} session(s); {emu.timing()}", flush=True)
     return 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     """``servolab run``: the scenario's controller on a device; prints loop statistics."""
-    from servolab.hardware.runner import run
+    with SignalStop() as stop:  # first: a signal while importing or compiling stops too
+        try:
+            return _run(args, stop)
+        except RunStopped as exc:  # before the run started (nothing armed)
+            print(f"servolab run: error: {exc}", file=sys.stderr, flush=True)
+            return exit_code(exc)
+
+
+def _run(args: argparse.Namespace, stop: SignalStop) -> int:
+    from servolab.hardware import guard, runner
 
     code = 0
     try:
         checks.log_path(args.json)
+        sc = runner.resolve_scenario(args.name, args.law)
+        runner.check_lab_scenario(sc, args.allow_simulation_scenario)
+        limits = guard.Limits.for_scenario(sc).override(
+            e1=args.max_e1,
+            qdot=args.max_qdot,
+            theta_hat=args.max_theta_hat,
+            saturated=args.max_saturated,
+        )
+        monitor_argv = _monitor_argv(args) if args.plot is not None else None
     except ValueError as exc:
-        print(f"servolab run: error: --json: {exc}", file=sys.stderr)
+        print(f"servolab run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    monitor = None
     try:
-        stats = run(
-            args.name,
-            args.law,
+        if monitor_argv is not None:
+            monitor = subprocess.Popen(monitor_argv, stdin=subprocess.PIPE, start_new_session=True)
+        stats = runner.run(
+            sc,
+            None,
             args.device,
             args.duration,
             args.log,
             progress=not args.quiet,
             watchdog_ms=args.watchdog_ms,
             link_timeout=args.link_timeout,
+            limits=limits,
+            guard=not args.no_guard,
+            allow_simulation_scenario=True,  # checked above
+            stop=stop,
         )
-    except ValueError as exc:  # an argument the parser could not check (none expected)
+    except ValueError as exc:  # e.g. a link timeout shorter than two device periods
         print(f"servolab run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except (LinkLost, WatchdogTripped, DeviceError, HardwareError, KeyboardInterrupt) as exc:
+    except (HardwareError, KeyboardInterrupt) as exc:
         stats = getattr(exc, "stats", None)
-        code = (
-            EXIT_LINK_LOST
-            if isinstance(exc, LinkLost)
-            else EXIT_WATCHDOG
-            if isinstance(exc, WatchdogTripped)
-            else EXIT_INTERRUPTED
-            if isinstance(exc, KeyboardInterrupt)
-            else EXIT_DEVICE
+        code = exit_code(exc)
+        message = "stopped by SIGINT (Ctrl-C)" if isinstance(exc, KeyboardInterrupt) else exc
+        if stats is not None and stats.samples:  # nothing armed: no statistics to show
+            print(stats.report(error=False), flush=True)
+        print(
+            f"servolab run: error: {message} (exit {code}: {EXIT_CODES.get(code, '?')})",
+            file=sys.stderr,
+            flush=True,
         )
-        message = "interrupted (Ctrl-C)" if isinstance(exc, KeyboardInterrupt) else str(exc)
-        if stats is not None:
-            print(stats.report(), flush=True)
-        print(f"servolab run: error: {message}", file=sys.stderr, flush=True)
     else:
         print(stats.report(), flush=True)
+    finally:
+        if monitor is not None:
+            _end_monitor(monitor)
     if args.json and stats is not None:
         with open(args.json, "w") as fh:
-            json.dump(stats.summary(), fh, indent=2)
+            json.dump(stats.summary() | {"exit_code": code}, fh, indent=2)
     _exit_promptly()
     return code
+
+
+def _monitor_argv(args: argparse.Namespace) -> list[str]:
+    """The live view's command (``servolab monitor``), checked before anything connects:
+    it needs ``--log`` (it draws from the log) and a display or a PNG file."""
+    if args.log is None:
+        raise ValueError("--plot draws from the log: give --log FILE too")
+    from servolab.hardware import monitor  # run as a script: no compiled kernels to load
+
+    argv = [sys.executable, monitor.__file__, str(args.log)]
+    argv += ["--pid", str(os.getpid()), "--until-eof"]
+    if args.plot:
+        checks.log_path(args.plot)
+        if not args.plot.endswith(".png"):
+            raise ValueError(f"--plot {args.plot!r}: a .png file (or --plot alone: a window)")
+        return argv + ["--png", args.plot]
+    if not _has_display():
+        raise ValueError(
+            "--plot opens a window and no display is set (DISPLAY, WAYLAND_DISPLAY); "
+            "give --plot FILE.png for a picture refreshed every second"
+        )
+    return argv
+
+
+def _has_display() -> bool:
+    if sys.platform in ("win32", "darwin"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _end_monitor(proc: subprocess.Popen) -> None:
+    """Tell the monitor the run is over (its stdin closes): it draws the whole log once
+    more; a window then stays open until closed, a PNG monitor ends and is waited for,
+    so that its file shows the whole run when ``servolab run`` returns."""
+    try:
+        proc.stdin.close()
+    except OSError:
+        pass
+    if "--png" not in proc.args:
+        return
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
 
 
 def _exit_promptly() -> None:
@@ -149,6 +259,28 @@ def _exit_promptly() -> None:
     the permanent generation are not traversed at exit.
     """
     gc.freeze()
+
+
+def cmd_monitor(args: argparse.Namespace) -> int:
+    """``servolab monitor``: the live view of a run log."""
+    from servolab.hardware import monitor
+
+    return monitor.main_loop(args.log, png=args.png, pid=args.pid, interval=args.interval,
+                             window=args.window, until_eof=args.until_eof)  # fmt: skip
+
+
+def _limit(name: str):
+    from servolab.hardware.guard import check_limit
+
+    def check(text: str) -> float:
+        try:
+            return check_limit(name, float(text))
+        except ValueError as exc:  # named as typed, like every other argument
+            reason = str(exc).split(": ", 1)[-1]
+            raise ValueError(f"max_{name}={text!r}: {reason}") from None
+
+    check.__name__ = f"max_{name}"
+    return check
 
 
 def _arg(check):
@@ -175,7 +307,7 @@ def _one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
 
 
 def register(subparsers) -> None:
-    """Add ``emulate`` and ``run`` to an ``argparse`` sub-parsers object."""
+    """Add ``emulate``, ``run`` and ``monitor`` to an ``argparse`` sub-parsers object."""
     p = subparsers.add_parser(
         "emulate",
         help="the virtual turntable (device side of docs/protocol.md)",
@@ -218,8 +350,10 @@ def register(subparsers) -> None:
         "run",
         help="run a scenario's controller on a (real or emulated) turntable",
         description="The discrete controller of scenario NAME in real time, paced by the "
-        "device's telemetry; every sample is logged. Exit codes: 0 done, 2 bad argument, "
-        "3 link lost, 4 watchdog tripped, 5 device error, 130 interrupted.",
+        "device's telemetry; every sample is logged. Every exit goes through the safe "
+        "stop (0 V, DISARM, log complete). Exit codes: 0 done, 2 bad argument, 3 link "
+        "lost, 4 watchdog tripped, 5 device error, 6 runaway guard, 7 controller raised, "
+        "129 SIGHUP, 130 SIGINT, 143 SIGTERM.",
     )
     _one_line_errors(p)
     p.add_argument("name", type=_arg(checks.scenario), help="scenario, e.g. exp-1")
@@ -248,7 +382,60 @@ def register(subparsers) -> None:
         help="seconds without telemetry before giving up (default 20 periods)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument(
+        "--allow-simulation-scenario",
+        action="store_true",
+        help="run a scenario that is not a lab scenario (sim-a, sim-b: no sampled-data "
+        "controller, no voltage limit)",
+    )
+    g = p.add_argument_group(
+        "runaway guard",
+        "on by default; the bounds come from the scenario (docs/lab.md), any one can be "
+        "set here (inf: that bound off; finiteness is always checked)",
+    )
+    for name, unit in (("e1", "rad"), ("qdot", "rad/s"), ("theta-hat", "")):
+        g.add_argument(
+            f"--max-{name}",
+            dest=f"max_{name.replace('-', '_')}",
+            type=_arg(_limit(name.replace("-", "_"))),
+            metavar="X",
+            help=f"largest |{name.replace('-', '_')}|{' [' + unit + ']' if unit else ''}",
+        )
+    g.add_argument(
+        "--max-saturated",
+        type=_arg(_limit("saturated")),
+        metavar="SHARE",
+        help="largest share (0..1] of the last second's samples at the voltage limit",
+    )
+    g.add_argument("--no-guard", action="store_true", help="no runaway guard")
+    p.add_argument(
+        "--plot",
+        nargs="?",
+        const="",
+        metavar="PNG",
+        help="live view of q, q_ref, e1, u from the log (needs --log), in its own process: "
+        "a window, or a PNG file refreshed every second",
+    )
     p.set_defaults(func=cmd_run)
+
+    p = subparsers.add_parser(
+        "monitor",
+        help="live view of a run log (q, q_ref, e1, u) while servolab run writes it",
+        description="Draw a run log as it grows: a window, or --png FILE refreshed every "
+        "second. Reads the log only; the run never waits for it.",
+    )
+    _one_line_errors(p)
+    p.add_argument("log", help="the CSV log of servolab run --log")
+    p.add_argument("--png", help="write the figure to this PNG file instead of a window")
+    p.add_argument("--pid", type=int, help="stop reading when this process has ended")
+    p.add_argument("--until-eof", action="store_true", help="stop reading when stdin is closed")
+    p.add_argument(
+        "--interval", type=float, default=1.0, help="seconds between redraws (default 1)"
+    )
+    p.add_argument(
+        "--window", type=float, default=10.0, help="seconds of the log shown (default 10)"
+    )
+    p.set_defaults(func=cmd_monitor)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -259,7 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``emulate`` or ``run``; returns the exit code."""
+    """Run ``emulate``, ``run`` or ``monitor``; returns the exit code."""
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # a bad argument (exit 2, one line) or --help (exit 0)
@@ -268,6 +455,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except ScenarioError as exc:
         print(f"servolab: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED

@@ -73,6 +73,8 @@ class Sample:
         The device's counts of bad frames it received: ``cobs``, ``crc``, ``type``.
     t_us : int
         ``t`` in microseconds, exact (differences of it are the device's own).
+    time_us : int
+        The raw ``time_us`` field of the frame (device clock, wraps at 2^32 us).
     """
 
     seq: int
@@ -86,6 +88,7 @@ class Sample:
     received: float
     device_errors: dict[str, int]
     t_us: int = 0
+    time_us: int = 0
 
     @property
     def armed(self) -> bool:
@@ -163,6 +166,7 @@ class Rig:
         self.reader = pr.FrameReader(pr.DEVICE_TO_HOST)
         self._armed = False
         self._arm_acked = False
+        self._extra_infos = 0
         self._watchdog_ms: int | None = None
         self._queue: list[tuple[pr.Telemetry, float]] = []
         self._reset_counters()
@@ -186,9 +190,7 @@ class Rig:
         """Open the port, handshake (HELLO -> INFO, version check); returns ``self``."""
         if self._port is not None:
             return self
-        # compile (or load: 10-20 ms each) the kernels of read and write before connecting
-        digital.Differentiator(0.01, self.diff_gain).update(0.0)
-        controllers.saturate(0.0, 1.0)
+        self.warm_up()
         try:
             port = self._given_port or serial.serial_for_url(
                 self.url, baudrate=self.baudrate, timeout=0, write_timeout=0.5
@@ -203,6 +205,12 @@ class Rig:
             self.close()
             raise
         return self
+
+    def warm_up(self) -> None:
+        """Compile (or load: 10-20 ms each) the kernels of read and write; :meth:`open`
+        calls it before connecting."""
+        digital.Differentiator(0.01, self.diff_gain).update(0.0)
+        controllers.saturate(0.0, 1.0)
 
     def handshake(self) -> None:
         """(Re)start the session: HELLO, wait for INFO, check the version.
@@ -226,11 +234,13 @@ class Rig:
         self.info = None
         deadline = time.perf_counter() + self.hello_timeout
         next_hello = 0.0
+        hellos = 0
         while True:
             now = time.perf_counter()
             if now >= next_hello:
                 # a leading 0x00 ends any partial frame the device may hold
                 self._send(b"\x00" + pr.Hello().frame())
+                hellos += 1
                 next_hello = now + 0.25
             if now >= deadline:
                 raise DeviceError(
@@ -248,7 +258,11 @@ class Rig:
             for i, msg in enumerate(msgs):
                 if isinstance(msg, pr.Info):
                     self._accept_info(msg)
-                    self._queue = [(m, self._last_rx) for m in msgs[i + 1 :] if _is_tm(m)]
+                    rest = msgs[i + 1 :]
+                    # the answers to the other HELLOs may follow (section 7.1): up to
+                    # hellos - 1 INFOs before the first ARMED sample are not a restart
+                    self._extra_infos = hellos - 1 - sum(isinstance(m, pr.Info) for m in rest)
+                    self._queue = [(m, self._last_rx) for m in rest if _is_tm(m)]
                     return
 
     def _accept_info(self, msg: pr.Info) -> None:
@@ -403,10 +417,13 @@ class Rig:
             seq=seq,
             t=self._t_us * 1e-6,
             t_us=self._t_us,
+            time_us=m.time_us,
             q=q,
             qdot=qdot,
             u_applied=m.applied_mv / 1000.0,
-            cmd_seq=seq - (m.seq - m.cmd_seq) % pr.SEQ_MOD if has_cmd else None,
+            # signed (section 10): a cmd_seq after seq (a host that sent a seq it never
+            # received) unwraps to after seq, not to 2^32 samples before it
+            cmd_seq=seq - pr.seq_diff(m.seq, m.cmd_seq) if has_cmd else None,
             flags=m.flags,
             count=m.count,
             received=received,
@@ -429,6 +446,9 @@ class Rig:
                 if isinstance(msg, pr.Telemetry):
                     self._queue.append((msg, now))
                 elif isinstance(msg, pr.Info):  # only HELLO is answered by INFO
+                    if self._extra_infos > 0 and not self._arm_acked:
+                        self._extra_infos -= 1  # the answer to a retried HELLO
+                        continue
                     self._armed = False
                     raise DeviceError(
                         f"unsolicited INFO from {self.url}: the device restarted its session "
@@ -460,16 +480,29 @@ class Rig:
             The device reports its watchdog tripped while this host had it armed.
         DeviceError
             The device is no longer armed (reset, or another host), or sent an INFO.
+            Both carry the samples received with the fault in ``samples`` (the one that
+            showed it last), so that a caller's log loses none.
         """
         self._need_info()
         samples: list[Sample] = []
-        while not samples:
-            if not self._queue:
-                self._wait_for_telemetry(drain=True)
+        try:
+            while not samples:
+                if not self._queue:
+                    self._wait_for_telemetry(drain=True)
+                queued, self._queue = self._queue, []
+                samples = [s for s in (self._sample(m, rx) for m, rx in queued) if s]
+        except DeviceError as exc:  # an unsolicited INFO: the samples received before it
             queued, self._queue = self._queue, []
-            samples = [s for s in (self._sample(m, rx) for m, rx in queued) if s is not None]
+            samples = [s for s in (self._sample(m, rx) for m, rx in queued) if s]
+            self.samples += len(samples)
+            exc.samples = samples
+            raise
         self.samples += len(samples)
-        self._check(samples[-1])
+        try:
+            self._check(samples[-1])
+        except (WatchdogTripped, DeviceError) as exc:
+            exc.samples = samples  # the batch that showed it, for the caller's log
+            raise
         return samples
 
     def read(self, latest: bool = True) -> Sample:
@@ -576,11 +609,13 @@ class Rig:
         )
         while True:
             s = self.read()
-            if s.armed:
+            # accepted: ARMED, no rejection and no command yet (section 7.2); a sample
+            # sent before the device read this ARM may show an earlier arm's state
+            if s.armed and not s.arm_rejected and s.cmd_seq is None:
                 self._watchdog_ms = wd or None
                 self._armed = self._arm_acked = True
                 return s
-            if s.arm_rejected:
+            if s.arm_rejected and not (s.armed and s.cmd_seq is not None):
                 lo, hi = self.watchdog_range
                 raise DeviceError(
                     f"the device at {self.url} rejected ARM with watchdog_ms={wd} "
@@ -604,8 +639,10 @@ class Rig:
     def stop(self) -> None:
         """Safe stop: zero command, disarm, close. Never raises; safe to call twice."""
         if self._port is not None and self.info is not None:
+            last = self._last_sample
+            seq = 0 if last is None else last.seq % pr.SEQ_MOD  # answers the newest sample
             try:
-                self._send(b"\x00" + pr.Command(0, 0).frame() + pr.Disarm().frame())
+                self._send(b"\x00" + pr.Command(seq, 0).frame() + pr.Disarm().frame())
                 self._port.flush()
             except Exception:  # noqa: BLE001 - the link may be gone; closing is what matters
                 pass

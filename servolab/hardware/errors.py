@@ -40,3 +40,37 @@ class WatchdogTripped(HardwareError):
     It saw no valid command for longer than its watchdog time; it stays at zero output
     until re-armed (:meth:`servolab.hardware.Rig.arm`).
     """
+
+
+class RunStopped(HardwareError):
+    """The run was stopped by a signal (SIGINT, SIGTERM, SIGHUP) after its safe stop.
+
+    Attributes
+    ----------
+    signum : int
+        The signal's number (``servolab run`` exits with 128 + it).
+    """
+
+    def __init__(self, signum: int, message: str):
+        self.signum = int(signum)
+        super().__init__(message)
+
+
+class RunawayTripped(HardwareError):
+    """The runaway guard stopped the run: a signal left its bound (or was not finite).
+
+    Attributes
+    ----------
+    limit : str
+        The guard's name of the limit (``e1``, ``qdot``, ``theta_hat``, ``u``,
+        ``saturated``).
+    """
+
+    def __init__(self, limit: str, message: str):
+        self.limit = limit
+        super().__init__(message)
+
+
+class ControllerFailed(HardwareError):
+    """The controller raised an exception while the device was armed (after the safe
+    stop; the original exception is its ``__cause__``)."""

@@ -25,8 +25,16 @@ from typing import Any
 from servolab import digital, params, scenarios
 from servolab.hardware import checks
 from servolab.hardware.driver import Rig, Sample
-from servolab.hardware.errors import DeviceError, HardwareError
+from servolab.hardware.errors import (
+    ControllerFailed,
+    DeviceError,
+    HardwareError,
+    RunawayTripped,
+    WatchdogTripped,
+)
 from servolab.hardware.gaps import fill_gap
+from servolab.hardware.guard import Guard, Limits
+from servolab.hardware.signals import SignalStop
 from servolab.params import Scenario
 
 #: Fixed leading columns of the run log (then ``theta_hat[<name>]`` per parameter).
@@ -34,6 +42,7 @@ LOG_COLUMNS = (
     "t",
     "seq",
     "device_time",
+    "time_us",
     "q",
     "qdot",
     "q_ref",
@@ -50,7 +59,7 @@ LOG_COLUMNS = (
 )
 #: Log columns that hold integers (written and read as integers; ``cmd_seq`` is empty
 #: when no command was applied, ``u`` and ``latency_ms`` when the sample was not answered).
-INT_COLUMNS = ("seq", "cmd_seq", "late", "flags", "answered")
+INT_COLUMNS = ("seq", "time_us", "cmd_seq", "late", "flags", "answered")
 
 
 @dataclass
@@ -79,15 +88,17 @@ class LoopStats:
     theta_hat_final: list[float] = field(default_factory=list)
     error: str | None = None
     unanswered: int = 0
+    compile_time: float = math.nan
     received_at: list[float] = field(default_factory=list, repr=False)
     _errors: list[tuple[float, float]] = field(default_factory=list, repr=False)
 
     def record(
-        self, t: float, e1: float, latency: float | None, late: bool, received: float
+        self, t: float, e1: float | None, latency: float | None, late: bool, received: float
     ) -> None:
-        """One sample stepped at device time ``t``: its error, whether it was answered
-        (``latency`` None: it was stale), whether the previous answer was late, and when
-        the host read it (``time.perf_counter()``; ``received_at``, one per log row)."""
+        """One sample stepped at device time ``t``: its error (None: the controller
+        failed on it), whether it was answered (``latency`` None: it was stale, or the run
+        stopped on it), whether the previous answer was late, and when the host read it
+        (``time.perf_counter()``; ``received_at``, one per log row)."""
         self.samples += 1
         self.received_at.append(received)
         self.late_commands += late
@@ -95,7 +106,8 @@ class LoopStats:
             self.unanswered += 1
         else:
             self.latencies.append(latency)
-        self._errors.append((t, e1))
+        if e1 is not None:
+            self._errors.append((t, e1))
 
     def finish(self, rig: Rig, base: dict[str, int], wall_time: float) -> None:
         """Link counters since ``base`` (the armed start), the RMS error, the wall time."""
@@ -142,6 +154,7 @@ class LoopStats:
             "unanswered_samples": self.unanswered,
             "duration_s": self.duration,
             "wall_time_s": self.wall_time,
+            "compile_s": self.compile_time,
             "median_latency_ms": self.median_latency * 1e3,
             "p99_latency_ms": self.p99_latency * 1e3,
             "worst_latency_ms": self.worst_latency * 1e3,
@@ -152,8 +165,9 @@ class LoopStats:
             "error": self.error,
         }
 
-    def report(self) -> str:
-        """A few lines for the terminal."""
+    def report(self, error: bool = True) -> str:
+        """A few lines for the terminal (``error`` False: without the line naming what
+        stopped the run, which ``servolab run`` prints on stderr)."""
 
         def fmt(d: dict[str, int]) -> str:
             return " ".join(f"{k} {v}" for k, v in d.items()) or "-"
@@ -161,7 +175,8 @@ class LoopStats:
         lines = [
             f"servolab run: {self.scenario} law={self.law} on {self.device}",
             f"  samples {self.samples} ({self.duration:.2f} s of device time, "
-            f"{self.wall_time:.2f} s wall), late commands {self.late_commands}, "
+            f"{self.wall_time:.2f} s wall from the armed start), "
+            f"late commands {self.late_commands}, "
             f"missed samples {self.missed_samples}, stale (not answered) {self.unanswered}",
             f"  host latency (telemetry in -> command out): median "
             f"{self.median_latency * 1e3:.3f} ms, p99 {self.p99_latency * 1e3:.3f} ms, "
@@ -172,7 +187,7 @@ class LoopStats:
         ]
         if self.log:
             lines.append(f"  log: {self.log}")
-        if self.error:
+        if self.error and error:
             lines.append(f"  stopped by: {self.error}")
         return "\n".join(lines)
 
@@ -266,6 +281,26 @@ def check_period(rig: Rig, ctl: digital.DiscreteController, sc: Scenario) -> Non
         )
 
 
+def is_lab_scenario(sc: Scenario) -> bool:
+    """A scenario built for the rig: a sampled-data controller (``sample_period > 0``)
+    and a finite voltage limit (section VI's exp-1..3; section V's sim-a and sim-b are
+    continuous-time simulations)."""
+    return sc.sample_period > 0 and math.isfinite(sc.u_limit)
+
+
+def check_lab_scenario(sc: Scenario, allow_simulation: bool) -> None:
+    """Refuse (``ValueError``, one line) a scenario that is not a lab scenario unless
+    ``allow_simulation``."""
+    if allow_simulation or is_lab_scenario(sc):
+        return
+    labs = [n for n in scenarios.names() if is_lab_scenario(scenarios.get(n))]
+    raise ValueError(
+        f"scenario {sc.name!r} is not a lab scenario (it has no sampled-data controller "
+        f"and voltage limit: a section V simulation); lab scenarios: {', '.join(labs)} "
+        "(--allow-simulation-scenario runs it anyway, under the runaway guard)"
+    )
+
+
 def run(
     scenario: str | Scenario,
     law: str | None,
@@ -277,14 +312,25 @@ def run(
     watchdog_ms: int | None = None,
     link_timeout: float | None = None,
     diff_gain: float = digital.DEFAULT_DIFF_GAIN,
+    limits: Limits | None = None,
+    guard: bool = True,
+    allow_simulation_scenario: bool = False,
+    stop: SignalStop | None = None,
 ) -> LoopStats:
     """Run ``scenario`` with ``law`` on the rig at ``device`` for ``duration`` seconds.
+
+    Every way the run ends (done, a signal, a lost link, a trip, the runaway guard, an
+    exception of the controller) goes through one safe stop: 0 V, DISARM (and the link
+    closed if this call opened it), every received sample logged (the one that showed
+    the trip included), the statistics finished.
 
     Parameters
     ----------
     scenario : str or Scenario
         E.g. ``"exp-1"``; its gains, law and Theta_hat(0) (the reference starts at the
         first armed sample, the position is measured from where the table is then).
+        It must be a lab scenario (:func:`is_lab_scenario`) unless
+        ``allow_simulation_scenario``.
     law : str or None
         One of ``commands.LAWS`` (``"proposed"``, ``"sigma"``, ... or ``"pid"``, the PID
         controller); None keeps the scenario's.
@@ -301,9 +347,19 @@ def run(
     watchdog_ms : int, optional
         Watchdog time to arm the device with, 20..10000 ms (default: the device's).
     link_timeout : float, optional
-        Seconds without telemetry before :class:`LinkLost` (URL devices only).
+        Seconds without telemetry before :class:`LinkLost` (URL devices only); at least
+        ``checks.MIN_LINK_TIMEOUT_S`` and two of the device's periods.
     diff_gain : float
         L of the speed differentiator (URL devices only).
+    limits : Limits, optional
+        Bounds of the runaway guard (default ``Limits.for_scenario``).
+    guard : bool
+        False: no runaway guard (the device's clamp and watchdog still hold).
+    allow_simulation_scenario : bool
+        Run a scenario that is not a lab scenario.
+    stop : SignalStop, optional
+        Signal handlers in force (``servolab run``): a signal in the armed loop stops it
+        at the next sample.
 
     Returns
     -------
@@ -312,12 +368,14 @@ def run(
     Raises
     ------
     ValueError
-        A bad argument (one line naming it), before anything connects.
-    LinkLost, WatchdogTripped, DeviceError
+        A bad argument (one line naming it), before anything connects (a link timeout
+        shorter than two periods: after the handshake, before arming).
+    LinkLost, WatchdogTripped, DeviceError, RunawayTripped, ControllerFailed, RunStopped
         After the safe stop and with the log closed; the exception's ``stats`` attribute
         holds the :class:`LoopStats` up to the fault.
     """
     sc = resolve_scenario(scenario, law)
+    check_lab_scenario(sc, allow_simulation_scenario)
     duration = checks.duration(sc.t_final if duration is None else duration)
     watchdog_ms = None if watchdog_ms is None else checks.watchdog_ms(watchdog_ms)
     link_timeout = None if link_timeout is None else checks.link_timeout(link_timeout)
@@ -327,27 +385,40 @@ def run(
         checks.device_url(device)
     elif not isinstance(device, Rig):
         raise TypeError(f"device must be a URL or a Rig, not {type(device).__name__}")
+    limits = Limits.for_scenario(sc) if limits is None else limits
+    compile0 = time.perf_counter()
     ctl = digital.DiscreteController(sc)
     ctl.warm_up()  # compile (or load) before connecting: nothing waits on the JIT
-    gc.collect()  # ... nor on a full collection (no_gc_pauses keeps them out after it)
     rig = Rig(device, link_timeout=link_timeout, diff_gain=diff_gain) if own else device
+    rig.warm_up()  # ... nor on the driver's kernels
+    gc.collect()  # ... nor on a full collection (no_gc_pauses keeps them out after it)
     law_name = "pid" if sc.controller_name == "pid" else sc.law
     stats = LoopStats(
         scenario=sc.name, law=law_name, device=rig.url, log=None if log is None else str(log)
     )
+    stats.compile_time = time.perf_counter() - compile0
     out = RunLog(log, sc.param_names) if log is not None else None
     base: dict[str, int] = {}
-    wall0 = time.perf_counter()
+    wall0: float | None = None
+    loop = None
     try:
         if own:
             rig.open()
         else:
             rig.handshake()  # a fresh session (the emulator homes its table)
         check_period(rig, ctl, sc)
-        with no_gc_pauses():
+        if link_timeout is not None and link_timeout < 2 * rig.period:
+            raise ValueError(
+                f"link_timeout={link_timeout:g} s is shorter than two periods of this "
+                f"device ({rig.period * 1e3:g} ms); give at least {2 * rig.period:g} s"
+            )
+        with no_gc_pauses(), stop.deferred() if stop is not None else contextlib.nullcontext():
             first = rig.arm(watchdog_ms)  # the newest armed sample: nothing stale
+            wall0 = time.perf_counter()  # the run's wall time: from the armed start
             base = rig.counters()  # the statistics are of the armed run
-            _loop(rig, ctl, first, duration, stats, out, progress)
+            loop = _Loop(rig, ctl, first, duration, stats, out, progress, stop)
+            loop.guard = Guard(limits, rig.period) if guard else None
+            loop.run()
         stats.theta_hat_final = ctl.theta_hat.tolist()
     except (HardwareError, KeyboardInterrupt) as exc:
         stats.error = "interrupted (Ctrl-C)" if isinstance(exc, KeyboardInterrupt) else str(exc)
@@ -357,58 +428,108 @@ def run(
         safe_stop(rig, own)
         if out is not None:
             out.close()
-        stats.finish(rig, base, time.perf_counter() - wall0)
+        end = time.perf_counter()
+        stats.finish(rig, base, 0.0 if wall0 is None else end - wall0)
     return stats
 
 
-def _loop(
-    rig: Rig,
-    ctl: digital.DiscreteController,
-    first: Sample,
-    duration: float,
-    stats: LoopStats,
-    out: RunLog | None,
-    progress: bool,
-) -> None:
-    """Answer every newest sample at once; step the controller through every sample."""
-    t0_us, q_zero = first.t_us, first.q
-    end = duration + 0.5 * rig.period
-    prev: tuple | None = None  # (seq, t, q, qdot, u_applied) of the last sample stepped
-    next_progress = 1.0
-    batch = [first]
-    while True:
-        for i, smp in enumerate(batch):
-            t, q = (smp.t_us - t0_us) * 1e-6, smp.q - q_zero  # exact device time
-            if t > end:
+class _Loop:
+    """The armed loop: answer every newest sample at once; step the controller through
+    every sample; log each; stop at the duration, a signal, a fault or the guard."""
+
+    def __init__(
+        self,
+        rig: Rig,
+        ctl: digital.DiscreteController,
+        first: Sample,
+        duration: float,
+        stats: LoopStats,
+        out: RunLog | None,
+        progress: bool,
+        stop: SignalStop | None,
+    ):
+        self.rig, self.ctl, self.first, self.stats, self.out = rig, ctl, first, stats, out
+        self.progress, self.stop = progress, stop
+        self.t0_us, self.q_zero = first.t_us, first.q
+        self.end = duration + 0.5 * rig.period
+        self.prev: tuple | None = None  # (seq, t, q, qdot, u_applied) of the last stepped
+        self.next_progress = 1.0
+        self.guard: Guard | None = None
+
+    def run(self) -> None:
+        """Until the duration (returns) or a fault (raises, the batch in hand logged)."""
+        batch = [self.first]
+        while True:
+            if not self.take(batch, answer=True):
                 return
-            if prev is not None:  # samples that never arrived: fill in for the integrators
-                for tj, qj, qdj in fill_gap(prev[1:4], (t, q, smp.qdot), smp.seq - prev[0]):
-                    ctl.step(tj, qj, qdj, prev[4])
-            u = ctl.step(t, q, smp.qdot, smp.u_applied)
-            newest = i == len(batch) - 1  # an older one is stale: never answered
+            if self.stop is not None:
+                self.stop.check()
+            try:
+                batch = self.rig.read_all()
+            except (WatchdogTripped, DeviceError) as exc:
+                # the batch that showed the fault (the TRIPPED sample last) is logged,
+                # not answered: the device is already at zero
+                self.take(getattr(exc, "samples", []), answer=False)
+                raise
+
+    def _step(self, t: float, q: float, qdot: float, u_applied: float) -> float:
+        try:
+            return self.ctl.step(t, q, qdot, u_applied)
+        except Exception as exc:  # noqa: BLE001 - any failure of the controller stops safely
+            raise ControllerFailed(
+                f"the controller raised {type(exc).__name__} at t = {t:.3f} s: {exc}"
+            ) from exc
+
+    def take(self, batch: list[Sample], answer: bool) -> bool:
+        """Step, answer (the newest, if ``answer``) and log ``batch``; False at the end."""
+        rig, ctl, stats = self.rig, self.ctl, self.stats
+        for i, smp in enumerate(batch):
+            t, q = (smp.t_us - self.t0_us) * 1e-6, smp.q - self.q_zero  # exact device time
+            if t > self.end:
+                return False
+            prev = self.prev
+            newest = answer and i == len(batch) - 1  # an older one is stale: never answered
+            failure: HardwareError | None = None
+            try:
+                if prev is not None:  # samples that never arrived: filled in for the integrators
+                    for tj, qj, qdj in fill_gap(prev[1:4], (t, q, smp.qdot), smp.seq - prev[0]):
+                        self._step(tj, qj, qdj, prev[4])
+                u = self._step(t, q, smp.qdot, smp.u_applied)
+                sig = ctl.last()
+                e1 = q - sig["q_ref"]
+                if self.guard is not None and answer:
+                    self.guard.check(t, e1, smp.qdot, ctl.theta_hat, u, smp.saturated)
+            except (ControllerFailed, RunawayTripped) as exc:
+                failure, newest = exc, False
+                sig = (
+                    {"q_ref": None, "e2": None, "s": None}
+                    if isinstance(exc, ControllerFailed)
+                    else sig
+                )
+                e1 = None if sig["q_ref"] is None else q - sig["q_ref"]
             u_sent = rig.write(u, smp.seq) if newest else None
             latency = time.perf_counter() - smp.received if newest else None
             late = prev is not None and smp.cmd_seq != prev[0]
-            prev = (smp.seq, t, q, smp.qdot, smp.u_applied)
-            sig = ctl.last()
-            e1 = q - sig["q_ref"]
+            self.prev = (smp.seq, t, q, smp.qdot, smp.u_applied)
             stats.record(t, e1, latency, late, smp.received)
-            if out is not None:
-                out.write(
-                    (t, smp.seq, smp.t, q, smp.qdot, sig["q_ref"], e1, sig["e2"], sig["s"],
-                     u_sent, smp.u_applied, smp.cmd_seq, int(late),
+            if self.out is not None:
+                self.out.write(
+                    (t, smp.seq, smp.t, smp.time_us, q, smp.qdot, sig["q_ref"], e1, sig["e2"],
+                     sig["s"], u_sent, smp.u_applied, smp.cmd_seq, int(late),
                      None if latency is None else latency * 1e3, smp.flags, int(newest)),
                     ctl.theta_hat,
                 )  # fmt: skip
-            if progress and t >= next_progress:
+            if failure is not None:
+                raise failure
+            if self.progress and t >= self.next_progress:
                 print(
                     f"  t = {t:5.1f} s  e1 = {e1:+.4f} rad  u = {u:+.3f} V "
                     f"(limit {rig.u_limit:g} V)",
                     file=sys.stderr,
                     flush=True,
                 )
-                next_progress += 1.0
-        batch = rig.read_all()
+                self.next_progress += 1.0
+        return True
 
 
 def read_log(path: str | Path):
