@@ -677,3 +677,25 @@ def test_the_wall_time_starts_at_the_armed_start(monkeypatch):
         stats = run("exp-1", "pid", rig, 1.0)
     assert stats.compile_time >= 0.5 > stats.wall_time - 1.0 / 20
     assert stats.summary()["compile_s"] == stats.compile_time
+
+
+def test_the_live_view_reads_only_complete_rows(tmp_path):
+    """The monitor's reader of a growing log: a row still being written waits for the
+    next call; every complete row is read once, in order."""
+    from servolab.hardware.monitor import LivePlot, LogTail
+
+    path = tmp_path / "growing.csv"
+    tail = LogTail(path)
+    assert tail.poll() == {}  # no file yet
+    path.write_text("t,q,u\n0.00,0.1,\n0.01,0.2,1.5\n0.0")
+    rows = tail.poll()
+    np.testing.assert_array_equal(rows["q"], [0.1, 0.2])
+    assert np.isnan(rows["u"][0]) and rows["u"][1] == 1.5  # empty cell: not answered
+    with open(path, "a") as fh:
+        fh.write("2,0.3,2.5\n")
+    rows = tail.poll()
+    assert list(rows["t"]) == [0.02] and tail.rows == 3
+    view = LivePlot(window=10.0)
+    assert view.add(rows) == 1
+    view.draw()
+    assert "t = 0.02 s" in view.title.get_text()

@@ -57,7 +57,7 @@ class Limits:
         ref_amplitude ref_omega)`` rad/s (ten times the reference's top speed),
         ``|theta_hat_i| <= 100 max(1, max |theta0|)`` and at most half of the last
         second's samples saturated. For exp-1 (0.4 sin(0.5 pi t), theta0 up to 6): 2 rad,
-        12.6 rad/s, 600, 0.5; its runs stay below 0.1 rad, 1 rad/s and 10.
+        6.3 rad/s, 600, 0.5; its runs stay below 0.1 rad, 1 rad/s and 10.
         """
         amplitude = abs(sc.ref_offset) + abs(sc.ref_amplitude)
         theta0 = max((abs(x) for x in sc.theta0), default=1.0)
