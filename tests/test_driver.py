@@ -16,6 +16,7 @@ from hardware_timing import CALM_WATCHDOG_MS, MARGIN
 from servolab import hardware
 from servolab.hardware import DeviceError, Emulator, Faults, LinkLost, Rig, WatchdogTripped
 from servolab.hardware import protocol as pr
+from servolab.hardware.emulator import VirtualPort
 
 
 def _wait_for(condition, timeout: float = 2.0) -> None:
@@ -32,8 +33,10 @@ def emu():
     e.stop()
 
 
-def test_units_limits_and_flags(emu):
-    with Rig(emu.url) as rig:
+def test_units_limits_and_flags():
+    """On the faster-than-real-time rig: both commands of a sample reach the device
+    before its next tick (in real time a loaded machine could split them across one)."""
+    with hardware.setup(connected=False, speedup=math.inf) as rig:
         assert "10000 counts/rev" in rig.describe() and "50 ms" in rig.describe()
         assert rig.rad_per_count == pytest.approx(2 * math.pi / 10000)
         assert rig.u_limit == 10.0 and rig.period == pytest.approx(0.01)
@@ -82,8 +85,11 @@ def test_link_lost_when_the_device_stops_talking(emu):
 
 
 def test_corrupted_truncated_and_garbage_telemetry_is_dropped():
+    """On the faster-than-real-time rig (the same firmware and fault injection; in real
+    time a loaded machine adds samples the emulator skipped to the gaps)."""
     faults = Faults(corrupt=0.08, truncate=0.05, garbage=0.05, seed=3)
-    with Emulator(faults=faults, record=True) as emu, Rig(emu.url) as rig:
+    emu = Emulator(faults=faults, record=True)
+    with hardware.EmulatedRig(emu, VirtualPort(emu)).open() as rig:
         # a command answers each sample that arrives; five lost in a row (p ~ 2e-4 per
         # sample here) would trip the 50 ms watchdog, which has tests of its own
         rig.arm(watchdog_ms=CALM_WATCHDOG_MS)

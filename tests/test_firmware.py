@@ -133,7 +133,7 @@ def test_servolab_run_exp1_against_the_firmware(tmp_path, name):
         stats_file, log = tmp_path / "stats.json", tmp_path / "run.csv"
         r = subprocess.run(
             [sys.executable, "-m", "servolab.hardware", "run", "exp-1", "--law", "proposed"]
-            + ["--device", dev.url, "--duration", "3", "--watchdog-ms", str(CALM_WATCHDOG_MS)]
+            + ["--device", dev.url, "--duration", "1", "--watchdog-ms", str(CALM_WATCHDOG_MS)]
             + ["--log", str(log), "--json", str(stats_file), "--quiet"],
             capture_output=True,
             text=True,
@@ -145,14 +145,15 @@ def test_servolab_run_exp1_against_the_firmware(tmp_path, name):
         report = dev.stop()
     assert r.returncode == 0, r.stdout + r.stderr + report
     stats = json.loads(stats_file.read_text())
-    assert 290 <= stats["samples"] <= 310
-    assert stats["duration_s"] == pytest.approx(3.0, abs=0.05)
+    assert stats["samples"] == 101  # 1 s at 100 Hz, from the armed start
+    assert stats["duration_s"] == pytest.approx(1.0, abs=0.005)
     assert sum(stats["host_bad_frames"].values()) == 0
     assert sum(stats["device_bad_frames"].values()) == 0
     assert stats["missed_samples"] == 0
     assert stats["late_commands"] <= stats["samples"] // 10  # this machine's stalls
     assert len(log.read_text().splitlines()) >= stats["samples"]
-    assert np.isfinite(stats["rms_e1_last_3s"]) and stats["rms_e1_last_3s"] < 0.5
+    assert np.isfinite(stats["rms_e1_last_3s"]) and stats["rms_e1_last_3s"] < 0.05
+    assert stats["exit_code"] == 0 and stats["compile_s"] > 0
 
 
 @pytest.mark.parametrize("ci", ["true", None])

@@ -699,3 +699,6 @@ def test_the_live_view_reads_only_complete_rows(tmp_path):
     assert view.add(rows) == 1
     view.draw()
     assert "t = 0.02 s" in view.title.get_text()
+    import matplotlib.pyplot as plt
+
+    plt.close(view.fig)

@@ -79,6 +79,11 @@ def test_a_virtual_rig_near_the_wrap(tmp_path):
     log = hardware.read_log(tmp_path / "wrap.csv")
     assert stats.late_commands == 0 and len(log) == 301
     assert log["seq"].dtype == np.int64 and log["seq"].iloc[-1] > pr.SEQ_MOD
+    # the raw device clock as an integer column (docs/protocol.md section 10)
+    assert log["time_us"].dtype == np.int64
+    np.testing.assert_array_equal(np.diff(log["time_us"]), 10_000)
+    t_us = np.round(log.index.to_numpy() * 1e6)
+    np.testing.assert_array_equal(log["time_us"] - log["time_us"].iloc[0], t_us)
     np.testing.assert_array_equal(np.diff(log["seq"]), 1)
     np.testing.assert_array_equal(log["cmd_seq"].iloc[1:], log["seq"].iloc[:-1])
 
