@@ -16,15 +16,19 @@ from __future__ import annotations
 from servolab.hardware.driver import Rig, Sample
 from servolab.hardware.emulator import Emulator, Faults, VirtualPort, check_speedup
 from servolab.hardware.errors import (
+    ControllerFailed,
     DeviceError,
     HardwareError,
     LinkLost,
     ProtocolError,
+    RunawayTripped,
+    RunStopped,
     WatchdogTripped,
 )
 from servolab.hardware.runner import LoopStats, read_log, run
 
 __all__ = [
+    "ControllerFailed",
     "DeviceError",
     "Emulator",
     "Faults",
@@ -33,6 +37,8 @@ __all__ = [
     "LoopStats",
     "ProtocolError",
     "Rig",
+    "RunStopped",
+    "RunawayTripped",
     "Sample",
     "VirtualPort",
     "WatchdogTripped",
