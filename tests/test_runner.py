@@ -493,7 +493,8 @@ def test_run_exit_codes(monkeypatch, capsys):
 
 
 def test_emulate_over_a_pty_from_the_command_line(tmp_path):
-    proc = _cli("emulate", "--pty", "--watchdog-ms", "80")
+    """Started as a background job (SIGINT ignored), it still stops on SIGINT."""
+    proc = _background("emulate", "--pty", "--watchdog-ms", "80")
     try:
         line = proc.stdout.readline()
         m = re.search(r"device at (/dev/\S+)", line)
@@ -502,7 +503,7 @@ def test_emulate_over_a_pty_from_the_command_line(tmp_path):
             assert rig.period == pytest.approx(0.01) and rig.watchdog_ms == 80
             stats = run("exp-1", "proposed", rig, 0.5, tmp_path / "pty.csv")
             assert stats.samples == 51  # 0.5 s at 100 Hz
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=10)
         assert proc.returncode == 0 and "stopped" in out
     finally:
