@@ -2,13 +2,14 @@
 
 Each function returns a ``ct.NonlinearIOSystem`` whose update and output functions read
 the block's ``params`` and call the kernels; none restates the maths. Signals (SI
-units)::
+units; every name as in :data:`servolab.signals.SIGNALS`, shared with the closed loop,
+``Result`` and ``Result.to_timeresponse``)::
 
     reference  -> q_ref, qd_ref, qdd_ref
-    plant      u[, Td][, noise] -> q, qdot              (q is the measured position)
-    controller q, qdot, q_ref, qd_ref, qdd_ref, theta_hat[i] -> u, s
-    filters    q, qdot, u -> psi[i], psi_f[i], P1[k], Q1[i], y_f   (P1 row major, k = i p + j)
-    estimator  s, psi[i], psi_f[i], P1[k], Q1[i], y_f -> theta_hat[i]
+    plant      u[, Td][, noise] -> q, qdot, q_meas      (q true, q_meas measured)
+    controller q_meas, qdot, q_ref, qd_ref, qdd_ref, theta_hat[i] -> u, s
+    filters    q_meas, qdot, u -> psi[i], psi_f[i], P1[i,j], Q1[i], y_f
+    estimator  s, psi[i], psi_f[i], P1[i,j], Q1[i], y_f -> theta_hat[i]
 
 Any block can be replaced by a user's own system with the same signal names, e.g.
 ``ct.interconnect([my_controller, sl.blocks.plant(), ...], ...)``.
@@ -24,8 +25,8 @@ is validated as a :class:`~servolab.params.Scenario` field would be (a bad one r
 :class:`~servolab.errors.ScenarioError`), and the scenario is packed once per simulation
 (:mod:`servolab.model`), not at every call of the right-hand side. A key that no block
 of a servolab block or closed loop knows raises :class:`~servolab.errors.ScenarioError`
-naming it (in your own ``ct.interconnect`` of servolab blocks python-control passes
-every block the keys of all of them, so there the check is python-control's: none).
+naming it; in your own ``ct.interconnect`` (where python-control hands every block the
+keys of all of them) such a key warns, and :func:`check_params` raises.
 What sets the size of a block (the basis and its RBF centres, the controller, the
 armature model ``La > 0``) is fixed when the block is built: pass it to
 :func:`servolab.scenarios.get`.
@@ -33,6 +34,7 @@ armature model ``La > 0``) is fixed when the block is built: pass it to
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 
 import control as ct
@@ -40,8 +42,9 @@ import numpy as np
 
 from servolab import model as md
 from servolab.errors import ScenarioError
-from servolab.iosys import SGN_BAND, ServoBlock, ServoLoop
+from servolab.iosys import SGN_BAND, ServoBlock, ServoLoop, known_params, unknown_params_message
 from servolab.iosys import block_model as _model
+from servolab.iosys import block_scalars as _scalars
 from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk
 from servolab.kernels import loop as lp
@@ -50,6 +53,8 @@ from servolab.kernels import reference as rk
 from servolab.kernels import regressor as xk
 from servolab.params import Scenario
 from servolab.scenarios import get as _get
+from servolab.signals import matrix as _mat
+from servolab.signals import vector as _vec
 
 SUBSYSTEMS = ("reference", "plant", "filters", "estimator", "controller")
 #: The scenario fields each block takes as ``params``.
@@ -80,14 +85,10 @@ def _default(sc: Scenario | None) -> Scenario:
     return _get("sim-a") if sc is None else sc
 
 
-def _vec(name: str, n: int) -> list[str]:
-    return [f"{name}[{i}]" for i in range(n)]
-
-
 # -- reference ------------------------------------------------------------------------
 def _reference_output(t, x, u, params):
-    e = _model(params).epar
-    return rk.sine_reference(t, e[md.E_REF_A], e[md.E_REF_W], e[md.E_REF_OFF])
+    e = _scalars(params)[1]
+    return np.array(rk.sine_reference(float(t), e[md.E_REF_A], e[md.E_REF_W], e[md.E_REF_OFF]))
 
 
 def reference(sc: Scenario | None = None, name: str = "reference") -> ServoBlock:
@@ -105,12 +106,13 @@ def reference(sc: Scenario | None = None, name: str = "reference") -> ServoBlock
 def _plant_arrays(t, u, params):
     """The plant and friction arrays at ``t`` (the jump), with the ``Td`` input added."""
     m = _model(params)
-    jumped = t >= m.epar[md.E_TJUMP]
+    ints, e = _scalars(params)
+    jumped = t >= e[md.E_TJUMP]
     pp = m.pp1 if jumped else m.pp0
     if params["_td_input"] is not None:
         pp = pp.copy()
         pp[pk.TD] += float(u[params["_td_input"]])
-    return pp, m.fp1 if jumped else m.fp0, int(m.ints[md.I_FRICTION])
+    return pp, m.fp1 if jumped else m.fp0, ints[md.I_FRICTION]
 
 
 def _plant_update(t, x, u, params):
@@ -122,10 +124,12 @@ def _plant_update(t, x, u, params):
 
 def _plant_output(t, x, u, params):
     m = _model(params)
-    q = x[0] + pk.held_sample(t, m.noise, m.epar[md.E_NOISE_DT])
+    q_meas = float(x[0])
+    if m.noise.size:
+        q_meas += pk.held_sample(float(t), m.noise, _scalars(params)[1][md.E_NOISE_DT])
     if params["_noise_input"] is not None:
-        q += float(u[params["_noise_input"]])
-    return np.array([q, x[1]])
+        q_meas += float(u[params["_noise_input"]])
+    return np.array([x[0], x[1], q_meas][: params["_n_out"]])
 
 
 def plant(
@@ -134,6 +138,7 @@ def plant(
     *,
     inputs: Sequence[str] = ("u",),
     friction_width: float | None = None,
+    measured: bool | None = None,
 ) -> ServoBlock:
     """The turntable servo (3) (or (1) when ``sc.La > 0``).
 
@@ -148,10 +153,17 @@ def plant(
         scenario's constant ``Td``, and ``"noise"`` [rad], added to the measured ``q``.
     friction_width : float, optional
         Width w [rad/s] of the plant's sgn(qdot) as tanh(qdot / w). Default: the
-        scenario's own (0, the exact sgn, in the paper's presets), and
-        :data:`BLOCK_FRICTION_WIDTH` = 1e-3 for the default plant ``plant()`` built for
-        your own loop. The exact sgn makes python-control's adaptive solvers crawl
-        wherever the table sticks: a loop that holds it at rest can run for minutes.
+        scenario's own when it is > 0, else :data:`BLOCK_FRICTION_WIDTH` = 1e-3: a plant
+        you build, ``plant()`` or ``plant(sc)``, is smooth; ``friction_width=0`` gives the
+        exact sgn of the paper's presets (which :func:`closed_loop` keeps). The exact sgn
+        makes python-control's adaptive solvers crawl wherever the table sticks: a
+        set-point loop around it (a PD, 2 s to 0.5 rad) took 134 s with RK45; smooth, it
+        takes about a second.
+    measured : bool, optional
+        Whether the block has the output ``q_meas``; default: when there is something to
+        measure apart from ``q`` (the scenario's noise, or the ``noise`` input), so that
+        a loop of your own that reads ``q`` draws no "unused output" warning.
+        :func:`closed_loop` always takes it.
         With w = 1e-3 the friction is within 0.1 % of Tc once |qdot| > 4e-3 rad/s; the
         price is a creep of a stuck table at |qdot| = w atanh(F / Tc) < w for a net
         torque |F| < Tc, and, in the paper's runs, changes of Theta_hat(15) up to 1e-2
@@ -160,9 +172,10 @@ def plant(
 
     Notes
     -----
-    Outputs ``q`` [rad] (measured: with the scenario's held noise) and ``qdot``
-    [rad/s]; states ``q``, ``qdot`` (and ``i_a`` [A]). The parameter jump of section V-B
-    happens at ``jump_time``. Params: ``J`` [kg m^2], ``KE`` [V s/rad], ``KT`` [N m/A],
+    Outputs ``q`` [rad] and ``qdot`` [rad/s] (true) and ``q_meas`` [rad] (measured: with
+    the scenario's held noise and the ``noise`` input; see ``measured``); states ``q``,
+    ``qdot`` (and ``i_a`` [A]). The parameter jump of section V-B happens at
+    ``jump_time``. Params: ``J`` [kg m^2], ``KE`` [V s/rad], ``KT`` [N m/A],
     ``Ra`` [ohm], ``Tl``, ``Td``, ``Tc``, ``Ts`` [N m], ``B`` [N m s/rad], ``vs``,
     ``friction_width`` [rad/s], ``plant_alpha`` (a1, a2, a3 of (4)), ``beta`` (of (4)),
     ``ripple_amplitude`` [N m], ``ripple_periods``, ``jump_time`` [s], ``jump``,
@@ -175,9 +188,9 @@ def plant(
     linearisation there is meaningless; with a smooth friction the equilibrium is the
     unique u = (Tl + Td)/K1.
     """
-    if friction_width is None:
-        friction_width = BLOCK_FRICTION_WIDTH if sc is None else sc.friction_width
     sc = _default(sc)
+    if friction_width is None:
+        friction_width = sc.friction_width if sc.friction_width > 0 else BLOCK_FRICTION_WIDTH
     allowed = ("u", "Td", "noise")
     inputs = list(inputs)
     if not inputs or inputs[0] != "u" or len(set(inputs)) != len(inputs):
@@ -186,13 +199,18 @@ def plant(
         if s not in allowed:
             raise ScenarioError(f"plant input {s!r} is not known; choose from {list(allowed)}")
     sc = sc.replace(friction_width=float(friction_width))
+    if measured is None:
+        measured = "noise" in inputs or sc.noise_amplitude > 0
+    outputs = ["q", "qdot", "q_meas"] if measured else ["q", "qdot"]
     fixed = {  # which input carries Td and the noise: set by the signals, not a parameter
         "_td_input": inputs.index("Td") if "Td" in inputs else None,
         "_noise_input": inputs.index("noise") if "noise" in inputs else None,
+        "_n_out": len(outputs),
+        "_out_reads_u": "noise" in inputs,  # else its outputs depend on t and x alone
     }
     return ServoBlock(
         _plant_update, _plant_output, scenario=sc, fields=PARAMS["plant"], fixed=fixed,
-        inputs=inputs, outputs=["q", "qdot"], states=list(md.PLANT_STATES[: md.n_plant(sc)]),
+        inputs=inputs, outputs=outputs, states=list(md.PLANT_STATES[: md.n_plant(sc)]),
         name=name,
     )  # fmt: skip
 
@@ -215,61 +233,75 @@ def _split_filters(x, p):
 
 
 def regressor_of(u, params):
-    """Psi (12) from the filters block's inputs ``[q, qdot, u]`` and its params."""
+    """Psi (12) from the filters block's inputs ``[q_meas, qdot, u]`` and its params.
+
+    ``params``: the block's ``internal_params(...)`` (its named params, packed).
+    """
     m = _model(params)
-    psi = np.empty(m.ints[md.I_P])
-    xk.regressor(float(u[0]), float(u[1]), float(u[2]), m.ints[md.I_BASIS], m.beta,
+    ints = _scalars(params)[0]
+    psi = np.empty(ints[md.I_P])
+    xk.regressor(float(u[0]), float(u[1]), float(u[2]), ints[md.I_BASIS], m.beta,
                  m.centers, m.widths, psi)  # fmt: skip
     return psi
 
 
+def _psi(u, params):
+    """:func:`regressor_of`, remembered for the last ``u`` (the update asks for the same
+    regressor as the output just before it)."""
+    key = u.tobytes()
+    last = params.get("_psi")
+    if last is None or last[0] != key:
+        last = params["_psi"] = (key, regressor_of(u, params))
+    return last[1]
+
+
 def _filters_update(t, x, u, params):
-    m = _model(params)
-    p = int(m.ints[md.I_P])
+    ints, e = _scalars(params)
+    p = ints[md.I_P]
     x2f, psif, P1, Q1 = _split_filters(x, p)
     dx = np.empty(x.shape[0])
     dP1 = np.empty((p, p))
     dQ1 = np.empty(p)
     dpsif = np.empty(p)
-    dx[0] = lp.filter_bank_rates(float(u[1]), regressor_of(u, params), x2f, psif, P1, Q1,
-                                 m.epar[md.E_K], m.epar[md.E_L], dpsif, dP1, dQ1)  # fmt: skip
+    dx[0] = lp.filter_bank_rates(float(u[1]), _psi(u, params), float(x2f), psif, P1,
+                                 Q1, e[md.E_K], e[md.E_L], dpsif, dP1, dQ1)  # fmt: skip
     dx[1 : 1 + p], dx[1 + p : 1 + p + p * p], dx[1 + p + p * p :] = dpsif, dP1.ravel(), dQ1
     return dx
 
 
 def _filters_output(t, x, u, params):
-    y_f = fk.lowpass_rate(float(u[1]), float(x[0]), _model(params).epar[md.E_K])  # x2f' of (13)
-    return np.concatenate([regressor_of(u, params), x[1:], [y_f]])
+    y_f = fk.lowpass_rate(float(u[1]), float(x[0]), _scalars(params)[1][md.E_K])  # x2f' of (13)
+    return np.concatenate([_psi(u, params), x[1:], [y_f]])
 
 
 def filters(sc: Scenario | None = None, name: str = "filters") -> ServoBlock:
-    """Regressor (12), filters (13) and P1, Q1 (14); inputs ``q``, ``qdot``, ``u``.
+    """Regressor (12), filters (13) and P1, Q1 (14); inputs ``q_meas``, ``qdot``, ``u``.
 
-    States ``x2f``, ``psi_f[i]``, ``P1[k]``, ``Q1[i]`` (all zero at t = 0 in the paper);
+    States ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]`` (all zero at t = 0 in the paper);
     outputs ``psi[i]`` (unfiltered, for the gradient part of the laws), ``psi_f[i]``,
-    ``P1[k]``, ``Q1[i]`` and ``y_f`` = x2f'. Params ``k`` [s] (13), ``l`` [1/s] (14),
+    ``P1[i,j]``, ``Q1[i]`` and ``y_f`` = x2f'. Params ``k`` [s] (13), ``l`` [1/s] (14),
     ``beta`` of (4) and the RBF ``rbf_widths``.
     """
     sc = _default(sc)
     p = sc.n_params
     return ServoBlock(
         _filters_update, _filters_output, scenario=sc, fields=PARAMS["filters"],
-        inputs=["q", "qdot", "u"],
-        outputs=_vec("psi", p) + _vec("psi_f", p) + _vec("P1", p * p) + _vec("Q1", p) + ["y_f"],
-        states=["x2f"] + _vec("psi_f", p) + _vec("P1", p * p) + _vec("Q1", p), name=name,
+        inputs=["q_meas", "qdot", "u"],
+        outputs=_vec("psi", p) + _vec("psi_f", p) + _mat("P1", p) + _vec("Q1", p) + ["y_f"],
+        states=["x2f"] + _vec("psi_f", p) + _mat("P1", p) + _vec("Q1", p), name=name,
     )  # fmt: skip
 
 
 # -- estimator ------------------------------------------------------------------------
 def _estimator_update(t, x, u, params):
     m = _model(params)
+    ints, e = _scalars(params)
     p = x.shape[0]
     psi, psif, P1, Q1, yf = _split_estimator_inputs(u, p)
     out = np.empty(p)
-    e = m.epar
-    lp.estimator_rate(m.ints[md.I_LAW], m.gamma, psi, float(u[0]), e[md.E_KAPPA], x,
+    lp.estimator_rate(ints[md.I_LAW], m.gamma, psi, float(u[0]), e[md.E_KAPPA], x,
                       m.target, P1, Q1, psif, yf, e[md.E_DELTA],
-                      m.ints[md.I_PROJECTION] != 0, e[md.E_THMIN], np.empty(p), out)  # fmt: skip
+                      ints[md.I_PROJECTION] != 0, e[md.E_THMIN], np.empty(p), out)  # fmt: skip
     return out
 
 
@@ -294,7 +326,7 @@ def estimator(sc: Scenario | None = None, name: str = "estimator") -> ServoBlock
     """
     sc = _default(sc)
     p = sc.n_params
-    inputs = ["s"] + _vec("psi", p) + _vec("psi_f", p) + _vec("P1", p * p) + _vec("Q1", p)
+    inputs = ["s"] + _vec("psi", p) + _vec("psi_f", p) + _mat("P1", p) + _vec("Q1", p)
     return ServoBlock(_estimator_update, None, scenario=sc, fields=PARAMS["estimator"],
                       inputs=inputs + ["y_f"], outputs=_vec("theta_hat", p),
                       states=_vec("theta_hat", p), name=name)  # fmt: skip
@@ -303,11 +335,12 @@ def estimator(sc: Scenario | None = None, name: str = "estimator") -> ServoBlock
 # -- controller -----------------------------------------------------------------------
 def _controller_signals(x, u, params):
     m = _model(params)
+    ints = _scalars(params)[0]
     e_int = float(x[0]) if x.shape[0] else 0.0
     psi = np.empty(u.shape[0] - 5)
     return lp.control_output(
-        m.ints[md.I_CTRL], float(u[0]), float(u[1]), float(u[2]), float(u[3]), float(u[4]),
-        np.ascontiguousarray(u[5:]), e_int, m.ints[md.I_BASIS], m.beta, m.centers,
+        ints[md.I_CTRL], float(u[0]), float(u[1]), float(u[2]), float(u[3]), float(u[4]),
+        np.ascontiguousarray(u[5:]), e_int, ints[md.I_BASIS], m.beta, m.centers,
         m.widths, m.cpar, psi,
     )  # fmt: skip
 
@@ -338,7 +371,7 @@ def controller(sc: Scenario | None = None, name: str = "controller") -> ServoBlo
     return ServoBlock(
         _controller_update if is_pid else None, _controller_output, scenario=sc,
         fields=PARAMS["controller"],
-        inputs=["q", "qdot", "q_ref", "qd_ref", "qdd_ref"] + _vec("theta_hat", p),
+        inputs=["q_meas", "qdot", "q_ref", "qd_ref", "qdd_ref"] + _vec("theta_hat", p),
         outputs=["u", "s"], name=name, **stateful,
     )  # fmt: skip
 
@@ -377,8 +410,11 @@ def closed_loop(
     Subsystems are named ``'reference'``, ``'plant'``, ``'filters'``, ``'estimator'``,
     ``'controller'`` and joined by signal name. Pass a replacement by keyword (e.g.
     ``closed_loop(sc, controller=my_block)``) to swap a block for your own with the
-    same signal names. Outputs: ``q``, ``qdot``, ``q_ref``, ``u``, ``s``,
-    ``theta_hat[i]``.
+    same signal names. Outputs: ``q``, ``qdot`` (true), ``q_meas``, ``q_ref``, ``u``,
+    ``s``, ``theta_hat[i]``; states under the same names as the blocks' (``q``,
+    ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``, ``theta_hat[i]``[, ``e_int``]),
+    the names of ``Result.to_timeresponse`` (:mod:`servolab.signals`). For an
+    equilibrium (to linearise), :func:`operating_point`.
 
     Parameters
     ----------
@@ -412,7 +448,9 @@ def closed_loop(
     plant_inputs = ["u"] + [s for s in ("Td", "noise") if s in inputs]
     makers = {
         "reference": (lambda s: _zero_reference(rest)) if refs else reference,
-        "plant": lambda s: plant(s, inputs=plant_inputs),
+        "plant": lambda s: plant(
+            s, inputs=plant_inputs, friction_width=s.friction_width, measured=True
+        ),
         "filters": filters,
         "estimator": estimator,
         "controller": controller,
@@ -420,16 +458,127 @@ def closed_loop(
     wanted = [n for n in SUBSYSTEMS if n != "reference" or rest]
     syslist = [replacements.get(n) or makers[n](sc) for n in wanted]
     p = sc.n_params
-    outputs = ["q", "qdot", "q_ref", "u", "s"] + _vec("theta_hat", p)
+    outputs = ["q", "qdot", "q_meas", "q_ref", "u", "s"] + _vec("theta_hat", p)
     outlist = [o if o != "q_ref" or "q_ref" not in refs else "controller.q_ref" for o in outputs]
+    states = [x for block in syslist for x in block.state_labels]
+    named = {"states": states} if len(set(states)) == len(states) else {}  # else python-control's
     loop = ct.interconnect(syslist, inplist=inputs, inputs=inputs, outlist=outlist,
-                           outputs=outputs, name=f"closed_loop[{sc.name}]")  # fmt: skip
+                           outputs=outputs, name=f"closed_loop[{sc.name}]", **named)  # fmt: skip
     loop.__class__ = ServoLoop
+    loop.scenario = sc
     return loop
+
+
+def operating_point(
+    loop: ServoLoop,
+    q: float | None = None,
+    theta_hat: Sequence[float] | None = None,
+    inputs: Sequence[float] | None = None,
+    *,
+    tol: float = 1e-12,
+) -> ct.OperatingPoint:
+    """An equilibrium of a :func:`closed_loop` as python-control's ``ct.OperatingPoint``.
+
+    ``ct.find_operating_point`` with every state free does not converge on the adaptive
+    loop (its equilibria form a manifold, Theta_hat is only determined along Psi*); this
+    holds the position ``q`` [rad] and ``theta_hat`` fixed and solves for the rest
+    (filters, P1, Q1, the PID's integral), as ``ix``/``idx`` of ``find_operating_point``.
+
+    Parameters
+    ----------
+    loop : ServoLoop
+        From :func:`closed_loop`; with ``inputs=["q_ref", ...]`` for a set point.
+    q : float, optional
+        Position [rad] to hold; default: ``q_ref`` of ``inputs`` when the loop takes it,
+        else the scenario's ``ref_offset``.
+    theta_hat : sequence of float, optional
+        The estimate there; default the scenario's true Theta.
+    inputs : sequence of float, optional
+        The loop's input values (in ``loop.input_labels`` order); default ``q_ref = q``
+        and zero for the others.
+    tol : float
+        Tolerance of the root finder.
+
+    Returns
+    -------
+    ct.OperatingPoint
+        ``.states``, ``.inputs``, ``.outputs``; unpacks as ``x, u`` and goes to
+        ``ct.linearize(loop, op)``.
+
+    Raises
+    ------
+    ScenarioError
+        When the loop is not a closed loop of servolab blocks, or no equilibrium is found
+        (the message says what to change).
+    """
+    sc = getattr(loop, "scenario", None)
+    if sc is None or not isinstance(loop, ServoLoop):
+        raise ScenarioError("operating_point takes a servolab.blocks.closed_loop(...)")
+    labels = list(loop.input_labels)
+    if inputs is None:
+        u0 = np.zeros(loop.ninputs)
+        if "q_ref" in labels:
+            u0[labels.index("q_ref")] = sc.ref_offset if q is None else float(q)
+    else:
+        u0 = np.asarray(inputs, dtype=float).reshape(-1)
+        if u0.size != loop.ninputs:
+            raise ScenarioError(f"operating_point inputs={list(u0)}: {loop.ninputs} values "
+                                f"for {labels}")  # fmt: skip
+    if q is None:
+        q = u0[labels.index("q_ref")] if "q_ref" in labels else sc.ref_offset
+    th = sc.true_theta() if theta_hat is None else np.asarray(theta_hat, dtype=float)
+    if th.shape != (sc.n_params,) or not np.all(np.isfinite(th)):
+        raise ScenarioError(
+            f"operating_point theta_hat: give {sc.n_params} finite values "
+            f"(the scenario's basis {sc.basis!r} has no true weights)"
+        )
+    states = list(loop.state_labels)
+    fixed_names = ["q"] + _vec("theta_hat", sc.n_params)
+    if not set(fixed_names) <= set(states):
+        raise ScenarioError(f"operating_point: the loop has no states {fixed_names}")
+    fixed = [states.index(n) for n in fixed_names]
+    free_eqs = [i for i in range(loop.nstates) if i not in fixed]
+    x0 = np.zeros(loop.nstates)  # where a run starts: filters, P1, Q1 (and e_int) at zero
+    x0[fixed] = np.concatenate([[float(q)], th])
+    with warnings.catch_warnings():
+        # with ix/idx given, python-control counts every output as a constraint even
+        # when no y0 is given (and iy=[] fails on min([])): the count warning is spurious
+        warnings.filterwarnings("ignore", message="number of constraints")
+        op = ct.find_operating_point(loop, x0, u0, ix=fixed, idx=free_eqs, iu=range(loop.ninputs),
+                                     root_kwargs={"tol": tol})  # fmt: skip
+    if op.states is None:
+        exact = sc.friction_width == 0.0 and sc.friction != "smooth"
+        hint = (
+            "the exact sgn friction holds the table for every voltage of "
+            "blocks.sticking_band(): build the loop from sc.replace(friction_width=1e-3)"
+            if exact
+            else "give a theta_hat and q the loop can hold (residual "
+            f"{np.max(np.abs(op.result.fun)):.2g})"
+        )
+        raise ScenarioError(
+            f"operating_point: no equilibrium at q={q:g}, "
+            f"theta_hat={np.round(th, 6).tolist()}; {hint}"
+        )
+    return op
+
+
+def check_params(system: ct.InputOutputSystem, params: dict) -> None:
+    """Raise :class:`~servolab.errors.ScenarioError` for a key no block of ``system`` knows.
+
+    In your own ``ct.interconnect`` python-control hands every block every key of
+    ``params`` and ignores the ones no block reads; call this first (a misspelt
+    ``{"kapa": 5}`` then fails naming the key and the nearest known one). Keys are
+    those of ``system.params`` and of its subsystems' ``params``.
+    """
+    message = unknown_params_message(params, known_params(system))
+    if message:
+        raise ScenarioError(message)
 
 
 __all__ = [
     "BLOCK_FRICTION_WIDTH",
+    "check_params",
+    "operating_point",
     "LOOP_INPUTS",
     "PARAMS",
     "SUBSYSTEMS",

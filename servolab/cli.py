@@ -11,6 +11,7 @@ import argparse
 import ast
 import json
 import os
+import shlex
 import sys
 import time
 from collections.abc import Sequence
@@ -22,6 +23,8 @@ from servolab.errors import ScenarioError, SimulationDiverged
 from servolab.params import CONTROLLERS, LAW_CHOICES, law_overrides
 
 ENGINES = ("fast", "blocks")
+#: Engines of ``servolab simulate`` (the sampled-data loop too).
+SIMULATE_ENGINES = ("fast", "blocks", "sampled")
 _WORDS = {"true": True, "false": False, "none": None, "inf": float("inf")}
 
 
@@ -117,7 +120,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from servolab.reproduce import reproduce
 
     reproduce(
-        args.out, engine=args.engine, progress=not args.quiet, experiments=not args.no_experiments
+        args.out,
+        engine=args.engine,
+        progress=not args.quiet,
+        experiments=not args.no_experiments,
+        command=args.command_line,
     )
     return 0
 
@@ -148,6 +155,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     res = simulate(sc, engine=args.engine)
     run_s = time.perf_counter() - t0
     summary = res.summary() | {
+        "units": provenance.UNITS,
+        "null_means": provenance.NULL_MEANS,
+        "run": provenance.run_info(args.command_line),
         "seconds": {
             "compile": round(compile_s, 2),
             "run": round(run_s, 3),
@@ -159,7 +169,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     }
     if args.csv:
         res.to_pandas().to_csv(args.csv)
-    text = json.dumps(summary, indent=2)
+    text = json.dumps(provenance.finite_json(summary), indent=2, allow_nan=False)
     if args.json:
         Path(args.json).write_text(text + "\n")
     print(text)
@@ -220,8 +230,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--engine",
         default="fast",
-        choices=ENGINES,
-        help="fast (compiled, default) or blocks (python-control, about 70x slower)",
+        choices=SIMULATE_ENGINES,
+        help="fast (compiled, default), blocks (python-control, slow: a progress line per "
+        "simulated second on stderr) or sampled (the 100 Hz digital controller and a ZOH)",
     )
     p.add_argument(
         "--seed", type=int, help="seed of the measurement noise, an integer >= 0 (default 0)"
@@ -258,7 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``servolab`` console script; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    args.command_line = shlex.join(["servolab", *argv])  # for the summaries' provenance
     try:
         return int(args.func(args) or 0)
     except (ScenarioError, SimulationDiverged, UsageError) as exc:

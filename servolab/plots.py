@@ -91,8 +91,9 @@ CAPTIONS = {
     "law: −x2 appears twice in Ψ and the friction columns are nearly collinear, so Ψ is "
     f"not PE ({_SEE_V}).",
     "fig2a": "Observe: the jump of the plant at t = 3 s (dotted) raises the error of the "
-    "noise-free run a hundredfold for a second or two; with the noise on the measured "
-    "position that rise stays below the noise's own level.",
+    "noise-free run; with the noise on the measured position the error stays at the noise's "
+    "own level (servolab reproduce writes this caption with the run's numbers: "
+    "fig2a_caption).",
     "fig2b": "Observe (right: around the jump): after t = 3 s the proposed law (21) follows "
     "θ from 10 to 8 and Tl/J from 1 to 1.5 within about two seconds; σ-modification "
     "(27) stays near Θ̂(0).",
@@ -107,12 +108,51 @@ CAPTIONS = {
     "memory 1/l = 0.1 s, is not PE "
     f"({_SEE_VI}).",
     "fig5a": "Observe: PID has the largest error, (10) with (21) the smallest (RMS over the "
-    "last 3 s in the legend).",
+    "last 3 s in the legend). Lettered as in the paper: Fig. 5(a) is the comparison that "
+    "Fig. 4 has as (b).",
     "fig5b": _BAND,
     "fig6a": "Observe: PID has the largest error, (10) with (21) the smallest (RMS over the "
-    "last 3 s in the legend).",
+    "last 3 s in the legend). Lettered as in the paper: Fig. 6(a) is the comparison that "
+    "Fig. 4 has as (b).",
     "fig6b": _BAND,
 }
+
+
+def _e(x: float) -> str:
+    mant, exp = f"{x:.1e}".split("e")
+    return f"{mant}e{int(exp)}"
+
+
+def fig2a_caption(noise_free: Result, noisy: Result) -> str:
+    """The caption of Fig. 2(a), its numbers computed from the two runs it draws.
+
+    ``noise_free``: the tracked run without measurement noise, ``noisy`` the run itself.
+    The level before the jump is max |e1| over the second before ``jump_time``; the peak
+    is max |e1| after it; "back" is the first time after the peak from which |e1| stays
+    below ten times the level before.
+    """
+    t, e = noise_free.t, np.abs(noise_free.e1)
+    tj = noise_free.scenario.jump_time
+    before = float(e[(t >= tj - 1.0) & (t < tj)].max())
+    after = t >= tj
+    k = int(np.argmax(np.where(after, e, -1.0)))
+    peak = float(e[k])
+    above = np.flatnonzero(after & (e >= 10 * before))
+    back = float(t[above[-1] + 1]) if above.size and above[-1] + 1 < t.size else math.nan
+    noisy_max = float(np.abs(noisy.e1[noisy.t >= 1.0]).max())
+    back_text = (
+        f"it is back below {_e(10 * before)} rad (ten times that) from t = {back:.1f} s"
+        if math.isfinite(back)
+        else "it does not come back to ten times that level"
+    )
+    within = "within" if peak <= noisy_max else "above"
+    return (
+        f"Observe: the jump of the plant at t = {tj:g} s (dotted) raises the noise-free run's "
+        f"|e1| from at most {_e(before)} rad in the second before it to {_e(peak)} rad at "
+        f"t = {t[k]:.1f} s (about {peak / before:.0f}-fold); {back_text}. With the noise on "
+        f"the measured position |e1| reaches {_e(noisy_max)} rad after 1 s: the rise is "
+        f"{within} the noise's own level."
+    )  # fmt: skip
 
 
 #: Resolution of the PNG files [dots per inch].

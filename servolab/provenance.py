@@ -8,11 +8,14 @@ made it, and how long the numba compilation (or its cache load) took apart from 
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import importlib.metadata
 import math
 import platform
+import subprocess
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from servolab.params import Scenario
@@ -26,7 +29,58 @@ METRIC_DIGITS = 4
 #: (0.07 / 0.1 = 0.7000000000000001).
 TRUE_DIGITS = 12
 
+#: What ``null`` means in a summary (JSON has no infinity, and servolab writes no strings
+#: for numbers).
+NULL_MEANS = "an infinite value (u_limit: no limit, jump_time: no jump), or not a number"
+#: Units of the numbers in a summary (the estimates: those of ``param_names``).
+UNITS = {
+    "t_final": "s",
+    "e1_rms_after_1s": "rad",
+    "e1_max_abs_after_1s": "rad",
+    "u_max_abs": "V",
+    "u_max_abs_after_1s": "V",
+    "theta_hat_final": "per param_names: docs/scenarios.md",
+    "theta_true_final": "per param_names: docs/scenarios.md",
+    "lambda_min_P1_final": "1 (P1 of (14) is dimensionless)",
+    "seconds": "s (wall clock)",
+    "run_seconds": "s (wall clock)",
+    "compile_seconds": "s (wall clock)",
+    "settings": "SI, as docs/scenarios.md",
+}
+
 _warmed: set[str] = set()
+
+
+def run_info(command: str) -> dict[str, Any]:
+    """Who made a summary: the ``command``, a UTC ``timestamp`` and servolab's git ``commit``.
+
+    ``commit`` is the checkout's ``HEAD`` (with ``dirty`` true when it has uncommitted
+    changes), or None for an installed copy without git.
+    """
+    here = Path(__file__).resolve().parent
+    commit, dirty = None, None
+    try:
+        git = ["git", "-C", str(here)]
+        commit = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip() or None  # fmt: skip
+        status = subprocess.run([*git, "status", "--porcelain", "--", "."], capture_output=True,
+                                text=True, timeout=10, check=True).stdout  # fmt: skip
+        dirty = bool(status.strip())
+    except (OSError, subprocess.SubprocessError):
+        pass
+    now = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    return {"command": command, "timestamp": now, "commit": commit, "dirty": dirty}
+
+
+def finite_json(value: Any) -> Any:
+    """``value`` with every non-finite float as None (``json.dumps(allow_nan=False)`` safe)."""
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_json(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def versions() -> dict[str, str]:
@@ -55,16 +109,16 @@ def sig(value: float | None, digits: int) -> float | None:
 
 
 def _plain(value: Any) -> Any:
-    """A scenario value as JSON: tuples as lists, inf/nan as strings (JSON has neither)."""
+    """A scenario value as JSON: tuples as lists, inf/nan as None (JSON has neither)."""
     if isinstance(value, tuple | list):
         return [_plain(v) for v in value]
     if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
+        return None
     return value
 
 
 def scenario_fields(scenario: Scenario) -> dict[str, Any]:
-    """Every field of ``scenario`` as JSON-able values (``inf`` as the string ``"inf"``)."""
+    """Every field of ``scenario`` as JSON-able values (``inf`` as None: :data:`NULL_MEANS`)."""
     return {f.name: _plain(getattr(scenario, f.name)) for f in dataclasses.fields(scenario)}
 
 

@@ -57,6 +57,7 @@ def reproduce(
     engine: str = "fast",
     progress: bool = True,
     experiments: bool = True,
+    command: str | None = None,
 ) -> dict[str, Any]:
     """Run the paper's simulations (and sampled-data experiments), write PNGs and a summary.
 
@@ -70,19 +71,32 @@ def reproduce(
         Print one line per run.
     experiments : bool
         Also reproduce section VI (Fig. 4-6) with the sampled-data simulation.
+    command : str, optional
+        The command line to record (``servolab reproduce`` passes its own); default
+        this call.
 
     Returns
     -------
     dict
-        What ``summary.json`` holds: ``versions``, ``engine``, ``compile_seconds`` (per
-        engine: the first short calls of each configuration it compiled or loaded),
-        ``scenarios`` (every field of each preset used), ``runs`` (one entry per run:
-        :meth:`~servolab.result.Result.summary` plus ``figure``, ``overrides`` and
-        ``run_seconds``), ``figures`` and ``captions``, and ``experiments`` (section VI).
+        What ``summary.json`` holds: ``run`` (command, UTC timestamp, git commit),
+        ``versions``, ``units``, ``null_means`` (JSON has no infinity: null), ``engine``,
+        ``compile_seconds`` (per engine: the first short calls of each configuration it
+        compiled or loaded), ``scenarios`` (every field of each preset used), ``runs``
+        (one entry per run: :meth:`~servolab.result.Result.summary` plus ``figure``,
+        ``overrides``, ``run_seconds`` and ``role``; fig2's noise-free run of panel (a)
+        included), ``figures`` and ``captions``, and ``experiments`` (section VI).
     """
     out = output_dir(out)
+    if command is None:
+        command = (
+            f"servolab.reproduce.reproduce({str(out)!r}, engine={engine!r}, "
+            f"experiments={experiments!r})"
+        )
     summary: dict[str, Any] = {
+        "run": provenance.run_info(command),
         "versions": provenance.versions(),
+        "units": provenance.UNITS,
+        "null_means": provenance.NULL_MEANS,
         "engine": engine,
         "compile_seconds": {},
         "scenarios": {},
@@ -112,6 +126,7 @@ def reproduce(
                 "figure": figure,
                 "overrides": provenance.overrides(sc)["fields"],
                 "run_seconds": round(seconds, 3),
+                "role": f"{figure}, law {law}",
             }
             summary["runs"].append(row)
             _say(
@@ -122,8 +137,18 @@ def reproduce(
         tracked = results[laws.index(tracked_law)]
         noise_free = None
         if error and tracked.scenario.noise_amplitude > 0:  # the jump's effect alone
-            noise_free = simulate(tracked.scenario.replace(noise_amplitude=0.0), engine=engine)
+            quiet = tracked.scenario.replace(noise_amplitude=0.0)
+            t0 = time.perf_counter()
+            noise_free = simulate(quiet, engine=engine)
+            summary["runs"].append(noise_free.summary() | {
+                "figure": figure,
+                "overrides": provenance.overrides(quiet)["fields"],
+                "run_seconds": round(time.perf_counter() - t0, 3),
+                "role": f"{figure}(a), law {tracked_law} without the measurement noise",
+            })  # fmt: skip
         captions = {p: plots.CAPTIONS[f"{figure}{p}"] for p in "abc"}
+        if noise_free is not None:
+            captions["a"] = plots.fig2a_caption(noise_free, tracked)
         panels = plots.figure_panels(
             results, figure.replace("fig", "Fig. "), tracked, error, captions, noise_free
         )
@@ -145,7 +170,8 @@ def reproduce(
         for name in sorted(p.name for p in out.glob("fig[456]*.png")):
             summary["figures"].append(name)
             summary["captions"][name[:-4]] = plots.CAPTIONS[name[:-4]]
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    summary = provenance.finite_json(summary)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     (out / "index.md").write_text(
         "# servolab reproduce\n\n"
         + "".join(f"![{n}]({n})\n\n{summary['captions'][n[:-4]]}\n\n" for n in summary["figures"])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -9,8 +10,15 @@ from typing import Any
 import numpy as np
 
 from servolab import model as md
+from servolab.errors import ScenarioError
 from servolab.kernels import excitation, filters
 from servolab.params import Scenario
+from servolab.signals import matrix, vector
+
+#: What :meth:`Result.to_timeresponse` carries as outputs by default (a readable plot).
+PLOT_OUTPUTS = ("q", "q_ref", "e1", "u")
+#: The outputs of ``blocks.closed_loop`` (the vector ``theta_hat[i]`` last).
+LOOP_OUTPUTS = ["q", "qdot", "q_meas", "q_ref", "u", "s", "theta_hat"]
 
 
 @dataclass(eq=False)
@@ -171,36 +179,85 @@ class Result:
             out["lambda_min_P1_final"] = sig(self.pe_margin[-1], METRIC_DIGITS)
         return out
 
-    def to_timeresponse(self):
+    def signals(self) -> dict[str, np.ndarray]:
+        """Every signal of the run under its name of :mod:`servolab.signals` (1-D arrays).
+
+        The outputs of ``blocks.closed_loop`` (``q``, ``qdot``, ``q_meas``, ``q_ref``,
+        ``u``, ``s``, ``theta_hat[i]``), ``e1``, ``psi[i]`` and the states (``x2f``,
+        ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``[, ``i_a``]).
+        """
+        p = self.scenario.n_params
+        out = {"q": self.q, "qdot": self.qdot}
+        if "i_a" in self.extra:
+            out["i_a"] = self.extra["i_a"]
+        out |= {"q_meas": self.q_meas, "q_ref": self.q_ref, "u": self.u, "s": self.s}
+        out |= {"e1": self.e1, "x2f": self.x2f}
+        for name, arr in (("theta_hat", self.theta_hat), ("psi", self.psi),
+                          ("psi_f", self.psi_f), ("Q1", self.Q1)):  # fmt: skip
+            out |= dict(zip(vector(name, p), arr.T, strict=True))
+        out |= dict(zip(matrix("P1", p), self.P1.reshape(-1, p * p).T, strict=True))
+        return out
+
+    def to_timeresponse(self, outputs: Sequence[str] | str = PLOT_OUTPUTS):
         """The run as a python-control ``TimeResponseData`` (named signals, SI units).
 
-        Outputs ``q``, ``qdot``, ``q_meas``, ``e1``, ``s``, ``u`` and ``theta_hat[<name>]``
-        (the paper's parameter names); the input ``q_ref``, which drives the loop; states
-        ``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``, ``theta_hat[i]``
-        (:func:`servolab.model.state_names`). ``ct.time_response_plot`` and
-        ``.to_pandas()`` take it as they take python-control's own responses.
+        Parameters
+        ----------
+        outputs : sequence of str or ``"all"``
+            The signals to carry as outputs, by their names of :mod:`servolab.signals`
+            (:meth:`signals`; ``"theta_hat"`` stands for every ``theta_hat[i]``). The
+            default, ``q``, ``q_ref``, ``e1``, ``u``, is what ``ct.time_response_plot``
+            shows readably; ``"all"`` takes the outputs of ``blocks.closed_loop`` and
+            ``e1``.
+
+        Returns
+        -------
+        control.TimeResponseData
+            No inputs (the run, like ``blocks.closed_loop(sc)``, is self-contained);
+            the states under the names of ``closed_loop``'s states (``q``, ``qdot``,
+            ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``, ``theta_hat[i]``); ``params``
+            the blocks' named values of the scenario. It unpacks as ``t, y``, as
+            ``ct.input_output_response``'s does; ``.to_pandas()`` and
+            ``ct.time_response_plot`` take it as python-control's own responses.
         """
         import control as ct
 
-        n, p = self.t.size, self.scenario.n_params
-        names = self.param_names
-        outputs = [self.q, self.qdot, self.q_meas, self.e1, self.s, self.u]
-        states = [self.q, self.qdot, self.x2f, *self.psi_f.T, *self.P1.reshape(n, p * p).T,
-                  *self.Q1.T, *self.theta_hat.T]  # fmt: skip
-        state_labels = [s for s in md.state_names(2, p) if s != "e_int"]
+        from servolab.blocks import PARAMS
+
+        sig = self.signals()
+        p = self.scenario.n_params
+        if isinstance(outputs, str):
+            outputs = LOOP_OUTPUTS + ["e1"] if outputs == "all" else [outputs]
+        names = [n for o in outputs for n in (vector(o, p) if o == "theta_hat" else [o])]
+        bad = [n for n in names if n not in sig]
+        if bad or not names:
+            raise ScenarioError(
+                f"to_timeresponse outputs={list(outputs)!r}: {bad or 'none'} not known; "
+                f"choose from {list(sig)} (or 'theta_hat', 'all')"
+            )
+        n_plant = md.n_plant(self.scenario)
+        state_labels = [x for x in md.state_names(n_plant, p) if x != "e_int"]
+        sc = self.scenario
+        params = {f: getattr(sc, f) for fields in PARAMS.values() for f in fields}
         return ct.TimeResponseData(
             self.t,
-            np.array(outputs + list(self.theta_hat.T)),
-            states=np.array(states),
-            inputs=self.q_ref[None, :],
-            output_labels=["q", "qdot", "q_meas", "e1", "s", "u"]
-            + [f"theta_hat[{m}]" for m in names],
+            np.array([sig[n] for n in names]),
+            states=np.array([sig[x] for x in state_labels]),
+            output_labels=names,
             state_labels=state_labels,
-            input_labels=["q_ref"],
-            title=f"{self.scenario.name}, law {self.scenario.law} ({self.engine} engine)",
-            sysname=self.scenario.name,
-            return_x=True,
+            title=f"{sc.name}, law {sc.law} ({self.engine} engine)",
+            sysname=sc.name,
+            params=params,
+            issiso=False,
+            return_x=False,
         )
+
+    def plot(self, outputs: Sequence[str] | str = PLOT_OUTPUTS, **kwargs):
+        """``ct.time_response_plot`` of :meth:`to_timeresponse` ``(outputs)``; returns its
+        ``ControlPlot``. ``kwargs`` go to ``ct.time_response_plot``."""
+        import control as ct
+
+        return ct.time_response_plot(self.to_timeresponse(outputs), **kwargs)
 
     def to_pandas(self):
         """A ``pandas.DataFrame`` indexed by time with every scalar signal and estimate."""

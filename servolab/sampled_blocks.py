@@ -18,6 +18,7 @@ import numpy as np
 from servolab import digital
 from servolab import model as md
 from servolab.blocks import PARAMS
+from servolab.errors import SimulationDiverged
 from servolab.iosys import ServoBlock, block_model
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
@@ -56,7 +57,7 @@ def controller_block(
 ) -> ServoBlock:
     """The digital controller as a python-control system with ``dt = period``.
 
-    Inputs ``q`` (measured position [rad]) and ``qdot`` (speed estimate [rad/s]);
+    Inputs ``q_meas`` (measured position [rad]) and ``qdot_hat`` (speed estimate [rad/s]);
     outputs ``u`` [V], ``s``, ``q_ref`` and ``theta_hat[i]``; states as
     :func:`servolab.model.controller_state_names`. Its update and output call
     :func:`servolab.digital.controller_step`. Params: those of the continuous
@@ -66,7 +67,8 @@ def controller_block(
     p = sc.n_params
     return ServoBlock(
         _ctrl_update, _ctrl_output, scenario=sc, fields=CONTROLLER_PARAMS, fixed={"_T": T},
-        inputs=["q", "qdot"], outputs=["u", "s", "q_ref"] + [f"theta_hat[{i}]" for i in range(p)],
+        inputs=["q_meas", "qdot_hat"],
+        outputs=["u", "s", "q_ref"] + [f"theta_hat[{i}]" for i in range(p)],
         states=md.controller_state_names(sc), dt=T, name=name,
     )  # fmt: skip
 
@@ -96,7 +98,7 @@ def differentiator_block(
 ) -> ct.NonlinearIOSystem:
     """Levant's differentiator as a python-control system with ``dt = period``.
 
-    Input ``q`` [rad]; output ``qdot`` [rad/s], the estimate at the sample time
+    Input ``q_meas`` [rad]; output ``qdot_hat`` [rad/s], the estimate at the sample time
     (:func:`servolab.kernels.differentiator.differentiator_update`; the implicit scheme
     has direct feedthrough); states ``z0, z1, z2``. Start them at ``[q(0), 0, 0]``.
     Params ``L`` [rad/s^2] (the bound of |q''|), ``lam`` (Levant's lambdas), ``T`` [s],
@@ -105,8 +107,8 @@ def differentiator_block(
     return ct.nlsys(
         _diff_update,
         _diff_output,
-        inputs=["q"],
-        outputs=["qdot"],
+        inputs=["q_meas"],
+        outputs=["qdot_hat"],
         states=["z0", "z1", "z2"],
         dt=period,
         name=name,
@@ -125,11 +127,27 @@ def _plant_update(t, x, u, params):
     xp = np.array(x[:n], dtype=float)
     pipe = np.concatenate([[float(u[0])], x[n : n + d]])  # u[k], u[k-1], ... u[k-d]
     jumped = t >= m.epar[md.E_TJUMP]
+    _check_bounded(t, "u", float(u[0]), params)
     u_plant = ck.saturate(float(pipe[d]), m.cpar[lp.C_ULIM])
     pk.zoh_step(xp, u_plant, params["_T"], params["_n_sub"], m.pp1 if jumped else m.pp0,
                 int(m.ints[md.I_FRICTION]), m.fp1 if jumped else m.fp0, np.empty((4, n)),
                 np.empty(n))  # fmt: skip
+    for name, v in zip(md.PLANT_STATES, xp, strict=False):
+        _check_bounded(t, name, float(v), params)
     return np.concatenate([xp, pipe[:d]])
+
+
+def _check_bounded(t, name: str, value: float, params) -> None:
+    """Stop a diverging loop with one line, before its NaN trips python-control's
+    "algebraic loop detected"."""
+    bound = params["_bound"]
+    if not abs(value) <= bound:  # also NaN
+        raise SimulationDiverged(
+            t, name, value,
+            f"beyond divergence_bound={bound:g} in the loop sampled at T = {params['_T']:g} s: "
+            "the scenario's gains must suit the sampled loop (the exp-* presets are tuned "
+            "for it; the sim-* gains are for the continuous loop)",
+        )  # fmt: skip
 
 
 def _plant_output(t, x, u, params):
@@ -144,7 +162,7 @@ def sampled_plant_block(
 
     Discrete python-control system with ``dt = period``: input ``u`` [V] (the command of
     this sample; it reaches the plant ``sc.delay_samples`` samples later, limited to
-    ``u_limit``); outputs ``q`` (encoder reading [rad]), ``q_true``, ``qdot_true``.
+    ``u_limit``); outputs ``q_meas`` (encoder reading [rad]), ``q`` and ``qdot`` (true).
     Between samples the plant (1)-(3) is integrated with ``substeps`` RK4 steps. Params:
     the continuous plant's (``PLANT_PARAMS``, with ``encoder_resolution``
     [rad/count]) and ``u_limit`` [V].
@@ -152,10 +170,11 @@ def sampled_plant_block(
     T = digital.period_of(sc, period)
     states = list(md.PLANT_STATES[: md.n_plant(sc)])
     states += [f"u_pipe[{j + 1}]" for j in range(sc.delay_samples)]
-    fixed = {"_T": T, "_n_sub": int(substeps), "_delay": sc.delay_samples}
+    fixed = {"_T": T, "_n_sub": int(substeps), "_delay": sc.delay_samples,
+             "_bound": sc.divergence_bound}  # fmt: skip
     return ServoBlock(
         _plant_update, _plant_output, scenario=sc, fields=PLANT_PARAMS + ("u_limit",),
-        fixed=fixed, inputs=["u"], outputs=["q", "q_true", "qdot_true"], states=states,
+        fixed=fixed, inputs=["u"], outputs=["q_meas", "q", "qdot"], states=states,
         dt=T, name=name,
     )  # fmt: skip
 
@@ -170,11 +189,13 @@ def sampled_closed_loop(
 ) -> ct.InterconnectedSystem:
     """Sampled plant, differentiator and discrete controller joined with ``interconnect``.
 
-    Subsystems ``plant``, ``differentiator``, ``controller``; outputs ``q`` (encoder),
-    ``q_true``, ``qdot_true``, ``qdot`` (estimate), ``u``, ``s``, ``q_ref``,
-    ``theta_hat[i]``. Simulate
-    it with ``ct.input_output_response(sys, np.arange(n) * T, 0, x0)`` where ``x0`` is
-    :func:`sampled_initial_state`.
+    Subsystems ``plant``, ``differentiator``, ``controller``; outputs ``q_meas``
+    (encoder), ``q``, ``qdot`` (true), ``qdot_hat`` (estimate), ``u``, ``s``, ``q_ref``,
+    ``theta_hat[i]`` (the names of :mod:`servolab.signals`). Simulate it with
+    ``ct.input_output_response(sys, np.arange(n) * T, 0, x0)`` where ``x0`` is
+    :func:`sampled_initial_state`. A loop that diverges (gains that do not suit the
+    period, such as sim-a's at 100 Hz) stops with
+    :class:`~servolab.errors.SimulationDiverged` saying so.
     """
     T = digital.period_of(sc, period)
     plant = sampled_plant_block(sc, T, substeps)
@@ -183,23 +204,23 @@ def sampled_closed_loop(
     return ct.interconnect(
         [plant, diff, ctrl],
         connections=[
-            ["differentiator.q", "plant.q"],
-            ["controller.q", "plant.q"],
-            ["controller.qdot", "differentiator.qdot"],
+            ["differentiator.q_meas", "plant.q_meas"],
+            ["controller.q_meas", "plant.q_meas"],
+            ["controller.qdot_hat", "differentiator.qdot_hat"],
             ["plant.u", "controller.u"],
         ],
         inplist=[],
         outlist=[
+            "plant.q_meas",
             "plant.q",
-            "plant.q_true",
-            "plant.qdot_true",
-            "differentiator.qdot",
+            "plant.qdot",
+            "differentiator.qdot_hat",
             "controller.u",
             "controller.s",
             "controller.q_ref",
         ]
         + [f"controller.theta_hat[{i}]" for i in range(sc.n_params)],
-        outputs=["q", "q_true", "qdot_true", "qdot", "u", "s", "q_ref"]
+        outputs=["q_meas", "q", "qdot", "qdot_hat", "u", "s", "q_ref"]
         + [f"theta_hat[{i}]" for i in range(sc.n_params)],
         dt=T,
         name="sampled_loop",

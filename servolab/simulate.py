@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+import sys
+import time
 import warnings
 
 import numpy as np
@@ -13,6 +16,15 @@ from servolab.params import Scenario
 from servolab.result import Result
 
 ENGINES = ("fast", "blocks", "sampled")
+#: What a diverging sampled-data run says to do.
+SAMPLED_HINT = (
+    "the scenario's gains must suit the sampled loop: the exp-* presets are tuned for it, "
+    "the sim-* gains are for the continuous loop (use --engine fast or blocks for them)"
+)
+#: Wall seconds after which the blocks engine prints a progress line per simulated second.
+PROGRESS_AFTER = 3.0
+#: Simulated seconds between two progress lines.
+PROGRESS_EVERY = 1.0
 
 
 def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
@@ -26,7 +38,9 @@ def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
         ``"fast"``: the compiled fused right-hand side with fixed-step RK4
         (:mod:`servolab.engine`). ``"blocks"``: the python-control blocks joined by
         ``interconnect`` and ``ct.input_output_response`` (RK45 at the scenario's
-        ``rtol``, ``atol``, ``max_step``); slow, for teaching and cross-checks.
+        ``rtol``, ``atol``, ``max_step``); slow, for teaching and cross-checks (option
+        ``progress``: a line on stderr per simulated second once a run takes longer
+        than :data:`PROGRESS_AFTER` seconds; default True).
         ``"sampled"``: the digital controller at its period driving the continuous
         plant through a ZOH, as on the rig (:func:`servolab.sampled.simulate_sampled`,
         which takes the ``options``: ``period``, ``substeps``, ``velocity``, ...).
@@ -45,14 +59,22 @@ def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
         from servolab.sampled import sampled_loop, simulate_sampled
 
         announce_first_use("sampled", [sampled_loop])
-        return simulate_sampled(scenario, **options)
+        try:
+            return simulate_sampled(scenario, **options)
+        except SimulationDiverged as exc:
+            reason = str(exc).split(" (", 1)[-1].removesuffix(")")
+            hint = f"{reason}; {SAMPLED_HINT}"
+            raise SimulationDiverged(exc.time, exc.signal, exc.value, hint) from None
+
+    progress = options.pop("progress", True) if engine == "blocks" else True
     if options:
+        allowed = "progress" if engine == "blocks" else "none"
         raise ScenarioError(
-            f"options {sorted(options)} are for engine='sampled'; engine={engine!r} takes none"
+            f"options {sorted(options)} are for engine='sampled'; engine={engine!r} takes {allowed}"
         )
     if engine == "fast":
         return _simulate_fast(scenario)
-    return _simulate_blocks(scenario)
+    return _simulate_blocks(scenario, bool(progress))
 
 
 def _raise_diverged(sc: Scenario, time: float, index: int, value: float, reason: str):
@@ -87,7 +109,27 @@ def _simulate_fast(sc: Scenario) -> Result:
     return result
 
 
-def _simulate_blocks(sc: Scenario) -> Result:
+class _Progress:
+    """A line on stderr per :data:`PROGRESS_EVERY` simulated seconds, once a run has taken
+    :data:`PROGRESS_AFTER` wall seconds."""
+
+    def __init__(self, sc: Scenario, on: bool):
+        self.t_final, self.on, self.every = sc.t_final, on, PROGRESS_EVERY
+        self.start = time.perf_counter()
+        self.next = self.every
+
+    def __call__(self, t: float) -> None:
+        if not self.on or t < self.next:
+            return
+        mark = math.floor(t / self.every + 1e-9) * self.every
+        self.next = mark + self.every
+        elapsed = time.perf_counter() - self.start
+        if elapsed >= PROGRESS_AFTER:
+            print(f"servolab: blocks engine at t = {mark:.6g} s of {self.t_final:g} s "
+                  f"({elapsed:.0f} s so far)", file=sys.stderr, flush=True)  # fmt: skip
+
+
+def _simulate_blocks(sc: Scenario, progress: bool = True) -> Result:
     import control as ct  # python-control (and scipy.signal, matplotlib) load on first use
 
     from servolab import blocks
@@ -98,8 +140,10 @@ def _simulate_blocks(sc: Scenario) -> Result:
     n_out = int(round(sc.t_final / sc.sample_dt)) + 1
     t = np.linspace(0.0, sc.t_final, n_out)
     bound = sc.divergence_bound
+    report = _Progress(sc, progress)
 
-    def blow_up(_t, y):
+    def blow_up(_t, y):  # called once per solver step
+        report(_t)
         m = np.max(np.abs(y))
         return bound - m if np.isfinite(m) else -1.0
 
@@ -141,8 +185,9 @@ def _simulate_blocks(sc: Scenario) -> Result:
     out = {name: resp.outputs[i] for i, name in enumerate(resp.output_labels)}
     p = sc.n_params
     psi = np.empty((n_out, p))
-    params = sys.syslist[blocks.SUBSYSTEMS.index("filters")].current_params
+    filters = sys.syslist[blocks.SUBSYSTEMS.index("filters")]
+    params = filters.internal_params(filters.current_params)
     for i in range(n_out):  # the regressor at the applied input, as the filters block sees it
-        psi[i] = blocks.regressor_of(np.array([out["q"][i], X[i, 1], out["u"][i]]), params)
-    sig = {"q_ref": out["q_ref"], "q_meas": out["q"], "s": out["s"], "u": out["u"]}
+        psi[i] = blocks.regressor_of(np.array([out["q_meas"][i], X[i, 1], out["u"][i]]), params)
+    sig = {"q_ref": out["q_ref"], "q_meas": out["q_meas"], "s": out["s"], "u": out["u"]}
     return Result.from_states(sc, "blocks", t, X, sig, psi)

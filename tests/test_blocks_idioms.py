@@ -45,7 +45,9 @@ def test_each_block_lists_its_params_under_the_scenarios_names():
         block = getattr(blocks, name)(sc)
         assert set(block.params) == set(blocks.PARAMS[name])
         for key, value in block.params.items():
-            assert value == getattr(sc, key)
+            # a plant you build is smooth (case 2 of issue 22); the rest is the scenario's
+            want = blocks.BLOCK_FRICTION_WIDTH if key == "friction_width" else getattr(sc, key)
+            assert value == want, key
 
 
 def test_an_override_of_the_closed_loop_reaches_the_estimator():
@@ -76,44 +78,6 @@ def test_a_size_setting_cannot_be_changed_through_params():
 def test_a_bad_override_value_is_refused_like_a_scenario_field():
     with pytest.raises(ScenarioError, match="J=-1"):
         _step_response(blocks.plant(), params={"J": -1.0})
-
-
-PD_LOOP = textwrap.dedent(
-    """
-    import sys, time
-    import control as ct, numpy as np
-    import servolab as sl
-    plant = sl.blocks.plant()
-    pd = ct.nlsys(None, lambda t, x, u, p: [20 * (0.2 - u[0]) - 2 * u[1]],
-                  inputs=["q", "qdot"], outputs=["u"], name="pd")
-    loop = ct.interconnect([plant, pd], inplist=[], outlist=["q", "qdot", "u"])
-    t = np.linspace(0, 3, 301)
-    start = time.perf_counter()
-    r = ct.input_output_response(loop, t, 0, [0, 0], solve_ivp_method=sys.argv[1])
-    print(time.perf_counter() - start, r.outputs[0][-1], r.outputs[1][-1])
-    """
-)
-
-
-@pytest.mark.parametrize("method", ["RK45", "LSODA"])
-def test_a_users_sticking_pd_loop_around_the_default_plant_finishes(method):
-    """The table comes to rest inside the friction band: the solver must not grind there."""
-    proc = subprocess.run([sys.executable, "-c", PD_LOOP, method], capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    seconds, q_end, qdot_end = map(float, proc.stdout.split())
-    lo, hi = blocks.sticking_band()
-    # at rest, 20 (0.2 - q) is a voltage the friction holds (the band [0.03, 0.17] V)
-    assert abs(qdot_end) < 5e-3
-    assert lo - 0.01 <= 20 * (0.2 - q_end) <= hi + 0.01
-    assert seconds < 60  # it used to run for more than 10 minutes
-
-
-def test_the_default_plant_is_smooth_and_a_scenarios_plant_is_exact():
-    assert blocks.plant().params["friction_width"] == blocks.BLOCK_FRICTION_WIDTH
-    assert blocks.plant(sl.scenarios.get("sim-a")).params["friction_width"] == 0.0
-    loop = blocks.closed_loop(sl.scenarios.get("sim-a"))
-    assert loop.syslist[1].params["friction_width"] == 0.0
 
 
 def test_the_sticking_band_of_sim_a():
@@ -160,26 +124,8 @@ def test_loop_inputs_are_checked():
 def test_the_noise_input_adds_to_the_measured_position():
     plant = blocks.plant(inputs=["u", "noise"])
     r = ct.input_output_response(plant, T[:50], [np.zeros(50), np.full(50, 0.01)], [0.1, 0.0])
-    assert r.outputs[0][0] == pytest.approx(0.11)
-
-
-def test_to_timeresponse_round_trips_and_plots():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    res = sl.simulate(sl.scenarios.get("sim-a", t_final=0.2))
-    tr = res.to_timeresponse()
-    assert isinstance(tr, ct.TimeResponseData)
-    np.testing.assert_array_equal(tr.time, res.t)
-    np.testing.assert_array_equal(tr.outputs["q"], res.q)
-    np.testing.assert_array_equal(tr.outputs["theta_hat[theta]"], res.theta_hat[:, -1])
-    np.testing.assert_array_equal(tr.inputs["q_ref"], res.q_ref)
-    np.testing.assert_array_equal(tr.states["P1[1,1]"], res.P1[:, 1, 1])
-    df = tr.to_pandas()
-    assert len(df) == res.t.size
-    assert set(df.columns) == {"time", "q_ref", *tr.output_labels, *tr.state_labels}
-    plot = ct.time_response_plot(tr)
-    assert plot.lines.size > 0
+    assert r.outputs["q_meas"][0] == pytest.approx(0.11)
+    assert r.outputs["q"][0] == pytest.approx(0.1)  # the true position
 
 
 def test_linearising_across_the_exact_sgn_warns_and_says_what_to_do():
@@ -213,3 +159,191 @@ def test_why_the_paper_loop_keeps_the_exact_sgn(cached_run):
     }  # fmt: skip
     assert 1.2e-4 < moved[1e-4] < 2e-4
     assert 5e-3 < moved[1e-3] <= 1e-2
+
+
+# -- issue 22: each case as a python-control user writes it -----------------------------
+SMOOTH = {"friction_width": 1e-3}
+
+
+def test_case1_linearize_takes_an_operating_point():
+    plant = sl.blocks.plant(sl.scenarios.get("sim-a"))
+    op = ct.find_operating_point(plant, [0.0, 0.0], [0.1])
+    lin = ct.linearize(plant, op)
+    np.testing.assert_allclose(lin.A, ct.linearize(plant, op.states, op.inputs).A)
+    assert lin.output_labels == ["q", "qdot"]  # the names survive the linearisation
+    loop = sl.blocks.closed_loop(sl.scenarios.get("sim-a", **SMOOTH), inputs=["q_ref"])
+    op = sl.blocks.operating_point(loop, q=0.3)
+    assert ct.linearize(loop, op).B.shape == (loop.nstates, 1)
+
+
+CASE2 = textwrap.dedent(
+    """
+    import sys, time
+    import control as ct, numpy as np
+    import servolab as sl
+    plant = sl.blocks.plant(sl.scenarios.get("sim-a"))
+    pd = ct.ss([], [], [], [[20.0, -20.0, -2.0]], inputs=["r", "q", "qdot"], outputs=["u"],
+               name="pd")
+    loop = ct.interconnect([plant, pd], inplist=["r"], inputs=["r"], outlist=["q", "qdot"])
+    t = np.linspace(0, 2, 201)
+    for method in ("RK45", "LSODA"):
+        r = ct.input_output_response(loop, t, 0.5, [0, 0], solve_ivp_method=method)
+        print(method, r.outputs[0][-1], r.outputs[1][-1])
+    """
+)
+
+
+def test_case2_a_users_set_point_loop_around_a_scenarios_plant_finishes():
+    """It ground for 134 s (RK45) with the exact sgn; a plant you build is smooth now."""
+    proc = subprocess.run([sys.executable, "-c", CASE2], capture_output=True, text=True,
+                          timeout=90)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "Unused output" not in proc.stderr  # no q_meas unless there is noise to measure
+    lo, hi = blocks.sticking_band()
+    for line in proc.stdout.splitlines():
+        _, q_end, qdot_end = line.split()
+        # at rest 20 (0.5 - q) is a voltage the friction holds (the band [0.03, 0.17] V)
+        assert abs(float(qdot_end)) < 5e-3
+        assert lo - 0.01 <= 20 * (0.5 - float(q_end)) <= hi + 0.01
+    sc = sl.scenarios.get("sim-a")
+    assert blocks.plant(sc, friction_width=0).params["friction_width"] == 0.0  # exact sgn
+    loop = blocks.closed_loop(sc)  # the paper's loop keeps the exact sgn
+    assert loop.syslist[blocks.SUBSYSTEMS.index("plant")].params["friction_width"] == 0.0
+
+
+def test_case3_one_naming_for_blocks_loop_result_and_timeresponse(cached_run):
+    from servolab.signals import SIGNALS
+
+    def base(name):
+        return name.split("[")[0] + ("[i,j]" if "," in name else "[i]" if "[" in name else "")
+
+    sc = sl.scenarios.get("sim-a")
+    loop = blocks.closed_loop(sc)
+    names = {*loop.output_labels, *loop.state_labels}
+    for b in loop.syslist:
+        names |= {*b.input_labels, *b.output_labels, *b.state_labels}
+    tr = cached_run("sim-a", t_final=0.2).to_timeresponse("all")
+    names |= {*tr.output_labels, *tr.state_labels}
+    assert {base(n) for n in names} <= set(SIGNALS)
+    assert set(loop.output_labels) <= set(tr.output_labels)
+    assert list(loop.state_labels) == list(tr.state_labels)  # no e_int: not a PID
+    res = cached_run("sim-a", t_final=0.2)
+    np.testing.assert_array_equal(tr.outputs["q"], res.q)  # q is the true position everywhere
+    np.testing.assert_array_equal(tr.outputs["q_meas"], res.q_meas)
+    np.testing.assert_array_equal(tr.states["P1[1,2]"], res.P1[:, 1, 2])
+    np.testing.assert_array_equal(tr.outputs["theta_hat[5]"], res.theta_hat[:, 5])
+
+
+def test_case4_a_result_unpacks_like_a_python_control_response(cached_run):
+    sc = sl.scenarios.get("sim-a", t_final=0.2)
+    tr = cached_run("sim-a", t_final=0.2).to_timeresponse()
+    t, y = tr
+    assert y.shape == (len(tr.output_labels), t.size)
+    assert tr.params["J"] == sc.J and tr.params["kappa"] == sc.kappa
+    loop = blocks.closed_loop(sc)
+    # the params are the loop's: they go straight back into a simulation of it
+    ct.input_output_response(loop, T[:3], 0.0, blocks.initial_state(sc), params=tr.params)
+
+
+def test_case6_operating_point_of_a_set_point_loop():
+    loop = sl.blocks.closed_loop(sl.scenarios.get("sim-a", **SMOOTH), inputs=["q_ref"])
+    op = sl.blocks.operating_point(loop, q=0.3)
+    assert isinstance(op, ct.OperatingPoint) and op.inputs.tolist() == [0.3]
+    x = dict(zip(loop.state_labels, op.states, strict=True))
+    assert x["q"] == 0.3 and x["theta_hat[5]"] == 10.0 and abs(x["qdot"]) < 1e-12
+    assert np.max(np.abs(loop.dynamics(0.0, op.states, op.inputs))) < 1e-9
+    exact = sl.blocks.closed_loop(sl.scenarios.get("sim-a"), inputs=["q_ref"])
+    with pytest.raises(ScenarioError, match="friction_width=1e-3"):
+        sl.blocks.operating_point(exact, q=0.3)
+
+
+def test_case7_update_and_output_functions_take_the_public_params():
+    plant = sl.blocks.plant(sl.scenarios.get("sim-a"))
+    x, u = [0.0, 0.5], [1.0]
+    np.testing.assert_allclose(plant.updfcn(0.0, x, u, plant.params), plant.dynamics(0.0, x, u))
+    heavy = plant.updfcn(0.0, x, u, {**plant.params, "J": 0.2})
+    assert heavy[1] == pytest.approx(plant.dynamics(0.0, x, u)[1] / 2)
+    np.testing.assert_allclose(plant.outfcn(0.0, x, u, plant.params), [0.0, 0.5])
+    assert not [k for k in (*plant.params, *plant.current_params) if k.startswith("_")]
+
+
+def test_case8_a_diverging_sampled_loop_says_why():
+    from servolab import sampled_blocks as sb
+    from servolab.errors import SimulationDiverged
+
+    sc = sl.scenarios.get("sim-a")
+    loop = sb.sampled_closed_loop(sc)
+    with pytest.raises(SimulationDiverged, match="exp-"):
+        ct.input_output_response(loop, np.arange(40) * loop.dt, 0, sb.sampled_initial_state(sc))
+
+
+def test_case9_a_readable_default_plot_and_chosen_signals(cached_run):
+    import matplotlib.pyplot as plt
+
+    res = cached_run("sim-a", t_final=0.2)
+    cp = ct.time_response_plot(res.to_timeresponse())
+    assert cp.axes.shape == (4, 1)  # q, q_ref, e1, u: not 13 stacked panels
+    plt.close(cp.figure)
+    tr = res.to_timeresponse(["u", "theta_hat"])
+    assert tr.output_labels == ["u"] + [f"theta_hat[{i}]" for i in range(6)]
+    cp = res.plot(["e1", "s"])
+    assert cp.axes.shape == (2, 1)
+    plt.close(cp.figure)
+    with pytest.raises(ScenarioError, match=r"\['theta'\] not known; choose from"):
+        res.to_timeresponse(["theta"])
+
+
+def test_case10_a_misspelt_key_in_your_own_interconnect_is_caught():
+    pd = ct.nlsys(None, lambda t, x, u, p: [-20 * u[0] - 2 * u[1]], inputs=["q", "qdot"],
+                  outputs=["u"], name="pd")  # fmt: skip
+    loop = ct.interconnect([blocks.plant(), pd], inplist=[], outlist=["q"])
+    with pytest.raises(ScenarioError, match="did you mean 'kappa'"):
+        blocks.check_params(loop, {"kapa": 5})
+    blocks.check_params(loop, {"J": 0.2})  # a key the plant knows passes
+    with pytest.warns(RuntimeWarning, match=r"\['kapa'\]"):
+        ct.input_output_response(loop, T[:5], 0, [0.1, 0.0], params={"kapa": 5})
+
+
+def test_case11_the_blocks_ask_each_output_once_per_right_hand_side():
+    """python-control settles the loop's outputs in four passes; servolab's blocks compute
+    each output once per (t, x, u) and the regressor once for the filters' two functions."""
+    sc = sl.scenarios.get("sim-a")
+    loop = blocks.closed_loop(sc)
+    calls = {}
+    for b in loop.syslist:
+        for kind in ("_outf", "_upd"):
+            f = getattr(b, kind)
+            if f is not None:
+
+                def counted(*a, _f=f, _k=(b.name, kind)):
+                    calls[_k] = calls.get(_k, 0) + 1
+                    return _f(*a)
+
+                setattr(b, kind, counted)
+    regressors = []
+    real = blocks.regressor_of
+    blocks.regressor_of = lambda u, p: regressors.append(1) or real(u, p)
+    try:
+        loop._update_params(None)
+        loop._rhs(0.01, blocks.initial_state(sc), np.zeros(0))
+    finally:
+        blocks.regressor_of = real
+    # inputs change from pass to pass only as the feedthrough settles: reference and plant
+    # once, the controller twice (zero inputs first), the filters three times
+    assert calls[("reference", "_outf")] == 1 and calls[("plant", "_outf")] == 1
+    assert calls[("controller", "_outf")] <= 2 and calls[("filters", "_outf")] <= 3
+    assert len(regressors) == calls[("filters", "_outf")]  # the update reuses the last one
+
+
+def test_case11_the_blocks_engine_reports_progress(monkeypatch, capsys):
+    import importlib
+
+    sim = importlib.import_module("servolab.simulate")
+    monkeypatch.setattr(sim, "PROGRESS_AFTER", 0.0)
+    monkeypatch.setattr(sim, "PROGRESS_EVERY", 0.05)
+    sc = sl.scenarios.get("sim-a", t_final=0.12, sample_dt=0.01)
+    sl.simulate(sc, engine="blocks")
+    lines = capsys.readouterr().err.splitlines()
+    assert [ln for ln in lines if "blocks engine at t = 0.05 s of 0.12 s" in ln]
+    sl.simulate(sc, engine="blocks", progress=False)
+    assert "blocks engine at" not in capsys.readouterr().err

@@ -113,8 +113,8 @@ def test_block_loop_equals_the_compiled_sampled_loop():
     resp = ct.input_output_response(sys, res.t, 0, sampled_blocks.sampled_initial_state(sc))
     out = {name: resp.outputs[i] for i, name in enumerate(resp.output_labels)}
     np.testing.assert_allclose(out["u"], res.u, atol=1e-12)
-    np.testing.assert_allclose(out["q_true"], res.q, atol=1e-12)
-    np.testing.assert_allclose(out["qdot"], res.extra["qdot_hat"], atol=1e-12)
+    np.testing.assert_allclose(out["q"], res.q, atol=1e-12)
+    np.testing.assert_allclose(out["qdot_hat"], res.extra["qdot_hat"], atol=1e-12)
     np.testing.assert_allclose(out["theta_hat[4]"], res.theta_hat[:, 4], atol=1e-12)
     assert np.abs(res.u).max() > 0.5  # something happened
 

@@ -210,10 +210,10 @@ def test_readme_example_runs_and_prints_what_it_says():
     assert len(printed) == len(said) == 3
     assert printed[0] == said[0] and printed[2] == said[2]
     # the second line is the round-off of a zero eigenvalue: its digits vary by machine
-    match = re.fullmatch(r"lambda_min\(P1\) at 15 s: (-?\de[-+]\d\d)", printed[1])
-    assert match and abs(float(match.group(1))) < 1e-15, printed[1]
-    assert said[1].startswith("lambda_min(P1) at 15 s: ")
-    assert abs(float(said[1].split(": ")[1])) < 1e-15
+    pattern = r"lambda_min\(P1\) at 15 s: (-?\de[-+]\d\d), zero to round-off: True"
+    for line in (printed[1], said[1]):
+        match = re.fullmatch(pattern, line)
+        assert match and abs(float(match.group(1))) < 1e-15, line
 
 
 def test_figure_captions_say_what_the_runs_show(cached_run):

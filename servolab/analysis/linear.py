@@ -34,7 +34,6 @@ times)}; the coupling through s turns -k1 and -kappa g / l into the pair above.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import control as ct
@@ -46,6 +45,8 @@ from servolab import model as md
 from servolab.kernels import regressor as xk
 from servolab.params import Scenario
 
+#: Inputs of the linearised loop: the set point [rad] and a disturbance torque [N m].
+LOOP_INPUTS = ("q_ref", "Td")
 #: Laws whose linearisation at the equilibrium has the rank-one form M = mu Psi* Psi*^T.
 ANALYTIC_LAWS = ("proposed", "gradient", "finite-time", "composite", "drem", "drem-ft")
 
@@ -135,13 +136,14 @@ def operating_point(
     q_ref: float = 0.0,
     theta_hat: np.ndarray | None = None,
     friction_width: float | None = None,
-) -> tuple[Scenario, ct.InterconnectedSystem, np.ndarray, float]:
+) -> tuple[Scenario, ct.InterconnectedSystem, ct.OperatingPoint, float]:
     """Equilibrium of ``blocks.closed_loop`` for regulation to ``q_ref``.
 
-    Found with ``ct.find_operating_point``: q is held at ``q_ref`` and Theta_hat at
-    ``theta_hat`` (default: the true Theta), the other states are solved for from the
-    analytic guess of the module docstring. Returns the regulation scenario, its closed
-    loop, the state and the residual max |f(x)| of every state equation.
+    The loop takes ``q_ref`` and ``Td`` as inputs (:data:`LOOP_INPUTS`);
+    :func:`servolab.blocks.operating_point` holds q at ``q_ref`` and Theta_hat at
+    ``theta_hat`` (default: the true Theta) and solves for the other states. Returns the
+    regulation scenario, its closed loop, the ``ct.OperatingPoint`` and the residual
+    max |f(x, u)| of every state equation.
     """
     sc = regulation_scenario(scenario, q_ref, friction_width)
     if sc.has_armature:
@@ -149,27 +151,11 @@ def operating_point(
     th = sc.true_theta() if theta_hat is None else np.asarray(theta_hat, dtype=float)
     if not np.all(np.isfinite(th)):
         raise ValueError("theta_hat must be given for a basis without true weights (rbf)")
-    sys = blocks.closed_loop(sc)
-    labels = list(sys.state_labels)
-    fixed = [labels.index("plant_q")] + [
-        labels.index(f"estimator_theta_hat[{i}]") for i in range(sc.n_params)
-    ]
-    free_eqs = [i for i in range(sys.nstates) if i not in fixed]
-    # start the search where a run starts: filters, P1, Q1 (and the PID integral) at zero
-    x0 = np.zeros(sys.nstates)
-    x0[fixed] = np.concatenate([[sc.ref_offset], th])
-    with warnings.catch_warnings():
-        # with ix/idx given, python-control counts every output as a constraint even
-        # when no y0 is given (and iy=[] fails on min([])): the count warning is spurious
-        warnings.filterwarnings("ignore", message="number of constraints")
-        op = ct.find_operating_point(
-            sys, x0, [], ix=fixed, idx=free_eqs, root_kwargs={"tol": 1e-14}
-        )
-    if op.states is None:
-        raise RuntimeError("find_operating_point found no equilibrium of the regulation loop")
+    sys = blocks.closed_loop(sc, inputs=LOOP_INPUTS)
+    op = blocks.operating_point(sys, q=sc.ref_offset, theta_hat=th, tol=1e-14)
     x = np.asarray(op.states, dtype=float)
-    residual = float(np.max(np.abs(sys._rhs(0.0, x, np.zeros(0)))))
-    return sc, sys, x, residual
+    residual = float(np.max(np.abs(sys._rhs(0.0, x, np.asarray(op.inputs, dtype=float)))))
+    return sc, sys, op, residual
 
 
 def analytic_equilibrium(
@@ -212,8 +198,11 @@ def linearize(
     Returns
     -------
     control.StateSpace
-        A, B (no inputs), C, D with the closed loop's state and output names. The
-        operating point and the residual there are :func:`linearization` 's.
+        A, B, C, D with the closed loop's state, input and output names: inputs ``q_ref``
+        [rad] and ``Td`` [N m] (:data:`LOOP_INPUTS`), so that python-control's own
+        functions apply: ``ct.bode_plot(lin["q", "q_ref"])``,
+        ``ct.stability_margins(lin["u", "Td"])``, ``ct.step_response(lin["q", "Td"])``.
+        The operating point and the residual there are :func:`linearization` 's.
     """
     return linearization(scenario, q_ref, theta_hat, friction_width, eps).system
 
@@ -226,9 +215,9 @@ def linearization(
     eps: float = 1e-6,
 ) -> Linearization:
     """:func:`linearize` with the operating point, as a :class:`Linearization`."""
-    sc, sys, x, residual = operating_point(scenario, q_ref, theta_hat, friction_width)
-    lin = sys.linearize(x, np.zeros(0), eps=eps, copy_names=True)
-    return Linearization(scenario=sc, system=lin, states=x, residual=residual)
+    sc, sys, op, residual = operating_point(scenario, q_ref, theta_hat, friction_width)
+    lin = sys.linearize(op, eps=eps, copy_names=True)
+    return Linearization(scenario=sc, system=lin, states=np.asarray(op.states), residual=residual)
 
 
 def predicted_spectrum(
