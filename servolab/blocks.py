@@ -546,6 +546,8 @@ def operating_point(
         warnings.filterwarnings("ignore", message="number of constraints")
         op = ct.find_operating_point(loop, x0, u0, ix=fixed, idx=free_eqs, iu=range(loop.ninputs),
                                      root_kwargs={"tol": tol})  # fmt: skip
+    if op.states is not None and op.outputs is None:
+        op.outputs = loop.output(0.0, op.states, op.inputs)
     if op.states is None:
         exact = sc.friction_width == 0.0 and sc.friction != "smooth"
         hint = (

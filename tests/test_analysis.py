@@ -237,3 +237,26 @@ def test_describing_function_with_a_long_delay_finds_a_limit_cycle():
     assert describing.limit_cycles(sc, delay=0.05) == []
     cycles = describing.limit_cycles(sc, delay=0.2)
     assert len(cycles) == 1 and 0.1 < cycles[0]["frequency_hz"] < 2.0
+
+
+def test_case5_the_linearised_loop_keeps_q_ref_and_td_as_inputs(sim_a_lin):
+    """Issue 22 case 5: Bode, DC gain and margins from q_ref and Td with python-control."""
+    import importlib
+
+    sc, lin = sim_a_lin
+    sys_ = lin.system
+    assert sys_.input_labels == ["q_ref", "Td"]
+    assert ct.dcgain(sys_["q", "q_ref"]) == pytest.approx(1.0, abs=2e-3)  # tracks a set point
+    w = np.logspace(0, 3, 40)
+    resp = ct.frequency_response(sys_["q", "q_ref"], w)
+    assert resp.magnitude.shape == w.shape and resp.magnitude[0] == pytest.approx(1.0, abs=0.01)
+    # the loop broken at the plant input, L = G / (1 - G) with G = K1 (Td -> u): with the
+    # estimates frozen (tiny Gamma) it is the frozen-estimate loop of analysis.margins
+    mg = importlib.import_module("servolab.analysis.margins")
+    frozen = sl.scenarios.get("sim-a", gamma=(1e-9,) * 6)
+    G = frozen.KT / frozen.Ra * ct.frd(an.linearize(frozen)["u", "Td"], w)
+    L = ct.feedback(G, -1)
+    expected = mg.loop_transfer(la.regulation_scenario(frozen), qdot0=0.0)(1j * w)
+    np.testing.assert_allclose(L.frdata.ravel(), expected, rtol=1e-3)
+    gm, pm, sm, *_ = ct.stability_margins(L)
+    assert 0 < sm < 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import subprocess
 import sys
 
@@ -50,15 +51,16 @@ def test_simulate_summary_stands_alone(tmp_path, capsys):
     assert {"numpy", "numba", "control", "scipy"} <= set(data["versions"])
     fields = {f.name for f in dataclasses.fields(sl.Scenario)}
     assert set(data["settings"]) == fields
-    assert data["settings"]["jump_time"] == 3.0 and data["settings"]["u_limit"] == "inf"
+    assert data["settings"]["jump_time"] == 3.0 and data["settings"]["u_limit"] is None
+    assert "infinite" in data["null_means"]
     assert data["overrides"] == {
         "base": "sim-b",
         "fields": {"seed": 4, "t_final": 1.5, "projection": False, "kappa": 5.0},
     }
     # the same run from the settings alone
     settings = {k: v for k, v in data["settings"].items()}
-    for k in ("u_limit", "jump_time"):
-        settings[k] = float(settings[k])
+    for k in ("u_limit", "jump_time"):  # null: infinite (JSON has no infinity)
+        settings[k] = math.inf if settings[k] is None else float(settings[k])
     settings["jump"] = tuple(tuple(p) for p in settings["jump"])
     again = sl.simulate(sl.Scenario(**settings))
     assert again.theta_hat[-1].round(4).tolist() == [round(v, 4) for v in data["theta_hat_final"]]
@@ -205,3 +207,27 @@ def test_simulate_csv_and_set(tmp_path):
     table = pd.read_csv(out, index_col="t")
     assert len(table) == 1001 and "theta_hat[theta]" in table and "e1" in table
     assert np.all(np.isfinite(table.to_numpy()))
+
+
+def test_simulate_summary_says_units_and_who_made_it(capsys):
+    """Issue 22: units, the command, a timestamp and the commit; finite numbers or null."""
+    args = ["simulate", "sim-a", "--t-final", "0.2"]
+    assert cli.main(args) == 0
+    text = capsys.readouterr().out
+    assert '"inf"' not in text and "Infinity" not in text and "NaN" not in text
+    data = json.loads(text)
+    assert data["units"]["e1_rms_after_1s"] == "rad" and data["units"]["u_max_abs"] == "V"
+    run = data["run"]
+    assert run["command"] == "servolab simulate sim-a --t-final 0.2"
+    assert run["timestamp"].endswith("+00:00") and run["timestamp"][:2] == "20"
+    assert run["commit"] is None or len(run["commit"]) == 40
+
+
+def test_simulate_runs_the_sampled_engine(capsys):
+    assert cli.main(["simulate", "exp-1", "--engine", "sampled", "--t-final", "0.3"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["engine"] == "sampled" and data["samples"] == 31  # 100 Hz
+    # sim-a's gains do not suit the sampled loop: one line that says so, exit 2
+    assert cli.main(["simulate", "sim-a", "--engine", "sampled", "--t-final", "0.3"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "diverged" in err and "exp-* presets" in err

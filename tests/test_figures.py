@@ -133,10 +133,14 @@ def test_reproduce_makes_every_figure_with_its_caption(reproduced):
     assert set(checked) == names == {p.stem for p in out.glob("*.png")}
     assert set(summary["captions"]) == names
     for name, (_, _, text) in checked.items():
-        assert " ".join(text.split()) == plots.CAPTIONS[name], name
+        assert " ".join(text.split()) == summary["captions"][name], name
+        if name != "fig2a":  # fig2a's caption carries the run's numbers (plots.fig2a_caption)
+            assert summary["captions"][name] == plots.CAPTIONS[name], name
+    fig2a = summary["captions"]["fig2a"]
+    assert "-fold" in fig2a and "hundredfold" not in fig2a
     index = (out / "index.md").read_text()
     for name in names:
-        assert f"![{name}.png]({name}.png)" in index and plots.CAPTIONS[name] in index
+        assert f"![{name}.png]({name}.png)" in index and summary["captions"][name] in index
 
 
 @pytest.mark.parametrize("name", ["fig1c", "fig2c", "fig4c", "fig5b", "fig6b"])
@@ -159,8 +163,13 @@ def test_units_true_values_on_top_and_captions_in_every_figure(reproduced):
 
 def test_summary_json_stands_alone(reproduced):
     out, summary, _ = reproduced
-    data = json.loads((out / "summary.json").read_text())
+    text = (out / "summary.json").read_text()
+    assert '"inf"' not in text and "Infinity" not in text and "NaN" not in text
+    data = json.loads(text)
     assert data == json.loads(json.dumps(summary))
+    assert data["units"]["e1_rms_after_1s"] == "rad" and "infinite" in data["null_means"]
+    assert data["run"]["command"].startswith("servolab.reproduce.reproduce(")
+    assert data["run"]["timestamp"].endswith("+00:00")
     assert data["versions"]["servolab"] == sl.__version__ and "numba" in data["versions"]
     fields = {f.name for f in dataclasses.fields(sl.Scenario)}
     assert set(data["scenarios"]) == {"sim-a", "sim-b"}
@@ -173,7 +182,9 @@ def test_summary_json_stands_alone(reproduced):
         ("fig1", "sim-a", "gradient"),
         ("fig2", "sim-b", "proposed"),
         ("fig2", "sim-b", "sigma"),
+        ("fig2", "sim-b", "proposed"),  # the noise-free run that fig2a draws
     ]
+    assert runs[-1]["overrides"] == {"noise_amplitude": 0.0} and "noise" in runs[-1]["role"]
     assert abs(runs[0]["theta_hat_final"][-1] - 10.0) < 0.01
     assert [r["overrides"] for r in runs][:3] == [{}, {"law": "finite-time"}, {"law": "gradient"}]
     for r in runs:

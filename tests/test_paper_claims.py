@@ -237,3 +237,22 @@ def test_figure_captions_say_what_the_runs_show(cached_run):
         res = runs[label]
         off = np.abs(res.theta_hat[-1] - res.theta_true[-1]) / np.abs(res.theta_true[-1])
         assert off.min() > 0.05 and 5.5 < res.theta_hat[-1, -1] < 6.5, label
+
+
+def test_fig2a_caption_states_what_the_noise_free_run_shows(cached_run):
+    """Issue 22: the caption's numbers are the runs' (it said "a hundredfold for a second or
+    two"; the error rises from about 1e-6 to 6e-4 rad and takes seconds to come back)."""
+    from servolab import plots
+
+    quiet, noisy = cached_run("sim-b", noise_amplitude=0.0), cached_run("sim-b")
+    text = plots.fig2a_caption(quiet, noisy)
+    e, t = np.abs(quiet.e1), quiet.t
+    before, peak = e[(t >= 2.0) & (t < 3.0)].max(), e[t >= 3.0].max()
+    found = [float(x) for x in re.findall(r"\d\.\de-\d+", text)]
+    assert found[0] == pytest.approx(before, rel=0.05) and found[1] == pytest.approx(peak, rel=0.05)
+    assert 100 < peak / before < 1000 and f"about {peak / before:.0f}-fold" in text
+    back = float(re.search(r"from t = (\d+\.\d) s", text).group(1))
+    assert np.all(e[t >= back + 0.1] < 10 * before)
+    assert np.any(e[(t > 3.5) & (t < back)] > 10 * before)
+    assert "within the noise's own level" in text
+    assert peak < np.abs(noisy.e1[noisy.t >= 1.0]).max()
