@@ -138,7 +138,7 @@ def plant(
     *,
     inputs: Sequence[str] = ("u",),
     friction_width: float | None = None,
-    measured: bool | None = None,
+    measured: bool = True,
 ) -> ServoBlock:
     """The turntable servo (3) (or (1) when ``sc.La > 0``).
 
@@ -159,11 +159,10 @@ def plant(
         makes python-control's adaptive solvers crawl wherever the table sticks: a
         set-point loop around it (a PD, 2 s to 0.5 rad) took 134 s with RK45; smooth, it
         takes about a second.
-    measured : bool, optional
-        Whether the block has the output ``q_meas``; default: when there is something to
-        measure apart from ``q`` (the scenario's noise, or the ``noise`` input), so that
-        a loop of your own that reads ``q`` draws no "unused output" warning.
-        :func:`closed_loop` always takes it.
+    measured : bool
+        Whether the block has the output ``q_meas``, which the controller and filters
+        blocks read (default True). ``measured=False`` (without the ``noise`` input) spares
+        a loop of your own that reads only ``q`` python-control's "unused output" warning.
         With w = 1e-3 the friction is within 0.1 % of Tc once |qdot| > 4e-3 rad/s; the
         price is a creep of a stuck table at |qdot| = w atanh(F / Tc) < w for a net
         torque |F| < Tc, and, in the paper's runs, changes of Theta_hat(15) up to 1e-2
@@ -199,8 +198,7 @@ def plant(
         if s not in allowed:
             raise ScenarioError(f"plant input {s!r} is not known; choose from {list(allowed)}")
     sc = sc.replace(friction_width=float(friction_width))
-    if measured is None:
-        measured = "noise" in inputs or sc.noise_amplitude > 0
+    measured = bool(measured) or "noise" in inputs
     outputs = ["q", "qdot", "q_meas"] if measured else ["q", "qdot"]
     fixed = {  # which input carries Td and the noise: set by the signals, not a parameter
         "_td_input": inputs.index("Td") if "Td" in inputs else None,
@@ -448,9 +446,7 @@ def closed_loop(
     plant_inputs = ["u"] + [s for s in ("Td", "noise") if s in inputs]
     makers = {
         "reference": (lambda s: _zero_reference(rest)) if refs else reference,
-        "plant": lambda s: plant(
-            s, inputs=plant_inputs, friction_width=s.friction_width, measured=True
-        ),
+        "plant": lambda s: plant(s, inputs=plant_inputs, friction_width=s.friction_width),
         "filters": filters,
         "estimator": estimator,
         "controller": controller,

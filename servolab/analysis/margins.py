@@ -67,7 +67,7 @@ def loop_components(
     # it), only u0 does, and the plant's linearisation does not depend on u0 either
     xc = np.zeros(ctrl.nstates)
     u0 = float(ctrl.output(0.0, xc, uc)[0])
-    plant = blocks.plant(sc)
+    plant = blocks.plant(sc, friction_width=sc.friction_width, measured=False)  # sc's friction
     P = ct.linearize(plant, np.array([q0, v0]), np.array([u0]))
     K = ct.linearize(ctrl, xc, uc)[0, :2]
     return P, K
