@@ -33,10 +33,10 @@ def test_a_named_override_changes_the_plant_response_as_the_physics_says():
     ratio = heavy.outputs[1][i] / base.outputs[1][i]
     assert ratio == pytest.approx(0.5, rel=0.02)
     # and an override through the interconnection does the same as one through the call
-    loop = ct.interconnect([blocks.plant(sc)], inplist=["u"], outlist=["q", "qdot"],
-                           params={"J": 0.2})  # fmt: skip
+    loop = ct.interconnect([blocks.plant(sc, measured=False)], inplist=["u"],
+                           outlist=["q", "qdot"], params={"J": 0.2})  # fmt: skip
     via_interconnect = _step_response(loop)
-    np.testing.assert_allclose(via_interconnect.outputs, heavy.outputs, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(via_interconnect.outputs, heavy.outputs[:2], rtol=1e-9, atol=1e-12)
 
 
 def test_each_block_lists_its_params_under_the_scenarios_names():
@@ -263,7 +263,7 @@ def test_case7_update_and_output_functions_take_the_public_params():
     np.testing.assert_allclose(plant.updfcn(0.0, x, u, plant.params), plant.dynamics(0.0, x, u))
     heavy = plant.updfcn(0.0, x, u, {**plant.params, "J": 0.2})
     assert heavy[1] == pytest.approx(plant.dynamics(0.0, x, u)[1] / 2)
-    np.testing.assert_allclose(plant.outfcn(0.0, x, u, plant.params), [0.0, 0.5])
+    np.testing.assert_allclose(plant.outfcn(0.0, x, u, plant.params), [0.0, 0.5, 0.0])
     assert not [k for k in (*plant.params, *plant.current_params) if k.startswith("_")]
 
 
@@ -296,7 +296,7 @@ def test_case9_a_readable_default_plot_and_chosen_signals(cached_run):
 def test_case10_a_misspelt_key_in_your_own_interconnect_is_caught():
     pd = ct.nlsys(None, lambda t, x, u, p: [-20 * u[0] - 2 * u[1]], inputs=["q", "qdot"],
                   outputs=["u"], name="pd")  # fmt: skip
-    loop = ct.interconnect([blocks.plant(), pd], inplist=[], outlist=["q"])
+    loop = ct.interconnect([blocks.plant(measured=False), pd], inplist=[], outlist=["q"])
     with pytest.raises(ScenarioError, match="did you mean 'kappa'"):
         blocks.check_params(loop, {"kapa": 5})
     blocks.check_params(loop, {"J": 0.2})  # a key the plant knows passes
