@@ -224,16 +224,55 @@ def _name(e: sp.Expr) -> str:
     return "x"
 
 
+def _random_point(syms: Sequence[sp.Symbol], rng: random.Random) -> dict[sp.Symbol, sp.Expr]:
+    point = {}
+    for s in syms:
+        if s.is_positive:
+            point[s] = sp.Rational(rng.randint(50, 200), 97)
+        else:
+            point[s] = sp.Rational(rng.randint(-200, 200), 97)
+    return point
+
+
+def _numerically_nonzero(e: sp.Expr, trials: int = 3) -> bool:
+    """True if ``e`` is provably not identically zero: its exact value at a random rational
+    point (evaluated to 30 digits) is non-zero.  False means "no witness found"."""
+    if e.has(sp.Integral):
+        return False
+    syms = sorted(e.free_symbols, key=sp.default_sort_key)
+    rng = random.Random(12345)
+    for _ in range(trials):
+        try:
+            value = complex(sp.N(e.xreplace(_random_point(syms, rng)), 30))
+        except (TypeError, ValueError, ZeroDivisionError):
+            continue
+        if value == value and abs(value) > 1e-12 and abs(value) != float("inf"):
+            return True
+    return False
+
+
 @functools.lru_cache(maxsize=4096)
-def _is_zero_scalar(e: sp.Expr) -> bool | None:
+def _cancels(e: sp.Expr) -> bool:
+    """True if ``e`` is 0 as a rational function (``cancel`` after ``together``)."""
     if e == 0:
         return True
     try:
-        c = sp.cancel(sp.together(sp.expand(e)))
-        if c == 0:
-            return True
+        return sp.cancel(sp.together(sp.expand(e))) == 0
     except (sp.PolynomialError, TypeError, ValueError):
-        pass
+        return False
+
+
+@functools.lru_cache(maxsize=4096)
+def _is_zero_scalar(e: sp.Expr) -> bool | None:
+    """True if ``e`` (frozen: plain symbols only) is identically 0, None if undecided.
+
+    ``cancel`` decides rational identities; before the expensive ``simplify`` (for identities
+    that need rewriting: exp, tanh, sqrt) a numerical witness of non-zero is looked for, since
+    ``simplify`` cannot prove a non-zero expression zero."""
+    if _cancels(e):
+        return True
+    if _numerically_nonzero(e):
+        return None
     s = sp.simplify(e)
     if s == 0:
         return True
@@ -251,9 +290,12 @@ def is_zero(expr: sp.Expr | sp.MatrixBase | Sequence[sp.Expr]) -> bool | None:
     entries = _as_list(expr)
     frozen, _ = freeze(sp.Matrix(entries))
     for e, orig in zip(frozen, entries, strict=True):
-        if _is_zero_scalar(e) is True:
+        # cheapest proof first; simplify (inside _is_zero_scalar) only when the others fail
+        if _cancels(e):
             continue
         if orig.has(sp.Integral) and _is_zero_integral(orig):
+            continue
+        if _is_zero_scalar(e) is True:
             continue
         return None
     return True
@@ -304,7 +346,7 @@ def numeric_residual(
         vals = []
         for e in frozen:
             try:
-                v = complex(sp.N(e.subs(point), 20))
+                v = complex(sp.N(e.xreplace(point), 20))
             except (TypeError, ValueError, ZeroDivisionError):
                 continue
             vals.append(abs(v))

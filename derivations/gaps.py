@@ -66,7 +66,11 @@ def unbounded_entries(Psi: sp.Matrix, signals: dict[str, sp.Expr]) -> list[int]:
         e = e.xreplace({v: syms[n] for n, v in signals.items()})
         for s in syms.values():
             rest = {o: sp.Rational(1, 3) for o in syms.values() if o is not s}
-            lims = [sp.limit(e.xreplace(rest), s, lim) for lim in (sp.oo, -sp.oo)]
+            ex = e.xreplace(rest)
+            if not ex.has(s):  # constant in this signal: its own value is the limit
+                lims = [ex, ex]
+            else:
+                lims = [sp.limit(ex, s, lim) for lim in (sp.oo, -sp.oo)]
             if not all(lim.is_finite for lim in lims):
                 out.append(i)
                 break

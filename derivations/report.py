@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import json
+import os
 import textwrap
 import time
 from collections.abc import Callable, Sequence
@@ -35,31 +37,93 @@ SECTIONS: tuple[tuple[str, Callable[[], list[Row]]], ...] = (
 )
 
 
+#: the sections' checks in pieces that can run side by side (each piece returns rows; a
+#: section's rows are its pieces' rows in this order, the same as its ``checks()``)
+PARTS: dict[Callable[[], list[Row]], tuple[Callable[[], list[Row]], ...]] = {
+    theorem1.checks: (theorem1.check_eq23, theorem1.check_eq24, theorem1.check_omega,
+                      theorem1.check_ideal),
+    theorem2.checks: (theorem2.check_eq33, theorem2.check_eq35, theorem2.check_eq36,
+                      theorem2.check_settling),
+}
+#: rough CPU seconds of each piece on a quiet machine (largest first is handed out first)
+COST: dict[str, float] = {"check_eq35": 8.0, "checks@gaps": 8.0, "check_eq24": 7.0,
+                          "check_eq23": 6.0, "checks@crosscheck": 5.0}
+_DEFAULT_SECTIONS = SECTIONS
+
+
+def _pieces(func: Callable[[], list[Row]], include_numeric: bool) -> list[Callable[[], list[Row]]]:
+    if func is gaps.checks:  # symbolic verdicts always; servolab probes when numeric
+        return [functools.partial(gaps.checks, numeric=include_numeric)]
+    return list(PARTS.get(func, (func,)))
+
+
+def _key(piece: Callable[[], list[Row]]) -> str:
+    base = getattr(piece, "func", piece)
+    return f"{base.__name__}@{base.__module__.rsplit('.', 1)[-1]}"
+
+
+def _run_piece(piece: Callable[[], list[Row]], name: str) -> tuple[list[Row], float]:
+    start = time.perf_counter()
+    rows = call_safely(piece, name)
+    return rows, time.perf_counter() - start
+
+
+def default_workers() -> int:
+    """Processes :func:`run_all` uses by default: 2 where there are 2 cores or more."""
+    return 2 if (os.cpu_count() or 1) >= 2 else 1
+
+
 def run_all(
     include_numeric: bool = True,
     timings: dict[str, float] | None = None,
     only: Sequence[str] | None = None,
+    workers: int | None = None,
 ) -> list[Row]:
     """Run every section (or the sections named in ``only``, names of :data:`SECTIONS`);
-    an exception inside a check becomes an ``error`` row."""
+    an exception inside a check becomes an ``error`` row.
+
+    ``workers`` processes (default :func:`default_workers`) run the sections' pieces
+    (:data:`PARTS`) side by side; the rows come back in the paper's order whatever the
+    schedule.  With ``workers=1``, or when :data:`SECTIONS` has been replaced (tests), the
+    sections run one after the other in this process.
+    """
     names = [name for name, _ in SECTIONS]
     unknown = sorted(set(only or ()) - set(names))
     if unknown:
         raise ValueError(f"unknown section(s) {unknown}; sections are {names}")
+    chosen = [(name, func) for name, func in SECTIONS
+              if (only is None or name in only)
+              and (include_numeric or func is not crosscheck.checks)]
+    workers = default_workers() if workers is None else workers
+    jobs = [(name, piece) for name, func in chosen for piece in _pieces(func, include_numeric)]
+    results: list[tuple[list[Row], float]] | None = None
+    if workers > 1 and len(jobs) > 1 and SECTIONS is _DEFAULT_SECTIONS:
+        results = _run_parallel(jobs, workers)
+    if results is None:
+        results = [_run_piece(piece, name) for name, piece in jobs]
     rows: list[Row] = []
-    for name, func in SECTIONS:
-        if only is not None and name not in only:
-            continue
-        if not include_numeric and func is crosscheck.checks:
-            continue
-        start = time.perf_counter()
-        if func is gaps.checks:  # symbolic verdicts always; servolab probes when numeric
-            rows.extend(call_safely(lambda: gaps.checks(numeric=include_numeric), name))
-        else:
-            rows.extend(call_safely(func, name))
+    for (name, _), (piece_rows, sec) in zip(jobs, results, strict=True):
+        rows.extend(piece_rows)
         if timings is not None:
-            timings[name] = time.perf_counter() - start
+            timings[name] = timings.get(name, 0.0) + sec
     return rows
+
+
+def _run_parallel(jobs: list[tuple[str, Callable[[], list[Row]]]], workers: int):
+    """The jobs on a pool of ``workers`` fresh processes (spawned: nothing of this process's
+    state, threads or caches is shared), largest first; None if the pool cannot start."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    order = sorted(range(len(jobs)), key=lambda i: -COST.get(_key(jobs[i][1]), 1.0))
+    try:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {i: pool.submit(_run_piece, jobs[i][1], jobs[i][0]) for i in order}
+            return [futures[i].result() for i in range(len(jobs))]
+    except (BrokenProcessPool, OSError):
+        return None
 
 
 def has_errors(rows: Sequence[Row]) -> bool:
@@ -129,5 +193,5 @@ def write(rows: Sequence[Row], path: str | Path, fmt: str) -> None:
     Path(path).write_text(render(rows), encoding="utf-8")
 
 
-__all__ = ["SECTIONS", "run_all", "has_errors", "to_text", "to_json", "to_markdown",
-           "to_latex", "write"]
+__all__ = ["SECTIONS", "PARTS", "run_all", "default_workers", "has_errors", "to_text",
+           "to_json", "to_markdown", "to_latex", "write"]

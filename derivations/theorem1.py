@@ -211,6 +211,8 @@ def _numeric_margin_24(d: Thm1Defs, which: str):
     f = sp.lambdify(args, expr, modules=[{"Min": min}, "numpy"])
     vdot_f = sp.lambdify(args, V_dot, "numpy")
 
+    diagonal = _gamma_kind(d) == "diagonal"  # once, not per sample
+
     def softplus(x: float) -> float:
         return float(np.log1p(np.exp(-abs(x))) + max(x, 0.0)) + 1e-3
 
@@ -234,28 +236,33 @@ def _numeric_margin_24(d: Thm1Defs, which: str):
         pt["P1"] = pt["sigma1"] * np.eye(n) + B @ B.T
         C = np.array([next(it) for _ in range(n * n)]).reshape(n, n)
         G = C @ C.T + 0.05 * np.eye(n)
-        if _gamma_kind(d) == "diagonal":
+        if diagonal:
             G = np.diag(np.diag(G))
         pt["Gamma"] = G
         return pt
 
     dim = 8 + 3 * n + 2 * n * n
 
+    # where each argument of f comes from (the last writer wins, as in a dict built in order)
+    slots: dict[sp.Expr, tuple] = {d.s: ("s",), d.eps: ("eps",), d.k1: ("k1",),
+                                   d.kappa: ("kappa",), eN: ("eps_N",), eNf: ("eps_Nf",),
+                                   sigma1: ("sigma1",), eta1: ("eta1",), lam: ("lam",)}
+    for i in range(n):
+        slots[d.Theta[i]] = ("zero",)
+        slots[d.Theta_hat[i]] = ("-Theta~", i)
+        slots[d.Psi[i]] = ("Psi", i)
+        slots[d.Delta[i]] = ("Delta", i)
+        for j in range(n):
+            slots[d.P1[i, j]] = ("P1", i, j)
+            slots[d.Gamma[i, j]] = ("Gamma", i, j)
+    getters = [slots.get(a, ("zero",)) for a in args]
+
     def values(pt: dict) -> list:
         G = pt["Gamma"]
         Ginv = np.linalg.inv(G)
-        vals = {d.s: pt["s"], d.eps: pt["eps"], d.k1: pt["k1"], d.kappa: pt["kappa"],
-                eN: pt["eps_N"], eNf: pt["eps_Nf"], sigma1: pt["sigma1"], eta1: pt["eta1"],
-                lam: float(np.max(np.linalg.eigvalsh((Ginv + Ginv.T) / 2)))}
-        for i in range(n):
-            vals[d.Theta[i]] = 0.0
-            vals[d.Theta_hat[i]] = -pt["Theta~"][i]
-            vals[d.Psi[i]] = pt["Psi"][i]
-            vals[d.Delta[i]] = pt["Delta"][i]
-            for j in range(n):
-                vals[d.P1[i, j]] = pt["P1"][i, j]
-                vals[d.Gamma[i, j]] = G[i, j]
-        return [vals.get(a, 0.0) for a in args]
+        src = dict(pt, lam=float(np.max(np.linalg.eigvalsh((Ginv + Ginv.T) / 2))), zero=0.0)
+        src["-Theta~"] = -pt["Theta~"]
+        return [src[g[0]] if len(g) == 1 else src[g[0]][g[1:]] for g in getters]
 
     def margin(pt: dict):
         v = values(pt)

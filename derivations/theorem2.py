@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import sympy as sp
+from sympy.polys.rings import sring
 
 from .core import (
     CORRECTED,
@@ -104,23 +105,40 @@ def vdot(d: Thm2Defs) -> sp.Expr:
 
 
 def is_zero_sn(expr: sp.Expr, d: Thm2Defs) -> bool:
-    """Zero test with ``|s| = sgn(s) s``, ``sgn(s) = +-1`` and ``||H1||^2 = H1'H1``."""
+    """Zero test with ``|s| = sgn(s) s``, ``sgn(s) = +-1`` and ``||H1||^2 = H1'H1``.
+
+    ``sgn(s)`` becomes a symbol ``sg`` and the numerator is reduced modulo ``sg^2 = 1`` and
+    ``||H1||^2 = H1'H1`` (sparse polynomial ring): what is left, ``A + B sg + C ||H1|| +
+    D sg ||H1||``, vanishes for both signs iff A, B, C, D all vanish (the ``||H1||`` part as
+    before: exact when the reduced numerator is 0)."""
     nH = sp.Symbol("_normH1", positive=True)
-    for sg in (1, -1):
-        e = expr.xreplace({sp.sign(d.s): sg, sp.Abs(d.s): sg * d.s})
-        e = e.xreplace({d.normH1: nH, 1 / d.normH1: 1 / nH})
-        both, _ = freeze(sp.Matrix([e, (d.H1.T * d.H1)[0, 0]]))
-        frozen, N = both[0], both[1]
-        num, _den = sp.fraction(sp.together(frozen))
-        num = sp.expand(num)
-        if num == 0:
-            continue
-        if not num.has(nH):
-            return False
-        rem = sp.rem(sp.Poly(num, nH), sp.Poly(nH**2 - N, nH))
-        if not rem.is_zero and sp.expand(rem.as_expr()) != 0:
-            return False
-    return True
+    sg = sp.Symbol("_sgn_s", real=True)
+    e = expr.xreplace({sp.sign(d.s): sg, sp.Abs(d.s): sg * d.s})
+    e = e.xreplace({d.normH1: nH, 1 / d.normH1: 1 / nH})
+    both, _ = freeze(sp.Matrix([e, (d.H1.T * d.H1)[0, 0]]))
+    frozen, N = both[0], both[1]
+    num, _den = sp.fraction(sp.together(frozen))
+    ring, (p, n_poly) = sring([num, N])
+    if p == 0:
+        return True
+    gens = ring.symbols
+    i_s = gens.index(sg) if sg in gens else None
+    i_h = gens.index(nH) if nH in gens else None
+    if i_h is not None and n_poly.degree(i_h) > 0:
+        return False  # cannot happen: H1'H1 holds no ||H1||
+    powers = [ring.one]
+    total = ring.zero
+    for monom, coeff in p.terms():
+        m = list(monom)
+        k = 0
+        if i_s is not None:
+            m[i_s] %= 2
+        if i_h is not None:
+            k, m[i_h] = divmod(m[i_h], 2)
+        while len(powers) <= k:
+            powers.append(powers[-1] * n_poly)
+        total += ring({tuple(m): coeff}) * powers[k]
+    return total == 0
 
 
 def check_eq33(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list[Row]:
