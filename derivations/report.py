@@ -87,6 +87,17 @@ def run_all(
     schedule.  With ``workers=1``, or when :data:`SECTIONS` has been replaced (tests), the
     sections run one after the other in this process.
     """
+    by_section = run_sections(include_numeric, timings, only, workers)
+    return [row for rows in by_section.values() for row in rows]
+
+
+def run_sections(
+    include_numeric: bool = True,
+    timings: dict[str, float] | None = None,
+    only: Sequence[str] | None = None,
+    workers: int | None = None,
+) -> dict[str, list[Row]]:
+    """As :func:`run_all`, the rows grouped by section name (in the paper's order)."""
     names = [name for name, _ in SECTIONS]
     unknown = sorted(set(only or ()) - set(names))
     if unknown:
@@ -101,12 +112,19 @@ def run_all(
         results = _run_parallel(jobs, workers)
     if results is None:
         results = [_run_piece(piece, name) for name, piece in jobs]
-    rows: list[Row] = []
+    out: dict[str, list[Row]] = {name: [] for name, _ in chosen}
     for (name, _), (piece_rows, sec) in zip(jobs, results, strict=True):
-        rows.extend(piece_rows)
+        out[name].extend(piece_rows)
         if timings is not None:
             timings[name] = timings.get(name, 0.0) + sec
-    return rows
+    return out
+
+
+@functools.cache
+def cached_sections(include_numeric: bool = False) -> dict[str, tuple[Row, ...]]:
+    """Every section's rows, computed once per process and shared by the tests that read
+    them (``run_sections`` on the default pool)."""
+    return {name: tuple(rows) for name, rows in run_sections(include_numeric).items()}
 
 
 def _run_parallel(jobs: list[tuple[str, Callable[[], list[Row]]]], workers: int):
@@ -193,5 +211,6 @@ def write(rows: Sequence[Row], path: str | Path, fmt: str) -> None:
     Path(path).write_text(render(rows), encoding="utf-8")
 
 
-__all__ = ["SECTIONS", "PARTS", "run_all", "default_workers", "has_errors", "to_text",
+__all__ = ["SECTIONS", "PARTS", "run_all", "run_sections", "cached_sections",
+           "default_workers", "has_errors", "to_text",
            "to_json", "to_markdown", "to_latex", "write"]

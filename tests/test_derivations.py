@@ -34,8 +34,9 @@ from derivations.falsify import search
 
 @pytest.fixture(scope="module")
 def rows() -> list[Row]:
-    """Every symbolic row (the numeric cross-checks are tested separately)."""
-    return report.run_all(include_numeric=False)
+    """Every symbolic row (the numeric cross-checks are tested separately), from the one
+    run per test process that ``test_derivations_gaps.py`` shares (``report.cached_sections``)."""
+    return [r for rows in report.cached_sections(False).values() for r in rows]
 
 
 def _row(rows: list[Row], equation: str) -> Row:
@@ -260,3 +261,14 @@ def test_falsify_adversarial_points_are_tried_first():
         lambda p: p["x"] - 10.0, lambda z: {"x": 100.0}, dim=1, n_random=5, adversarial=[{"x": 0.0}]
     )
     assert res.found and res.tried == 1 and np.isclose(res.counterexample["x"], 0.0)
+
+
+def test_the_pool_gives_the_rows_of_a_sequential_run_in_the_papers_order(rows):
+    names = [name for name, _ in report.SECTIONS]
+    (laws_name,) = [n for n in names if n.startswith("laws")]
+    shared = report.cached_sections(False)  # computed on the pool of report.run_sections
+    assert list(shared) == [n for n in names if not n.startswith("numerical")]
+    assert list(shared[laws_name]) == report.run_all(only=[laws_name], workers=1)
+    (thm2,) = [n for n in names if n.startswith("Theorem 2")]
+    assert [r.equation for r in shared[thm2]] == [
+        "(33)", "(35) line 1", "(35) line 2", "(35) line 3", "(36)", "(36) settling time"]

@@ -30,7 +30,9 @@ EXPECTED = {
 
 @pytest.fixture(scope="module")
 def rows():
-    return gaps.checks(numeric=False)
+    """The gap section's symbolic rows, from the run ``test_derivations.py`` shares."""
+    (name,) = [n for n, func in report.SECTIONS if func is gaps.checks]
+    return list(report.cached_sections(False)[name])
 
 
 def test_gap_is_a_status_and_every_gap_has_a_row(rows):
