@@ -271,4 +271,10 @@ def test_the_pool_gives_the_rows_of_a_sequential_run_in_the_papers_order(rows):
     assert list(shared[laws_name]) == report.run_all(only=[laws_name], workers=1)
     (thm2,) = [n for n in names if n.startswith("Theorem 2")]
     assert [r.equation for r in shared[thm2]] == [
-        "(33)", "(35) line 1", "(35) line 2", "(35) line 3", "(36)", "(36) settling time"]
+        "(33)",
+        "(35) line 1",
+        "(35) line 2",
+        "(35) line 3",
+        "(36)",
+        "(36) settling time",
+    ]
