@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 from sympy.core.function import AppliedUndef
+from sympy.polys.polyerrors import CoercionFailed
+from sympy.polys.rings import sring
 
 __all__ = [
     "VERIFIED",
@@ -252,10 +254,23 @@ def _numerically_nonzero(e: sp.Expr, trials: int = 3) -> bool:
 
 
 @functools.lru_cache(maxsize=4096)
-def _cancels(e: sp.Expr) -> bool:
-    """True if ``e`` is 0 as a rational function (``cancel`` after ``together``)."""
+def _ring_zero(e: sp.Expr) -> bool:
+    """True if the numerator of ``together(e)`` is 0 as a polynomial in its generators
+    (sparse ring arithmetic; non-polynomial parts such as ``exp(x)`` count as independent
+    generators, so True is a proof; False proves nothing)."""
     if e == 0:
         return True
+    try:
+        num, _ = sp.fraction(sp.together(e))
+        _, poly = sring(num)
+    except (sp.PolynomialError, CoercionFailed, TypeError, ValueError):
+        return False
+    return poly == 0
+
+
+@functools.lru_cache(maxsize=4096)
+def _cancels(e: sp.Expr) -> bool:
+    """True if ``e`` is 0 as a rational function after ``expand`` (``cancel``)."""
     try:
         return sp.cancel(sp.together(sp.expand(e))) == 0
     except (sp.PolynomialError, TypeError, ValueError):
@@ -263,20 +278,8 @@ def _cancels(e: sp.Expr) -> bool:
 
 
 @functools.lru_cache(maxsize=4096)
-def _is_zero_scalar(e: sp.Expr) -> bool | None:
-    """True if ``e`` (frozen: plain symbols only) is identically 0, None if undecided.
-
-    ``cancel`` decides rational identities; before the expensive ``simplify`` (for identities
-    that need rewriting: exp, tanh, sqrt) a numerical witness of non-zero is looked for, since
-    ``simplify`` cannot prove a non-zero expression zero."""
-    if _cancels(e):
-        return True
-    if _numerically_nonzero(e):
-        return None
-    s = sp.simplify(e)
-    if s == 0:
-        return True
-    return None
+def _simplifies(e: sp.Expr) -> bool:
+    return sp.simplify(e) == 0
 
 
 def is_zero(expr: sp.Expr | sp.MatrixBase | Sequence[sp.Expr]) -> bool | None:
@@ -290,12 +293,17 @@ def is_zero(expr: sp.Expr | sp.MatrixBase | Sequence[sp.Expr]) -> bool | None:
     entries = _as_list(expr)
     frozen, _ = freeze(sp.Matrix(entries))
     for e, orig in zip(frozen, entries, strict=True):
-        # cheapest proof first; simplify (inside _is_zero_scalar) only when the others fail
+        # cheapest proof first; a numerical witness of non-zero ends the search (no method
+        # could prove such an expression zero); simplify only when everything else fails
+        if _ring_zero(e):
+            continue
+        if _numerically_nonzero(e):
+            return None
         if _cancels(e):
             continue
         if orig.has(sp.Integral) and _is_zero_integral(orig):
             continue
-        if _is_zero_scalar(e) is True:
+        if _simplifies(e):
             continue
         return None
     return True
