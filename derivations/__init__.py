@@ -20,8 +20,18 @@ Every check is a function whose definitions are an overridable argument, so a te
 pass mutated definitions and see the verdict change.
 """
 
-from .core import CORRECTED, ERROR, FALSIFIED, GAP, STATUSES, UNVERIFIABLE, VERIFIED, Row
+from .core import (
+    CORRECTED,
+    ERROR,
+    FALSIFIED,
+    GAP,
+    READING,
+    STATUSES,
+    UNVERIFIABLE,
+    VERIFIED,
+    Row,
+)
 from .report import run_all
 
 __all__ = ["Row", "run_all", "STATUSES", "VERIFIED", "CORRECTED", "FALSIFIED", "UNVERIFIABLE",
-           "GAP", "ERROR"]
+           "GAP", "READING", "ERROR"]

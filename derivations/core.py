@@ -26,6 +26,7 @@ __all__ = [
     "FALSIFIED",
     "UNVERIFIABLE",
     "GAP",
+    "READING",
     "ERROR",
     "STATUSES",
     "Row",
@@ -53,8 +54,11 @@ FALSIFIED = "falsified"
 UNVERIFIABLE = "unverifiable"
 #: a step the paper does not justify and the checks cannot close (the note says why)
 GAP = "gap"
+#: a row that reports how the text reads (a cited result, a wording): nothing is computed that
+#: could come out otherwise, so it is counted apart from the verdicts in the summaries
+READING = "reading"
 ERROR = "error"
-STATUSES = (VERIFIED, CORRECTED, FALSIFIED, UNVERIFIABLE, GAP, ERROR)
+STATUSES = (VERIFIED, CORRECTED, FALSIFIED, UNVERIFIABLE, GAP, READING, ERROR)
 
 #: time and a dummy integration variable
 t = sp.Symbol("t", real=True)

@@ -10,6 +10,7 @@ servolab cannot close it; the reason is given).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -317,6 +318,9 @@ def check_gain_conditions(Psi_u: Callable | None = None, numeric: bool = True) -
                 "lambda_min(P1) >= sigma1 (PE)",
             )
         ]
+    dvf, sigma_f, _, vd_f = _filippov_vdot()
+    dk2 = sp.diff(vd_f, dvf.k2).xreplace({sigma_f: sp.sign(dvf.s)})
+    exact_k2 = is_zero_sn_k2(dk2, dvf)
     note = (
         f"implicit in k2: Psi holds u of (30), so Delta'P1^-1 Psi = A + b k2 with b = "
         f"d/dk2 = {short(slope)} (a = P1^-1 Delta; linear in k2: {linear}); k2 > eps_N + "
@@ -326,7 +330,11 @@ def check_gain_conditions(Psi_u: Callable | None = None, numeric: bool = True) -
         "trajectory the gains produce (u, hence Psi_f, P1, Delta), so 'set large gains' "
         "presumes bounds uniform in the gains, which the paper does not show and servolab "
         "cannot. In section V the thresholds do not exist: P1 is singular at every t (row 'V "
-        "(sim-a regressor)'), so P1^-1 and Delta* are undefined for any gains"
+        "(sim-a regressor)'), so P1^-1 and Delta* are undefined for any gains. Exactly: "
+        "along (30)-(32), dV'/dk2 = -|s| (1 + (P1^-1 Delta)_p/theta^) (identity, n = 2: "
+        f"{exact_k2}), so a larger k2 lowers V' wherever (P1^-1 Delta)_p/theta^ > -1: a repaired"
+        " proof needs only (P1^-1 Delta)_p/theta^ >= -1 + m for a margin m > 0 (the two-sided "
+        "|b| < 1 above is what the printed triangle-inequality step asks)"
     )
     p = _probe(numeric, _gain_probe)
     if p is None:
@@ -346,6 +354,11 @@ def check_gain_conditions(Psi_u: Callable | None = None, numeric: bool = True) -
     return [Row("Thm 2, gain conditions", claim, GAP, note)]
 
 
+def is_zero_sn_k2(dk2: sp.Expr, d: t2.Thm2Defs) -> bool:
+    """Is ``dk2 = -|s| (1 + (P1^-1 Delta)_p/theta^)`` (sgn(s) = +-1, ``||H1||^2 = H1'H1``)?"""
+    return t2.is_zero_sn(dk2 + sp.Abs(d.s) * _u_factor(d), d)
+
+
 def _gain_probe() -> dict:
     from . import probes
 
@@ -357,19 +370,39 @@ def _gain_probe() -> dict:
 # ---------------------------------------------------------------------------------------
 
 
-def filippov_defs(n: int = 2) -> tuple[t2.Thm2Defs, sp.Symbol, sp.Matrix]:
+def filippov_defs(n: int = 2, u_in_psi: bool = True) -> tuple[t2.Thm2Defs, sp.Symbol, sp.Matrix]:
     """Theorem 2's definitions with sgn(s) replaced by a free sigma and H1/||H1|| by a free
-    vector b: the elements of the Filippov set-valued map where s = 0 or H1 = 0."""
+    vector b: the elements of the Filippov set-valued map where s = 0 or H1 = 0.
+
+    With ``u_in_psi`` the last regressor entry is the control (30), ``u = u0 - k2 sigma/theta^``
+    (``theta^`` the last estimate, ``u0`` the rest of (30)): the multiplier enters Psi too."""
     d = t2.default_defs(n)
     sigma = sp.Symbol("sigma", real=True)
     bvec = fvec("b", n)
     Tt = d.Theta_t
+    Psi = d.Psi.copy()
+    if u_in_psi:
+        Psi[n - 1] = fn("u0") - d.k2 * sigma / d.Theta_hat[n - 1]
     d = t2.mutate(
         d,
-        sdot=-d.k1 * d.s - d.k2 * sigma + (Tt.T * d.Psi)[0, 0] + d.eps,
-        law=d.Gamma * (d.Psi * d.s - d.kappa * d.P1.T * bvec),
+        Psi=Psi,
+        sdot=-d.k1 * d.s - d.k2 * sigma + (Tt.T * Psi)[0, 0] + d.eps,
+        law=d.Gamma * (Psi * d.s - d.kappa * d.P1.T * bvec),
     )
     return d, sigma, bvec
+
+
+def _u_factor(d: t2.Thm2Defs) -> sp.Expr:
+    """``1 + (P1^-1 Delta)_p / theta^``: how u of (30) in Psi scales the k2 terms of V'."""
+    a = d.P1.inv() * d.Delta
+    return 1 + a[d.n - 1] / d.Theta_hat[d.n - 1]
+
+
+@functools.lru_cache(maxsize=1)
+def _filippov_vdot() -> tuple:
+    """V' of (34) along the Filippov elements with u in Psi (n = 2), computed once."""
+    d, sigma, bvec = filippov_defs(2)
+    return d, sigma, bvec, t2.vdot(d)
 
 
 def _vanishes_on(coeff: sp.Matrix, d: t2.Thm2Defs, zero: str) -> bool:
@@ -395,6 +428,8 @@ def _vanishes_on(coeff: sp.Matrix, d: t2.Thm2Defs, zero: str) -> bool:
             vv = [sp.nsimplify(sp.sympify(e).xreplace(vals)) for e in frozen]
         except ZeroDivisionError:
             continue
+        if any(v.has(sp.nan, sp.zoo) for v in vv):  # a pole (a random 0 in a denominator)
+            continue
         if any(v != 0 for v in vv):
             return False
     return True
@@ -402,11 +437,17 @@ def _vanishes_on(coeff: sp.Matrix, d: t2.Thm2Defs, zero: str) -> bool:
 
 def check_filippov(defs: tuple | None = None, numeric: bool = True) -> list[Row]:
     """(30)/(31) in the sense of Filippov: does (35) hold for every element of the set?"""
-    d, sigma, bvec = filippov_defs(2) if defs is None else defs
-    V_dot = t2.vdot(d)
+    if defs is None:
+        d, sigma, bvec, V_dot = _filippov_vdot()
+    else:
+        d, sigma, bvec = defs
+        V_dot = t2.vdot(d)
     c_sigma = sp.Matrix([sp.diff(V_dot, sigma)])
     c_b = sp.Matrix([sp.diff(V_dot, bi) for bi in bvec])
-    exact = is_zero(c_sigma[0] + d.k2 * d.s) is True and is_zero(c_b + d.kappa * d.H1) is True
+    u_term = d.Psi.has(sigma)
+    expected_sigma = -d.k2 * d.s * (_u_factor(d) if u_term else 1)
+    exact = (is_zero(c_sigma[0] - expected_sigma) is True
+             and is_zero(c_b + d.kappa * d.H1) is True)
     on_sets = _vanishes_on(c_sigma, d, "s") and _vanishes_on(c_b, d, "H1")
     claim = (
         "(30) has sgn(s), (31) has P1'H1/||H1|| (undefined at H1 = 0): in which sense do "
@@ -430,14 +471,18 @@ def check_filippov(defs: tuple | None = None, numeric: bool = True) -> list[Row]
         "(Filippov 1988, sec. 7), not necessarily unique. Their set-valued map is "
         "contained in the one with sgn(s) -> sigma in [-1, 1] at s = 0 and H1/||H1|| -> b, "
         "||b|| <= 1 at H1 = 0 (Paden and Sastry 1987, the calculus of F[.]; Shevitz and Paden 1994 "
-        "for smooth V); the plant's friction "
+        "for smooth V), sigma entering both s' (32) and Psi_p = u of (30), which holds "
+        "-k2 sigma/theta^; the plant's friction "
         "only moves eps inside [-eps_N, eps_N]. With V of (34) smooth where P1 is invertible, "
-        f"dV/dt along (32), (31) has dV'/dsigma = {short(c_sigma[0])} and dV'/db = -kappa H1 "
-        f"(identities: {exact}): both vanish exactly on the sets where the map is set-valued,"
+        "dV/dt along (32), (31) has dV'/dsigma = "
+        + ("-k2 s (1 + (P1^-1 Delta)_p/theta^)" if u_term else short(c_sigma[0]))
+        + f" and dV'/db = -kappa H1 (identities: {exact}, n = {d.n}): both vanish exactly on "
+        "the sets where the map is set-valued,"
         " so every element of the set-valued derivative obeys (35) and V'(t) <= -mu~1 sqrt(V)"
         " a.e. along every Filippov solution; V is absolutely continuous, the comparison "
         "argument of row '(36) settling time' applies: the finite-time claim survives "
-        "(under Theorem 2's other hypotheses, see the rows on P1 and the gains)"
+        "(verified under Theorem 2's hypotheses: P1 invertible, theta^ != 0, and the gain "
+        "conditions, see the rows on P1 and the gains)"
     )
     p = _probe(numeric, _regularisation_probe)
     if p is not None:
@@ -494,8 +539,9 @@ def check_bibo(psi: Callable[[float], float] | None = None) -> list[Row]:
     c = sp.Symbol("c", real=True)
     csol = sp.solve(sp.diff(c * sp.sqrt(tt), tt) + a / tt * c * sp.sqrt(tt) + g / sp.sqrt(tt), c)
     claim = (
-        "III-C: 'the error Theta~ [of (29)] is also BIBO' (bounded s, Theta => bounded "
-        "Theta~), used with the section V regressor, which is not PE"
+        "III-C: (29) has 'a similar forgetting factor kappa Gamma P1 Theta~ as the "
+        "sigma-modification (28) ... such that the error Theta~ is also BIBO' (bounded s, "
+        "Delta => bounded Theta~), stated with no excitation hypothesis on P1"
     )
     growth = all(r > 2.0 for r in ratios)
     if not growth:

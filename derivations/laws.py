@@ -129,14 +129,16 @@ def check_sigma_target(defs: LawDefs | None = None) -> list[Row]:
     )]
 
 
-def check_scalar_transfer(defs: LawDefs | None = None) -> list[Row]:
-    """Scalar reading of (29) as the transfer function 1/(p + kappa Gamma P1)."""
+def check_scalar_transfer(defs: LawDefs | None = None, P: sp.Expr | None = None) -> list[Row]:
+    """Scalar reading of (29) as the transfer function 1/(p + kappa Gamma P1); ``P`` replaces
+    ``P1(t)`` (a constant makes the transfer function exact)."""
     kg = sp.Symbol("kappaGamma", positive=True)
-    P = fn("P1")
+    P = fn("P1") if P is None else P
     g = fn("w")  # the input -Gamma Psi s + kappa Gamma Delta
     y = sp.Function("y", real=True)
     sol = sp.dsolve(sp.Eq(y(t).diff(t), -kg * P * y(t) + g), y(t), hint="1st_linear").rhs
-    time_varying = any(i.function.has(P) for i in sol.atoms(sp.Integral))
+    time_varying = any(i.function.has(t) and i.function.has(P) for i in sol.atoms(sp.Integral)
+                       if P.has(t))
     return [Row(
         "III-C (29) scalar",
         "Theta~ = [1/(p + kappa Gamma P1)](-Gamma Psi s + kappa Gamma Delta)",

@@ -136,10 +136,11 @@ def check_lemma1(defs: Lemma1Defs | None = None, dims: Sequence[int] = DIMS) -> 
     )]
 
 
-def check_delta_bound() -> list[Row]:
-    """``||Delta|| <= ||Psi_f||_inf eps_N / l`` from the integral definitions."""
+def check_delta_bound(rate_scale: sp.Expr = 1) -> list[Row]:
+    """``||Delta|| <= ||Psi_f||_inf eps_N / l`` from the integral definitions; ``rate_scale``
+    multiplies the forgetting rate in Delta's kernel (a mutation test sets 1/2)."""
     ell, k, eN, pN = sp.symbols("l k eps_N PsifN", positive=True)
-    weight_delta = sp.integrate(sp.exp(-ell * (t - r)), (r, 0, t))
+    weight_delta = sp.integrate(sp.exp(-rate_scale * ell * (t - r)), (r, 0, t))
     weight_epsf = sp.integrate(sp.exp(-(t - r) / k) / k, (r, 0, t))
     # |eps_f| <= eps_N * int kernel ; ||Delta|| <= PsifN * eps_N * int e^{-l(t-r)}
     bound_epsf = sp.simplify(eN * weight_epsf)

@@ -17,6 +17,7 @@ from . import filtered_regression as fr
 from .core import (
     CORRECTED,
     FALSIFIED,
+    READING,
     UNVERIFIABLE,
     VERIFIED,
     Row,
@@ -160,10 +161,10 @@ def _margin19(pt: dict, head_weight: float = 1.0):
     return float(np.min(np.linalg.eigvalsh(rhs - q["P1"]))), 1e-4 * (1 + q["sup2"])
 
 
-def _margin20(pt: dict):
+def _margin20(pt: dict, head_weight: float = 1.0):
     q = _pieces(pt)
     sigma = float(np.min(np.linalg.eigvalsh(q["P1"])))  # P1(t) >= sigma I holds with this
-    sig_dag = sigma - np.exp(-pt["l"] * pt["T"]) * q["sup2"] / pt["l"]
+    sig_dag = sigma - head_weight * np.exp(-pt["l"] * pt["T"]) * q["sup2"] / pt["l"]
     return (float(np.min(np.linalg.eigvalsh(q["window"]))) - sig_dag), 1e-4 * (1 + q["sup2"])
 
 
@@ -177,8 +178,8 @@ def check_eq19_20(n_random: int = 300, head_weight: float = 1.0) -> list[Row]:
     sampler, dim = _signal_sampler(2)
     res19 = search(lambda pt: _margin19(pt, head_weight), sampler, dim, n_random=n_random,
                    n_optimize=0, seed=19, tol=1e-4)
-    res20 = search(_margin20, sampler, dim, n_random=n_random, n_optimize=0, seed=20,
-                   tol=1e-4)
+    res20 = search(lambda pt: _margin20(pt, head_weight), sampler, dim, n_random=n_random,
+                   n_optimize=0, seed=20, tol=1e-4)
     rows = [Row(
         "(19)",
         "int_0^t e^{-l(t-tau)} Psi_f Psi_f' <= e^{-lT}/l ||Psi_f||_inf^2 I + int_{t-T}^t Psi_f "
@@ -202,17 +203,85 @@ def check_eq19_20(n_random: int = 300, head_weight: float = 1.0) -> list[Row]:
         f"sigma_dagger <= {sp.sstr(sig_dag_max)}: positivity needs e^(-lT) small, i.e. lT large "
         f"(a large l alone also shrinks sigma). Search: {res20.describe()}",
     ))
-    rows.append(Row(
-        "text after (19)", "0 < e^{-l(t-T)} <= 1 for tau in [t-T, t]", CORRECTED,
-        "the bound used is on the kernel: e^{-lT} <= e^{-l(t-tau)} <= 1 for tau in [t-T, t] "
-        "(checked above); e^{-l(t-T)} does not depend on tau (misprint)",
-    ))
+    rows += check_text_after_19()
     return rows
 
 
-def check_filter_pe() -> list[Row]:
+def check_text_after_19(printed: sp.Expr | None = None) -> list[Row]:
+    """The sentence after (19) bounds ``e^{-l(t-T)}`` 'for tau in [t-T, t]'; the step of (19)
+    needs the bound on the kernel ``e^{-l(t-tau)}``, which depends on ``tau``."""
+    tt = sp.Symbol("t", positive=True)
+    printed = sp.exp(-l_ * (tt - T_)) if printed is None else printed
+    kernel = sp.exp(-l_ * (tt - tau))
+    # the printed expression must be the kernel (a function of tau) for the sentence to be
+    # the bound (19) uses; then its range on [t-T, t] is [e^{-lT}, 1] (it rises with tau)
+    is_kernel = printed.has(tau) and is_zero(printed - kernel) is True
+    rising = sp.simplify(sp.diff(kernel, tau)).is_positive
+    ends = (is_zero(kernel.subs(tau, tt) - 1) is True,
+            is_zero(kernel.subs(tau, tt - T_) - sp.exp(-l_ * T_)) is True)
+    claim = "0 < e^{-l(t-T)} <= 1 for tau in [t-T, t]"
+    if is_kernel and rising and all(ends):
+        return [Row("text after (19)", claim, VERIFIED,
+                    "the printed expression is the kernel e^(-l(t-tau)), which rises from "
+                    "e^(-lT) to 1 on [t-T, t]")]
+    return [Row(
+        "text after (19)", claim, CORRECTED,
+        f"the printed {sp.sstr(printed)} does not depend on tau (d/dtau = "
+        f"{sp.sstr(sp.diff(printed, tau))}) while the step of (19) bounds the kernel: "
+        f"e^{{-lT}} <= e^{{-l(t-tau)}} <= 1 for tau in [t-T, t] (d/dtau > 0: {bool(rising)}, "
+        f"values at the ends checked: {all(ends)}); misprint",
+    )]
+
+
+def second_part_probe(psi: Callable[[float], float], times: tuple[float, ...] = (1e1, 1e2, 1e3),
+                      ell: float = 1.0, k: float = 1e-3) -> dict[str, list[float]]:
+    """Scalar (13)-(14) driven by ``psi``: P1(t) at ``times`` (LSODA) and t P1(t)."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(tt: float, y: list[float]) -> list[float]:
+        return [(psi(tt) - y[0]) / k, -ell * y[1] + y[0] ** 2]
+
+    sol = solve_ivp(rhs, (0.0, max(times)), [0.0, 0.0], method="LSODA", rtol=1e-9, atol=1e-13,
+                    t_eval=sorted(times))
+    return {"P1": [float(v) for v in sol.y[1]], "tP1": [float(a * b) for a, b in
+                                                       zip(sol.t, sol.y[1], strict=True)]}
+
+
+def check_second_part(psi: sp.Expr | None = None) -> list[Row]:
+    """Lemma 2, second part: 'if P1 is positive definite then Psi is PE'.
+
+    Counterexample ``Psi = (1 + t)^(-1/2)``: the excitation over a window of length ``T``
+    (SymPy: ``int_t^{t+T} Psi^2``) tends to 0, while ``P1(t) > 0`` for every ``t > 0``
+    (``P1 ~ 1/(l t)``, integrated).  ``psi`` (an expression in ``t``) replaces the regressor."""
+    tt = sp.Symbol("t", positive=True)
+    psi = (1 + tt) ** sp.Rational(-1, 2) if psi is None else psi.subs(t, tt)
+    window = sp.simplify(sp.integrate((psi**2).subs(tt, tau), (tau, tt, tt + T_)))
+    limit = sp.limit(window, tt, sp.oo)
+    f = sp.lambdify(tt, psi, "math")
+    probe = second_part_probe(lambda x: float(f(x)))
+    positive = all(v > 0 for v in probe["P1"])
+    claim = ("Lemma 2, second part: if P1 is positive definite then Psi is PE (used for 'the "
+             "PE condition can be checked online through lambda_min(P1)')")
+    numbers = (f"P1(t) = {', '.join(f'{v:.3g}' for v in probe['P1'])} at t = 10, 100, 1000 "
+               f"(LSODA, l = 1, k = 1e-3; t P1 = {', '.join(f'{v:.3g}' for v in probe['tP1'])})")
+    if positive and limit == 0:
+        return [Row(
+            "Lemma 2, second part", claim, CORRECTED,
+            f"false as stated: Psi = {sp.sstr(psi)} is bounded and {numbers}: positive for "
+            f"every t > 0, yet the excitation over any window, int_t^(t+T) Psi^2 = "
+            f"{sp.sstr(window)}, tends to {sp.sstr(limit)} (SymPy limit): not PE. Corrected "
+            "hypothesis: a uniform bound inf_(t >= T) lambda_min(P1(t)) >= sigma > 0 (then "
+            "(19)-(20) give the window bound sigma_dagger); positive definiteness at each t "
+            "is not enough",
+        )]
+    return [Row("Lemma 2, second part", claim, VERIFIED if positive else FALSIFIED,
+                f"with Psi = {sp.sstr(psi)}: {numbers}; window excitation int_t^(t+T) Psi^2 = "
+                f"{sp.sstr(window)} -> {sp.sstr(limit)}")]
+
+
+def check_filter_pe(defs: fr.FilterDefs | None = None) -> list[Row]:
     """Last step of Lemma 2: ``Psi_f`` PE implies ``Psi`` PE (filter ``1/(ks+1)``)."""
-    d = fr.default_defs(2)
+    d = fr.default_defs(2) if defs is None else defs
     v = svec("v", 2)
     y = (v.T * d.Psif)[0, 0]
     ydot = ddt(y, d.rules())
@@ -239,7 +308,7 @@ def check_first_part() -> list[Row]:
     st, _ = judge_equal(sp.simplify(kernel_min), sp.exp(-l_ * T_))
     return [Row(
         "Lemma 2, first part", "Psi PE implies lambda_min(P1) > sigma1 > 0 (proved in [24])",
-        UNVERIFIABLE,
+        READING,
         "checked: if Psi_f is PE (int_{t-T}^t Psi_f Psi_f' >= alpha I) then P1(t) >= e^{-lT} "
         f"alpha I for t >= T (kernel minimum on the window = e^(-lT): {st}); not checked: "
         "Psi PE => Psi_f PE (cited, needs bounded Psi and its derivative); and only for t >= T",
@@ -285,8 +354,9 @@ def check_sim_regressor(Psi: sp.Matrix | None = None) -> list[Row]:
 def checks() -> list[Row]:
     """All rows of this module."""
     return (check_integrand() + check_p1_at_zero() + check_eq19_20() + check_filter_pe()
-            + check_first_part() + check_sim_regressor())
+            + check_first_part() + check_second_part() + check_sim_regressor())
 
 
 __all__ = ["check_integrand", "check_p1_at_zero", "check_eq19_20", "check_filter_pe",
-           "check_first_part", "check_sim_regressor", "checks"]
+           "check_first_part", "check_second_part", "second_part_probe", "check_text_after_19",
+           "check_sim_regressor", "checks"]

@@ -21,7 +21,7 @@ from . import (
     theorem1,
     theorem2,
 )
-from .core import ERROR, Row, call_safely
+from .core import ERROR, READING, Row, call_safely
 
 #: (name, function) in the paper's order
 SECTIONS: tuple[tuple[str, Callable[[], list[Row]]], ...] = (
@@ -162,10 +162,19 @@ def to_text(rows: Sequence[Row], width: int = 110) -> str:
         lines.extend(indent + c for c in claim[1:])
         for part in textwrap.wrap("note: " + r.note, width - len(indent)):
             lines.append(indent + part)
-    counts = {s: sum(r.status == s for r in rows) for s in sorted({r.status for r in rows})}
     lines.append("-" * min(width, len(head) + 60))
-    lines.append("rows: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    lines.append(summary(rows))
     return "\n".join(lines)
+
+
+def summary(rows: Sequence[Row]) -> str:
+    """``rows: corrected 12, ...`` over the verdicts; rows with status ``reading`` (a reading
+    of the text, nothing computed that could come out otherwise) are counted apart."""
+    verdicts = [r.status for r in rows if r.status != READING]
+    counts = {s: verdicts.count(s) for s in sorted(set(verdicts))}
+    text = "rows: " + ", ".join(f"{k} {v}" for k, v in counts.items())
+    readings = len(rows) - len(verdicts)
+    return text + (f"; readings of the text (not verdicts) {readings}" if readings else "")
 
 
 def to_json(rows: Sequence[Row]) -> str:
@@ -212,5 +221,5 @@ def write(rows: Sequence[Row], path: str | Path, fmt: str) -> None:
 
 
 __all__ = ["SECTIONS", "PARTS", "run_all", "run_sections", "cached_sections",
-           "default_workers", "has_errors", "to_text",
+           "default_workers", "has_errors", "summary", "to_text",
            "to_json", "to_markdown", "to_latex", "write"]

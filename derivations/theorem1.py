@@ -319,10 +319,11 @@ def _mu_conditions() -> str:
             f"{sp.sstr(c1)} and {sp.sstr(c2)} (as stated); gamma is exactly the constant left")
 
 
-def check_omega(defs: Thm1Defs | None = None) -> list[Row]:
-    """The ultimate set Omega from ``V' <= -mu V + gamma`` (comparison lemma)."""
+def check_omega(defs: Thm1Defs | None = None, gamma_scale: sp.Expr = 1) -> list[Row]:
+    """The ultimate set Omega from ``V' <= -mu V + gamma`` (comparison lemma); ``gamma_scale``
+    multiplies the constant of the comparison ODE (a mutation test sets 2)."""
     W0, g = sp.symbols("W0 gamma", positive=True)
-    W = solve_linear_ode(mu, g, W0)
+    W = solve_linear_ode(mu, gamma_scale * g, W0)
     W = sp.simplify(W.doit())
     Winf = sp.limit(W, t, sp.oo)
     s = sp.Symbol("s", real=True)

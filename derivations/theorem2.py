@@ -348,11 +348,15 @@ def _chain36() -> str:
             "||P1 y||^2 - sigma1^2||y||^2 = y'(P1 - sigma1 I)(P1 + sigma1 I)y proved")
 
 
-def check_settling(defs: Thm2Defs | None = None) -> list[Row]:
-    """Settling time from ``V' <= -mu sqrt(V)`` (comparison ODE solved with dsolve)."""
+_HALF = sp.Rational(1, 2)
+
+
+def check_settling(defs: Thm2Defs | None = None, power: sp.Expr = _HALF) -> list[Row]:
+    """Settling time from ``V' <= -mu V^power`` (power 1/2 as in (36); comparison ODE solved
+    with dsolve; a mutation test sets power 1, which never reaches 0)."""
     mu, V0 = sp.symbols("mu V0", positive=True)
     W = sp.Function("W", real=True)
-    sols = sp.dsolve(sp.Eq(W(t).diff(t), -mu * sp.sqrt(W(t))), W(t))
+    sols = sp.dsolve(sp.Eq(W(t).diff(t), -mu * W(t) ** power), W(t))
     sols = sols if isinstance(sols, list) else [sols]
     found = None
     for sol in sols:
@@ -360,7 +364,7 @@ def check_settling(defs: Thm2Defs | None = None) -> list[Row]:
         for c in sp.solve(sp.Eq(sol.rhs.subs(t, 0), V0), c1):
             w = sol.rhs.subs(c1, c)
             # the branch that satisfies the ODE (decreasing) at t = 0+
-            slope = sp.simplify(sp.diff(w, t).subs(t, 0) + mu * sp.sqrt(V0))
+            slope = sp.simplify(sp.diff(w, t).subs(t, 0) + mu * V0**power)
             if slope == 0:
                 roots = [x for x in sp.solve(sp.Eq(w, 0), t) if x.is_positive]
                 if roots:

@@ -18,6 +18,7 @@ from derivations.core import (
     CORRECTED,
     ERROR,
     FALSIFIED,
+    READING,
     VERIFIED,
     Row,
     Term,
@@ -278,3 +279,13 @@ def test_the_pool_gives_the_rows_of_a_sequential_run_in_the_papers_order(rows):
         "(36)",
         "(36) settling time",
     ]
+
+
+def test_readings_of_the_text_are_counted_apart(rows):
+    assert _row(rows, "Lemma 2, first part").status == READING
+    assert _row(rows, "Lemma 2, second part").status == CORRECTED
+    line = report.summary(rows)
+    n_read = sum(r.status == READING for r in rows)
+    assert line.endswith(f"; readings of the text (not verdicts) {n_read}")
+    assert "reading " not in line.split(";")[0]
+    assert report.summary([Row("(1)", "c", VERIFIED, "n")]) == "rows: verified 1"

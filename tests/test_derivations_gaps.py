@@ -167,3 +167,10 @@ def test_run_all_runs_only_the_named_sections(monkeypatch):
     assert calls == [0, 2] and [r.equation for r in rows] == ["(0)", "(2)"]
     with pytest.raises(ValueError, match="s9"):
         report.run_all(only=["s9"])
+
+
+def test_k2_dependence_of_vdot_carries_the_control_in_the_regressor():
+    for u_in_psi, expected in ((True, True), (False, False)):
+        d, sigma, _ = gaps.filippov_defs(1, u_in_psi=u_in_psi)
+        dk2 = sp.diff(theorem2.vdot(d), d.k2).xreplace({sigma: sp.sign(d.s)})
+        assert gaps.is_zero_sn_k2(dk2, d) is expected

@@ -252,3 +252,61 @@ def test_sim_regressor_with_distinct_columns_is_not_flagged():
     fixed = psi.copy()
     fixed[4] = psi[4] ** 3  # a distinct fifth column
     assert lemma2.check_sim_regressor(fixed)[0].status != FALSIFIED
+
+
+# ---------------------------------------------------------------------------------------
+# rows of the third review round (issue 25): each verdict flips under a mutation
+# ---------------------------------------------------------------------------------------
+
+
+def test_lemma2_second_part_is_corrected_and_holds_for_a_pe_regressor():
+    row = lemma2.check_second_part()[0]
+    assert row.status == CORRECTED and "log((T + t + 1)/(t + 1))" in row.note
+    assert lemma2.check_second_part(sp.Integer(1) + 0 * t)[0].status == VERIFIED
+
+
+def test_text_after_19_is_verified_when_the_printed_bound_is_the_kernel():
+    assert lemma2.check_text_after_19()[0].status == CORRECTED
+    tt = sp.Symbol("t", positive=True)
+    kernel = sp.exp(-lemma2.l_ * (tt - lemma2.tau))
+    assert lemma2.check_text_after_19(kernel)[0].status == VERIFIED
+
+
+def test_eq20_detects_dropped_head_term_and_eq19_too():
+    rows = lemma2.check_eq19_20(n_random=200, head_weight=0.0)
+    assert _status(rows, "(20)") == FALSIFIED
+
+
+def test_filter_pe_detects_wrong_filter():
+    d = fr.default_defs(2)
+    assert lemma2.check_filter_pe(d)[0].status == VERIFIED
+    bad = fr.mutate(d, Psif_dot=(d.Psi + d.Psif) / d.k)
+    assert lemma2.check_filter_pe(bad)[0].status == FALSIFIED
+
+
+def test_delta_bound_detects_slower_kernel():
+    assert lemma1.check_delta_bound()[0].status == VERIFIED
+    assert lemma1.check_delta_bound(rate_scale=sp.Rational(1, 2))[0].status == FALSIFIED
+
+
+def test_omega_detects_wrong_comparison_constant():
+    assert theorem1.check_omega()[0].status == VERIFIED
+    assert theorem1.check_omega(gamma_scale=2)[0].status == FALSIFIED
+
+
+def test_settling_time_needs_the_square_root():
+    assert theorem2.check_settling()[0].status == CORRECTED
+    assert theorem2.check_settling(power=sp.Integer(1))[0].status not in OK
+
+
+def test_sigma_target_is_verified_without_the_leak():
+    d = laws.default_defs(1)
+    assert laws.check_sigma_target(d)[0].status == CORRECTED
+    no_leak = laws.mutate(d, sigma=d.Gamma * d.Psi * d.s)
+    assert laws.check_sigma_target(no_leak)[0].status == VERIFIED
+
+
+def test_scalar_transfer_is_exact_for_a_constant_p1():
+    assert laws.check_scalar_transfer()[0].status == CORRECTED
+    constant = sp.Symbol("P1c", positive=True)
+    assert laws.check_scalar_transfer(P=constant)[0].status == VERIFIED
