@@ -120,11 +120,22 @@ def run_sections(
     return out
 
 
-@functools.cache
-def cached_sections(include_numeric: bool = False) -> dict[str, tuple[Row, ...]]:
-    """Every section's rows, computed once per process and shared by the tests that read
-    them (``run_sections`` on the default pool)."""
-    return {name: tuple(rows) for name, rows in run_sections(include_numeric).items()}
+_CACHE: dict[tuple[str, bool], tuple[Row, ...]] = {}
+
+
+def cached_sections(include_numeric: bool = False,
+                    only: Sequence[str] | None = None) -> dict[str, tuple[Row, ...]]:
+    """The rows of the sections named in ``only`` (default: every section), each computed
+    once per process and shared by the tests that read them; the missing ones are computed
+    together, on the default pool (``run_sections``)."""
+    names = [name for name, func in SECTIONS
+             if (only is None or name in only)
+             and (include_numeric or func is not crosscheck.checks)]
+    missing = [name for name in names if (name, include_numeric) not in _CACHE]
+    if missing:
+        for name, rows in run_sections(include_numeric, only=missing).items():
+            _CACHE[name, include_numeric] = tuple(rows)
+    return {name: _CACHE[name, include_numeric] for name in names}
 
 
 def _run_parallel(jobs: list[tuple[str, Callable[[], list[Row]]]], workers: int):

@@ -32,7 +32,7 @@ EXPECTED = {
 def rows():
     """The gap section's symbolic rows, from the run ``test_derivations.py`` shares."""
     (name,) = [n for n, func in report.SECTIONS if func is gaps.checks]
-    return list(report.cached_sections(False)[name])
+    return list(report.cached_sections(False, only=[name])[name])
 
 
 def test_gap_is_a_status_and_every_gap_has_a_row(rows):
