@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 from sympy.core.function import AppliedUndef
+from sympy.polys.polyerrors import CoercionFailed
+from sympy.polys.rings import sring
 
 __all__ = [
     "VERIFIED",
@@ -24,6 +26,7 @@ __all__ = [
     "FALSIFIED",
     "UNVERIFIABLE",
     "GAP",
+    "READING",
     "ERROR",
     "STATUSES",
     "Row",
@@ -51,8 +54,11 @@ FALSIFIED = "falsified"
 UNVERIFIABLE = "unverifiable"
 #: a step the paper does not justify and the checks cannot close (the note says why)
 GAP = "gap"
+#: a row that reports how the text reads (a cited result, a wording): nothing is computed that
+#: could come out otherwise, so it is counted apart from the verdicts in the summaries
+READING = "reading"
 ERROR = "error"
-STATUSES = (VERIFIED, CORRECTED, FALSIFIED, UNVERIFIABLE, GAP, ERROR)
+STATUSES = (VERIFIED, CORRECTED, FALSIFIED, UNVERIFIABLE, GAP, READING, ERROR)
 
 #: time and a dummy integration variable
 t = sp.Symbol("t", real=True)
@@ -224,20 +230,60 @@ def _name(e: sp.Expr) -> str:
     return "x"
 
 
+def _random_point(syms: Sequence[sp.Symbol], rng: random.Random) -> dict[sp.Symbol, sp.Expr]:
+    point = {}
+    for s in syms:
+        if s.is_positive:
+            point[s] = sp.Rational(rng.randint(50, 200), 97)
+        else:
+            point[s] = sp.Rational(rng.randint(-200, 200), 97)
+    return point
+
+
+def _numerically_nonzero(e: sp.Expr, trials: int = 3) -> bool:
+    """True if ``e`` is provably not identically zero: its exact value at a random rational
+    point (evaluated to 30 digits) is non-zero.  False means "no witness found"."""
+    if e.has(sp.Integral):
+        return False
+    syms = sorted(e.free_symbols, key=sp.default_sort_key)
+    rng = random.Random(12345)
+    for _ in range(trials):
+        try:
+            value = complex(sp.N(e.xreplace(_random_point(syms, rng)), 30))
+        except (TypeError, ValueError, ZeroDivisionError):
+            continue
+        if value == value and abs(value) > 1e-12 and abs(value) != float("inf"):
+            return True
+    return False
+
+
 @functools.lru_cache(maxsize=4096)
-def _is_zero_scalar(e: sp.Expr) -> bool | None:
+def _ring_zero(e: sp.Expr) -> bool:
+    """True if the numerator of ``together(e)`` is 0 as a polynomial in its generators
+    (sparse ring arithmetic; non-polynomial parts such as ``exp(x)`` count as independent
+    generators, so True is a proof; False proves nothing)."""
     if e == 0:
         return True
     try:
-        c = sp.cancel(sp.together(sp.expand(e)))
-        if c == 0:
-            return True
+        num, _ = sp.fraction(sp.together(e))
+        _, poly = sring(num)
+    except (sp.PolynomialError, CoercionFailed, TypeError, ValueError):
+        return False
+    return poly == 0
+
+
+@functools.lru_cache(maxsize=4096)
+def _cancels(e: sp.Expr) -> bool:
+    """True if ``e`` is 0 as a rational function after ``expand`` (``cancel``)."""
+    try:
+        return sp.cancel(sp.together(sp.expand(e))) == 0
     except (sp.PolynomialError, TypeError, ValueError):
-        pass
-    s = sp.simplify(e)
-    if s == 0:
-        return True
-    return None
+        return False
+
+
+@functools.lru_cache(maxsize=4096)
+def _simplifies(e: sp.Expr) -> bool:
+    return sp.simplify(e) == 0
 
 
 def is_zero(expr: sp.Expr | sp.MatrixBase | Sequence[sp.Expr]) -> bool | None:
@@ -251,9 +297,17 @@ def is_zero(expr: sp.Expr | sp.MatrixBase | Sequence[sp.Expr]) -> bool | None:
     entries = _as_list(expr)
     frozen, _ = freeze(sp.Matrix(entries))
     for e, orig in zip(frozen, entries, strict=True):
-        if _is_zero_scalar(e) is True:
+        # cheapest proof first; a numerical witness of non-zero ends the search (no method
+        # could prove such an expression zero); simplify only when everything else fails
+        if _ring_zero(e):
+            continue
+        if _numerically_nonzero(e):
+            return None
+        if _cancels(e):
             continue
         if orig.has(sp.Integral) and _is_zero_integral(orig):
+            continue
+        if _simplifies(e):
             continue
         return None
     return True
@@ -304,7 +358,7 @@ def numeric_residual(
         vals = []
         for e in frozen:
             try:
-                v = complex(sp.N(e.subs(point), 20))
+                v = complex(sp.N(e.xreplace(point), 20))
             except (TypeError, ValueError, ZeroDivisionError):
                 continue
             vals.append(abs(v))

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import sympy as sp
+from sympy.polys.rings import sring
 
 from .core import (
     CORRECTED,
@@ -104,23 +105,40 @@ def vdot(d: Thm2Defs) -> sp.Expr:
 
 
 def is_zero_sn(expr: sp.Expr, d: Thm2Defs) -> bool:
-    """Zero test with ``|s| = sgn(s) s``, ``sgn(s) = +-1`` and ``||H1||^2 = H1'H1``."""
+    """Zero test with ``|s| = sgn(s) s``, ``sgn(s) = +-1`` and ``||H1||^2 = H1'H1``.
+
+    ``sgn(s)`` becomes a symbol ``sg`` and the numerator is reduced modulo ``sg^2 = 1`` and
+    ``||H1||^2 = H1'H1`` (sparse polynomial ring): what is left, ``A + B sg + C ||H1|| +
+    D sg ||H1||``, vanishes for both signs iff A, B, C, D all vanish (the ``||H1||`` part as
+    before: exact when the reduced numerator is 0)."""
     nH = sp.Symbol("_normH1", positive=True)
-    for sg in (1, -1):
-        e = expr.xreplace({sp.sign(d.s): sg, sp.Abs(d.s): sg * d.s})
-        e = e.xreplace({d.normH1: nH, 1 / d.normH1: 1 / nH})
-        both, _ = freeze(sp.Matrix([e, (d.H1.T * d.H1)[0, 0]]))
-        frozen, N = both[0], both[1]
-        num, _den = sp.fraction(sp.together(frozen))
-        num = sp.expand(num)
-        if num == 0:
-            continue
-        if not num.has(nH):
-            return False
-        rem = sp.rem(sp.Poly(num, nH), sp.Poly(nH**2 - N, nH))
-        if not rem.is_zero and sp.expand(rem.as_expr()) != 0:
-            return False
-    return True
+    sg = sp.Symbol("_sgn_s", real=True)
+    e = expr.xreplace({sp.sign(d.s): sg, sp.Abs(d.s): sg * d.s})
+    e = e.xreplace({d.normH1: nH, 1 / d.normH1: 1 / nH})
+    both, _ = freeze(sp.Matrix([e, (d.H1.T * d.H1)[0, 0]]))
+    frozen, N = both[0], both[1]
+    num, _den = sp.fraction(sp.together(frozen))
+    ring, (p, n_poly) = sring([num, N])
+    if p == 0:
+        return True
+    gens = ring.symbols
+    i_s = gens.index(sg) if sg in gens else None
+    i_h = gens.index(nH) if nH in gens else None
+    if i_h is not None and n_poly.degree(i_h) > 0:
+        return False  # cannot happen: H1'H1 holds no ||H1||
+    powers = [ring.one]
+    total = ring.zero
+    for monom, coeff in p.terms():
+        m = list(monom)
+        k = 0
+        if i_s is not None:
+            m[i_s] %= 2
+        if i_h is not None:
+            k, m[i_h] = divmod(m[i_h], 2)
+        while len(powers) <= k:
+            powers.append(powers[-1] * n_poly)
+        total += ring({tuple(m): coeff}) * powers[k]
+    return total == 0
 
 
 def check_eq33(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list[Row]:
@@ -330,11 +348,15 @@ def _chain36() -> str:
             "||P1 y||^2 - sigma1^2||y||^2 = y'(P1 - sigma1 I)(P1 + sigma1 I)y proved")
 
 
-def check_settling(defs: Thm2Defs | None = None) -> list[Row]:
-    """Settling time from ``V' <= -mu sqrt(V)`` (comparison ODE solved with dsolve)."""
+_HALF = sp.Rational(1, 2)
+
+
+def check_settling(defs: Thm2Defs | None = None, power: sp.Expr = _HALF) -> list[Row]:
+    """Settling time from ``V' <= -mu V^power`` (power 1/2 as in (36); comparison ODE solved
+    with dsolve; a mutation test sets power 1, which never reaches 0)."""
     mu, V0 = sp.symbols("mu V0", positive=True)
     W = sp.Function("W", real=True)
-    sols = sp.dsolve(sp.Eq(W(t).diff(t), -mu * sp.sqrt(W(t))), W(t))
+    sols = sp.dsolve(sp.Eq(W(t).diff(t), -mu * W(t) ** power), W(t))
     sols = sols if isinstance(sols, list) else [sols]
     found = None
     for sol in sols:
@@ -342,7 +364,7 @@ def check_settling(defs: Thm2Defs | None = None) -> list[Row]:
         for c in sp.solve(sp.Eq(sol.rhs.subs(t, 0), V0), c1):
             w = sol.rhs.subs(c1, c)
             # the branch that satisfies the ODE (decreasing) at t = 0+
-            slope = sp.simplify(sp.diff(w, t).subs(t, 0) + mu * sp.sqrt(V0))
+            slope = sp.simplify(sp.diff(w, t).subs(t, 0) + mu * V0**power)
             if slope == 0:
                 roots = [x for x in sp.solve(sp.Eq(w, 0), t) if x.is_positive]
                 if roots:
