@@ -19,7 +19,9 @@ Measured:
 2. Compile time on first use (fresh numba cache): the first process (import, compile of
    sim-a's configuration and its 15 s run), each compiled function (the fast engine's loop
    is one per configuration: ``servolab.engine.compiled``), and the start of a second
-   process with the cache (import + first 15 s run); the median time of one
+   process with the cache (import + first 15 s run); the sampled-data engine's first
+   use and the first compile of a second configuration of it (also one per
+   configuration: ``servolab.sampled.compiled``); the median time of one
    ``DiscreteController.step`` (the 100 Hz controller).
 3. A 200-run Monte Carlo of sim-b (noise seeds 0..199) through ``sweep`` on the local cores.
 4. Memory: peak Python allocation of a run against the bytes its Result returns, for two
@@ -150,8 +152,13 @@ times["first simulate of a second law (gradient): its own configuration"] = (
 t = time.perf_counter(); sl.simulate(sc).pe_margin
 times["Result.pe_margin (kernels.excitation.warm_margins), first call"] = (
     time.perf_counter() - t)
-t = time.perf_counter(); sl.simulate(sl.scenarios.get("exp-1", t_final=0.05), "sampled")
-times["sampled engine, first simulate"] = time.perf_counter() - t
+exp = sl.scenarios.get("exp-1", t_final=0.05)
+t = time.perf_counter(); sl.simulate(exp, "sampled")
+times[f"sampled engine, first simulate ({md.config_text(md.config_of(md.pack(exp)))})"] = (
+    time.perf_counter() - t)
+t = time.perf_counter(); sl.simulate(exp.replace(law="sigma"), "sampled")
+times["sampled engine, first simulate of a second law (sigma): its own configuration"] = (
+    time.perf_counter() - t)
 t = time.perf_counter(); digital.DiscreteController(sl.scenarios.get("exp-1")).warm_up()
 times["DiscreteController.step, first call"] = time.perf_counter() - t
 print(json.dumps(times))

@@ -15,9 +15,11 @@ a hash of every compiled source file, so any edit gives a fresh cache. A user's 
 from __future__ import annotations
 
 import hashlib
+import importlib
 import os
 import sys
 import threading
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -25,7 +27,6 @@ from typing import TypeVar
 import numba
 from numba import types
 from numba.core import cgutils
-from numba.core.caching import FunctionCache
 from numba.extending import intrinsic
 
 F = TypeVar("F", bound=Callable)
@@ -50,9 +51,11 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = _cache_dir()
 
 
-#: Rough first-compile time [s] of each engine, measured by ``benchmarks/engines.py``
-#: (2 loaded cores); the first-use message quotes it.
-COMPILE_SECONDS = {"fast": 8, "sampled": 15}
+#: Rough first-compile time [s] of a configuration of each engine, measured by
+#: ``benchmarks/engines.py`` (2 cores); the first-use message quotes it. The sampled-data
+#: engine's first configuration also compiles the kernels all of them share (later ones
+#: take about 2 s).
+COMPILE_SECONDS = {"fast": 8, "sampled": 6}
 _announced: set[tuple[str, str]] = set()
 #: The environment variable that silences the first-use line when it is ``0``.
 NOTICE_VARIABLE = "SERVOLAB_COMPILE_NOTICE"
@@ -110,25 +113,61 @@ INLINE_KERNELS_INTO = frozenset({"servolab.engine"})
 #: are borrowed in the engine's loop, so a call costs little.
 CALLED_NOT_INLINED = frozenset({"drem_law", "composite_law", "_general_gain"})
 
+#: Modules whose compiled functions get only the kernels that branch on a code of the
+#: configuration inlined (:data:`DISPATCHERS`): the sampled-data engine, compiled per
+#: configuration (:func:`servolab.sampled.compiled`). Inlined, the branches of the other
+#: codes are pruned; every other kernel stays a call, compiled once and shared by all
+#: configurations (and with the discrete controller), which keeps each configuration's
+#: own compile short.
+INLINE_DISPATCHERS_INTO = frozenset({"servolab.sampled"})
+#: The kernels that choose by a code of :class:`servolab.model.Config`.
+DISPATCHERS = frozenset(
+    {"configured_step", "control_output", "regressor", "estimator_rate", "adaptation_rate"}
+)
+
+
+#: Kernels compiled as one function, with every kernel they call inlined: the trees of
+#: small kernels the sampled-data engine calls (compiled once, shared by its
+#: configurations), where compiling each small kernel on its own cost more than the tree.
+FLATTENED = frozenset({"zoh_step", "differentiator_update", "filter_bank_rates"})
+
+
+def _inline_wanted(caller, name: str) -> bool:
+    """Whether the kernel ``name`` is inlined into the function ``caller`` (a numba
+    ``FunctionIdentity``)."""
+    module = caller.modname
+    if caller.func_name in FLATTENED:
+        return True
+    if module in INLINE_KERNELS_INTO:
+        return name not in CALLED_NOT_INLINED
+    return module in INLINE_DISPATCHERS_INTO and name in DISPATCHERS
+
 
 def _into_the_engine(expr, caller_ir, callee_ir) -> bool:
-    """numba inlining cost model: inline a kernel only into the fast engine."""
-    return (
-        caller_ir.func_id.modname in INLINE_KERNELS_INTO
-        and callee_ir.func_id.func_name not in CALLED_NOT_INLINED
-    )
+    """numba inlining cost model: inline a kernel into the fast engine (and a dispatching
+    kernel into the sampled-data engine) only (:func:`_inline_wanted`)."""
+    return _inline_wanted(caller_ir.func_id, callee_ir.func_id.func_name)
+
+
+def _pipeline() -> dict:
+    """The compiler option of every kernel and engine function: :class:`PruningCompiler`
+    (defined below), or numba's own where numba lacks its hooks (:data:`MISSING_HOOKS`)."""
+    return {} if PruningCompiler is None else {"pipeline_class": PruningCompiler}
 
 
 def kernel(fn: F) -> F:
     """Compile ``fn`` as a servolab kernel (numba ``njit``, cached, no fastmath).
 
-    Inlined at numba-IR level into the fast engine (:data:`INLINE_KERNELS_INTO`), and
-    into nothing else. A call between compiled functions reference-counts each array
-    argument (about sixty per right-hand side); inlining halves the fast engine's time.
-    Everywhere else (the blocks, the discrete-time controller, the emulator) a kernel
-    stays a plain call, so their first compile is not lengthened by it.
+    Inlined at numba-IR level into the fast engine (:data:`INLINE_KERNELS_INTO`), the
+    dispatching kernels into the sampled-data engine (:data:`DISPATCHERS`), every kernel
+    into a :data:`FLATTENED` one, and into nothing else. A call between compiled
+    functions reference-counts each array argument (about sixty per right-hand side);
+    inlining halves the fast engine's time. Everywhere else (the blocks, the
+    discrete-time controller, the emulator) a kernel stays a plain call, so their first
+    compile is not lengthened by it. Compiled by :class:`PruningCompiler` (which decides
+    on inlining without translating every callee) where numba has its hooks.
     """
-    return numba.njit(cache=True, nogil=True, inline=_into_the_engine)(fn)
+    return numba.njit(cache=True, nogil=True, inline=_into_the_engine, **_pipeline())(fn)
 
 
 def engine_function(fn: F) -> F:
@@ -259,24 +298,6 @@ def square(typingctx, vec, p):
     return ret(vec, p), codegen
 
 
-class _KeyedCache(FunctionCache):
-    """numba's disk cache of a function, keyed by ``key`` instead of its closure variables.
-
-    numba keys a closure's cache entry by a pickle of its closure variables; the
-    compiled functions a specialised engine's closure calls pickle with a random id, so
-    that key would change in every process. ``key`` (a description of everything the
-    closure variables are made from) is stable.
-    """
-
-    def __init__(self, py_func, key: str):
-        super().__init__(py_func)
-        self._key = key
-
-    def _index_key(self, sig, codegen):
-        code = hashlib.sha256(self._py_func.__code__.co_code).hexdigest()
-        return (sig, codegen.magic_tuple(), (code, self._key))
-
-
 def specialised_function(fn: F, name: str) -> F:
     """Compile a closure made for one configuration (numba ``njit``), cached under ``name``.
 
@@ -284,8 +305,9 @@ def specialised_function(fn: F, name: str) -> F:
     index per configuration) and keys the cache entry (:class:`_KeyedCache`).
     """
     fn.__qualname__ = f"{fn.__qualname__.split('.<locals>')[0]}.{name}"
-    dispatcher = numba.njit(nogil=True, pipeline_class=PruningCompiler)(fn)
-    dispatcher._cache = _KeyedCache(fn, name)
+    dispatcher = numba.njit(nogil=True, **_pipeline())(fn)
+    if _KeyedCache is not None:
+        dispatcher._cache = _KeyedCache(fn, name)
     return dispatcher
 
 
@@ -296,74 +318,193 @@ def specialised_function(fn: F, name: str) -> F:
 # drop all but one, and copying the grown IR (quadratic in its size) was a third of the
 # compile. The pass below prunes before each round of inlining, so the kernels of a dead
 # branch are never inlined. It uses numba's documented compiler-extension API
-# (``pipeline_class``, ``register_pass``) and numba's own inlining step.
-from numba.core import compiler as _compiler  # noqa: E402
-from numba.core import inline_closurecall as _icc  # noqa: E402
-from numba.core import ir as _ir  # noqa: E402
-from numba.core import postproc as _postproc  # noqa: E402
-from numba.core import untyped_passes as _up  # noqa: E402
-from numba.core.analysis import compute_cfg_from_blocks, dead_branch_prune  # noqa: E402
-from numba.core.compiler_machinery import register_pass  # noqa: E402
-from numba.core.ir_utils import build_definitions, guard, simplify_CFG  # noqa: E402
+# (``pipeline_class``, ``register_pass``), numba's own inlining step and a few of numba's
+# internals (``PRIVATE_HOOKS``): where a numba release lacks one, every kernel and engine
+# compiles with numba's own pipeline instead, and one ``CompilerHooksMissing`` says so.
 
 
-def _untyped_pipeline(state, name="untyped"):
-    """numba's untyped pipeline with :class:`_PruneThenInline` for its inlining pass."""
-    pm = _compiler.DefaultPassBuilder.define_untyped_pipeline(state, name)
-    _swap_inlining(pm)
-    return pm
+class CompilerHooksMissing(UserWarning):
+    """numba lacks a private compiler hook of servolab's: the engines compile plainly.
+
+    The pruning compiler (:class:`PruningCompiler`) and the per-configuration disk cache
+    (:class:`_KeyedCache`) use numba internals that a numba release may rename. Without
+    them the kernels and engines are compiled by numba's own pipeline (the same results;
+    the first compile of a configuration is slower, and without ``FunctionCache`` an
+    engine is compiled again in every process). ``pyproject.toml`` bounds numba to the
+    releases this was tested with.
+    """
 
 
-def _swap_inlining(pm):
-    pm.passes = [
-        (_PruneThenInline if cls is _up.InlineInlinables else cls, text) for cls, text in pm.passes
-    ]
-    pm.finalize()
+#: numba's private compiler hooks used here, as (module, attribute).
+PRIVATE_HOOKS = (
+    ("numba.core.compiler", "CompilerBase"),
+    ("numba.core.compiler", "DefaultPassBuilder"),
+    ("numba.core.compiler_machinery", "register_pass"),
+    ("numba.core.untyped_passes", "InlineInlinables"),
+    ("numba.core.inline_closurecall", "InlineWorker"),
+    ("numba.core.inline_closurecall", "callee_ir_validator"),
+    ("numba.core.analysis", "dead_branch_prune"),
+    ("numba.core.analysis", "compute_cfg_from_blocks"),
+    ("numba.core.ir_utils", "build_definitions"),
+    ("numba.core.ir_utils", "guard"),
+    ("numba.core.ir_utils", "resolve_func_from_module"),
+    ("numba.core.ir_utils", "simplify_CFG"),
+    ("numba.core.postproc", "PostProcessor"),
+    ("numba.core.ir", "Assign"),
+    ("numba.core.caching", "FunctionCache"),
+)
 
 
-@register_pass(mutates_CFG=True, analysis_only=False)
-class _PruneThenInline(_up.InlineInlinables):
-    """numba's ``InlineInlinables``, one level at a time, pruning dead branches first."""
-
-    _name = "servolab_prune_then_inline"
-
-    def run_pass(self, state):
-        worker = _icc.InlineWorker(
-            state.typingctx, state.targetctx, state.locals, state.pipeline, state.flags,
-            validator=_icc.callee_ir_validator,
-        )  # fmt: skip
-        worker._compiler_pipeline = _untyped_pipeline  # the callees are pruned alike
-        func_ir = state.func_ir
-        modified = False
-        while True:
-            func_ir._definitions = build_definitions(func_ir.blocks)
-            dead_branch_prune(func_ir, state.args)
-            inlined = False
-            for label, block in list(func_ir.blocks.items()):
-                if func_ir.blocks.get(label) is not block:
-                    continue
-                for i, instr in enumerate(block.body):
-                    expr = instr.value if isinstance(instr, _ir.Assign) else None
-                    if isinstance(expr, _ir.Expr) and expr.op == "call":
-                        if guard(self._do_work, state, None, block, i, expr, worker):
-                            inlined = True
-                            break
-            if not inlined:
-                break
-            modified = True
-        if modified:
-            cfg = compute_cfg_from_blocks(func_ir.blocks)
-            for dead in cfg.dead_nodes():
-                del func_ir.blocks[dead]
-            _postproc.PostProcessor(func_ir).run()
-            func_ir.blocks = simplify_CFG(func_ir.blocks)
-        return True
+def missing_hooks() -> list[str]:
+    """The names of :data:`PRIVATE_HOOKS` that this numba lacks (``module.attribute``)."""
+    missing = []
+    for module, name in PRIVATE_HOOKS:
+        try:
+            getattr(importlib.import_module(module), name)
+        except Exception:  # ImportError, AttributeError, or a module that fails otherwise
+            missing.append(f"{module}.{name}")
+    return missing
 
 
-class PruningCompiler(_compiler.CompilerBase):
-    """numba's nopython compiler with :class:`_PruneThenInline` (``pipeline_class``)."""
+def _define_pruning_compiler():
+    """Define :class:`PruningCompiler` (numba's hooks exist) and return it."""
+    from numba.core import compiler as _compiler
+    from numba.core import inline_closurecall as _icc
+    from numba.core import ir as _ir
+    from numba.core import postproc as _postproc
+    from numba.core import untyped_passes as _up
+    from numba.core.analysis import compute_cfg_from_blocks, dead_branch_prune
+    from numba.core.compiler_machinery import register_pass
+    from numba.core.ir_utils import (
+        build_definitions,
+        guard,
+        resolve_func_from_module,
+        simplify_CFG,
+    )
 
-    def define_pipelines(self):
-        pm = _compiler.DefaultPassBuilder.define_nopython_pipeline(self.state)
+    def _untyped_pipeline(state, name="untyped"):
+        """numba's untyped pipeline with :class:`_PruneThenInline` for its inlining pass."""
+        pm = _compiler.DefaultPassBuilder.define_untyped_pipeline(state, name)
         _swap_inlining(pm)
-        return [pm]
+        return pm
+
+    def _swap_inlining(pm):
+        pm.passes = [
+            (_PruneThenInline if cls is _up.InlineInlinables else cls, text)
+            for cls, text in pm.passes
+        ]
+        pm.finalize()
+
+    @register_pass(mutates_CFG=True, analysis_only=False)
+    class _PruneThenInline(_up.InlineInlinables):
+        """numba's ``InlineInlinables``, one level at a time, pruning dead branches first."""
+
+        _name = "servolab_prune_then_inline"
+
+        def _do_work(self, state, work_list, block, i, expr, inline_worker):
+            """Inline the call ``expr`` if its callee is to be inlined: numba's decision, made
+            from the names alone for a kernel (numba would translate the callee's bytecode
+            for the cost model at every call site, in every round: a third of the compile)."""
+            fn = _callee(state.func_ir, expr)
+            inline = getattr(fn, "targetoptions", {}).get("inline") if fn is not None else None
+            if inline is not _into_the_engine and inline != "always":
+                return super()._do_work(state, work_list, block, i, expr, inline_worker)
+            if inline is _into_the_engine and not _inline_wanted(
+                state.func_ir.func_id, fn.py_func.__name__
+            ):
+                return False
+            inline_worker.inline_function(state.func_ir, block, i, fn.py_func)
+            return True
+
+        def run_pass(self, state):
+            worker = _icc.InlineWorker(
+                state.typingctx, state.targetctx, state.locals, state.pipeline, state.flags,
+                validator=_icc.callee_ir_validator,
+            )  # fmt: skip
+            worker._compiler_pipeline = _untyped_pipeline  # the callees are pruned alike
+            func_ir = state.func_ir
+            modified = False
+            while True:
+                func_ir._definitions = build_definitions(func_ir.blocks)
+                dead_branch_prune(func_ir, state.args)
+                inlined = False
+                for label, block in list(func_ir.blocks.items()):
+                    if func_ir.blocks.get(label) is not block:
+                        continue
+                    for i, instr in enumerate(block.body):
+                        expr = instr.value if isinstance(instr, _ir.Assign) else None
+                        if isinstance(expr, _ir.Expr) and expr.op == "call":
+                            if guard(self._do_work, state, None, block, i, expr, worker):
+                                inlined = True
+                                break
+                if not inlined:
+                    break
+                modified = True
+            if modified:
+                cfg = compute_cfg_from_blocks(func_ir.blocks)
+                for dead in cfg.dead_nodes():
+                    del func_ir.blocks[dead]
+                _postproc.PostProcessor(func_ir).run()
+                func_ir.blocks = simplify_CFG(func_ir.blocks)
+            return True
+
+    def _callee(func_ir, expr):
+        """The object a call ``expr`` calls, where the IR names it (a global, a closure
+        variable or a module attribute), else None."""
+        try:
+            target = func_ir.get_definition(expr.func)
+        except Exception:
+            return None
+        if getattr(target, "op", None) == "getattr":
+            return guard(resolve_func_from_module, func_ir, target)
+        return target.value if isinstance(target, _ir.Global | _ir.FreeVar) else None
+
+    class PruningCompiler(_compiler.CompilerBase):
+        """numba's nopython compiler with :class:`_PruneThenInline` (``pipeline_class``)."""
+
+        def define_pipelines(self):
+            pm = _compiler.DefaultPassBuilder.define_nopython_pipeline(self.state)
+            _swap_inlining(pm)
+            return [pm]
+
+    return PruningCompiler
+
+
+def _define_keyed_cache():
+    """Define :class:`_KeyedCache` (numba's ``FunctionCache`` exists) and return it."""
+    from numba.core.caching import FunctionCache
+
+    class _KeyedCache(FunctionCache):
+        """numba's disk cache of a function, keyed by ``key`` instead of its closure variables.
+
+        numba keys a closure's cache entry by a pickle of its closure variables; the
+        compiled functions a specialised engine's closure calls pickle with a random id, so
+        that key would change in every process. ``key`` (a description of everything the
+        closure variables are made from) is stable.
+        """
+
+        def __init__(self, py_func, key: str):
+            super().__init__(py_func)
+            self._key = key
+
+        def _index_key(self, sig, codegen):
+            code = hashlib.sha256(self._py_func.__code__.co_code).hexdigest()
+            return (sig, codegen.magic_tuple(), (code, self._key))
+
+    return _KeyedCache
+
+
+#: The hooks of :data:`PRIVATE_HOOKS` this numba lacks; if any, one
+#: :class:`CompilerHooksMissing` warning at import and numba's own compiler.
+MISSING_HOOKS = missing_hooks()
+PruningCompiler = None if MISSING_HOOKS else _define_pruning_compiler()
+_KeyedCache = None if "numba.core.caching.FunctionCache" in MISSING_HOOKS else _define_keyed_cache()
+if MISSING_HOOKS:
+    warnings.warn(
+        CompilerHooksMissing(
+            f"numba {numba.__version__} lacks {', '.join(MISSING_HOOKS)}: servolab compiles "
+            "its engines with numba's own pipeline (same results, slower first compiles); "
+            "servolab was tested with the numba releases its pyproject.toml allows"
+        ),
+        stacklevel=2,
+    )

@@ -51,12 +51,12 @@ import numpy as np
 
 from servolab import model as md
 from servolab._jit import kernel
-from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import reference as rk
 from servolab.kernels import regressor as xk
+from servolab.kernels.controllers import PID  # bare: see configured_step
 from servolab.params import Scenario
 
 #: Default sampling period of the controller [s] (section VI: 0.01 s).
@@ -113,10 +113,27 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
     float
         The command u[k] [V] (saturated at the scenario's ``u_limit``).
     """
-    ints, cpar, epar = model.ints, model.cpar, model.epar
+    ints = model.ints
+    return configured_step(
+        ints[md.I_CTRL], ints[md.I_LAW], ints[md.I_BASIS], ints[md.I_PROJECTION] != 0,
+        t, q, qdot, u_applied, x, T, model, work, sig,
+    )  # fmt: skip
+
+
+@kernel
+def configured_step(ctrl, law, basis, projected, t, q, qdot, u_applied, x, T, model, work, sig):
+    """:func:`controller_step` for the controller, law, basis and projection given.
+
+    ``ctrl``, ``law``, ``basis`` are the codes of ``model.ints``, ``projected`` whether
+    theta_hat is projected. The sampled-data engine, compiled per configuration
+    (:func:`servolab.sampled.compiled`), passes them as compile-time constants, so
+    that the other controllers' and laws' branches are dropped before they are compiled
+    (the codes are compared as bare names, ``PID`` not ``ck.PID``, for that).
+    """
+    cpar, epar = model.cpar, model.epar
     beta, centers, widths = model.beta, model.centers, model.widths
     psi, H1, dpsif, dP1, dQ1, dth = work
-    p = ints[md.I_P]
+    p = model.ints[md.I_P]
     i_x2f, i_pf, i_p1, i_q1, i_th, i_ei = md.offsets(0, p)
     n_delay = x.shape[0] - i_ei - 1
     xd, xd_dot, xd_ddot = rk.sine_reference(
@@ -124,7 +141,7 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
     )
     theta_hat = x[i_th:i_ei]
     e1, e2, s, u = lp.control_output(
-        ints[md.I_CTRL],
+        ctrl,
         q,
         qdot,
         xd,
@@ -132,7 +149,7 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
         xd_ddot,
         theta_hat,
         x[i_ei],
-        ints[md.I_BASIS],
+        basis,
         beta,
         centers,
         widths,
@@ -142,14 +159,14 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
     if math.isnan(u_applied):
         u_applied = x[i_ei + 1 + n_delay - 1] if n_delay > 0 else u
     # the regressor (12) at the input the plant sees over this sample
-    xk.regressor(q, qdot, u_applied, ints[md.I_BASIS], beta, centers, widths, psi)
+    xk.regressor(q, qdot, u_applied, basis, beta, centers, widths, psi)
     k, l = epar[md.E_K], epar[md.E_L]  # noqa: E741 - the paper's symbols
     P1 = x[i_p1:i_q1].reshape((p, p))
     Q1 = x[i_q1:i_th]
     psif = x[i_pf:i_p1]
     dx2f = lp.filter_bank_rates(qdot, psi, x[i_x2f], psif, P1, Q1, k, l, dpsif, dP1, dQ1)
     lp.estimator_rate(
-        ints[md.I_LAW],
+        law,
         model.gamma,
         psi,
         s,
@@ -161,7 +178,7 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
         psif,
         dx2f,
         epar[md.E_DELTA],
-        ints[md.I_PROJECTION] != 0,
+        projected,
         epar[md.E_THMIN],
         H1,
         dth,
@@ -176,9 +193,9 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
         theta_hat[i] += T * dth[i]
         for j in range(p):
             P1[i, j] += g_l * dP1[i, j]
-    if ints[md.I_PROJECTION] != 0:
+    if projected:
         lk.project_sample(theta_hat, p - 1, epar[md.E_THMIN])
-    if ints[md.I_CTRL] == ck.PID:
+    if ctrl == PID:
         x[i_ei] += -T * e1
     for j in range(n_delay - 1, 0, -1):
         x[i_ei + 1 + j] = x[i_ei + j]

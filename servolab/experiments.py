@@ -91,8 +91,11 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    first = scenarios.get(EXPERIMENTS[0][0])
-    warm = provenance.warm_up("sampled", lambda: simulate_sampled(first, t_final=0.1))
+    warm = 0.0  # each controller's configuration, compiled (or loaded) before the runs
+    for over in CONTROLLERS.values():
+        first = scenarios.get(EXPERIMENTS[0][0], **over)
+        kind = provenance.compiled_kind("sampled", first)
+        warm += provenance.warm_up(kind, lambda sc=first: simulate_sampled(sc, t_final=0.1))
     summary: dict[str, Any] = {
         "settings": {
             "engine": "sampled",

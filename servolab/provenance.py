@@ -94,14 +94,15 @@ def warm_up(kind: str, run: Callable[[], Any]) -> float:
 def compiled_kind(engine: str, scenario: Scenario) -> str:
     """What a run of ``scenario`` compiles, as a :func:`warm_up` kind.
 
-    The fast engine is compiled per configuration (:func:`servolab.engine.compiled`),
-    the other engines once.
+    The fast and the sampled-data engines are compiled per configuration
+    (:func:`servolab.engine.compiled`, :func:`servolab.sampled.compiled`), the blocks
+    engine once.
     """
-    if engine != "fast":
+    if engine not in ("fast", "sampled"):
         return engine
     from servolab import model as md
 
-    return f"fast {md.config_name(md.config_of(md.pack(scenario)))}"
+    return f"{engine} {md.config_name(md.config_of(md.pack(scenario)))}"
 
 
 def short(scenario: Scenario, samples: int = 10) -> Scenario:

@@ -135,12 +135,9 @@ def reproduce(
         _say(progress, f"{figure}: wrote {figure}*.png")
     if experiments:
         from servolab import experiments as exp  # section VI, sampled-data
-        from servolab._jit import announce_first_use
-        from servolab.sampled import sampled_loop
 
+        # the sampled-data engine announces each configuration it compiles
         _say(progress, "fig4-6: section VI, sampled-data experiments exp-1..3")
-        if progress:  # the sampled-data engine is compiled once, for all three
-            announce_first_use("sampled", [sampled_loop])
         summary["experiments"] = exp.reproduce_experiments(out, progress=progress)
         for name in sorted(p.name for p in out.glob("fig[456]*.png")):
             summary["figures"].append(name)

@@ -11,12 +11,14 @@ controller is :func:`servolab.digital.controller_step`. Layouts and packing come
 from __future__ import annotations
 
 import math
+import threading
+from typing import NamedTuple
 
 import numpy as np
 
 from servolab import digital
 from servolab import model as md
-from servolab._jit import kernel
+from servolab._jit import announce_first_use, kernel, specialised_function
 from servolab.errors import ScenarioError, SimulationDiverged, divergence_reason
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
@@ -27,7 +29,7 @@ from servolab.result import Result
 
 #: Speed sources of the sampled loop.
 VELOCITY = {"levant": 0, "exact": 1, "difference": 2}
-#: Columns of the signal array of :func:`sampled_loop`.
+#: Columns of the signal array of the loop (:class:`SampledLoop`).
 LOOP_SIGNALS = ("q_ref", "q_meas", "qdot_hat", "s", "u", "u_applied")
 
 
@@ -54,84 +56,118 @@ def _finite_within(x, bound):
 
 
 @kernel
-def sampled_loop(xp0, xc0, n_samples, settings, model):
-    """Sampled-data closed loop: continuous plant, ZOH, encoder, delay, voltage limit.
+def _store(rows, j, v):
+    """``rows[j] = v``, entry by entry.
 
-    At each sample t_k: the encoder reads the plant (plus held noise), the speed source
-    gives q_dot (``settings.velocity``, see ``VELOCITY``), the controller computes
-    u[k], the plant integrates over [t_k, t_{k+1}) with u[k - delay] held (limited to
-    ``u_limit``) and the differentiator takes the sample.
-
-    Parameters
-    ----------
-    xp0, xc0 : ndarray
-        Plant and controller states at t = 0 (:mod:`servolab.model`).
-    n_samples : int
-        Number of samples.
-    settings : SampledSettings
-        The loop's own settings (:class:`servolab.model.SampledSettings`).
-    model : Model
-        The packed scenario (:func:`servolab.model.pack`).
-
-    Returns
-    -------
-    tuple
-        ``(XP, XC, S, PSI, status, k_bad)``: plant states at t_k (n, n_plant), controller
-        states at t_k before the update (n, n_c), ``LOOP_SIGNALS`` (n, 6), regressors
-        (n, p); ``status`` 0 (ok), 1 (non-finite), 2 (beyond ``bound``) at sample ``k_bad``.
+    numba compiles the row assignment with a shape check whose error message (formatted
+    strings) alone took a fifth of the loop's first compile.
     """
-    ints, epar = model.ints, model.epar
-    T, delay = settings.T, settings.delay
-    p = ints[md.I_P]
-    n_plant = xp0.shape[0]
-    XP = np.empty((n_samples, n_plant))
-    XC = np.empty((n_samples, xc0.shape[0]))
-    S = np.empty((n_samples, 6))
-    PSI = np.empty((n_samples, p))
-    xp = xp0.copy()
-    xc = xc0.copy()
-    work = digital.work_arrays(p)
-    psi = work[0]
-    sig = np.empty(6)
-    k = np.empty((4, n_plant))
-    xs = np.empty(n_plant)
-    z = np.empty(dk.N_STATES)
-    rate = np.empty(dk.N_STATES)
-    pipe = np.zeros(delay + 1)  # pipe[j] = u[k - j]
-    q_prev = 0.0
-    for step in range(n_samples):
-        t = step * T
-        q_meas = pk.encoder_position(xp[0], settings.resolution) + pk.held_sample(
-            t, model.noise, epar[md.E_NOISE_DT]
-        )
-        if step == 0:
-            dk.levant_reset(z, q_meas)
+    for i in range(v.shape[0]):
+        rows[j, i] = v[i]
+
+
+class SampledLoop(NamedTuple):
+    """The sampled-data loop compiled for one configuration (:func:`compiled`).
+
+    ``run(xp0, xc0, n_samples, settings, model)`` is the loop (``_build``): plant and
+    controller states at t = 0 (:mod:`servolab.model`), the number of samples, the
+    loop's :class:`~servolab.model.SampledSettings` and the packed scenario
+    (:func:`servolab.model.pack`). It returns ``(XP, XC, S, PSI, status, k_bad)``:
+    plant states at t_k (n, n_plant), controller states at t_k before the update
+    (n, n_c), ``LOOP_SIGNALS`` (n, 6), regressors (n, p); ``status`` 0 (ok),
+    1 (non-finite), 2 (beyond ``bound``) at sample ``k_bad``.
+    """
+
+    config: md.Config
+    run: object
+
+
+def _build(config: md.Config) -> SampledLoop:
+    """Make the sampled-data loop for ``config`` (the closure :func:`compiled` compiles)."""
+    law, ctrl, basis, friction, projection, _, _ = config
+    projected = projection != 0
+
+    def run(xp0, xc0, n_samples, settings, model):
+        """Sampled-data closed loop: continuous plant, ZOH, encoder, delay, voltage limit.
+
+        At each sample t_k: the encoder reads the plant (plus held noise), the speed
+        source gives q_dot (``settings.velocity``, see ``VELOCITY``), the controller
+        computes u[k] (:func:`servolab.digital.configured_step`, this configuration's
+        codes constant), the plant integrates over [t_k, t_{k+1}) with u[k - delay] held
+        (limited to ``u_limit``) and the differentiator takes the sample.
+        """
+        ints, epar = model.ints, model.epar
+        T, delay = settings.T, settings.delay
+        p = ints[md.I_P]
+        n_plant = xp0.shape[0]
+        XP = np.empty((n_samples, n_plant))
+        XC = np.empty((n_samples, xc0.shape[0]))
+        S = np.empty((n_samples, 6))
+        PSI = np.empty((n_samples, p))
+        xp = xp0.copy()
+        xc = xc0.copy()
+        work = digital.work_arrays(p)
+        psi = work[0]
+        sig = np.empty(6)
+        k = np.empty((4, n_plant))
+        xs = np.empty(n_plant)
+        z = np.empty(dk.N_STATES)
+        rate = np.empty(dk.N_STATES)
+        pipe = np.zeros(delay + 1)  # pipe[j] = u[k - j]
+        q_prev = 0.0
+        for step in range(n_samples):
+            t = step * T
+            q_meas = pk.encoder_position(xp[0], settings.resolution) + pk.held_sample(
+                t, model.noise, epar[md.E_NOISE_DT]
+            )
+            if step == 0:
+                dk.levant_reset(z, q_meas)
+                q_prev = q_meas
+            qdot = speed_estimate(
+                settings.velocity, z, q_meas, q_prev, xp[1], T, settings.diff_gain,
+                settings.lam, settings.implicit, rate,
+            )  # fmt: skip
+            _store(XP, step, xp)  # (not XP[step] = xp: see _store)
+            _store(XC, step, xc)
+            u = digital.configured_step(
+                ctrl, law, basis, projected, t, q_meas, qdot, math.nan, xc, T, model, work, sig
+            )
+            for j in range(delay, 0, -1):
+                pipe[j] = pipe[j - 1]
+            pipe[0] = u
+            u_plant = ck.saturate(pipe[delay], model.cpar[lp.C_ULIM])
+            S[step, 0], S[step, 1], S[step, 2] = sig[0], q_meas, qdot
+            S[step, 3], S[step, 4], S[step, 5] = sig[3], u, u_plant
+            _store(PSI, step, psi)
+            jumped = t >= epar[md.E_TJUMP]
+            pk.zoh_step(xp, u_plant, T, settings.n_sub, model.pp1 if jumped else model.pp0,
+                        friction, model.fp1 if jumped else model.fp0, k, xs)  # fmt: skip
             q_prev = q_meas
-        qdot = speed_estimate(
-            settings.velocity, z, q_meas, q_prev, xp[1], T, settings.diff_gain,
-            settings.lam, settings.implicit, rate,
-        )  # fmt: skip
-        XP[step] = xp
-        XC[step] = xc
-        u = digital.controller_step(t, q_meas, qdot, math.nan, xc, T, model, work, sig)
-        for j in range(delay, 0, -1):
-            pipe[j] = pipe[j - 1]
-        pipe[0] = u
-        u_plant = ck.saturate(pipe[delay], model.cpar[lp.C_ULIM])
-        S[step, 0], S[step, 1], S[step, 2] = sig[0], q_meas, qdot
-        S[step, 3], S[step, 4], S[step, 5] = sig[3], u, u_plant
-        PSI[step] = psi
-        jumped = t >= epar[md.E_TJUMP]
-        pk.zoh_step(xp, u_plant, T, settings.n_sub, model.pp1 if jumped else model.pp0,
-                    ints[md.I_FRICTION], model.fp1 if jumped else model.fp0, k, xs)  # fmt: skip
-        q_prev = q_meas
-        status = _finite_within(xp, settings.bound)
-        if status == 0 and _finite_within(xc, math.inf) != 0:
-            status = 1
-        if status != 0:
-            m = step + 1
-            return XP[:m], XC[:m], S[:m], PSI[:m], status, step
-    return XP, XC, S, PSI, 0, -1
+            status = _finite_within(xp, settings.bound)
+            if status == 0 and _finite_within(xc, math.inf) != 0:
+                status = 1
+            if status != 0:
+                m = step + 1
+                return XP[:m], XC[:m], S[:m], PSI[:m], status, step
+        return XP, XC, S, PSI, 0, -1
+
+    return SampledLoop(
+        config=config, run=specialised_function(run, f"sampled_{md.config_name(config)}")
+    )
+
+
+_loops: dict[md.Config, SampledLoop] = {}
+_loops_lock = threading.Lock()
+
+
+def compiled(config: md.Config) -> SampledLoop:
+    """The sampled-data loop for ``config``, made once per process (numba compiles it on
+    its first call, or loads it from its disk cache), as the fast engine's
+    (:func:`servolab.engine.compiled`)."""
+    with _loops_lock:
+        if config not in _loops:
+            _loops[config] = _build(config)
+        return _loops[config]
 
 
 def settings_of(
@@ -219,8 +255,11 @@ def simulate_sampled(
     T = settings.T
     t_end = sc.t_final if t_final is None else float(t_final)
     n = int(math.floor(t_end / T + 1e-9)) + 1
-    XP, XC, S, PSI, status, k_bad = sampled_loop(
-        md.initial_plant_state(sc), md.initial_controller_state(sc), n, settings, md.pack(sc)
+    model = md.pack(sc)
+    loop = compiled(md.config_of(model))
+    announce_first_use("sampled", [loop.run], md.config_text(loop.config))
+    XP, XC, S, PSI, status, k_bad = loop.run(
+        md.initial_plant_state(sc), md.initial_controller_state(sc), n, settings, model
     )
     if status:
         bad = np.flatnonzero(~np.isfinite(XP[-1]) | (np.abs(XP[-1]) > sc.divergence_bound))

@@ -42,9 +42,8 @@ def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
     if engine not in ENGINES:
         raise ScenarioError(f"engine={engine!r} is not known; choose one of {list(ENGINES)}")
     if engine == "sampled":
-        from servolab.sampled import sampled_loop, simulate_sampled
+        from servolab.sampled import simulate_sampled  # announces its compiles itself
 
-        announce_first_use("sampled", [sampled_loop])
         return simulate_sampled(scenario, **options)
     if options:
         raise ScenarioError(

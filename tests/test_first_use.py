@@ -3,7 +3,8 @@
 Runs the fast engine in fresh processes with their own (empty) cache folder: the first
 compiles two configurations (the proposed and the gradient law, about ten seconds each
 here) and prints one line on stderr for each, the second loads the cache and prints
-nothing.
+nothing. The sampled-data engine, compiled per configuration too, is run alike (one
+configuration, a few samples).
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import subprocess
 import sys
 
 RUN = """
+import os
 import servolab as sl
-from servolab import engine, model as md
+from servolab import engine, model as md, sampled
 sc = sl.scenarios.get("sim-a", t_final=0.01)
 sl.simulate(sc)
 sl.simulate(sc)
@@ -25,10 +27,21 @@ for law in ("proposed", "gradient"):  # compiled here (not loaded): the typed co
     if hasattr(cres.type_annotation, "typemap"):
         types = " ".join(str(t) for t in cres.type_annotation.typemap.values())
         print(law, "drem_law" in types, "composite_law" in types, "_general_gain" in types)
+if os.environ.get("WITH_SAMPLED"):  # the sampled-data engine: one configuration, twice
+    exp = sl.scenarios.get("exp-1", t_final=0.05)
+    sl.simulate(exp, "sampled")
+    sl.simulate(exp, "sampled")
+    run = sampled.compiled(md.config_of(md.pack(exp))).run
+    cres = next(iter(run.overloads.values()))
+    if hasattr(cres.type_annotation, "typemap"):
+        types = " ".join(str(t) for t in cres.type_annotation.typemap.values())
+        used, unused = ("adaptive_control", "proposed_law"), ("pid_control", "sigma_law")
+        print("sampled", *(k in types for k in used + unused + ("finite_time_control",)))
 print("ran")
 """
 
 MESSAGE = "servolab: compiling the fast engine"
+SAMPLED = "servolab: compiling the sampled engine"
 
 
 def _run(tmp_path, **set_vars: str) -> tuple[str, str]:
@@ -43,7 +56,7 @@ def _run(tmp_path, **set_vars: str) -> tuple[str, str]:
 
 
 def test_compile_message_once_per_configuration_and_never_after(tmp_path):
-    typed, first = _run(tmp_path)
+    typed, first = _run(tmp_path, WITH_SAMPLED="1")
     # each configuration compiles only its own law: the other laws' branches (here the
     # two laws the engine calls rather than inlines) are gone; the general-gain branch,
     # which depends on Gamma's values, stays
@@ -53,8 +66,14 @@ def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     assert "law proposed" in lines[0] and "law gradient" in lines[1], lines
     for line in lines:
         assert "once" in line and " s " in line and str(tmp_path / "cache") in line
-    second = _run(tmp_path)[1]
-    assert MESSAGE not in second, second
+    # the sampled-data engine: its controller and law are called from the loop itself
+    # (the dispatching kernels inlined), no other controller or law is typed; announced
+    # once, with its configuration
+    assert typed.split("\n")[2] == "sampled True True False False False", typed
+    (line,) = [s for s in first.splitlines() if SAMPLED in s]
+    assert "law proposed, controller adaptive, basis reduced" in line and "once" in line
+    second = _run(tmp_path, WITH_SAMPLED="1")[1]
+    assert MESSAGE not in second and SAMPLED not in second, second
 
 
 def test_compile_notice_can_be_silenced(tmp_path):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numba
@@ -29,3 +31,57 @@ def test_editing_a_callee_changes_the_cache_key(tmp_path):
     laws = copy / "kernels" / "laws.py"
     laws.write_text(laws.read_text() + "\n# an edit\n")
     assert _jit.source_hash(copy) != before
+
+
+#: A process whose numba lacks one of the private hooks ``_jit`` uses: servolab still
+#: imports, warns once, and compiles kernels and per-configuration functions with numba's
+#: own pipeline (tiny functions here; building an engine's closures compiles nothing).
+WITHOUT_HOOK = """
+import sys, warnings
+import numba
+import numba.core.untyped_passes as up
+del up.InlineInlinables  # as a numba release that renamed it
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    import servolab as sl
+    from servolab import _jit, digital, engine, model as md, sampled
+    ours = [w for w in caught if issubclass(w.category, _jit.CompilerHooksMissing)]
+    print(len(ours), issubclass(_jit.CompilerHooksMissing, UserWarning), ours[0].message)
+    print(_jit.PruningCompiler is None, digital.exp_euler_gain(0.0, 0.01))
+    plain = numba.core.compiler.Compiler
+    print(digital.exp_euler_gain._compiler.pipeline_class is plain)
+    scale = 3.0
+    def probe(x):
+        return digital.exp_euler_gain(0.0, x) * scale
+    f = _jit.specialised_function(probe, "probe")
+    print(f(0.5), f._compiler.pipeline_class is plain)
+    config = md.config_of(md.pack(sl.scenarios.get("exp-1")))
+    loops = (engine.compiled(config).march, sampled.compiled(config).run)
+    print(all(fn._compiler.pipeline_class is plain for fn in loops))
+    print(len([w for w in caught if issubclass(w.category, _jit.CompilerHooksMissing)]))
+"""
+
+
+def test_numba_without_its_private_hooks_compiles_plainly_with_one_warning(tmp_path):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    script = tmp_path / "without_hook.py"  # a file: numba caches functions of files only
+    script.write_text(WITHOUT_HOOK)
+    proc = subprocess.run(
+        [sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("1 True numba "), lines
+    assert "numba.core.untyped_passes.InlineInlinables" in lines[0], lines
+    assert lines[1:] == ["True 0.01", "True", "1.5 True", "True", "1"], lines
+
+
+def test_this_numba_has_every_hook():
+    """The numba installed (within pyproject's bound) has what the pruning compiler uses."""
+    assert _jit.MISSING_HOOKS == [] and _jit.PruningCompiler is not None
+    assert _jit.kernel(_twice)._compiler.pipeline_class is _jit.PruningCompiler
+
+
+def _twice(x):
+    return 2.0 * x
