@@ -34,12 +34,16 @@ LOOP_SIGNALS = ("q_ref", "q_meas", "qdot_hat", "s", "u", "u_applied")
 
 
 @kernel
-def speed_estimate(mode, z, q_meas, q_prev, qdot_true, T, diff_gain, lam, implicit, rate):
-    """The speed the controller sees at a sample (``VELOCITY``): Levant's differentiator
-    (fed the sample), the true speed, or the backward difference."""
-    if mode == 0:
-        return dk.differentiator_update(z, q_meas, diff_gain, lam, T, implicit, rate)
-    if mode == 1:
+def speed_estimate(settings, q_meas, q_prev, qdot_true, z, rate):
+    """The speed the controller sees at a sample (``settings.velocity``, a code of
+    ``VELOCITY``): Levant's differentiator (state ``z``, work array ``rate``) fed the
+    sample ``q_meas``, the true speed, or the backward difference from ``q_prev``."""
+    T = settings.T
+    if settings.velocity == 0:
+        return dk.differentiator_update(
+            z, q_meas, settings.diff_gain, settings.lam, T, settings.implicit, rate
+        )
+    if settings.velocity == 1:
         return qdot_true
     return (q_meas - q_prev) / T
 
@@ -123,10 +127,7 @@ def _build(config: md.Config) -> SampledLoop:
             if step == 0:
                 dk.levant_reset(z, q_meas)
                 q_prev = q_meas
-            qdot = speed_estimate(
-                settings.velocity, z, q_meas, q_prev, xp[1], T, settings.diff_gain,
-                settings.lam, settings.implicit, rate,
-            )  # fmt: skip
+            qdot = speed_estimate(settings, q_meas, q_prev, xp[1], z, rate)
             _store(XP, step, xp)  # (not XP[step] = xp: see _store)
             _store(XC, step, xc)
             u = digital.configured_step(
