@@ -4,6 +4,7 @@
   pyproject.toml, so that the runs a file caches stay in one process) and hands the files
   out in collection order: the long ones (:data:`SLOW_FILES`) go first, so that no worker
   starts a long file when the others are nearly done.
+* Files that share what one process computes run in one worker (:data:`SAME_WORKER`).
 * With ``CI`` set nothing may skip: CI installs every tool, so a skip there is a failure.
 """
 
@@ -32,6 +33,27 @@ SLOW_FILES = {
     "test_rbf_basis.py": 15,
     "test_derivations_mutations.py": 15,
 }
+
+
+#: Files that read what another file's tests compute once per process (the derivations'
+#: rows, ``derivations.report.cached_sections``): each runs in that file's worker.
+SAME_WORKER = {"test_derivations_gaps.py": "test_derivations.py"}
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    """``--dist loadfile`` with the files of :data:`SAME_WORKER` joined to their partner."""
+    if config.getoption("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
+    class JoinedFiles(LoadFileScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            scope = super()._split_scope(nodeid)
+            head, _, name = scope.rpartition("/")
+            return f"{head}/{SAME_WORKER[name]}" if name in SAME_WORKER else scope
+
+    return JoinedFiles(config, log)
 
 
 def pytest_collection_modifyitems(session, config, items):
