@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 import warnings
@@ -10,7 +11,7 @@ import warnings
 import numpy as np
 
 from servolab import model as md
-from servolab._jit import announce_first_use
+from servolab._jit import NOTICE_VARIABLE, announce_first_use
 from servolab.errors import ScenarioError, SimulationDiverged, divergence_reason
 from servolab.params import Scenario
 from servolab.result import Result
@@ -110,9 +111,11 @@ def _simulate_fast(sc: Scenario) -> Result:
 
 class _Progress:
     """A line on stderr per :data:`PROGRESS_EVERY` simulated seconds, once a run has taken
-    :data:`PROGRESS_AFTER` wall seconds."""
+    :data:`PROGRESS_AFTER` wall seconds; none where ``SERVOLAB_COMPILE_NOTICE=0`` silences
+    servolab's notices (the book build: a page must not show its build machine's times)."""
 
     def __init__(self, sc: Scenario, on: bool):
+        on = on and os.environ.get(NOTICE_VARIABLE) != "0"
         self.t_final, self.on, self.every = sc.t_final, on, PROGRESS_EVERY
         self.start = time.perf_counter()
         self.next = self.every

@@ -341,9 +341,13 @@ def test_case11_the_blocks_engine_reports_progress(monkeypatch, capsys):
     sim = importlib.import_module("servolab.simulate")
     monkeypatch.setattr(sim, "PROGRESS_AFTER", 0.0)
     monkeypatch.setattr(sim, "PROGRESS_EVERY", 0.05)
+    monkeypatch.delenv(sim.NOTICE_VARIABLE, raising=False)
     sc = sl.scenarios.get("sim-a", t_final=0.12, sample_dt=0.01)
     sl.simulate(sc, engine="blocks")
     lines = capsys.readouterr().err.splitlines()
     assert [ln for ln in lines if "blocks engine at t = 0.05 s of 0.12 s" in ln]
     sl.simulate(sc, engine="blocks", progress=False)
+    assert "blocks engine at" not in capsys.readouterr().err
+    monkeypatch.setenv(sim.NOTICE_VARIABLE, "0")  # as the book build sets it
+    sl.simulate(sc, engine="blocks")
     assert "blocks engine at" not in capsys.readouterr().err

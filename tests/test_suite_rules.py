@@ -26,17 +26,21 @@ def test_a_skip_fails_in_ci_and_skips_elsewhere(pytester, monkeypatch, ci):
         result.assert_outcomes(skipped=1)
 
 
-def test_long_files_are_handed_out_first(pytester):
+def test_long_files_are_handed_out_first(pytester, monkeypatch):
+    import suite_rules
+
+    # names of its own (a file named as one of the suite's would clash with its module)
+    monkeypatch.setattr(suite_rules, "SLOW_FILES", {"test_zz_long.py": 60, "test_yy.py": 5})
     pytester.makeconftest(CONFTEST)
     pytester.makepyfile(
-        test_aaa="def test_a():\n    pass\n",
-        test_book="def test_b():\n    pass\n",
-        test_reference="def test_r():\n    pass\n",
+        test_aa="def test_a():\n    pass\n",
+        test_yy="def test_y():\n    pass\n",
+        test_zz_long="def test_z():\n    pass\n",
     )
     result = pytester.runpytest("-p", "no:xdist", "-p", "no:cacheprovider", "--co", "-q")
     lines = [line for line in result.stdout.lines if "::" in line]
     assert [line.split("::")[0] for line in lines] == [
-        "test_book.py",
-        "test_reference.py",
-        "test_aaa.py",
+        "test_zz_long.py",
+        "test_yy.py",
+        "test_aa.py",
     ]

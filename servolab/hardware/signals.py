@@ -46,7 +46,7 @@ def stopped(signum: int) -> RunStopped:
 
 class SignalStop:
     """Handlers of :data:`STOP_SIGNALS` for a ``with`` block (main thread only; in any
-    other thread nothing is installed and :attr:`installed` is False).
+    other thread nothing is installed and ``installed`` is False).
 
     Attributes
     ----------
