@@ -105,6 +105,75 @@ def run_sections(
     chosen = [(name, func) for name, func in SECTIONS
               if (only is None or name in only)
               and (include_numeric or func is not crosscheck.checks)]
+    folder = os.environ.get(CACHE_VARIABLE)
+    if folder and SECTIONS is _DEFAULT_SECTIONS:
+        return _shared_sections(Path(folder), chosen, include_numeric, timings, workers)
+    return _compute_sections(chosen, include_numeric, timings, workers)
+
+
+#: The environment variable naming a folder where :func:`run_sections` keeps each section's
+#: rows for other processes, keyed by the sources of ``derivations`` and ``servolab`` (the
+#: test session sets it, so that its tests, notebook 07 and the book's report page compute
+#: each section once). Unset, every call computes.
+CACHE_VARIABLE = "SERVOLAB_DERIVATIONS_CACHE"
+
+
+def _sources_hash() -> str:
+    """A hash of every source file of ``derivations`` and ``servolab`` (the numeric checks
+    run servolab)."""
+    import hashlib
+    import importlib.util
+
+    digest = hashlib.sha256()
+    servolab = importlib.util.find_spec("servolab")
+    roots = [Path(__file__).resolve().parent]
+    if servolab is not None and servolab.origin:
+        roots.append(Path(servolab.origin).resolve().parent)
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            digest.update(path.relative_to(root.parent).as_posix().encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _shared_sections(folder, chosen, include_numeric, timings, workers):
+    """:func:`run_sections` through the folder of :data:`CACHE_VARIABLE`: the sections no
+    process has computed yet are computed here (holding a lock, so that another process
+    waits for them instead of computing them again), the others are read."""
+    import fcntl
+    import pickle
+
+    folder.mkdir(parents=True, exist_ok=True)
+    tag = _sources_hash()
+
+    def path(name, func):
+        numeric = include_numeric and func is gaps.checks  # the only section that differs
+        slug = "".join(c if c.isalnum() else "-" for c in name)
+        return folder / f"{tag}-{slug}{'-numeric' if numeric else ''}.pickle"
+
+    with open(folder / "lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            missing = [(n, f) for n, f in chosen if not path(n, f).exists()]
+            computed: dict[str, float] = {}
+            fresh = _compute_sections(missing, include_numeric, computed, workers)
+            for name, func in missing:  # a section whose check raised is computed again
+                if not has_errors(fresh[name]):
+                    path(name, func).write_bytes(pickle.dumps((fresh[name], computed[name])))
+            stored = {n: (fresh[n], computed[n]) if n in fresh else
+                      pickle.loads(path(n, f).read_bytes()) for n, f in chosen}
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+    if timings is not None:
+        for name, (_, sec) in stored.items():
+            timings[name] = timings.get(name, 0.0) + sec
+    return {name: rows for name, (rows, _) in stored.items()}
+
+
+def _compute_sections(chosen, include_numeric, timings, workers):
+    """The sections ``chosen`` computed here (see :func:`run_sections`)."""
+    if not chosen:
+        return {}
     workers = default_workers() if workers is None else workers
     jobs = [(name, piece) for name, func in chosen for piece in _pieces(func, include_numeric)]
     results: list[tuple[list[Row], float]] | None = None

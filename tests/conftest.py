@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import functools
+import os
+import shutil
+import tempfile
 
 import matplotlib
 import pytest
@@ -31,3 +34,17 @@ def run(name: str, engine: str = "fast", **overrides):
 def cached_run():
     """The cached :func:`run` helper."""
     return run
+
+
+def pytest_configure(config):
+    """One derivations run per test session: every process of the session (the xdist
+    workers, the notebooks' kernels, the book's build) reads the sections that one of them
+    computed (``derivations.report.CACHE_VARIABLE``). Set before the workers start, so that
+    they inherit it; a folder of the user's own is kept."""
+    from derivations.report import CACHE_VARIABLE
+
+    if hasattr(config, "workerinput") or os.environ.get(CACHE_VARIABLE):
+        return
+    folder = tempfile.mkdtemp(prefix="servolab-derivations-")
+    os.environ[CACHE_VARIABLE] = folder
+    config.add_cleanup(lambda: shutil.rmtree(folder, ignore_errors=True))

@@ -17,21 +17,21 @@ import pytest
 #: Seconds each long test file takes on a quiet 2-core machine with an empty cache (measured
 #: with ``python benchmarks/budget.py``).
 SLOW_FILES = {
-    "test_book.py": 200,
-    "test_notebooks.py": 120,
-    "test_reference.py": 60,
-    "test_paper_claims.py": 50,
-    "test_engines.py": 45,
-    "test_derivations.py": 40,
-    "test_first_use.py": 30,
-    "test_first_run.py": 25,
-    "test_runner.py": 25,
-    "test_conformance.py": 25,
-    "test_digital.py": 20,
-    "test_firmware.py": 20,
-    "test_emulator.py": 20,
-    "test_rbf_basis.py": 15,
-    "test_derivations_mutations.py": 15,
+    "test_book.py": 440,
+    "test_notebooks.py": 260,
+    "test_reference.py": 190,
+    "test_engines.py": 165,
+    "test_first_use.py": 80,
+    "test_derivations.py": 60,
+    "test_paper_claims.py": 55,
+    "test_conformance.py": 48,
+    "test_runner.py": 41,
+    "test_derivations_mutations.py": 40,
+    "test_first_run.py": 39,
+    "test_troubleshooting.py": 26,
+    "test_analysis.py": 24,
+    "test_rbf_basis.py": 20,
+    "test_digital.py": 15,
 }
 
 

@@ -289,3 +289,24 @@ def test_readings_of_the_text_are_counted_apart(rows):
     assert line.endswith(f"; readings of the text (not verdicts) {n_read}")
     assert "reading " not in line.split(";")[0]
     assert report.summary([Row("(1)", "c", VERIFIED, "n")]) == "rows: verified 1"
+
+
+def test_a_shared_folder_computes_each_section_once_per_state_of_the_sources(tmp_path, monkeypatch):
+    """With ``CACHE_VARIABLE`` set (the test session sets it), a section computed by one
+    process is read by the next; an edit of the sources (another hash) computes it again."""
+    name = report.SECTIONS[2][0]  # Lemma 1, a short section
+    monkeypatch.setenv(report.CACHE_VARIABLE, str(tmp_path))
+    computed = []
+    real = report._compute_sections
+
+    def counting(chosen, *args):
+        computed.append([n for n, _ in chosen])
+        return real(chosen, *args)
+
+    monkeypatch.setattr(report, "_compute_sections", counting)
+    first = report.run_all(include_numeric=False, only=[name], workers=1)
+    again = report.run_all(include_numeric=False, only=[name], workers=1)
+    assert again == first and computed == [[name], []]
+    monkeypatch.setattr(report, "_sources_hash", lambda: "edited")
+    assert report.run_all(include_numeric=False, only=[name], workers=1) == first
+    assert computed == [[name], [], [name]]
