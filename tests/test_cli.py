@@ -223,7 +223,8 @@ def test_simulate_summary_says_units_and_who_made_it(capsys):
     assert run["commit"] is None or len(run["commit"]) == 40
 
 
-def test_simulate_runs_the_sampled_engine(capsys):
+def test_simulate_runs_the_sampled_engine(capsys, monkeypatch):
+    monkeypatch.setenv("SERVOLAB_COMPILE_NOTICE", "0")  # a first use's compile line apart
     assert cli.main(["simulate", "exp-1", "--engine", "sampled", "--t-final", "0.3"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["engine"] == "sampled" and data["samples"] == 31  # 100 Hz

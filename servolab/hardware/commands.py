@@ -105,6 +105,22 @@ def cmd_emulate(args: argparse.Namespace) -> int:
         f"{emu.scenario.name} plant, {args.rate_hz:g} Hz, watchdog {args.watchdog_ms} ms, "
         f"{emu.plant.counts_per_rev} counts/rev"
     )
+    # SIGINT, SIGTERM and SIGHUP stop it, however it was started (a background start
+    # inherits SIGINT ignored); installed before the line that says where it listens, which
+    # is when a caller may send them
+    with SignalStop():
+        try:
+            if not _open(emu, args, what):
+                return EXIT_USAGE
+            emu.serve_forever()
+        except (KeyboardInterrupt, RunStopped):
+            pass
+    print(f"servolab emulate: stopped after {emu.sessions} session(s); {emu.timing()}", flush=True)
+    return 0
+
+
+def _open(emu, args: argparse.Namespace, what: str) -> bool:
+    """Open the emulator's pty or socket and say where; False (and a line) if it cannot."""
     if args.pty:
         path = emu.open_pty()
         print(
@@ -112,27 +128,16 @@ def cmd_emulate(args: argparse.Namespace) -> int:
             f"`servolab run NAME --device {path} ...`",
             flush=True,
         )
-    else:
-        host, port = args.listen
-        try:
-            emu.listen(host, port)
-        except OSError as exc:
-            print(
-                f"servolab emulate: error: cannot listen on {host}:{port}: {exc}", file=sys.stderr
-            )
-            return EXIT_USAGE
-        h, p = emu.address
-        print(f"servolab emulate: listening on {h}:{p} ({what}); device URL {emu.url}", flush=True)
-
-    # SIGINT, SIGTERM and SIGHUP stop it, however it was started (a background start
-    # inherits SIGINT ignored)
-    with SignalStop():
-        try:
-            emu.serve_forever()
-        except (KeyboardInterrupt, RunStopped):
-            pass
-    print(f"servolab emulate: stopped after {emu.sessions} session(s); {emu.timing()}", flush=True)
-    return 0
+        return True
+    host, port = args.listen
+    try:
+        emu.listen(host, port)
+    except OSError as exc:
+        print(f"servolab emulate: error: cannot listen on {host}:{port}: {exc}", file=sys.stderr)
+        return False
+    h, p = emu.address
+    print(f"servolab emulate: listening on {h}:{p} ({what}); device URL {emu.url}", flush=True)
+    return True
 
 
 def cmd_run(args: argparse.Namespace) -> int:
