@@ -227,9 +227,10 @@ def test_eq36_detects_doubled_lyapunov_function():
 # ---------------------------------------------------------------------------------------
 
 
-def test_eq19_detects_dropped_head_term():
+def test_eq19_and_eq20_detect_dropped_head_term():
     rows = lemma2.check_eq19_20(n_random=200, head_weight=0.0)
     assert _status(rows, "(19)") == FALSIFIED
+    assert _status(rows, "(20)") == FALSIFIED
 
 
 def test_p1_at_zero_depends_on_initial_value():
@@ -270,11 +271,6 @@ def test_text_after_19_is_verified_when_the_printed_bound_is_the_kernel():
     tt = sp.Symbol("t", positive=True)
     kernel = sp.exp(-lemma2.l_ * (tt - lemma2.tau))
     assert lemma2.check_text_after_19(kernel)[0].status == VERIFIED
-
-
-def test_eq20_detects_dropped_head_term_and_eq19_too():
-    rows = lemma2.check_eq19_20(n_random=200, head_weight=0.0)
-    assert _status(rows, "(20)") == FALSIFIED
 
 
 def test_filter_pe_detects_wrong_filter():
