@@ -14,6 +14,8 @@ a hash of every compiled source file, so any edit gives a fresh cache. A user's 
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import hashlib
 import importlib
 import os
@@ -23,6 +25,11 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
+
+try:
+    import fcntl
+except ImportError:  # not on Windows: compiles there take no lock
+    fcntl = None
 
 import numba
 from numba import types
@@ -115,11 +122,11 @@ CALLED_NOT_INLINED = frozenset({"drem_law", "composite_law", "_general_gain"})
 
 #: Modules whose compiled functions get only the kernels that branch on a code of the
 #: configuration inlined (:data:`DISPATCHERS`): the sampled-data engine, compiled per
-#: configuration (:func:`servolab.sampled.compiled`). Inlined, the branches of the other
-#: codes are pruned; every other kernel stays a call, compiled once and shared by all
-#: configurations (and with the discrete controller), which keeps each configuration's
-#: own compile short.
-INLINE_DISPATCHERS_INTO = frozenset({"servolab.sampled"})
+#: configuration (:func:`servolab.sampled.compiled`), and the discrete controller's step
+#: (:func:`servolab.digital.compiled_step`). Inlined, the branches of the other codes are
+#: pruned; every other kernel stays a call, compiled once and shared by all
+#: configurations, which keeps each configuration's own compile short.
+INLINE_DISPATCHERS_INTO = frozenset({"servolab.sampled", "servolab.digital"})
 #: The kernels that choose by a code of :class:`servolab.model.Config`.
 DISPATCHERS = frozenset(
     {"configured_step", "control_output", "regressor", "estimator_rate", "adaptation_rate"}
@@ -302,13 +309,46 @@ def specialised_function(fn: F, name: str) -> F:
     """Compile a closure made for one configuration (numba ``njit``), cached under ``name``.
 
     ``name`` must describe the configuration completely: it names the cache files (one
-    index per configuration) and keys the cache entry (:class:`_KeyedCache`).
+    index per configuration) and keys the cache entry (:class:`_KeyedCache`). Call it
+    the first time through :func:`first_call`, so that processes sharing the cache
+    compile it once between them.
     """
     fn.__qualname__ = f"{fn.__qualname__.split('.<locals>')[0]}.{name}"
     dispatcher = numba.njit(nogil=True, **_pipeline())(fn)
+    dispatcher.servolab_name = name
     if _KeyedCache is not None:
         dispatcher._cache = _KeyedCache(fn, name)
     return dispatcher
+
+
+def first_call(dispatcher, *args) -> None:
+    """Compile ``dispatcher`` (a :func:`specialised_function`) for ``args``, or load it
+    from the disk cache, holding a lock on its name in the cache folder.
+
+    Processes that share the cache (the test suite's workers, the notebooks' kernels,
+    a sweep's processes) and meet a configuration at the same time would otherwise
+    each compile it; with the lock, the first compiles and saves it, the others wait and
+    then load it. Nothing is done when this process has it compiled already, or numba
+    is disabled; where the folder cannot be written, it is compiled without the lock.
+    """
+    if numba.config.DISABLE_JIT or dispatcher.signatures:
+        return
+    signature = tuple(dispatcher.typeof_pyval(a) for a in args)
+    path = Path(numba.config.CACHE_DIR) / f"{dispatcher.servolab_name}.lock"
+    try:
+        if fcntl is None:
+            raise OSError("no fcntl")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle = open(path, "a")
+    except OSError:
+        dispatcher.compile(signature)
+        return
+    with handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            dispatcher.compile(signature)
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 # -- pruning while inlining ------------------------------------------------------------
@@ -351,6 +391,9 @@ PRIVATE_HOOKS = (
     ("numba.core.ir_utils", "simplify_CFG"),
     ("numba.core.postproc", "PostProcessor"),
     ("numba.core.ir", "Assign"),
+    ("numba.core.ir", "Scope"),
+    ("numba.core.inline_closurecall", "InlineWorker.inline_ir"),
+    ("numba.core.inline_closurecall", "InlineWorker.run_untyped_passes"),
     ("numba.core.caching", "FunctionCache"),
 )
 
@@ -360,7 +403,9 @@ def missing_hooks() -> list[str]:
     missing = []
     for module, name in PRIVATE_HOOKS:
         try:
-            getattr(importlib.import_module(module), name)
+            obj = importlib.import_module(module)
+            for part in name.split("."):
+                obj = getattr(obj, part)
         except Exception:  # ImportError, AttributeError, or a module that fails otherwise
             missing.append(f"{module}.{name}")
     return missing
@@ -417,7 +462,7 @@ def _define_pruning_compiler():
             return True
 
         def run_pass(self, state):
-            worker = _icc.InlineWorker(
+            worker = _InlineWorker(
                 state.typingctx, state.targetctx, state.locals, state.pipeline, state.flags,
                 validator=_icc.callee_ir_validator,
             )  # fmt: skip
@@ -447,6 +492,55 @@ def _define_pruning_compiler():
                 _postproc.PostProcessor(func_ir).run()
                 func_ir.blocks = simplify_CFG(func_ir.blocks)
             return True
+
+    class _InlineWorker(_icc.InlineWorker):
+        """numba's ``InlineWorker``, less two costs that grow with the size of the kernels.
+
+        - A callee's untyped IR is made once per compiled function (numba translates the
+          callee's bytecode again at each of its call sites, in every round).
+          ``inline_ir`` works on a copy of it, so the one kept is never changed.
+        - ``inline_ir`` deep-copies the callee's blocks one by one, each with a fresh memo:
+          the scope they share (every variable of the callee) was copied once per block,
+          and two such copies are made per call site; a third of a configuration's
+          compile. Here the blocks of one copy share one copy of their scope, as the
+          blocks of the callee share the scope itself (:func:`_scope_copied_once`).
+        """
+
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self._untyped = {}
+
+        def run_untyped_passes(self, func, enable_ssa=False):
+            key = (func, enable_ssa)
+            if key not in self._untyped:
+                self._untyped[key] = super().run_untyped_passes(func, enable_ssa)
+            return self._untyped[key]
+
+        def inline_ir(self, *args, **kwargs):
+            with _scope_copied_once():
+                return super().inline_ir(*args, **kwargs)
+
+    @contextlib.contextmanager
+    def _scope_copied_once():
+        """While inside, a deep copy of an ``ir.Scope`` is made once per scope and then
+        reused by every later ``copy.deepcopy`` (numba's compiler lock serialises this)."""
+        copies = {}
+
+        def deepcopy_scope(scope, memo):
+            entry = copies.get(id(scope))
+            if entry is None:
+                new = object.__new__(type(scope))
+                memo[id(scope)] = new
+                entry = copies[id(scope)] = (new, scope)  # (keeps `scope` and its id alive)
+                for name, value in scope.__dict__.items():
+                    new.__dict__[name] = copy.deepcopy(value, memo)
+            return entry[0]
+
+        _ir.Scope.__deepcopy__ = deepcopy_scope
+        try:
+            yield
+        finally:
+            del _ir.Scope.__deepcopy__
 
     def _callee(func_ir, expr):
         """The object a call ``expr`` calls, where the IR names it (a global, a closure

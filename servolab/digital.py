@@ -46,11 +46,12 @@ The controller's state is laid out by :func:`servolab.model.controller_layout`::
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
 from servolab import model as md
-from servolab._jit import kernel
+from servolab._jit import first_call, kernel, specialised_function
 from servolab.kernels import differentiator as dk
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
@@ -84,8 +85,7 @@ def exp_euler_gain(a: float, T: float) -> float:
 
 
 # -- one sample of the controller -----------------------------------------------------
-@kernel
-def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
+def controller_step(t, q, qdot, u_applied, x, T, model, work, sig) -> float:
     """One sample of the discrete controller: command u[k] and the state update, in place.
 
     Parameters
@@ -112,12 +112,46 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
     -------
     float
         The command u[k] [V] (saturated at the scenario's ``u_limit``).
+
+    Notes
+    -----
+    :func:`configured_step` compiled for the model's controller, law, basis and
+    projection (:func:`compiled_step`): called from Python, this looks the compiled
+    function up at every call; :class:`DiscreteController` keeps it instead.
     """
-    ints = model.ints
-    return configured_step(
-        ints[md.I_CTRL], ints[md.I_LAW], ints[md.I_BASIS], ints[md.I_PROJECTION] != 0,
-        t, q, qdot, u_applied, x, T, model, work, sig,
-    )  # fmt: skip
+    return compiled_step(md.config_of(model))(t, q, qdot, u_applied, x, T, model, work, sig)
+
+
+_steps: dict[tuple, object] = {}
+_steps_lock = threading.Lock()
+
+
+def compiled_step(config: md.Config):
+    """:func:`configured_step` compiled for the controller part of ``config``.
+
+    The controller, law, basis and projection are compile-time constants of the
+    function returned (``step(t, q, qdot, u_applied, x, T, model, work, sig)``), so only
+    their branches are compiled, as in the sampled-data engine (whose loop inlines the
+    same :func:`configured_step`): a first lab run compiles one law, not all of them.
+    Made once per process, compiled on its first call or loaded from numba's disk cache.
+    """
+    key = (config.law, config.controller, config.basis, config.projection)
+    with _steps_lock:
+        if key not in _steps:
+            _steps[key] = _build_step(*key)
+        return _steps[key]
+
+
+def _build_step(law: int, ctrl: int, basis: int, projection: int):
+    projected = projection != 0
+
+    def step(t, q, qdot, u_applied, x, T, model, work, sig):
+        return configured_step(
+            ctrl, law, basis, projected, t, q, qdot, u_applied, x, T, model, work, sig
+        )
+
+    name = md.controller_name(law, ctrl, basis, projection)
+    return specialised_function(step, f"step_{name}")
 
 
 @kernel
@@ -312,6 +346,8 @@ class DiscreteController:
         self.scenario = scenario
         self.period = period_of(scenario, period)
         self._model = md.pack(scenario)
+        self._step = compiled_step(md.config_of(self._model))
+        self._first = True  # its first call goes through servolab._jit.first_call
         self._layout = md.controller_layout(scenario)
         self._work = work_arrays(scenario.n_params)
         self.signals = np.zeros(len(STEP_SIGNALS))
@@ -335,19 +371,12 @@ class DiscreteController:
         reports it); None uses the controller's own delay line.
         """
         ua = math.nan if u_applied is None else float(u_applied)
-        return float(
-            controller_step(
-                float(t),
-                float(q),
-                float(qdot),
-                ua,
-                self.x,
-                self.period,
-                self._model,
-                self._work,
-                self.signals,
-            )
-        )
+        args = (float(t), float(q), float(qdot), ua, self.x, self.period, self._model,
+                self._work, self.signals)  # fmt: skip
+        if self._first:
+            first_call(self._step, *args)
+            self._first = False
+        return float(self._step(*args))
 
     def _get(self, name: str) -> np.ndarray:
         return self.x[self._layout[name]].copy()

@@ -37,11 +37,13 @@ from servolab import model as md
 from servolab._jit import (
     borrow,
     engine_function,
+    first_call,
     fixed,
     inlined_engine_function,
     specialised_function,
     square,
 )
+from servolab.kernels import arrays as ak
 from servolab.kernels import controllers as ck
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
@@ -102,7 +104,7 @@ def _build(config: md.Config) -> Loop:
         )  # fmt: skip
         if keep:
             sig[0], sig[1], sig[2], sig[3], sig[4] = xd, q_meas, e1, s, u
-            sig[5:] = psi
+            ak.copy_into(sig[5:], psi)
         jumped = t_hold >= epar[md.E_TJUMP]
         pk.plant_rate(x[:n_plant], u, pp1 if jumped else pp0, friction,
                       fp1 if jumped else fp0, dx[:n_plant])  # fmt: skip
@@ -187,7 +189,7 @@ def _build(config: md.Config) -> Loop:
             keep = step % every == 0
             last = step == n_steps
             if keep:
-                X[j] = x
+                ak.store_row(X, j, x)  # (not X[j] = x: see kernels.arrays)
             m, m_sub, src, t0, hs = -1, 1, x, t, 0.0 if last else h
             err = 0.0
             while True:
@@ -210,11 +212,11 @@ def _build(config: md.Config) -> Loop:
                             err = e
                         if not projected or xn[k_th] >= theta_min:
                             break
-                        xa[:] = src
+                        ak.copy_into(xa, src)
                     elif phase == 1:
                         lk.project_sample(xn[i_th:i_ei], p - 1, theta_min)
                         done += hq
-                        xa[:] = xn
+                        ak.copy_into(xa, xn)
                         tq, xq, hq, phase = t0 + done, xa, hs - done, 2
                         continue
                     else:
@@ -227,7 +229,7 @@ def _build(config: md.Config) -> Loop:
                     part = (hs - done) * (xa[k_th] - theta_min) / (xa[k_th] - xn[k_th])
                     tq, xq, hq, phase = t0 + done, xa, part, 1
                 if m >= 0:
-                    xm[:] = xn
+                    ak.copy_into(xm, xn)
                     if m + 1 == m_sub:
                         break
                 else:
@@ -235,7 +237,7 @@ def _build(config: md.Config) -> Loop:
                         S[j, 0], S[j, 1], S[j, 2], S[j, 3], S[j, 4] = (
                             sig[0], sig[1], sig[2], sig[3], sig[4]
                         )  # fmt: skip
-                        PSI[j] = sig[5:]
+                        ak.store_row(PSI, j, sig[5:])
                         j += 1
                     if last:
                         break
@@ -249,7 +251,7 @@ def _build(config: md.Config) -> Loop:
                         m_sub = max(m_sub, m_err)
                     if m_sub == 1:
                         break
-                    xm[:] = x
+                    ak.copy_into(xm, x)
                     src, hs = xm, h / m_sub
                 m += 1
                 t0 = t + m * hs
@@ -342,9 +344,10 @@ def integrate(x0, t_final, h, every, bound, band, n_sub, tol, model):
     PSI = np.empty((n_out, p))
     bufs = np.empty((4, n))
     bufs[0] = x0
-    j, status, t_end, i_bad, v_bad, n_redone = compiled(config).march(
-        n_steps, h, every, bound, band, n_sub, tol, model, X, S, PSI, work_arrays(n, p), bufs
-    )
+    args = (n_steps, h, every, bound, band, n_sub, tol, model, X, S, PSI, work_arrays(n, p), bufs)
+    march = compiled(config).march
+    first_call(march, *args)
+    j, status, t_end, i_bad, v_bad, n_redone = march(*args)
     if status:
         return X[:j], S[:j], PSI[:j], status, t_end, i_bad, v_bad, n_redone
     return X, S, PSI, 0, t_final, -1, 0.0, n_redone
@@ -360,4 +363,6 @@ def rk4_step(t, x, h, xnew, model) -> float:
     n = md.state_size(config.n_plant, config.p)
     if x.shape != (n,) or xnew.shape != (n,):
         raise ValueError(f"x and xnew must have shape ({n},), not {x.shape}, {xnew.shape}")
-    return compiled(config).rk4_step(t, x, h, xnew, model, work_arrays(n, config.p))
+    args = (t, x, h, xnew, model, work_arrays(n, config.p))
+    first_call(compiled(config).rk4_step, *args)
+    return compiled(config).rk4_step(*args)

@@ -105,6 +105,16 @@ def config_name(config: Config) -> str:
     return "_".join(w.replace("-", "") for w in [*words, f"p{config.p}"])
 
 
+def controller_name(law: int, controller: int, basis: int, projection: int) -> str:
+    """A name (an identifier) of the controller part of a configuration, e.g.
+    ``proposed_adaptive_reduced_proj1``: what the discrete controller is compiled for."""
+    words = [
+        next(k for k, v in codes.items() if v == c)
+        for codes, c in zip((lk.CODES, ck.CODES, xk.CODES), (law, controller, basis), strict=True)
+    ]
+    return "_".join(w.replace("-", "") for w in [*words, f"proj{projection}"])
+
+
 def config_text(config: Config) -> str:
     """``config`` in words, e.g. ``law proposed, controller adaptive, basis linear, p = 6``."""
     law, ctrl, basis, friction = _code_names(config)

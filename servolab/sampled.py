@@ -18,8 +18,9 @@ import numpy as np
 
 from servolab import digital
 from servolab import model as md
-from servolab._jit import announce_first_use, kernel, specialised_function
+from servolab._jit import announce_first_use, first_call, kernel, specialised_function
 from servolab.errors import ScenarioError, SimulationDiverged, divergence_reason
+from servolab.kernels import arrays as ak
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import loop as lp
@@ -57,17 +58,6 @@ def _finite_within(x, bound):
         if abs(v) > bound:
             return 2
     return 0
-
-
-@kernel
-def _store(rows, j, v):
-    """``rows[j] = v``, entry by entry.
-
-    numba compiles the row assignment with a shape check whose error message (formatted
-    strings) alone took a fifth of the loop's first compile.
-    """
-    for i in range(v.shape[0]):
-        rows[j, i] = v[i]
 
 
 class SampledLoop(NamedTuple):
@@ -128,8 +118,8 @@ def _build(config: md.Config) -> SampledLoop:
                 dk.levant_reset(z, q_meas)
                 q_prev = q_meas
             qdot = speed_estimate(settings, q_meas, q_prev, xp[1], z, rate)
-            _store(XP, step, xp)  # (not XP[step] = xp: see _store)
-            _store(XC, step, xc)
+            ak.store_row(XP, step, xp)  # (not XP[step] = xp: see kernels.arrays)
+            ak.store_row(XC, step, xc)
             u = digital.configured_step(
                 ctrl, law, basis, projected, t, q_meas, qdot, math.nan, xc, T, model, work, sig
             )
@@ -139,7 +129,7 @@ def _build(config: md.Config) -> SampledLoop:
             u_plant = ck.saturate(pipe[delay], model.cpar[lp.C_ULIM])
             S[step, 0], S[step, 1], S[step, 2] = sig[0], q_meas, qdot
             S[step, 3], S[step, 4], S[step, 5] = sig[3], u, u_plant
-            _store(PSI, step, psi)
+            ak.store_row(PSI, step, psi)
             jumped = t >= epar[md.E_TJUMP]
             pk.zoh_step(xp, u_plant, T, settings.n_sub, model.pp1 if jumped else model.pp0,
                         friction, model.fp1 if jumped else model.fp0, k, xs)  # fmt: skip
@@ -259,9 +249,9 @@ def simulate_sampled(
     model = md.pack(sc)
     loop = compiled(md.config_of(model))
     announce_first_use("sampled", [loop.run], md.config_text(loop.config))
-    XP, XC, S, PSI, status, k_bad = loop.run(
-        md.initial_plant_state(sc), md.initial_controller_state(sc), n, settings, model
-    )
+    args = (md.initial_plant_state(sc), md.initial_controller_state(sc), n, settings, model)
+    first_call(loop.run, *args)
+    XP, XC, S, PSI, status, k_bad = loop.run(*args)
     if status:
         bad = np.flatnonzero(~np.isfinite(XP[-1]) | (np.abs(XP[-1]) > sc.divergence_bound))
         signal = md.PLANT_STATES[int(bad[0])] if bad.size else "controller state"

@@ -85,3 +85,54 @@ def test_this_numba_has_every_hook():
 
 def _twice(x):
     return 2.0 * x
+
+
+#: A process that compiles a configuration's function (a tiny one) through ``first_call``
+#: once the other process is ready too; its compile is made 1 s slower, inside the lock.
+SHARED_FIRST_CALL = """
+import sys, time
+from pathlib import Path
+from servolab import _jit
+
+def probe(x):
+    return 2.0 * x + 1.0
+
+f = _jit.specialised_function(probe, "probe_shared")
+real = f.compile
+
+def slow(signature):
+    time.sleep(1.0)  # the other process reaches first_call meanwhile
+    return real(signature)
+
+f.compile = slow
+folder = Path(sys.argv[1])
+(folder / sys.argv[2]).touch()
+deadline = time.monotonic() + 60
+while len(list(folder.glob("ready-*"))) < 2 and time.monotonic() < deadline:
+    time.sleep(0.01)
+_jit.first_call(f, 0.5)
+print(f(0.5), sum(f._cache_misses.values()), sum(f._cache_hits.values()))
+"""
+
+
+def test_processes_that_meet_a_configuration_together_compile_it_once(tmp_path):
+    """Two processes sharing a cache: the first compiles (and saves) under the lock, the
+    second waits and loads it. Without the lock both compile (two cache misses)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    script = tmp_path / "shared.py"  # a file: numba caches functions of files only
+    script.write_text(SHARED_FIRST_CALL)
+    procs = [
+        subprocess.Popen(
+            [sys.executable, str(script), str(tmp_path), f"ready-{i}"],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [err[-2000:] for _, err in outs]
+    results = sorted(out.split() for out, _ in outs)
+    assert results == [["2.0", "0", "1"], ["2.0", "1", "0"]], results
