@@ -13,6 +13,9 @@ Run ``python -m derivations`` for the table.  Each module restates one part of t
 * :mod:`derivations.gaps` -- steps the proofs do not justify (boundedness, compact set,
   gain conditions, Filippov solutions, BIBO, V(0)), with :mod:`derivations.probes`
   (numerical probes run with servolab)
+* :mod:`derivations.steps` -- steps the proofs use without a row of their own (Barbalat,
+  Lemma 1's x2(0) term in the theorems, the projection, [0, T), mu~1 uniform in t, III-C's
+  BIBO and ultimate bound, e1/e2 from s, dropping La)
 * :mod:`derivations.falsify` -- the numerical falsification search
 * :mod:`derivations.report` -- table, JSON, Markdown, LaTeX
 

@@ -20,14 +20,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--latex", metavar="FILE", help="write a LaTeX longtable")
     parser.add_argument("--no-numeric", action="store_true",
                         help="skip the cross-checks and probes that simulate with servolab")
-    parser.add_argument("--timings", action="store_true", help="print seconds per section")
+    parser.add_argument("--timings", action="store_true",
+                        help="print wall-clock and CPU seconds per section")
     args = parser.parse_args(argv)
     timings: dict[str, float] = {}
-    rows = run_all(include_numeric=not args.no_numeric, timings=timings)
+    cpu: dict[str, float] = {}
+    rows = run_all(include_numeric=not args.no_numeric, timings=timings, cpu=cpu)
     print(to_text(rows))
     if args.timings:
+        print("   wall      CPU  section (CPU of the process that computed it)")
         for name, sec in timings.items():
-            print(f"{sec:7.2f} s  {name}")
+            used = f"{cpu[name]:7.2f} s" if name in cpu else "   (read)"
+            print(f"{sec:7.2f} s {used}  {name}")
+        print(f"{'':9} {sum(cpu.values()):7.2f} s  total CPU of the sections")
     for fmt in ("json", "markdown", "latex"):
         path = getattr(args, fmt)
         if path:

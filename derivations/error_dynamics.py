@@ -7,6 +7,7 @@ dimension ``m`` free (the paper's simulation has ``L = 2``, ``m = 3``, so ``p = 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -113,6 +114,37 @@ def default_defs(L: int = 2, m: int = 3) -> ErrorDefs:
         control=bracket / thh,
         control_ft=(bracket - k2 * sp.sign(s)) / thh,
     )
+
+
+#: the paper's equations (1)-(3) as printed (LaTeX of the paper's text, verbatim): the
+#: symbols they define are read from this text, not from :func:`default_defs` (whose names
+#: are this package's own choice)
+PRINTED_PLANT = (
+    r"J\ddot{q} + f(q, \dot{q}) + T_f + T_l + T_d = T_m",
+    r"K_E \dot q + L_a \frac{dI_a}{dt} + R_a I_a = u",
+    r"J\ddot{q} + f(q, \dot{q}) + T_f + T_l + T_d = K_T(u - K_E \dot{q})/R_a",
+    r"\dot{x}_2 = \frac{1}{J} (K_1 u - K_2 x_2 - f(x_1, x_2) - T_l - T_d - T_f)",
+)
+#: Theorem 2's settling time as printed (the sentence after (36))
+PRINTED_SETTLING = r"we can claim V=0 and thus H_1=0 in FT T_d=2\sqrt{V(0)}/\tilde{\mu}_1"
+
+_SUBSCRIPTED = re.compile(r"(?<![A-Za-z\\])([A-Za-z])_(\{?)([A-Za-z0-9]+)")
+
+
+def printed_names(text: str) -> set[str]:
+    """The subscripted symbols (``T_d``, ``K_1``, ...) in a printed LaTeX fragment."""
+    return {f"{m.group(1)}_{m.group(3)}" for m in _SUBSCRIPTED.finditer(text)}
+
+
+def settling_name_clash(
+    plant: tuple[str, ...] = PRINTED_PLANT, settling: str = PRINTED_SETTLING
+) -> set[str]:
+    """Names the printed settling-time sentence defines (``X = ...``) that the printed plant
+    (1)-(3) already uses for something else (empty if none)."""
+    defined = {m.group(1) for m in re.finditer(r"([A-Za-z]_\{?[A-Za-z0-9]+\}?)\s*=", settling)}
+    defined = {n.replace("{", "").replace("}", "") for n in defined}
+    used = set().union(*(printed_names(eq) for eq in plant))
+    return defined & used
 
 
 # ---------------------------------------------------------------------------------------

@@ -189,39 +189,59 @@ def section5_nn_error(Tf: sp.Expr | None = None) -> tuple[sp.Expr, sp.Symbol, di
     return eps, x2, {"J": J, "Tc": Tc, "beta3": b3, "B": B}
 
 
+def sup_abs_on_half_lines(eps: sp.Expr, x2: sp.Symbol) -> tuple[sp.Expr | None, list]:
+    """``sup |eps(x2)|`` over ``x2 != 0`` when ``eps`` is monotone on each half-line (proved
+    from the sign of its derivative): the larger end value (limits at 0 and at infinity).
+    Returns (sup or None if a monotonicity is not proved or a limit is infinite, the limits)."""
+    y = sp.Symbol("y", positive=True)
+    ends, sup = [], sp.S.Zero
+    for side in (1, -1):
+        e = sp.simplify(eps.subs(x2, side * y))
+        lims = [sp.limit(e, y, 0, "+"), sp.limit(e, y, sp.oo)]
+        ends.append(lims)
+        if not all(v.is_finite for v in lims):
+            return None, ends
+        slope = sp.factor(sp.diff(e, y).rewrite(sp.exp))
+        if not (slope.is_positive or slope.is_negative or slope == 0):
+            return None, ends
+        sup = sp.Max(sup, *[sp.Abs(v) for v in lims])
+    return sp.simplify(sup), ends
+
+
 def check_compact_set(Tf: sp.Expr | None = None, numeric: bool = True) -> list[Row]:
-    """Section V: does (7)-(8) need a compact set at all?"""
+    """Section V: does (7)-(8) need a compact set at all?  ``sup |eps|`` over R^2 computed."""
     eps, x2, sy = section5_nn_error(Tf)
-    expected = sy["Tc"] / sy["J"] * (sp.tanh(sy["beta3"] * x2) - sp.sign(x2))
     claim = (
         "(7)-(8): F(x) = W1'phi1 + eps and T_F = W2'phi2 hold over a compact set Omega with "
         "|eps| <= eps_N; nothing checks that x(t) stays in Omega (section V instance)"
     )
-    lims = [sp.limit(eps, x2, lim) for lim in (sp.oo, -sp.oo)]
-    if not is_zero(eps - expected):
-        status = FALSIFIED if not all(v.is_finite for v in lims) else GAP
+    sup, ends = sup_abs_on_half_lines(eps, x2)
+    if sup is None:
+        unbounded = not all(v.is_finite for lims in ends for v in lims)
         return [
             Row(
                 "(7)-(8), NN compact set (V)",
                 claim,
-                status,
-                f"eps = x2' - Theta'Psi = {short(eps)}; limits at +-oo {lims}: "
+                FALSIFIED if unbounded else GAP,
+                f"eps = x2' - Theta'Psi = {short(eps)}; limits at 0+, +oo and 0-, -oo {ends}: "
                 + (
                     "unbounded on R^2: the approximation needs a compact set, whose invariance "
                     "the proofs do not show"
-                    if status == FALSIFIED
-                    else "bounded but not the section V form"
+                    if unbounded
+                    else "monotonicity on a half-line not proved: sup |eps| over R^2 not computed"
                 ),
             )
         ]
-    y = sp.Symbol("y", positive=True)
-    tail = sp.simplify((1 - sp.tanh(y)).rewrite(sp.exp) - 2 / (sp.exp(2 * y) + 1))
+    paper = is_zero(sup - sy["Tc"] / sy["J"]) is True
+    form = sy["Tc"] / sy["J"] * (sp.tanh(sy["beta3"] * x2) - sp.sign(x2))
+    shown = "(Tc/J)(tanh(beta3 x2) - sgn(x2))" if is_zero(eps - form) else short(eps)
     note = (
-        f"eps = x2' - Theta'Psi simplifies to (Tc/J)(tanh(beta3 x2) - sgn(x2)) for every "
-        f"(x1, x2) (W1'phi1 = F exactly; alpha1 = 0); and 1 - tanh(y) = 2/(e^(2y) + 1) in (0, 1)"
-        f" for y > 0 (identity: residual {tail}), so |eps| < Tc/J on all of R^2: eps_N = Tc/J"
-        " (0.7 in sim-a, 0.5 after sim-b's jump). In section V no compact set is needed and "
-        "nothing has to stay in one"
+        f"eps = x2' - Theta'Psi simplifies to {shown} for every (x1, x2) (W1'phi1 = F exactly; "
+        "alpha1 = 0); "
+        f"it is monotone on x2 > 0 and on x2 < 0 (sign of d eps/dx2 proved) with end values "
+        f"{ends} at 0+, +oo and 0-, -oo, so sup |eps| over R^2 = {sp.sstr(sup)}, not attained"
+        + (": eps_N = Tc/J (0.7 in sim-a, 0.5 after sim-b's jump)" if paper else "")
+        + ". In section V no compact set is needed and nothing has to stay in one"
     )
     p = _probe(numeric, _friction_probe)
     if p is not None:
@@ -229,7 +249,7 @@ def check_compact_set(Tf: sp.Expr | None = None, numeric: bool = True) -> list[R
             f". Probe: max|eps| along sim-a (15 s, 1 ms samples) = {_g(p['max_eps'])} < "
             f"eps_N = {_g(p['eps_N'])}"
         )
-    return [Row("(7)-(8), NN compact set (V)", claim, VERIFIED if tail == 0 else GAP, note)]
+    return [Row("(7)-(8), NN compact set (V)", claim, VERIFIED, note)]
 
 
 def _friction_probe() -> dict:
@@ -647,9 +667,15 @@ def _null_probe() -> dict:
 
 
 def check_v0_and_td(
-    filt: fr.FilterDefs | None = None, settling_symbol: str = "T_d", numeric: bool = True
+    filt: fr.FilterDefs | None = None,
+    settling: str = ed.PRINTED_SETTLING,
+    numeric: bool = True,
 ) -> list[Row]:
-    """V(0) of (34) needs P1(0)^-1; T_d names both a torque and the settling time."""
+    """V(0) of (34) needs P1(0)^-1; T_d names both a torque and the settling time.
+
+    ``settling`` is the printed sentence that names the settling time; the clash is read
+    from the printed text of (1)-(3) (:func:`derivations.error_dynamics.settling_name_clash`),
+    not from this package's own symbols."""
     from .core import solve_linear_ode
 
     f = fr.default_defs(2) if filt is None else filt
@@ -665,8 +691,7 @@ def check_v0_and_td(
         .doit()
     )
     singular = P0.det() == 0
-    d = ed.default_defs(1, 1)
-    clash = any(str(a.func) == settling_symbol for a in d.x2dot.atoms(sp.Function))
+    clash = sorted(ed.settling_name_clash(settling=settling))
     claim = (
         "Theorem 2: H1 = 0 in the finite time T_d = 2 sqrt(V(0))/mu~1, V of (34) = s^2/2 + "
         "H1'P1^-1 Gamma^-1 P1^-1 H1/2"
@@ -682,8 +707,8 @@ def check_v0_and_td(
         )
     if clash:
         parts.append(
-            f"{settling_symbol} is also the disturbance torque of (1)-(3) (it enters "
-            f"x2' in (3)): rename the settling time, e.g. T_s"
+            f"{', '.join(clash)} also names a quantity of the printed (1)-(3) (the disturbance "
+            "torque, which enters x2' in (3)): rename the settling time, e.g. T_s"
         )
     if not parts:
         return [
@@ -691,7 +716,8 @@ def check_v0_and_td(
                 "Thm 2, V(0) and T_d",
                 claim,
                 VERIFIED,
-                f"P1(0) = {P0.tolist()} is invertible and {settling_symbol} is not used elsewhere",
+                f"P1(0) = {P0.tolist()} is invertible and the printed settling-time name is "
+                "not used in (1)-(3)",
             )
         ]
     note = "; ".join(parts)
@@ -733,6 +759,7 @@ __all__ = [
     "unbounded_entries",
     "check_circular",
     "section5_nn_error",
+    "sup_abs_on_half_lines",
     "check_compact_set",
     "check_semiglobal",
     "check_gain_conditions",

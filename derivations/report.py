@@ -18,6 +18,7 @@ from . import (
     laws,
     lemma1,
     lemma2,
+    steps,
     theorem1,
     theorem2,
 )
@@ -34,6 +35,8 @@ SECTIONS: tuple[tuple[str, Callable[[], list[Row]]], ...] = (
     ("Theorem 2 (33)-(36)", theorem2.checks),
     ("numerical cross-checks", crosscheck.checks),
     ("proof gaps: boundedness, compact set, gains, solutions, BIBO, V(0)", gaps.checks),
+    ("steps without a row before: Barbalat, x2(0), projection, [0, T), mu~1, III-C, (5), La",
+     steps.checks),
 )
 
 
@@ -62,10 +65,10 @@ def _key(piece: Callable[[], list[Row]]) -> str:
     return f"{base.__name__}@{base.__module__.rsplit('.', 1)[-1]}"
 
 
-def _run_piece(piece: Callable[[], list[Row]], name: str) -> tuple[list[Row], float]:
-    start = time.perf_counter()
+def _run_piece(piece: Callable[[], list[Row]], name: str) -> tuple[list[Row], float, float]:
+    start, cpu = time.perf_counter(), time.process_time()
     rows = call_safely(piece, name)
-    return rows, time.perf_counter() - start
+    return rows, time.perf_counter() - start, time.process_time() - cpu
 
 
 def default_workers() -> int:
@@ -78,6 +81,7 @@ def run_all(
     timings: dict[str, float] | None = None,
     only: Sequence[str] | None = None,
     workers: int | None = None,
+    cpu: dict[str, float] | None = None,
 ) -> list[Row]:
     """Run every section (or the sections named in ``only``, names of :data:`SECTIONS`);
     an exception inside a check becomes an ``error`` row.
@@ -85,9 +89,11 @@ def run_all(
     ``workers`` processes (default :func:`default_workers`) run the sections' pieces
     (:data:`PARTS`) side by side; the rows come back in the paper's order whatever the
     schedule.  With ``workers=1``, or when :data:`SECTIONS` has been replaced (tests), the
-    sections run one after the other in this process.
+    sections run one after the other in this process.  ``timings`` receives the wall-clock
+    seconds of each section, ``cpu`` its CPU seconds (sections read from the shared folder
+    of :data:`CACHE_VARIABLE` cost none here and are left out of ``cpu``).
     """
-    by_section = run_sections(include_numeric, timings, only, workers)
+    by_section = run_sections(include_numeric, timings, only, workers, cpu)
     return [row for rows in by_section.values() for row in rows]
 
 
@@ -96,6 +102,7 @@ def run_sections(
     timings: dict[str, float] | None = None,
     only: Sequence[str] | None = None,
     workers: int | None = None,
+    cpu: dict[str, float] | None = None,
 ) -> dict[str, list[Row]]:
     """As :func:`run_all`, the rows grouped by section name (in the paper's order)."""
     names = [name for name, _ in SECTIONS]
@@ -107,8 +114,8 @@ def run_sections(
               and (include_numeric or func is not crosscheck.checks)]
     folder = os.environ.get(CACHE_VARIABLE)
     if folder and SECTIONS is _DEFAULT_SECTIONS:
-        return _shared_sections(Path(folder), chosen, include_numeric, timings, workers)
-    return _compute_sections(chosen, include_numeric, timings, workers)
+        return _shared_sections(Path(folder), chosen, include_numeric, timings, workers, cpu)
+    return _compute_sections(chosen, include_numeric, timings, workers, cpu)
 
 
 #: The environment variable naming a folder where :func:`run_sections` keeps each section's
@@ -136,7 +143,7 @@ def _sources_hash() -> str:
     return digest.hexdigest()[:16]
 
 
-def _shared_sections(folder, chosen, include_numeric, timings, workers):
+def _shared_sections(folder, chosen, include_numeric, timings, workers, cpu=None):
     """:func:`run_sections` through the folder of :data:`CACHE_VARIABLE`: the sections no
     process has computed yet are computed here (holding a lock, so that another process
     waits for them instead of computing them again), the others are read."""
@@ -156,7 +163,7 @@ def _shared_sections(folder, chosen, include_numeric, timings, workers):
         try:
             missing = [(n, f) for n, f in chosen if not path(n, f).exists()]
             computed: dict[str, float] = {}
-            fresh = _compute_sections(missing, include_numeric, computed, workers)
+            fresh = _compute_sections(missing, include_numeric, computed, workers, cpu)
             for name, func in missing:  # a section whose check raised is computed again
                 if not has_errors(fresh[name]):
                     path(name, func).write_bytes(pickle.dumps((fresh[name], computed[name])))
@@ -170,22 +177,24 @@ def _shared_sections(folder, chosen, include_numeric, timings, workers):
     return {name: rows for name, (rows, _) in stored.items()}
 
 
-def _compute_sections(chosen, include_numeric, timings, workers):
+def _compute_sections(chosen, include_numeric, timings, workers, cpu=None):
     """The sections ``chosen`` computed here (see :func:`run_sections`)."""
     if not chosen:
         return {}
     workers = default_workers() if workers is None else workers
     jobs = [(name, piece) for name, func in chosen for piece in _pieces(func, include_numeric)]
-    results: list[tuple[list[Row], float]] | None = None
+    results: list[tuple[list[Row], float, float]] | None = None
     if workers > 1 and len(jobs) > 1 and SECTIONS is _DEFAULT_SECTIONS:
         results = _run_parallel(jobs, workers)
     if results is None:
         results = [_run_piece(piece, name) for name, piece in jobs]
     out: dict[str, list[Row]] = {name: [] for name, _ in chosen}
-    for (name, _), (piece_rows, sec) in zip(jobs, results, strict=True):
+    for (name, _), (piece_rows, sec, cpu_sec) in zip(jobs, results, strict=True):
         out[name].extend(piece_rows)
         if timings is not None:
             timings[name] = timings.get(name, 0.0) + sec
+        if cpu is not None:
+            cpu[name] = cpu.get(name, 0.0) + cpu_sec
     return out
 
 

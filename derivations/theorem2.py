@@ -15,6 +15,8 @@ import numpy as np
 import sympy as sp
 from sympy.polys.rings import sring
 
+from . import error_dynamics as ed
+from . import filtered_regression as fr
 from .core import (
     CORRECTED,
     FALSIFIED,
@@ -199,7 +201,7 @@ def check_eq35(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list
         ok[1] &= is_zero_sn(line2 - V_dot - sp.Abs(d.s) * (eN - sp.sign(d.s) * d.eps), d)
         # line 3 - line 2: (|a||s| - a s) + (||H1|| ||b|| - H1'b), both >= 0
         cs = (sp.Abs(a) * sp.Abs(d.s) - a * d.s) + (d.normH1 * nb - (d.H1.T * b)[0, 0])
-        ok[2] &= is_zero_sn(line3 - line2 - cs, d)
+        ok[2] &= is_zero_sn(line3 - line2 - cs, d) and _nonnegative_at_points(cs)
     dims_text = ", ".join(str(d.n) for d in all_defs)
     sym_note = ""
     if defs is None:
@@ -220,6 +222,24 @@ def check_eq35(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list
                      f"({_lagrange_note()})" if ok[2] else "line 3 - line 2 is not the "
                      "Cauchy-Schwarz slack") + f" [n = {dims_text}]"))
     return rows
+
+
+def _nonnegative_at_points(expr: sp.Expr, trials: int = 6, seed: int = 35) -> bool:
+    """``expr >= 0`` at random points of its frozen symbols (a Cauchy-Schwarz slack with the
+    definitions' own norms: a wrong norm makes it negative somewhere)."""
+    frozen, _ = freeze(expr)
+    syms = sorted(frozen.free_symbols, key=sp.default_sort_key)
+    rng = np.random.default_rng(seed)
+    for _ in range(trials):
+        point = {x: sp.Rational(int(rng.integers(1 if x.is_positive else -20, 21)), 7)
+                 for x in syms}
+        try:
+            value = complex(sp.N(frozen.xreplace(point), 20))
+        except (TypeError, ValueError, ZeroDivisionError):
+            continue
+        if value.real < -1e-12:
+            return False
+    return True
 
 
 def _symmetry_note() -> str:
@@ -351,9 +371,18 @@ def _chain36() -> str:
 _HALF = sp.Rational(1, 2)
 
 
-def check_settling(defs: Thm2Defs | None = None, power: sp.Expr = _HALF) -> list[Row]:
+def check_settling(
+    defs: Thm2Defs | None = None,
+    power: sp.Expr = _HALF,
+    settling: str = ed.PRINTED_SETTLING,
+    P10: sp.Matrix | None = None,
+) -> list[Row]:
     """Settling time from ``V' <= -mu V^power`` (power 1/2 as in (36); comparison ODE solved
-    with dsolve; a mutation test sets power 1, which never reaches 0)."""
+    with dsolve; a mutation test sets power 1, which never reaches 0).
+
+    The formula is then read against what the paper names and starts it from: ``settling``
+    (the printed sentence; its name is checked against the printed (1)-(3)) and ``P10``
+    (``P1(0)`` of (14), default the paper's 0; V(0) of (34) needs its inverse)."""
     mu, V0 = sp.symbols("mu V0", positive=True)
     W = sp.Function("W", real=True)
     sols = sp.dsolve(sp.Eq(W(t).diff(t), -mu * W(t) ** power), W(t))
@@ -376,15 +405,26 @@ def check_settling(defs: Thm2Defs | None = None, power: sp.Expr = _HALF) -> list
     st, _ = judge_equal(T, 2 * sp.sqrt(V0) / mu)
     if st != VERIFIED:
         return [Row("(36) settling time", claim, FALSIFIED, f"comparison solution vanishes at {T}")]
-    return [Row(
-        "(36) settling time", claim, CORRECTED,
-        f"comparison ODE W' = -mu sqrt(W), W(0) = V0: dsolve gives W = {sp.sstr(sp.factor(w))}, "
-        f"zero at T = {sp.sstr(T)}: the formula holds. Corrections: (i) the paper names it T_d, "
-        "the symbol of the disturbance torque in (1)-(3) and F(x) (rename, e.g. T_s); (ii) V(0)"
-        " in (34) needs P1(0)^-1, but P1(0) = 0 by (14): count from t0 with lambda_min(P1(t)) >= "
-        "sigma1 for t >= t0, T = t0 + 2 sqrt(V(t0))/mu~1; (iii) the eps = 0 sentence should use "
-        "mu1 (with sqrt(lambda_max), see (36))",
-    )]
+    P10 = fr.default_defs(1).P10 if P10 is None else P10
+    clash = sorted(ed.settling_name_clash(settling=settling))
+    singular = P10.det() == 0
+    holds = (f"comparison ODE W' = -mu sqrt(W), W(0) = V0: dsolve gives W = "
+             f"{sp.sstr(sp.factor(w))}, zero at T = {sp.sstr(T)}: the formula holds")
+    fixes = []
+    if clash:
+        fixes.append(f"the paper names it {', '.join(clash)}, a symbol of the printed (1)-(3) "
+                     "(the disturbance torque, also in F(x)): rename, e.g. T_s")
+    if singular:
+        fixes.append(f"V(0) in (34) needs P1(0)^-1, but P1(0) = {P10.tolist()} by (14): count "
+                     "from t0 with lambda_min(P1(t)) >= sigma1 for t >= t0, T = t0 + 2 "
+                     "sqrt(V(t0))/mu~1")
+    tail = "; the eps = 0 sentence should use mu1 with sqrt(lambda_max) (row (36))"
+    if not fixes:
+        return [Row("(36) settling time", claim, VERIFIED,
+                    f"{holds}; P1(0) = {P10.tolist()} is invertible and the name is free{tail}")]
+    listed = "; ".join(f"({'i' * (i + 1)}) {x}" for i, x in enumerate(fixes))
+    return [Row("(36) settling time", claim, CORRECTED,
+                f"{holds}. Corrections: {listed}{tail}")]
 
 
 def checks() -> list[Row]:

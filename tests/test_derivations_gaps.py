@@ -61,6 +61,15 @@ def test_compact_set_is_needed_when_the_friction_error_grows():
     assert gaps.check_compact_set(cubic, numeric=False)[0].status == FALSIFIED
 
 
+def test_compact_set_bound_is_computed_from_eps():
+    x2 = sp.Symbol("x2", real=True)
+    Tc, B = sp.Symbol("T_c", positive=True), sp.Symbol("B", positive=True)
+    double = gaps.check_compact_set(2 * Tc * sp.sign(x2) + B * x2, numeric=False)[0]
+    assert double.status == VERIFIED and "sup |eps| over R^2 = 2*T_c/J" in double.note
+    wavy = gaps.check_compact_set(Tc * sp.sign(x2) + B * x2 + Tc * sp.sin(x2), numeric=False)[0]
+    assert wavy.status == GAP  # bounded, but no monotonicity: no sup computed
+
+
 def test_semiglobal_question_vanishes_for_a_global_basis():
     x2 = sp.Symbol("x2", real=True)
     row = gaps.check_semiglobal(sp.Matrix([-x2, -1]))[0]
@@ -93,13 +102,17 @@ def test_null_direction_is_conserved_only_for_identical_columns():
     assert gaps.check_null_direction(identical=False, numeric=False)[0].status == FALSIFIED
 
 
-def test_v0_row_follows_p1_at_zero_and_the_symbol():
+def test_v0_row_follows_p1_at_zero_and_the_printed_name():
     d = fr.default_defs(2)
     pd = fr.mutate(d, P10=sp.eye(2))
-    assert gaps.check_v0_and_td(pd, "T_s", numeric=False)[0].status == VERIFIED
-    only_name = gaps.check_v0_and_td(pd, "T_d", numeric=False)[0]
+    renamed = ed.PRINTED_SETTLING.replace("T_d=", "T_s=")
+    assert gaps.check_v0_and_td(pd, renamed, numeric=False)[0].status == VERIFIED
+    only_name = gaps.check_v0_and_td(pd, numeric=False)[0]
     assert only_name.status == CORRECTED and "P1(0)" not in only_name.note
-    assert "T_s" in only_name.note
+    assert "T_d also names" in only_name.note and "T_s" in only_name.note
+    # the clash is read from the printed plant: without T_d there, no clash
+    plant = tuple(eq.replace("T_d", "T_w") for eq in ed.PRINTED_PLANT)
+    assert ed.settling_name_clash(plant) == set() and ed.settling_name_clash() == {"T_d"}
 
 
 # ---------------------------------------------------------------------------------------

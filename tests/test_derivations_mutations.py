@@ -11,8 +11,8 @@ import sympy as sp
 
 from derivations import error_dynamics as ed
 from derivations import filtered_regression as fr
-from derivations import laws, lemma1, lemma2, theorem1, theorem2
-from derivations.core import CORRECTED, FALSIFIED, VERIFIED, t
+from derivations import laws, lemma1, lemma2, steps, theorem1, theorem2
+from derivations.core import CORRECTED, FALSIFIED, GAP, VERIFIED, t
 
 OK = (VERIFIED, CORRECTED)
 
@@ -30,7 +30,9 @@ def test_eq6_detects_wrong_error_definition():
     d = ed.default_defs(1, 1)
     assert _status(ed.check_eq6(d), "(6) line 2") == VERIFIED
     bad = ed.mutate(d, s=-d.Lam * d.e1 + d.e2)  # flipped sign of Lambda e1 in (5)
-    assert _status(ed.check_eq6(bad), "(6) line 2") == FALSIFIED
+    rows = ed.check_eq6(bad)
+    assert _status(rows, "(6) line 1") == FALSIFIED
+    assert _status(rows, "(6) line 2") == FALSIFIED
 
 
 def test_eq9_detects_wrong_friction_sign():
@@ -48,6 +50,13 @@ def test_eq11_detects_wrong_control_sign():
     rows = ed.check_eq11(bad)
     assert _status(rows, "(11) line 3") == FALSIFIED
     assert _status(rows, "(11) line 2") == FALSIFIED
+
+
+def test_eq11_line1_detects_a_wrong_plant():
+    d = ed.default_defs(1, 1)
+    assert _status(ed.check_eq11(d), "(11) line 1") == VERIFIED
+    bad = ed.mutate(d, x2dot=(d.K1 * d.u - d.K2 * d.x2 - d.f - d.Tl - d.Td + d.Tf) / d.J)
+    assert _status(ed.check_eq11(bad), "(11) line 1") == FALSIFIED
 
 
 def test_eq11_detects_dropped_friction_compensation():
@@ -207,6 +216,18 @@ def test_eq35_detects_law_without_p1_transpose():
     assert _status(theorem2.check_eq35(bad), "(35) line 2") == FALSIFIED
 
 
+def test_eq35_line3_detects_a_wrong_norm():
+    d = theorem2.default_defs(1)
+
+    class HalfNorm(theorem2.Thm2Defs):
+        @property
+        def normH1(self):  # ||H1||/2: the Cauchy-Schwarz slack of line 3 turns negative
+            return sp.sqrt((self.H1.T * self.H1)[0, 0]) / 2
+
+    bad = HalfNorm(**{f: getattr(d, f) for f in d.__dataclass_fields__})
+    assert _status(theorem2.check_eq35(bad), "(35) line 3") == FALSIFIED
+
+
 def test_eq35_detects_dropped_sliding_term():
     d = theorem2.default_defs(1)
     bad = theorem2.mutate(d, sdot=-d.k1 * d.s + (d.Theta_t.T * d.Psi)[0, 0] + d.eps)
@@ -295,6 +316,14 @@ def test_settling_time_needs_the_square_root():
     assert theorem2.check_settling(power=sp.Integer(1))[0].status not in OK
 
 
+def test_settling_time_is_verified_with_a_free_name_and_an_invertible_start():
+    renamed = ed.PRINTED_SETTLING.replace("T_d=", "T_s=")
+    row = theorem2.check_settling(settling=renamed, P10=sp.eye(1))[0]
+    assert row.status == VERIFIED and "Corrections" not in row.note
+    only_p1 = theorem2.check_settling(settling=renamed)[0]  # P1(0) = 0 of (14) remains
+    assert only_p1.status == CORRECTED and "T_d" not in only_p1.note.split("Corrections")[1]
+
+
 def test_sigma_target_is_verified_without_the_leak():
     d = laws.default_defs(1)
     assert laws.check_sigma_target(d)[0].status == CORRECTED
@@ -306,3 +335,69 @@ def test_scalar_transfer_is_exact_for_a_constant_p1():
     assert laws.check_scalar_transfer()[0].status == CORRECTED
     constant = sp.Symbol("P1c", positive=True)
     assert laws.check_scalar_transfer(P=constant)[0].status == VERIFIED
+
+
+# ---------------------------------------------------------------------------------------
+# steps without a row before (derivations.steps): each verdict flips under a mutation
+# ---------------------------------------------------------------------------------------
+
+
+def test_barbalat_needs_a_bounded_derivative_and_no_slack():
+    assert steps.check_barbalat()[0].status == CORRECTED
+    slack = steps.check_barbalat(slack=sp.Symbol("gamma", positive=True))[0]
+    assert slack.status == FALSIFIED  # Theorem 1's V' <= -k1 s^2 + gamma: s need not -> 0
+    d = ed.default_defs(1, 1)
+    in_states = ed.sdot_eq9(d).xreplace({d.u: d.control_ft})  # u = [.]/theta^ written out
+    row = steps.check_barbalat(sdot=in_states)[0]
+    assert row.status == GAP and "thetah" in row.note
+
+
+def test_x20_term_vanishes_when_the_filter_starts_at_x2():
+    f = fr.default_defs(1)
+    row = steps.check_x20_carried(f)[0]
+    assert row.status == CORRECTED and "(-x2_0/k) Psi_f e^(-t/k)" in row.note
+    assert steps.check_x20_carried(fr.mutate(f, x2f0=f.x20))[0].status == VERIFIED
+
+
+def test_projection_needs_theta_inside_and_a_diagonal_gain():
+    assert [r.status for r in steps.check_projection()] == [CORRECTED, CORRECTED]
+    full = steps.check_projection(gamma="full")
+    assert full[0].status == FALSIFIED  # the componentwise projection raises V' of (22)
+    outside = steps.check_projection(theta_inside=False)
+    assert [r.status for r in outside] == [FALSIFIED, FALSIFIED]
+
+
+def test_before_window_bound_fails_for_a_law_with_cubic_growth():
+    d = theorem1.default_defs(1)
+    assert steps.check_before_window(d)[0].status == VERIFIED
+    Tt = d.Theta_t
+    cubic = d.Gamma * (d.Psi * d.s - d.kappa * d.H1 - Tt * (Tt.T * Tt)[0, 0])
+    assert steps.check_before_window(theorem1.mutate(d, law=cubic))[0].status == GAP
+
+
+def test_uniform_rate_counterexample_needs_an_integrable_rate():
+    assert steps.check_uniform_rate()[0].status == CORRECTED
+    assert steps.check_uniform_rate(1 / (1 + t))[0].status == VERIFIED
+
+
+def test_sigma_bibo_fails_for_an_indefinite_gain():
+    assert steps.check_sigma_bibo()[0].status == CORRECTED
+    assert steps.check_sigma_bibo(sp.Matrix([[1, 2], [2, 1]]))[0].status == FALSIFIED
+
+
+def test_ultimate_bound_of_sigma_mod_depends_on_theta():
+    row = steps.check_ultimate_29()[0]
+    assert row.status == CORRECTED and "D/P" in row.note
+    assert steps.check_ultimate_29("sigma")[0].status == FALSIFIED
+
+
+def test_tracking_errors_unbounded_for_a_wrong_sign_of_lambda():
+    d = ed.default_defs(1, 1)
+    assert steps.check_tracking_errors(d)[0].status == VERIFIED
+    bad = ed.mutate(d, s=-d.Lam * d.e1 + d.e2)
+    assert steps.check_tracking_errors(bad)[0].status == FALSIFIED
+
+
+def test_inductance_reduction_detects_a_wrong_back_emf():
+    assert steps.check_inductance()[0].status == CORRECTED
+    assert steps.check_inductance(back_emf_sign=-1)[0].status == FALSIFIED
