@@ -1,8 +1,9 @@
 """Numerical cross-checks along a simulated sim-a trajectory.
 
-* Lemma 1: ``H1 = -P1 Theta~ + Delta`` with ``Delta = -int e^{-l(t-r)} Psi_f eps_f dr``
-  computed from its own integral, ``eps = q'' - Theta' Psi`` from a numerical derivative of
-  the simulated velocity and ``eps_f`` from the filter ``1/(ks+1)``.
+* Lemma 1 as corrected (row 'Lemma 1 (18)'): ``H1 = -P1 Theta~ + Delta + D`` along a run from
+  ``qdot(0) != 0``, with ``Delta = -int e^{-l(t-r)} Psi_f eps_f dr`` computed from its own
+  integral (``eps`` in closed form for section V's plant, ``eps_f`` from the filter
+  ``1/(ks+1)``) and ``D`` the x2(0) term; both must stand out of the residual.
 * (23) against a finite-difference derivative of (22).
 
 ``servolab`` is imported lazily; without it the rows are ``unverifiable``.
@@ -14,7 +15,9 @@ integral of the same kind, which the engine integrates with RK4), or the spread 
 finite-difference derivative between steps ``h`` and ``2h``.  A factor 2 allows for the
 extra differentiation and filtering steps.  Each check runs at two output periods (1 ms and
 0.1 ms) and also requires the residual to shrink at least tenfold between them, as
-discretisation error must.
+discretisation error must.  Lemma 1's residual must moreover stay below a tenth of each term it
+tests (``||Delta||`` and ``||D||``), and leaving out either term must raise it tenfold: a check
+that could not tell the terms apart would prove nothing about them.
 """
 
 from __future__ import annotations
@@ -54,6 +57,11 @@ class Trajectory:
     kappa: float
     k1: float
     Gamma: np.ndarray
+    #: the plant's initial velocity (Lemma 1's correction D is proportional to it)
+    qdot0: float = 0.0
+    #: the NN error eps = x2' - Theta'Psi along the run, from its closed form for section
+    #: V's plant (row '(7)-(8), NN compact set (V)'); None: not known
+    eps: np.ndarray | None = None
 
 
 def servolab_available() -> bool:
@@ -65,20 +73,47 @@ def servolab_available() -> bool:
     return True
 
 
+#: Lemma 1's run: sim-a started at qdot(0) = LEMMA1_QDOT0 (so the correction D of row
+#: 'Lemma 1 (18)' is present) with beta3 = LEMMA1_BETA3 instead of 1000 (a friction error eps
+#: that lasts long enough for Delta to stand out of the discretisation error), over
+#: LEMMA1_T_FINAL seconds
+LEMMA1_QDOT0: float = 0.005
+LEMMA1_BETA3: float = 10.0
+LEMMA1_T_FINAL: float = 1.0
+
+
 @functools.lru_cache(maxsize=4)
-def load_trajectory(sample_dt: float, t_final: float = T_FINAL) -> Trajectory:
-    """Simulate sim-a (proposed law (21), control (10)) and collect the samples."""
+def load_trajectory(sample_dt: float, t_final: float = T_FINAL, qdot0: float = 0.0,
+                    beta3: float | None = None) -> Trajectory:
+    """Simulate sim-a (proposed law (21), control (10)) and collect the samples; ``qdot0``
+    and ``beta3`` (the plant's and the regressor's tanh(beta3 x2)) override sim-a's."""
     import servolab as sl
 
+    extra = {} if beta3 is None else {"beta": (*sl.scenarios.get("sim-a").beta[:2], beta3)}
     sc = sl.scenarios.get("sim-a", t_final=t_final, sample_dt=sample_dt,
-                          rk4_step=min(sample_dt, 1e-4))
+                          rk4_step=min(sample_dt, 1e-4), qdot0=qdot0, **extra)
     res = sl.simulate(sc)
     return Trajectory(
         t=res.t, qdot=res.qdot, s=res.s, psi=res.psi, psi_f=res.psi_f, x2f=res.x2f,
         P1=res.P1, Q1=res.Q1, H1=res.H1, theta_hat=res.theta_hat,
         theta_true=res.theta_true, k=float(sc.k), ell=float(sc.l), kappa=float(sc.kappa),
         k1=float(sc.k1), Gamma=np.asarray(sc.gamma_matrix, dtype=float),
+        qdot0=float(sc.qdot0), eps=section5_eps(res.qdot, sc),
     )
+
+
+def section5_eps(qdot: np.ndarray, sc) -> np.ndarray | None:
+    """eps = (Tc/J)(tanh(beta3 x2) - sgn(x2)) for section V's plant (Coulomb and viscous
+    friction, f = Td = 0; row '(7)-(8), NN compact set (V)'); None for another plant."""
+    if sc.friction != "coulomb-viscous" or sc.Td != 0.0 or sc.basis != "linear":
+        return None
+    return sc.Tc / sc.J * (np.tanh(sc.beta[2] * qdot) - np.sign(qdot))
+
+
+def lemma1_trajectories() -> tuple[Trajectory, Trajectory]:
+    """Lemma 1's runs (see :data:`LEMMA1_QDOT0`) at the two output periods."""
+    return tuple(load_trajectory(h, LEMMA1_T_FINAL, LEMMA1_QDOT0, LEMMA1_BETA3)
+                 for h in PERIODS)  # type: ignore[return-value]
 
 
 # ---------------------------------------------------------------------------------------
@@ -124,23 +159,30 @@ def quadrature_yardstick(tr: Trajectory) -> float:
     return float(np.max(np.linalg.norm(Q - tr.Q1, axis=1)))
 
 
-def lemma1_residuals(tr: Trajectory) -> dict[str, float]:
-    """Residuals of (18) along ``tr``."""
-    _, _, Delta = numeric_delta(tr)
-    tt = tr.theta_true - tr.theta_hat
-    P1tt = np.einsum("nij,nj->ni", tr.P1, tt)
+def correction_D(tr: Trajectory) -> np.ndarray:
+    """Lemma 1's correction (row 'Lemma 1 (18)'): D = -(x2(0)/k) int_0^t e^(-l(t-r))
+    e^(-r/k) Psi_f(r) dr, by the trapezoid rule."""
     h = float(tr.t[1] - tr.t[0])
-    epsf17 = (tr.qdot - tr.x2f) / tr.k - np.sum(tr.theta_true * tr.psi_f, axis=1)
-    Delta17 = -forgetting_integral(tr.psi_f * epsf17[:, None], h, tr.ell)
-    return {
-        "residual": float(np.max(np.linalg.norm(tr.H1 - (-P1tt + Delta), axis=1))),
-        "residual17": float(np.max(np.linalg.norm(tr.H1 - (-P1tt + Delta17), axis=1))),
-        "yardstick": quadrature_yardstick(tr),
-        "H1": float(np.max(np.linalg.norm(tr.H1, axis=1))),
-        "P1tt": float(np.max(np.linalg.norm(P1tt, axis=1))),
-        "Delta": float(np.max(np.linalg.norm(Delta, axis=1))),
-        "Delta17": float(np.max(np.linalg.norm(Delta17, axis=1))),
-    }
+    g = tr.psi_f * np.exp(-tr.t / tr.k)[:, None]
+    return -(tr.qdot0 / tr.k) * forgetting_integral(g, h, tr.ell)
+
+
+def lemma1_exact_residuals(tr: Trajectory) -> dict[str, float]:
+    """(18) corrected, H1 = -P1 Theta~ + Delta + D, with Delta from the closed-form eps (no
+    numerical derivative), and the residuals of the forms without D and without Delta."""
+    h = float(tr.t[1] - tr.t[0])
+    epsf = first_order_filter(tr.eps, h, tr.k)
+    Delta = -forgetting_integral(tr.psi_f * epsf[:, None], h, tr.ell)
+    D = correction_D(tr)
+    tt = tr.theta_true - tr.theta_hat
+    defect = tr.H1 + np.einsum("nij,nj->ni", tr.P1, tt)  # = Delta + D by the corrected lemma
+
+    def worst(x: np.ndarray) -> float:
+        return float(np.max(np.linalg.norm(x, axis=1)))
+
+    return {"residual": worst(defect - Delta - D), "without_D": worst(defect - Delta),
+            "without_Delta": worst(defect - D), "Delta": worst(Delta), "D": worst(D),
+            "yardstick": quadrature_yardstick(tr), "H1": worst(tr.H1)}
 
 
 def eq23_residuals(tr: Trajectory) -> dict[str, float]:
@@ -181,25 +223,37 @@ def _verdict(coarse: float, fine: float, yard_c: float, yard_f: float) -> bool:
 
 
 def check_lemma1_numeric(trajectories: tuple[Trajectory, Trajectory] | None = None) -> list[Row]:
-    """Lemma 1 along sim-a at 1 ms and 0.1 ms."""
-    claim = "sim-a: H1 = -P1 Theta~ + Delta, Delta from its own integral (numerical eps)"
+    """Lemma 1, corrected, along a run with x2(0) != 0 at 1 ms and 0.1 ms: the residual must
+    shrink like discretisation error and stay well below both ||Delta|| and ||D||."""
+    claim = ("sim-a from qdot(0) != 0: H1 = -P1 Theta~ + Delta (+ D, the x2(0) term of row "
+             "'Lemma 1 (18)'), Delta from its own integral")
     if trajectories is None:
         if not servolab_available():
             return [Row("Lemma 1 (numeric)", claim, UNVERIFIABLE, _MISSING)]
-        trajectories = tuple(load_trajectory(h) for h in PERIODS)  # type: ignore[assignment]
-    coarse, fine = (lemma1_residuals(tr) for tr in trajectories)
-    ok = _verdict(coarse["residual"], fine["residual"], coarse["yardstick"], fine["yardstick"])
-    note = (f"max||H1 - (-P1 Theta~ + Delta)|| = {coarse['residual']:.3g} (1 ms), "
-            f"{fine['residual']:.3g} (0.1 ms); trapezoid yardstick on Q1 {coarse['yardstick']:.3g},"
-            f" {fine['yardstick']:.3g}; scale max||H1|| = {fine['H1']:.3g}, max||P1 Theta~|| = "
-            f"{fine['P1tt']:.3g}. The residual is discretisation error (it shrinks "
-            f"{coarse['residual'] / max(fine['residual'], 1e-300):.0f}x for a 10x finer grid) and "
-            f"is the error of the reconstructed Delta itself: in sim-a the true Delta is tiny, "
-            f"max||Delta|| = {fine['Delta17']:.2g} via eps_f = (x2 - x2f)/k - Theta'Psi_f of (17) "
-            f"(residual then {fine['residual17']:.2g}), while differentiating q' gives an eps with "
-            f"O(h^2) errors in the fast start-up transient; so Lemma 1 is confirmed to ~"
-            f"{fine['residual'] / fine['H1']:.1g} of ||H1|| but Delta is not resolved by this "
-            "route")
+        trajectories = lemma1_trajectories()
+    if any(tr.eps is None for tr in trajectories):
+        return [Row("Lemma 1 (numeric)", claim, UNVERIFIABLE,
+                    "the run's NN error eps has no closed form (not section V's plant)")]
+    coarse, fine = (lemma1_exact_residuals(tr) for tr in trajectories)
+    res = fine["residual"]
+    shrinks = coarse["residual"] >= MIN_GAIN * res
+    resolved = res <= 0.1 * min(fine["Delta"], fine["D"]) if trajectories[1].qdot0 else (
+        res <= 0.1 * fine["Delta"])
+    others = min(fine["without_D"], fine["without_Delta"])
+    ok = shrinks and resolved and res <= FACTOR * fine["yardstick"] and others >= 10 * res
+    tr = trajectories[1]
+    note = (f"sim-a with qdot(0) = {tr.qdot0:g} rad/s and beta3 = {LEMMA1_BETA3:g} (plant and "
+            f"regressor), {LEMMA1_T_FINAL:g} s; eps = (Tc/J)(tanh(beta3 x2) - sgn(x2)) in closed "
+            "form (row '(7)-(8), NN compact set (V)'), eps_f by the exact filter, Delta and "
+            f"D = -(x2(0)/k) int_0^t e^(-l(t-r)) e^(-r/k) Psi_f dr by the trapezoid rule. "
+            f"max||H1 + P1 Theta~ - Delta - D|| = {coarse['residual']:.3g} (1 ms), {res:.3g} "
+            f"(0.1 ms; shrinks {coarse['residual'] / max(res, 1e-300):.0f}x, trapezoid yardstick"
+            f" on Q1 {fine['yardstick']:.3g}), against max||Delta|| = {fine['Delta']:.3g} and "
+            f"max||D|| = {fine['D']:.3g}: without D the residual is {fine['without_D']:.3g}, "
+            f"without Delta {fine['without_Delta']:.3g}, so both terms are resolved "
+            f"(residual/||Delta|| = {res / max(fine['Delta'], 1e-300):.2g}); scale max||H1|| = "
+            f"{fine['H1']:.3g}. The uncorrected Lemma 1 (no D) fails numerically for x2(0) != 0 "
+            "as row 'Lemma 1 (18)' derives")
     return [Row("Lemma 1 (numeric)", claim, VERIFIED if ok else FALSIFIED, note)]
 
 
@@ -255,6 +309,7 @@ def mutate(tr: Trajectory, **changes: object) -> Trajectory:
 
 
 __all__ = ["Trajectory", "servolab_available", "load_trajectory", "first_order_filter",
-           "forgetting_integral", "numeric_delta", "lemma1_residuals", "eq23_residuals",
+           "forgetting_integral", "numeric_delta", "lemma1_exact_residuals",
+           "correction_D", "lemma1_trajectories", "section5_eps", "eq23_residuals",
            "check_lemma1_numeric", "check_eq23_numeric", "check_excitation_numeric", "checks",
            "mutate"]

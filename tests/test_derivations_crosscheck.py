@@ -16,9 +16,23 @@ def trajectories():
     return tuple(cc.load_trajectory(h) for h in cc.PERIODS)
 
 
-def test_lemma1_numeric_holds(trajectories):
-    row = cc.check_lemma1_numeric(trajectories)[0]
+@pytest.fixture(scope="module")
+def lemma1_runs():
+    return cc.lemma1_trajectories()
+
+
+def test_lemma1_numeric_holds(lemma1_runs):
+    row = cc.check_lemma1_numeric(lemma1_runs)[0]
     assert row.status == VERIFIED, row.note
+    fine = cc.lemma1_exact_residuals(lemma1_runs[1])
+    assert fine["residual"] < 0.1 * min(fine["Delta"], fine["D"])  # both terms resolved
+
+
+def test_lemma1_numeric_needs_the_x20_term_and_delta(lemma1_runs):
+    no_d = tuple(cc.mutate(tr, qdot0=0.0) for tr in lemma1_runs)  # the uncorrected lemma
+    assert cc.check_lemma1_numeric(no_d)[0].status == FALSIFIED
+    no_delta = tuple(cc.mutate(tr, eps=0.0 * tr.eps) for tr in lemma1_runs)
+    assert cc.check_lemma1_numeric(no_delta)[0].status == FALSIFIED
 
 
 def test_eq23_numeric_holds(trajectories):
@@ -26,13 +40,13 @@ def test_eq23_numeric_holds(trajectories):
     assert row.status == VERIFIED, row.note
 
 
-def test_lemma1_numeric_detects_wrong_sign(trajectories):
-    bad = tuple(cc.mutate(tr, theta_true=2 * tr.theta_hat - tr.theta_true) for tr in trajectories)
+def test_lemma1_numeric_detects_wrong_sign(lemma1_runs):
+    bad = tuple(cc.mutate(tr, theta_true=2 * tr.theta_hat - tr.theta_true) for tr in lemma1_runs)
     assert cc.check_lemma1_numeric(bad)[0].status == FALSIFIED
 
 
-def test_lemma1_numeric_detects_wrong_forgetting_factor(trajectories):
-    bad = tuple(cc.mutate(tr, P1=tr.P1 * 1.05) for tr in trajectories)
+def test_lemma1_numeric_detects_wrong_forgetting_factor(lemma1_runs):
+    bad = tuple(cc.mutate(tr, P1=tr.P1 * 1.05) for tr in lemma1_runs)
     assert cc.check_lemma1_numeric(bad)[0].status == FALSIFIED
 
 
