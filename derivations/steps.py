@@ -149,7 +149,7 @@ def check_x20_carried(filt: fr.FilterDefs | None = None) -> list[Row]:
         f"D(0) = 0 (dsolve; p = 1). (23)-(24): V' - (23) line 2 = kappa Theta~'D (identity), "
         f"so Delta becomes Delta + D and eps_Nf becomes eps_Nf + sup||D||, with ||D|| <= "
         f"{sp.sstr(amp)} ||Psi_f||_inf (kernel int_0^t e^(-l(t-r)) e^(-r/k) dr <= "
-        f"int_0^t e^(-r/k) dr -> {sp.sstr(kern_sup)}; D -> 0 like e^(-min(l, 1/k) t)): the "
+        f"int_0^t e^(-r/k) dr -> {sp.sstr(kern_sup)}; for l != 1/k the kernel is (e^(-t/k) - e^(-l t))/(l - 1/k), so D -> 0): the "
         "ultimate set Omega is unchanged, the transient bound is not. (33)-(36): Delta* gains "
         "Delta*_D = -P1^-1 P1' P1^-1 D + P1^-1 D' with D' = -l D + "
         f"({sp.sstr(head)}) Psi_f e^(-t/k) (identity), i.e. |x2(0)|/k e^(-t/k) ||Psi_f|| "
