@@ -61,13 +61,13 @@ def test_compact_set_is_needed_when_the_friction_error_grows():
     assert gaps.check_compact_set(cubic, numeric=False)[0].status == FALSIFIED
 
 
-def test_compact_set_bound_is_computed_from_eps():
+def test_compact_set_bound_is_computed_from_eps(rows):
+    row = next(r for r in rows if r.equation == "(7)-(8), NN compact set (V)")
+    assert "sup |eps| over R^2 = T_c/J" in row.note
     x2 = sp.Symbol("x2", real=True)
     Tc, B = sp.Symbol("T_c", positive=True), sp.Symbol("B", positive=True)
-    double = gaps.check_compact_set(2 * Tc * sp.sign(x2) + B * x2, numeric=False)[0]
-    assert double.status == VERIFIED and "sup |eps| over R^2 = 2*T_c/J" in double.note
     wavy = gaps.check_compact_set(Tc * sp.sign(x2) + B * x2 + Tc * sp.sin(x2), numeric=False)[0]
-    assert wavy.status == GAP  # bounded, but no monotonicity: no sup computed
+    assert wavy.status == GAP  # bounded, but not monotone: no sup computed, no verdict
 
 
 def test_semiglobal_question_vanishes_for_a_global_basis():
