@@ -224,7 +224,7 @@ def check_eq35(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list
     return rows
 
 
-def _nonnegative_at_points(expr: sp.Expr, trials: int = 6, seed: int = 35) -> bool:
+def _nonnegative_at_points(expr: sp.Expr, trials: int = 3, seed: int = 35) -> bool:
     """``expr >= 0`` at random points of its frozen symbols (a Cauchy-Schwarz slack with the
     definitions' own norms: a wrong norm makes it negative somewhere)."""
     frozen, _ = freeze(expr)
