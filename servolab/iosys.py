@@ -253,6 +253,44 @@ class ServoLoop(ct.InterconnectedSystem):
             _unknown_keys(params, known_params(self))
         super()._update_params(params)
 
+    def _compute_static_io(self, t, x, u):
+        """The subsystems' inputs and outputs at (t, x, u), in one pass in :meth:`order`.
+
+        python-control settles them by repeating passes over every subsystem until the
+        inputs stop changing (up to ``len(syslist) + 1`` passes per call, for any
+        feedthrough); here each subsystem is evaluated once, after every subsystem its
+        outputs depend on: the same values (the tests compare them bit for bit), about
+        half the time of a right-hand side. Falls back to python-control's passes where
+        no such order exists (a loop of blocks that all read their inputs).
+        """
+        order = self.order()
+        if order is None:
+            return super()._compute_static_io(t, x, u)
+        n_out = self.connect_map.shape[1]
+        external = self.input_map @ u
+        ylist = np.zeros(n_out + external.shape[0])
+        for k in order:
+            so, si, oo, ns, ni, no = self._offsets[k]
+            uk = self.connect_map[si : si + ni] @ ylist[:n_out] + external[si : si + ni]
+            ylist[oo : oo + no] = self.syslist[k]._out(t, x[so : so + ns], uk).reshape(-1)
+        # every input, those of the subsystems that do not read them (evaluated early) too
+        ulist = self.connect_map @ ylist[:n_out] + external
+        ylist[n_out:] = ulist
+        return ulist, ylist
+
+    def order(self) -> list[int] | None:
+        """The subsystems (indices of ``syslist``) in an order in which each one's inputs
+        are known before it is evaluated; None if the feedthrough forms a loop.
+
+        A servolab block whose outputs are its states (the estimator) or depend on t and
+        x only (a plant without a ``noise`` input) does not pass its inputs through;
+        every other subsystem, a user's own included, is taken to.
+        """
+        if getattr(self, "_order_of", None) is not self.connect_map:
+            self._order, self._order_of = _evaluation_order(self), self.connect_map
+            self._offsets = _subsystem_offsets(self.syslist)
+        return self._order
+
     def linearize(self, x0, u0=None, *args, **kwargs):  # noqa: D102 - python-control's
         x0, u0 = _unpack_operating_point(x0, u0)
         x0 = np.atleast_1d(x0)
@@ -264,3 +302,39 @@ class ServoLoop(ct.InterconnectedSystem):
             start += s.nstates
         kwargs.setdefault("copy_names", True)  # the linear system keeps the signal names
         return super().linearize(x0, u0, *args, **kwargs)
+
+
+def _reads_inputs(block) -> bool:
+    """Whether the outputs of ``block`` may depend on its inputs (see ``ServoLoop.order``)."""
+    if isinstance(block, ServoBlock):
+        return block._outf is not None and block._fixed.get("_out_reads_u", True)
+    return block.ninputs > 0
+
+
+def _subsystem_offsets(syslist) -> list[tuple[int, ...]]:
+    """Per subsystem: offsets of its states, inputs and outputs, and their numbers."""
+    offsets, so, si, oo = [], 0, 0, 0
+    for s in syslist:
+        offsets.append((so, si, oo, s.nstates, s.ninputs, s.noutputs))
+        so, si, oo = so + s.nstates, si + s.ninputs, oo + s.noutputs
+    return offsets
+
+
+def _evaluation_order(loop) -> list[int] | None:
+    """A topological order of ``loop.syslist`` by the feedthrough of ``connect_map``."""
+    offsets = _subsystem_offsets(loop.syslist)
+    cmap = np.asarray(loop.connect_map)
+    needs = []
+    for k, s in enumerate(loop.syslist):
+        _, si, _, _, ni, _ = offsets[k]
+        rows = cmap[si : si + ni]
+        feeds = {j for j, (_, _, oo, _, _, no) in enumerate(offsets) if rows[:, oo : oo + no].any()}
+        needs.append(feeds if _reads_inputs(s) else set())
+    order, done = [], set()
+    while len(order) < len(needs):
+        ready = [k for k in range(len(needs)) if k not in done and needs[k] <= done]
+        if not ready:
+            return None
+        order += ready
+        done.update(ready)
+    return order

@@ -351,3 +351,44 @@ def test_case11_the_blocks_engine_reports_progress(monkeypatch, capsys):
     monkeypatch.setenv(sim.NOTICE_VARIABLE, "0")  # as the book build sets it
     sl.simulate(sc, engine="blocks")
     assert "blocks engine at" not in capsys.readouterr().err
+
+
+def _static_io_pairs(loop, sc, n=12, seed=3):
+    """(servolab's one-pass, python-control's iterated) static inputs and outputs of
+    ``loop`` at random states, inputs and times."""
+    rng = np.random.default_rng(seed)
+    x0 = blocks.initial_state(sc)
+    loop._update_params(None)
+    for _ in range(n):
+        x = x0 + 0.1 * rng.standard_normal(x0.shape)
+        u = rng.standard_normal(loop.ninputs)
+        t = float(rng.uniform(0.0, 15.0))
+        yield (
+            loop._compute_static_io(t, x, u),
+            ct.InterconnectedSystem._compute_static_io(loop, t, x, u),
+        )
+
+
+@pytest.mark.parametrize("replace", [False, True])
+def test_the_loop_settles_its_signals_in_one_ordered_pass_to_python_controls_values(replace):
+    """ServoLoop evaluates each block once, in an order where its inputs are known:
+    bit for bit what python-control's repeated passes settle to (with the reference
+    block replaced by a user's own ``ct.nlsys`` too, which is taken to read its inputs)."""
+    sc = sl.scenarios.get("sim-b")
+    wave = lambda t, x, u, params: np.array([0.3 * np.sin(t), 0.3 * np.cos(t), 0.0])  # noqa: E731
+    mine = ct.nlsys(None, wave, inputs=[], outputs=["q_ref", "qd_ref", "qdd_ref"], name="reference")
+    loop = blocks.closed_loop(sc, **({"reference": mine} if replace else {}))
+    names = [loop.syslist[k].name for k in loop.order()]
+    assert names.index("controller") > max(names.index(b) for b in ("plant", "estimator"))
+    assert names.index("filters") > names.index("controller")  # psi holds the applied u
+    for (u1, y1), (u2, y2) in _static_io_pairs(loop, sc):
+        assert np.array_equal(u1, u2) and np.array_equal(y1, y2)
+
+
+def test_a_loop_whose_feedthrough_closes_falls_back_to_python_controls_passes():
+    """With a noise input the plant's output reads its inputs: no order exists."""
+    sc = sl.scenarios.get("sim-a")
+    loop = blocks.closed_loop(sc, inputs=["noise"])
+    assert loop.order() is None
+    for (u1, y1), (u2, y2) in _static_io_pairs(loop, sc, n=3):
+        assert np.array_equal(u1, u2) and np.array_equal(y1, y2)
