@@ -220,17 +220,18 @@ def rate_of(t, x, prm):
     dx[IV] = (prm[K1] * u - prm[K2] * x2 - prm[TL] - friction) / prm[J]
     yf = (x2 - x2f) / prm[KF]
     dx[IXF] = yf
-    dx[PF0:P10] = (psi - psif) / prm[KF]
-    dP1 = np.empty((P, P))
+    # entry by entry: numba compiles a slice assignment of an array with a shape check
+    # whose error message alone took a third of this function's compile
     for i in range(P):
+        dx[PF0 + i] = (psi[i] - psif[i]) / prm[KF]
         for j in range(P):
-            dP1[i, j] = psif[i] * psif[j] - prm[ELL] * P1[i, j]
-    dx[P10:Q10] = dP1.ravel()
-    dx[Q10:TH0] = psif * yf - prm[ELL] * Q1
+            dx[P10 + P * i + j] = psif[i] * psif[j] - prm[ELL] * P1[i, j]
+        dx[Q10 + i] = psif[i] * yf - prm[ELL] * Q1[i]
     dth = law_rate(prm, psi, s, P1, Q1, th)
     if prm[CLAMPED] != 0.0:
         dth[P - 1] = 0.0
-    dx[TH0:N_STATE] = dth
+    for i in range(P):
+        dx[TH0 + i] = dth[i]
     return dx
 
 

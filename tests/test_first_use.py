@@ -76,8 +76,18 @@ def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     assert MESSAGE not in second and SAMPLED not in second, second
 
 
-def test_compile_notice_can_be_silenced(tmp_path):
-    """``SERVOLAB_COMPILE_NOTICE=0`` (set by the book build): compiles, says nothing."""
-    typed, err = _run(tmp_path, SERVOLAB_COMPILE_NOTICE="0")
-    assert MESSAGE not in err, err
-    assert typed.split("\n")[:2] == ["proposed False False True", "gradient False False True"]
+def test_compile_notice_can_be_silenced(monkeypatch, capsys):
+    """``SERVOLAB_COMPILE_NOTICE=0`` (set by the book build) silences the line that a
+    function not yet compiled (here, nor in the cache) would get; unset, it is printed.
+    (In-process: the line's text on a real first compile is the test above.)"""
+    from servolab import _jit
+
+    monkeypatch.delenv("NUMBA_DISABLE_JIT", raising=False)
+    fresh = _jit.specialised_function(lambda x: x, f"notice_probe_{os.getpid()}")
+    monkeypatch.setattr(_jit, "_announced", set())
+    monkeypatch.setenv(_jit.NOTICE_VARIABLE, "0")
+    assert not _jit.announce_first_use("fast", [fresh], "law probe")
+    assert capsys.readouterr().err == ""
+    monkeypatch.delenv(_jit.NOTICE_VARIABLE)
+    assert _jit.announce_first_use("fast", [fresh], "law probe")
+    assert MESSAGE in capsys.readouterr().err
