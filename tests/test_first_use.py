@@ -37,6 +37,13 @@ if os.environ.get("WITH_SAMPLED"):  # the sampled-data engine: one configuration
         types = " ".join(str(t) for t in cres.type_annotation.typemap.values())
         used, unused = ("adaptive_control", "proposed_law"), ("pid_control", "sigma_law")
         print("sampled", *(k in types for k in used + unused + ("finite_time_control",)))
+    from servolab.digital import DiscreteController  # the lab's controller: likewise
+    ctl = DiscreteController(sl.scenarios.get("exp-1", controller="pid"))
+    ctl.step(0.0, 0.0, 0.0)
+    cres = next(iter(ctl._step.overloads.values()))
+    if hasattr(cres.type_annotation, "typemap"):
+        types = " ".join(str(t) for t in cres.type_annotation.typemap.values())
+        print("digital", *(k in types for k in ("pid_control", "adaptive_control", "sigma_law")))
 print("ran")
 """
 
@@ -70,6 +77,8 @@ def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     # (the dispatching kernels inlined), no other controller or law is typed; announced
     # once, with its configuration
     assert typed.split("\n")[2] == "sampled True True False False False", typed
+    # the lab's discrete controller (exp-1 with its PID): only the PID's code is compiled
+    assert typed.split("\n")[3] == "digital True False False", typed
     (line,) = [s for s in first.splitlines() if SAMPLED in s]
     assert "law proposed, controller adaptive, basis reduced" in line and "once" in line
     second = _run(tmp_path, WITH_SAMPLED="1")[1]
