@@ -48,15 +48,22 @@ PARTS: dict[Callable[[], list[Row]], tuple[Callable[[], list[Row]], ...]] = {
     theorem2.checks: (theorem2.check_eq33, theorem2.check_eq35, theorem2.check_eq36,
                       theorem2.check_settling),
 }
-#: rough CPU seconds of each piece on a quiet machine (largest first is handed out first)
-COST: dict[str, float] = {"check_eq35": 8.0, "checks@gaps": 8.0, "check_eq24": 7.0,
-                          "check_eq23": 6.0, "checks@crosscheck": 5.0}
+#: rough CPU seconds of each piece on a quiet machine, measured (largest first is handed
+#: out first; a piece not named costs 1)
+COST: dict[str, float] = {
+    "check_eq35@theorem2": 9.0, "check_eq24@theorem1": 8.0, "checks_rest@gaps": 7.0,
+    "checks_symbolic_first@gaps": 7.0, "checks@lemma1": 4.5, "check_eq23@theorem1": 3.5,
+    "checks@error_dynamics": 3.3, "checks@laws": 2.9, "checks@steps": 2.8,
+    "checks@filtered_regression": 2.7, "check_eq33@theorem2": 2.5, "checks@lemma2": 2.3,
+    "checks@crosscheck": 2.2, "check_eq36@theorem2": 1.9, "check_omega@theorem1": 1.2,
+}
 _DEFAULT_SECTIONS = SECTIONS
 
 
 def _pieces(func: Callable[[], list[Row]], include_numeric: bool) -> list[Callable[[], list[Row]]]:
     if func is gaps.checks:  # symbolic verdicts always; servolab probes when numeric
-        return [functools.partial(gaps.checks, numeric=include_numeric)]
+        return [functools.partial(gaps.checks_symbolic_first, numeric=include_numeric),
+                functools.partial(gaps.checks_rest, numeric=include_numeric)]
     return list(PARTS.get(func, (func,)))
 
 
