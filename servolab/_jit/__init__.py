@@ -1,0 +1,127 @@
+"""The one place where kernels are compiled.
+
+Every kernel is a plain function of floats, 1-D/2-D float64 arrays and NamedTuples of
+them (named bundles, such as :class:`servolab.model.Model`), compiled with numba in
+``nopython`` mode and cached on disk (``cache=True``), so a second process loads the
+machine code instead of compiling again. Setting the environment variable
+``NUMBA_DISABLE_JIT=1`` runs the same functions as plain Python (useful for debugging).
+
+Its parts, by job: :mod:`~servolab._jit.cache` (the disk cache keyed by the sources,
+the first-use notice), :mod:`~servolab._jit.views` (borrowed views for the fast
+engine's loop), :mod:`~servolab._jit.inlining` (which kernel is inlined where) and
+:mod:`~servolab._jit.pruning` (the compiler that prunes dead branches before it
+inlines). Their public names are importable from here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TypeVar
+
+import numba
+
+from servolab._jit.cache import (
+    COMPILE_SECONDS,
+    NOTICE_VARIABLE,
+    _KeyedCache,
+    announce_first_use,
+    in_disk_cache,
+    source_hash,
+)
+from servolab._jit.inlining import (
+    CALLED_NOT_INLINED,
+    DISPATCHERS,
+    FLATTENED,
+    INLINE_DISPATCHERS_INTO,
+    INLINE_KERNELS_INTO,
+    _into_the_engine,
+)
+from servolab._jit.pruning import (
+    MISSING_HOOKS,
+    PRIVATE_HOOKS,
+    CompilerHooksMissing,
+    PruningCompiler,
+    missing_hooks,
+)
+from servolab._jit.views import borrow, fixed, square
+
+__all__ = [
+    "CALLED_NOT_INLINED",
+    "COMPILE_SECONDS",
+    "DISPATCHERS",
+    "FLATTENED",
+    "INLINE_DISPATCHERS_INTO",
+    "INLINE_KERNELS_INTO",
+    "MISSING_HOOKS",
+    "NOTICE_VARIABLE",
+    "PRIVATE_HOOKS",
+    "CompilerHooksMissing",
+    "PruningCompiler",
+    "announce_first_use",
+    "borrow",
+    "engine_function",
+    "fixed",
+    "in_disk_cache",
+    "inlined_engine_function",
+    "kernel",
+    "missing_hooks",
+    "source_hash",
+    "specialised_function",
+    "square",
+]
+
+F = TypeVar("F", bound=Callable)
+
+
+def _pipeline() -> dict:
+    """The compiler option of every kernel and engine function: :class:`PruningCompiler`
+    (:mod:`~servolab._jit.pruning`), or numba's own where numba lacks its hooks
+    (:data:`MISSING_HOOKS`)."""
+    return {} if PruningCompiler is None else {"pipeline_class": PruningCompiler}
+
+
+def kernel(fn: F) -> F:
+    """Compile ``fn`` as a servolab kernel (numba ``njit``, cached, no fastmath).
+
+    Inlined at numba-IR level into the fast engine (:data:`INLINE_KERNELS_INTO`), the
+    dispatching kernels into the sampled-data engine (:data:`DISPATCHERS`), every kernel
+    into a :data:`FLATTENED` one, and into nothing else. A call between compiled
+    functions reference-counts each array argument (about sixty per right-hand side);
+    inlining halves the fast engine's time. Everywhere else (the blocks, the
+    discrete-time controller, the emulator) a kernel stays a plain call, so their first
+    compile is not lengthened by it. Compiled by :class:`PruningCompiler` (which decides
+    on inlining without translating every callee) where numba has its hooks.
+    """
+    return numba.njit(cache=True, nogil=True, inline=_into_the_engine, **_pipeline())(fn)
+
+
+def engine_function(fn: F) -> F:
+    """Compile an engine-level function (numba ``njit``, cached, not inlined).
+
+    For helpers of the fast engine that are the same for every configuration.
+    """
+    return numba.njit(cache=True, nogil=True)(fn)
+
+
+def inlined_engine_function(fn: F) -> F:
+    """Compile an engine-level function that is inlined (numba IR) into its callers.
+
+    For the fast engine's closed-loop right-hand side and RK4 step, each with one call
+    site: a call of a compiled function reference-counts each array argument, and the
+    right-hand side takes about twenty of them four times a step. They are closures of
+    one configuration (:mod:`servolab.engine`), never compiled on their own.
+    """
+    return numba.njit(nogil=True, inline="always")(fn)
+
+
+def specialised_function(fn: F, name: str) -> F:
+    """Compile a closure made for one configuration (numba ``njit``), cached under ``name``.
+
+    ``name`` must describe the configuration completely: it names the cache files (one
+    index per configuration) and keys the cache entry (:class:`_KeyedCache`).
+    """
+    fn.__qualname__ = f"{fn.__qualname__.split('.<locals>')[0]}.{name}"
+    dispatcher = numba.njit(nogil=True, **_pipeline())(fn)
+    if _KeyedCache is not None:
+        dispatcher._cache = _KeyedCache(fn, name)
+    return dispatcher

@@ -1,0 +1,54 @@
+"""Which kernel is inlined into which compiled function (numba's ``inline`` cost model).
+
+A call between compiled functions reference-counts each array argument; inlining a
+kernel avoids that and lets numba drop the branches of the codes a configuration does
+not use, at the price of a longer compile of the function it is inlined into. The sets
+below say where that pays.
+"""
+
+from __future__ import annotations
+
+#: Modules whose compiled functions get the kernels inlined (see :func:`servolab._jit.kernel`).
+INLINE_KERNELS_INTO = frozenset({"servolab.engine"})
+
+
+#: Kernels called, not inlined, even in the fast engine: the laws beyond the paper
+#: and the product with a general (non-diagonal) gain, whose code (allocations) would
+#: lengthen the compile of every law that has them as a branch. Their array arguments
+#: are borrowed in the engine's loop, so a call costs little.
+CALLED_NOT_INLINED = frozenset({"drem_law", "composite_law", "_general_gain"})
+
+#: Modules whose compiled functions get only the kernels that branch on a code of the
+#: configuration inlined (:data:`DISPATCHERS`): the sampled-data engine, compiled per
+#: configuration (:func:`servolab.sampled.compiled`). Inlined, the branches of the other
+#: codes are pruned; every other kernel stays a call, compiled once and shared by all
+#: configurations (and with the discrete controller), which keeps each configuration's
+#: own compile short.
+INLINE_DISPATCHERS_INTO = frozenset({"servolab.sampled"})
+#: The kernels that choose by a code of :class:`servolab.model.Config`.
+DISPATCHERS = frozenset(
+    {"configured_step", "control_output", "regressor", "estimator_rate", "adaptation_rate"}
+)
+
+
+#: Kernels compiled as one function, with every kernel they call inlined: the trees of
+#: small kernels the sampled-data engine calls (compiled once, shared by its
+#: configurations), where compiling each small kernel on its own cost more than the tree.
+FLATTENED = frozenset({"zoh_step", "differentiator_update", "filter_bank_rates"})
+
+
+def _inline_wanted(caller, name: str) -> bool:
+    """Whether the kernel ``name`` is inlined into the function ``caller`` (a numba
+    ``FunctionIdentity``)."""
+    module = caller.modname
+    if caller.func_name in FLATTENED:
+        return True
+    if module in INLINE_KERNELS_INTO:
+        return name not in CALLED_NOT_INLINED
+    return module in INLINE_DISPATCHERS_INTO and name in DISPATCHERS
+
+
+def _into_the_engine(expr, caller_ir, callee_ir) -> bool:
+    """numba inlining cost model: inline a kernel into the fast engine (and a dispatching
+    kernel into the sampled-data engine) only (:func:`_inline_wanted`)."""
+    return _inline_wanted(caller_ir.func_id, callee_ir.func_id.func_name)
