@@ -138,8 +138,9 @@ n, p = x.size, sc.n_params
 def probe(name, fn, *args):
     t = time.perf_counter(); fn(*args); times[name] = time.perf_counter() - t
 probe("engine._borrowed_model", fast._borrowed_model, m)
-probe(f"engine march, {md.config_text(loop.config)}", loop.march, 1, 1e-4, 1, 1e6, 0.005,
-      20, 1e-4, m, np.empty((2, n)), np.empty((2, 5)), np.empty((2, p)),
+probe(f"engine march, {md.config_text(loop.config)}", loop.march, 1,
+      md.FastSettings(h=1e-4, every=1, bound=1e6, band=0.005, n_sub=20, tol=1e-4), m,
+      fast.Stores(np.empty((2, n)), np.empty((2, 5)), np.empty((2, p))),
       fast.work_arrays(n, p), np.zeros((4, n)))
 for sig in loop.march.overloads:
     t = loop.march.get_metadata(sig)["timers"]

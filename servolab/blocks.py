@@ -47,6 +47,7 @@ from servolab.iosys import block_model as _model
 from servolab.iosys import block_scalars as _scalars
 from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk
+from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import plant as pk
 from servolab.kernels import reference as rk
@@ -83,6 +84,17 @@ BLOCK_FRICTION_WIDTH = 1e-3
 
 def _default(sc: Scenario | None) -> Scenario:
     return _get("sim-a") if sc is None else sc
+
+
+def _bundle(params, make):
+    """``make(model)`` (:func:`servolab.model.law_gains`, ``control_settings``) of the
+    block's packed scenario, remembered in ``params`` while that scenario stays."""
+    m = _model(params)
+    key = f"_bundle_{make.__name__}"
+    last = params.get(key)
+    if last is None or last[0] is not m:
+        last = params[key] = (m, make(m))
+    return last[1]
 
 
 # -- reference ------------------------------------------------------------------------
@@ -261,8 +273,9 @@ def _filters_update(t, x, u, params):
     dP1 = np.empty((p, p))
     dQ1 = np.empty(p)
     dpsif = np.empty(p)
-    dx[0] = lp.filter_bank_rates(float(u[1]), _psi(u, params), float(x2f), psif, P1,
-                                 Q1, e[md.E_K], e[md.E_L], dpsif, dP1, dQ1)  # fmt: skip
+    dx[0] = lp.filter_bank_rates(float(u[1]), _psi(u, params), float(x2f),
+                                 fk.Filters(psif, P1, Q1), e[md.E_K], e[md.E_L],
+                                 fk.Filters(dpsif, dP1, dQ1))  # fmt: skip
     dx[1 : 1 + p], dx[1 + p : 1 + p + p * p], dx[1 + p + p * p :] = dpsif, dP1.ravel(), dQ1
     return dx
 
@@ -292,14 +305,13 @@ def filters(sc: Scenario | None = None, name: str = "filters") -> ServoBlock:
 
 # -- estimator ------------------------------------------------------------------------
 def _estimator_update(t, x, u, params):
-    m = _model(params)
-    ints, e = _scalars(params)
+    ints = _scalars(params)[0]
     p = x.shape[0]
     psi, psif, P1, Q1, yf = _split_estimator_inputs(u, p)
     out = np.empty(p)
-    lp.estimator_rate(ints[md.I_LAW], m.gamma, psi, float(u[0]), e[md.E_KAPPA], x,
-                      m.target, P1, Q1, psif, yf, e[md.E_DELTA],
-                      ints[md.I_PROJECTION] != 0, e[md.E_THMIN], np.empty(p), out)  # fmt: skip
+    signals = lk.LawSignals(psi, float(u[0]), fk.Filters(psif, P1, Q1), yf, np.empty(p))
+    lp.estimator_rate(ints[md.I_LAW], ints[md.I_PROJECTION] != 0,
+                      _bundle(params, md.law_gains), signals, x, out)  # fmt: skip
     return out
 
 
@@ -332,15 +344,14 @@ def estimator(sc: Scenario | None = None, name: str = "estimator") -> ServoBlock
 
 # -- controller -----------------------------------------------------------------------
 def _controller_signals(x, u, params):
-    m = _model(params)
     ints = _scalars(params)[0]
     e_int = float(x[0]) if x.shape[0] else 0.0
     psi = np.empty(u.shape[0] - 5)
-    return lp.control_output(
-        ints[md.I_CTRL], float(u[0]), float(u[1]), float(u[2]), float(u[3]), float(u[4]),
-        np.ascontiguousarray(u[5:]), e_int, ints[md.I_BASIS], m.beta, m.centers,
-        m.widths, m.cpar, psi,
-    )  # fmt: skip
+    y = lp.Measured(float(u[0]), float(u[1]))
+    ref = rk.Reference(float(u[2]), float(u[3]), float(u[4]))
+    theta_hat, settings = np.ascontiguousarray(u[5:]), _bundle(params, md.control_settings)
+    return lp.control_output(ints[md.I_CTRL], ints[md.I_BASIS], y, ref, theta_hat, e_int,
+                             settings, psi)  # fmt: skip
 
 
 def _controller_output(t, x, u, params):

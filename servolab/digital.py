@@ -46,12 +46,14 @@ The controller's state is laid out by :func:`servolab.model.controller_layout`::
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from servolab import model as md
 from servolab._jit import kernel
 from servolab.kernels import differentiator as dk
+from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import reference as rk
@@ -84,8 +86,38 @@ def exp_euler_gain(a: float, T: float) -> float:
 
 
 # -- one sample of the controller -----------------------------------------------------
+class StepInput(NamedTuple):
+    """What the controller takes in at a sample, as one argument.
+
+    The sample time ``t`` [s], the measured position ``q`` [rad], the speed estimate
+    ``qdot`` [rad/s], the command ``u_applied`` [V] the plant sees over this sample (NaN:
+    the controller's own delay line) and the sampling period ``T`` [s].
+    """
+
+    t: float
+    q: float
+    qdot: float
+    u_applied: float
+    T: float
+
+
+class Work(NamedTuple):
+    """The work arrays of :func:`controller_step` (:func:`work_arrays`), as one argument.
+
+    ``psi`` (p,) the regressor, ``H1`` (p,) the leakage, ``rate`` the rates of the filter
+    bank (a :class:`~servolab.kernels.filters.Filters` of (p,), (p, p), (p,)), ``dth``
+    (p,) the rate of Theta_hat, and ``sig`` which receives ``STEP_SIGNALS``.
+    """
+
+    psi: np.ndarray
+    H1: np.ndarray
+    rate: fk.Filters
+    dth: np.ndarray
+    sig: np.ndarray
+
+
 @kernel
-def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
+def controller_step(t, q, qdot, u_applied, x, T, model, work):
     """One sample of the discrete controller: command u[k] and the state update, in place.
 
     Parameters
@@ -102,11 +134,9 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
         Sampling period [s].
     model : Model
         The scenario packed by :func:`servolab.model.pack`.
-    work : tuple
-        Work arrays (psi, H1, dpsif, dP1, dQ1, dth) of shapes (p,), (p,), (p,), (p, p),
-        (p,), (p,): see :func:`work_arrays`.
-    sig : ndarray
-        Receives ``STEP_SIGNALS`` of this sample.
+    work : Work
+        Work arrays (:func:`work_arrays`); ``work.sig`` receives ``STEP_SIGNALS`` of
+        this sample.
 
     Returns
     -------
@@ -116,74 +146,45 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig):
     ints = model.ints
     return configured_step(
         ints[md.I_CTRL], ints[md.I_LAW], ints[md.I_BASIS], ints[md.I_PROJECTION] != 0,
-        t, q, qdot, u_applied, x, T, model, work, sig,
+        StepInput(t, q, qdot, u_applied, T), x, model, work,
     )  # fmt: skip
 
 
 @kernel
-def configured_step(ctrl, law, basis, projected, t, q, qdot, u_applied, x, T, model, work, sig):
+def configured_step(ctrl, law, basis, projected, inp, x, model, work):
     """:func:`controller_step` for the controller, law, basis and projection given.
 
     ``ctrl``, ``law``, ``basis`` are the codes of ``model.ints``, ``projected`` whether
-    theta_hat is projected. The sampled-data engine, compiled per configuration
-    (:func:`servolab.sampled.compiled`), passes them as compile-time constants, so
-    that the other controllers' and laws' branches are dropped before they are compiled
-    (the codes are compared as bare names, ``PID`` not ``ck.PID``, for that).
+    theta_hat is projected; ``inp`` the sample's :class:`StepInput`. The sampled-data
+    engine, compiled per configuration (:func:`servolab.sampled.compiled`), passes the
+    codes as compile-time constants, so that the other controllers' and laws' branches
+    are dropped before they are compiled (the codes are compared as bare names, ``PID``
+    not ``ck.PID``, for that).
     """
-    cpar, epar = model.cpar, model.epar
-    beta, centers, widths = model.beta, model.centers, model.widths
-    psi, H1, dpsif, dP1, dQ1, dth = work
+    t, q, qdot, u_applied, T = inp
+    epar = model.epar
+    settings = md.control_settings(model)
+    psi, H1, rate, dth, sig = work
     p = model.ints[md.I_P]
     i_x2f, i_pf, i_p1, i_q1, i_th, i_ei = md.offsets(0, p)
     n_delay = x.shape[0] - i_ei - 1
-    xd, xd_dot, xd_ddot = rk.sine_reference(
-        t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF]
-    )
+    ref = rk.sine_reference(t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF])
     theta_hat = x[i_th:i_ei]
     e1, e2, s, u = lp.control_output(
-        ctrl,
-        q,
-        qdot,
-        xd,
-        xd_dot,
-        xd_ddot,
-        theta_hat,
-        x[i_ei],
-        basis,
-        beta,
-        centers,
-        widths,
-        cpar,
-        psi,
+        ctrl, basis, lp.Measured(q, qdot), ref, theta_hat, x[i_ei], settings, psi
     )
     if math.isnan(u_applied):
         u_applied = x[i_ei + 1 + n_delay - 1] if n_delay > 0 else u
     # the regressor (12) at the input the plant sees over this sample
-    xk.regressor(q, qdot, u_applied, basis, beta, centers, widths, psi)
+    xk.regressor(q, qdot, u_applied, basis, model.beta, model.centers, model.widths, psi)
     k, l = epar[md.E_K], epar[md.E_L]  # noqa: E741 - the paper's symbols
-    P1 = x[i_p1:i_q1].reshape((p, p))
-    Q1 = x[i_q1:i_th]
-    psif = x[i_pf:i_p1]
-    dx2f = lp.filter_bank_rates(qdot, psi, x[i_x2f], psif, P1, Q1, k, l, dpsif, dP1, dQ1)
-    lp.estimator_rate(
-        law,
-        model.gamma,
-        psi,
-        s,
-        epar[md.E_KAPPA],
-        theta_hat,
-        model.target,
-        P1,
-        Q1,
-        psif,
-        dx2f,
-        epar[md.E_DELTA],
-        projected,
-        epar[md.E_THMIN],
-        H1,
-        dth,
-    )
+    f = fk.Filters(x[i_pf:i_p1], x[i_p1:i_q1].reshape((p, p)), x[i_q1:i_th])
+    dx2f = lp.filter_bank_rates(qdot, psi, x[i_x2f], f, k, l, rate)
+    signals = lk.LawSignals(psi, s, f, dx2f, H1)
+    lp.estimator_rate(law, projected, md.law_gains(model), signals, theta_hat, dth)
     # advance every state with its discretisation (module docstring)
+    psif, P1, Q1 = f
+    dpsif, dP1, dQ1 = rate
     g_f = exp_euler_gain(1.0 / k, T)
     g_l = exp_euler_gain(l, T)
     x[i_x2f] += g_f * dx2f
@@ -201,14 +202,15 @@ def configured_step(ctrl, law, basis, projected, t, q, qdot, u_applied, x, T, mo
         x[i_ei + 1 + j] = x[i_ei + j]
     if n_delay > 0:
         x[i_ei + 1] = u
-    sig[0], sig[1], sig[2], sig[3], sig[4], sig[5] = xd, e1, e2, s, u, u_applied
+    sig[0], sig[1], sig[2], sig[3], sig[4], sig[5] = ref.xd, e1, e2, s, u, u_applied
     return u
 
 
 @kernel
-def work_arrays(p: int):
+def work_arrays(p: int) -> Work:
     """Work arrays of :func:`controller_step` for ``p`` parameters (compiled code too)."""
-    return (np.empty(p), np.empty(p), np.empty(p), np.empty((p, p)), np.empty(p), np.empty(p))
+    rate = fk.Filters(np.empty(p), np.empty((p, p)), np.empty(p))
+    return Work(np.empty(p), np.empty(p), rate, np.empty(p), np.empty(len(STEP_SIGNALS)))
 
 
 # -- Python API -------------------------------------------------------------------
@@ -314,7 +316,7 @@ class DiscreteController:
         self._model = md.pack(scenario)
         self._layout = md.controller_layout(scenario)
         self._work = work_arrays(scenario.n_params)
-        self.signals = np.zeros(len(STEP_SIGNALS))
+        self.signals = self._work.sig  # the kernel writes a sample's signals here
         self.reset()
 
     def warm_up(self) -> None:
@@ -345,7 +347,6 @@ class DiscreteController:
                 self.period,
                 self._model,
                 self._work,
-                self.signals,
             )
         )
 

@@ -43,6 +43,7 @@ from servolab._jit import (
     square,
 )
 from servolab.kernels import controllers as ck
+from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import plant as pk
@@ -60,10 +61,10 @@ MAX_SUBSTEPS = 64
 class Loop(NamedTuple):
     """The compiled functions of one configuration (:func:`compiled`).
 
-    ``march(n_steps, h, every, bound, band, n_sub, tol, model, X, S, PSI, work, bufs)``
-    is the loop of :func:`integrate`; ``rk4_step(t, x, h, xnew, model, work)`` one RK4
-    step of the closed loop (returns its error estimate), compiled on first use only (for
-    tests and studies of the integrator).
+    ``march(n_steps, settings, model, stores, work, bufs)`` is the loop of
+    :func:`integrate`; ``rk4_step(t, x, h, xnew, model, work)`` one RK4 step of the
+    closed loop (returns its error estimate), compiled on first use only (for tests and
+    studies of the integrator).
     """
 
     config: md.Config
@@ -71,53 +72,79 @@ class Loop(NamedTuple):
     rk4_step: object
 
 
-def _build(config: md.Config) -> Loop:
-    """Make the engine's functions for ``config`` (the closures :func:`compiled` compiles)."""
+class Work(NamedTuple):
+    """The work arrays of the compiled loop (:func:`work_arrays`), as one argument.
+
+    ``psi`` (p,) the regressor, ``H1`` (p,) the leakage, ``k`` (4, n) and ``xs`` (n,)
+    the RK4 stages (:mod:`servolab.kernels.rk4`), ``sig`` (5 + p) a sample's signals
+    (``SIGNALS``) and regressor.
+    """
+
+    psi: np.ndarray
+    H1: np.ndarray
+    k: np.ndarray
+    xs: np.ndarray
+    sig: np.ndarray
+
+
+class Stores(NamedTuple):
+    """Where the loop stores its samples: states ``X`` (n_out, n), signals ``S``
+    (n_out, len(SIGNALS)) and regressors ``PSI`` (n_out, p)."""
+
+    X: np.ndarray
+    S: np.ndarray
+    PSI: np.ndarray
+
+
+def _right_hand_side(config: md.Config):
+    """The closed loop's right-hand side for ``config``, inlined into its callers."""
     law, ctrl, basis, friction, projection, n_plant, p = config
     o, i_pf, i_p1, i_q1, i_th, i_ei = md.offsets(n_plant, p)
-    n = i_ei + 1
     is_pid = ctrl == ck.PID
     projected = projection != 0
-    k_th = i_th + p - 1  # theta_hat[-1], the projected estimate
-    n_sig = len(SIGNALS) + p  # the signals and the regressor of a sample
 
     @inlined_engine_function
-    def closed_loop_rate(t, t_hold, x, dx, model, psi, H1, sig, keep):
+    def closed_loop_rate(t, t_hold, x, dx, model, work, keep):
         """Closed-loop derivative: controller, plant (1)-(3), filter bank (13)-(14), law.
 
         Held (piecewise-constant) inputs, the measurement noise and the parameter jump,
         are read at ``t_hold``: the start of the integration step, so that every stage of
-        a step sees the same held value (steps are aligned with the hold grid). ``psi``
-        gets the regressor at the applied input. With ``keep`` the signals (``SIGNALS``:
-        reference, measured position, e1, s, u) and the regressor are written to ``sig``.
+        a step sees the same held value (steps are aligned with the hold grid).
+        ``work.psi`` gets the regressor at the applied input. With ``keep`` the signals
+        (``SIGNALS``: reference, measured position, e1, s, u) and the regressor are
+        written to ``work.sig``.
         """
-        ints, cpar, epar, pp0, pp1, fp0, fp1, beta, centers, widths, gamma, target, noise = model
-        xd, xd_dot, xd_ddot = rk.sine_reference(
-            t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF]
-        )
-        q_meas = x[0] + pk.held_sample(t_hold, noise, epar[md.E_NOISE_DT])
+        epar, psi, sig = model.epar, work.psi, work.sig
+        ref = rk.sine_reference(t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF])
+        q_meas = x[0] + pk.held_sample(t_hold, model.noise, epar[md.E_NOISE_DT])
+        y = lp.Measured(q_meas, x[1])
+        theta_hat = x[i_th:i_ei]
         e1, e2, s, u = lp.control_output(
-            ctrl, q_meas, x[1], xd, xd_dot, xd_ddot, x[i_th:i_ei], x[i_ei], basis, beta,
-            centers, widths, cpar, psi,
-        )  # fmt: skip
+            ctrl, basis, y, ref, theta_hat, x[i_ei], md.control_settings(model), psi
+        )
         if keep:
-            sig[0], sig[1], sig[2], sig[3], sig[4] = xd, q_meas, e1, s, u
+            sig[0], sig[1], sig[2], sig[3], sig[4] = ref.xd, q_meas, e1, s, u
             sig[5:] = psi
         jumped = t_hold >= epar[md.E_TJUMP]
-        pk.plant_rate(x[:n_plant], u, pp1 if jumped else pp0, friction,
-                      fp1 if jumped else fp0, dx[:n_plant])  # fmt: skip
-        P1 = square(x[i_p1:i_q1], p)
-        Q1 = x[i_q1:i_th]
-        dx[o] = lp.filter_bank_rates(
-            x[1], psi, x[o], x[i_pf:i_p1], P1, Q1, epar[md.E_K], epar[md.E_L], dx[i_pf:i_p1],
-            square(dx[i_p1:i_q1], p), dx[i_q1:i_th],
-        )  # fmt: skip
-        lp.estimator_rate(
-            law, gamma, psi, s, epar[md.E_KAPPA], x[i_th:i_ei], target, P1, Q1,
-            x[i_pf:i_p1], dx[o], epar[md.E_DELTA], projected, epar[md.E_THMIN], H1,
-            dx[i_th:i_ei],
-        )  # fmt: skip
+        pk.plant_rate(x[:n_plant], u, model.pp1 if jumped else model.pp0, friction,
+                      model.fp1 if jumped else model.fp0, dx[:n_plant])  # fmt: skip
+        f = fk.Filters(x[i_pf:i_p1], square(x[i_p1:i_q1], p), x[i_q1:i_th])
+        rate = fk.Filters(dx[i_pf:i_p1], square(dx[i_p1:i_q1], p), dx[i_q1:i_th])
+        dx[o] = lp.filter_bank_rates(x[1], psi, x[o], f, epar[md.E_K], epar[md.E_L], rate)
+        signals = lk.LawSignals(psi, s, f, dx[o], work.H1)
+        lp.estimator_rate(law, projected, md.law_gains(model), signals, theta_hat, dx[i_th:i_ei])
         dx[i_ei] = -e1 if is_pid else 0.0
+
+    return closed_loop_rate
+
+
+def _step(config: md.Config, closed_loop_rate):
+    """The RK4 step of ``closed_loop_rate`` and its error estimate, for ``config``.
+
+    Returns ``(rk4_step, step_error)``, both inlined into their callers.
+    """
+    n_plant, p = config.n_plant, config.p
+    i_th = md.offsets(n_plant, p)[4]
 
     @inlined_engine_function
     def step_error(x, h, k):
@@ -138,18 +165,44 @@ def _build(config: md.Config) -> Loop:
         error estimate (:func:`~servolab.kernels.rk4.rk4_error`, the largest over the
         plant and Theta_hat).
         """
-        psi, H1, k, xs, sig = work
+        k, xs = work.k, work.xs
         for stage in range(4):
             xe = x if stage == 0 else xs
-            closed_loop_rate(rk4.rk4_time(t, h, stage), t, xe, k[stage], model, psi, H1, sig, False)
+            closed_loop_rate(rk4.rk4_time(t, h, stage), t, xe, k[stage], model, work, False)
             rk4.rk4_stage(stage, x, h, k, xs, xnew)
         return step_error(x, h, k)
 
-    def march(n_steps, h, every, bound, band, n_sub, tol, model_in, X_in, S_in, PSI_in,
-              work_in, bufs_in):  # fmt: skip
+    return rk4_step, step_error
+
+
+def _borrowing(config: md.Config):
+    """The borrowed views of the loop's work arrays, of this configuration's sizes."""
+    p = config.p
+    n = md.state_size(config.n_plant, p)
+    n_sig = len(SIGNALS) + p  # the signals and the regressor of a sample
+
+    @inlined_engine_function
+    def borrowed_work(work):
+        """``work`` (:class:`Work`) as borrowed views of constant lengths (``fixed``)."""
+        return Work(fixed(work.psi, p), fixed(work.H1, p), fixed(work.k, n),
+                    fixed(work.xs, n), fixed(work.sig, n_sig))  # fmt: skip
+
+    return borrowed_work
+
+
+def _march(config: md.Config, closed_loop_rate, step_error, borrowed_work):
+    """The loop of :func:`integrate` for ``config`` (a closure :func:`compiled` compiles)."""
+    n_plant, p, projected = config.n_plant, config.p, config.projection != 0
+    i_th, i_ei = md.offsets(n_plant, p)[4:]
+    n = i_ei + 1
+    k_th = i_th + p - 1  # theta_hat[-1], the projected estimate
+
+    def march(n_steps, settings, model_in, stores_in, work_in, bufs_in):
         """The loop of :func:`integrate`, on borrowed views of its arguments.
 
-        The caller owns every array (and holds it for the call): here they are borrowed
+        ``settings`` is a :class:`~servolab.model.FastSettings`, ``stores_in`` the
+        :class:`Stores` of the samples, ``work_in`` the :class:`Work`. The caller owns
+        every array (and holds it for the call): here they are borrowed
         (``servolab._jit.borrow``, ``fixed``), so that the millions of views and calls of
         the loop count no references. ``bufs_in`` is (4, n): the state (row 0, holding
         x0) and three work states. Returns ``(samples stored, status, time, index,
@@ -172,13 +225,13 @@ def _build(config: md.Config) -> Loop:
         The signals of a sample are those of the first stage of the step that starts
         there (the last sample's: of a step of length 0).
         """
+        h, every, bound, band, n_sub, tol = settings
         model = _borrowed_model(model_in)
-        X, S, PSI = fixed(X_in, n), borrow(S_in), fixed(PSI_in, p)
-        work = (fixed(work_in[0], p), fixed(work_in[1], p), fixed(work_in[2], n),
-                fixed(work_in[3], n), fixed(work_in[4], n_sig))  # fmt: skip
+        X, S, PSI = fixed(stores_in.X, n), borrow(stores_in.S), fixed(stores_in.PSI, p)
+        work = borrowed_work(work_in)
         bufs = fixed(bufs_in, n)
         x, xn, xm, xa = bufs[0], bufs[1], bufs[2], bufs[3]
-        psi, H1, k, xs, sig = work
+        k, xs, sig = work.k, work.xs, work.sig
         theta_min = model.epar[md.E_THMIN]
         n_redone = 0
         j = 0
@@ -200,7 +253,7 @@ def _build(config: md.Config) -> Loop:
                     for stage in range(4):
                         xe = xq if stage == 0 else xs
                         closed_loop_rate(
-                            rk4.rk4_time(tq, hq, stage), tq, xe, k[stage], model, psi, H1, sig,
+                            rk4.rk4_time(tq, hq, stage), tq, xe, k[stage], model, work,
                             first and stage == 0,
                         )  # fmt: skip
                         rk4.rk4_stage(stage, xq, hq, k, xs, xn)
@@ -264,10 +317,20 @@ def _build(config: md.Config) -> Loop:
                     return j, 2, t + h, i, v, n_redone
         return j, 0, 0.0, -1, 0.0, n_redone
 
+    return march
+
+
+def _build(config: md.Config) -> Loop:
+    """Make the engine's functions for ``config``: the right-hand side, the step, the
+    march over the grid, and the entry points :func:`compiled` compiles."""
+    n = md.state_size(config.n_plant, config.p)
+    closed_loop_rate = _right_hand_side(config)
+    rk4_step, step_error = _step(config, closed_loop_rate)
+    borrowed_work = _borrowing(config)
+    march = _march(config, closed_loop_rate, step_error, borrowed_work)
+
     def step(t, x_in, h, xnew_in, model_in, work_in):
-        model = _borrowed_model(model_in)
-        work = (fixed(work_in[0], p), fixed(work_in[1], p), fixed(work_in[2], n),
-                fixed(work_in[3], n), fixed(work_in[4], n_sig))  # fmt: skip
+        model, work = _borrowed_model(model_in), borrowed_work(work_in)
         return rk4_step(t, fixed(x_in, n), h, fixed(xnew_in, n), model, work)
 
     name = md.config_name(config)
@@ -302,48 +365,60 @@ def compiled(config: md.Config) -> Loop:
         return _loops[config]
 
 
-def work_arrays(n: int, p: int) -> tuple[np.ndarray, ...]:
+def work_arrays(n: int, p: int) -> Work:
     """The buffers ``work`` of the compiled loop: (psi, H1, k (4, n), xs, sig (5 + p))."""
-    return np.empty(p), np.empty(p), np.empty((4, n)), np.empty(n), np.empty(5 + p)
+    return Work(np.empty(p), np.empty(p), np.empty((4, n)), np.empty(n), np.empty(5 + p))
 
 
-def integrate(x0, t_final, h, every, bound, band, n_sub, tol, model):
-    """RK4 of the closed loop on a fixed grid, storing every ``every``-th step.
+def integrate(x0: np.ndarray, t_final: float, settings: md.FastSettings, model: md.Model):
+    """RK4 of the closed loop on a fixed grid, storing every ``settings.every``-th step.
 
-    Each step of the grid is one RK4 step unless it is redone as sub-steps (the held
-    inputs stay on the grid):
+    Each step of the grid (``settings.h``) is one RK4 step unless it is redone as
+    sub-steps (the held inputs stay on the grid):
 
-    - ``n_sub`` sub-steps where it starts or ends with |q_dot| < ``band``, or q_dot
-      changes sign across it: there the plant's sgn(q_dot) friction jumps and
-      tanh(b3 q_dot) of the regressor is steep (see ``benchmarks/convergence.py``);
+    - ``settings.n_sub`` sub-steps where it starts or ends with |q_dot| <
+      ``settings.band``, or q_dot changes sign across it: there the plant's sgn(q_dot)
+      friction jumps and tanh(b3 q_dot) of the regressor is steep (see
+      ``benchmarks/convergence.py``);
     - ``ceil((err / tol)^(1/3))`` sub-steps (at most ``MAX_SUBSTEPS``) where its error
-      estimate ``err`` (``rk4_step``) is above ``tol``: where the loop is locally much
-      faster than the grid, as when an estimate of theta drifts onto its projection
-      bound and the control becomes large.
+      estimate ``err`` (``rk4_step``) is above ``settings.tol``: where the loop is
+      locally much faster than the grid, as when an estimate of theta drifts onto its
+      projection bound and the control becomes large.
 
     A step that crosses the projection bound is split there (see ``march``).
+
+    Parameters
+    ----------
+    x0 : ndarray
+        The closed-loop state at t = 0 (:func:`servolab.model.initial_state`).
+    t_final : float
+        Duration [s].
+    settings : FastSettings
+        The run's settings (:func:`servolab.model.fast_settings`).
+    model : Model
+        The packed scenario (:func:`servolab.model.pack`).
 
     Returns
     -------
     tuple
         ``(X, S, PSI, status, t_bad, i_bad, v_bad, n_redone)``: sampled states
         (n_out, n), signals (n_out, len(SIGNALS)), regressors (n_out, p); ``status``
-        0 (ok), 1 (non-finite), 2 (a state beyond ``bound``) with the time, state index
-        and value where it happened; the number of steps redone for their error.
+        0 (ok), 1 (non-finite), 2 (a state beyond ``settings.bound``) with the time, state
+        index and value where it happened; the number of steps redone for their error.
     """
     config = md.config_of(model)
     n, p = md.state_size(config.n_plant, config.p), config.p
     if x0.shape != (n,):
         raise ValueError(f"x0 has shape {x0.shape}; the state of this model has {n} entries")
-    n_steps = int(round(t_final / h))
-    n_out = n_steps // every + 1
+    n_steps = int(round(t_final / settings.h))
+    n_out = n_steps // settings.every + 1
     X = np.empty((n_out, n))
     S = np.empty((n_out, len(SIGNALS)))
     PSI = np.empty((n_out, p))
     bufs = np.empty((4, n))
     bufs[0] = x0
     j, status, t_end, i_bad, v_bad, n_redone = compiled(config).march(
-        n_steps, h, every, bound, band, n_sub, tol, model, X, S, PSI, work_arrays(n, p), bufs
+        n_steps, settings, model, Stores(X, S, PSI), work_arrays(n, p), bufs
     )
     if status:
         return X[:j], S[:j], PSI[:j], status, t_end, i_bad, v_bad, n_redone

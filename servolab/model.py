@@ -16,8 +16,11 @@ controllers). The digital controller's state is the same layout with ``n_plant =
 followed by its command delay line ``u[k-1] ... u[k-d]``.
 
 A scenario is packed into one :class:`Model` (a NamedTuple of arrays, which numba takes
-as one argument); the per-run options of the sampled-data loop into one
-:class:`SampledSettings`.
+as one argument); the per-run options of the fast engine into one :class:`FastSettings`,
+those of the sampled-data loop into one :class:`SampledSettings`. The kernels take what
+belongs together as one named bundle too (:class:`~servolab.kernels.filters.Filters`,
+:class:`~servolab.kernels.laws.LawGains`, ...); :func:`law_gains` and
+:func:`control_settings` make the bundles of a packed scenario.
 """
 
 from __future__ import annotations
@@ -111,6 +114,35 @@ def config_text(config: Config) -> str:
     return f"law {law}, controller {ctrl}, basis {basis}, p = {config.p}"
 
 
+class FastSettings(NamedTuple):
+    """The fast engine's own settings (:mod:`servolab.engine`), as one argument.
+
+    The RK4 step ``h`` [s], one stored sample every ``every`` steps, the divergence
+    ``bound``; a step is redone in ``n_sub`` sub-steps where |q_dot| < ``band`` [rad/s]
+    at its start or end (or q_dot changes sign), and in enough sub-steps where its error
+    estimate is above ``tol`` (:func:`servolab.engine.integrate`).
+    """
+
+    h: float
+    every: int
+    bound: float
+    band: float
+    n_sub: int
+    tol: float
+
+
+def fast_settings(sc: Scenario) -> FastSettings:
+    """The :class:`FastSettings` of a run of ``sc``."""
+    return FastSettings(
+        h=sc.rk4_step,
+        every=int(round(sc.sample_dt / sc.rk4_step)),
+        bound=sc.divergence_bound,
+        band=sc.refine_band,
+        n_sub=sc.refine_substeps,
+        tol=sc.rk4_tol,
+    )
+
+
 class SampledSettings(NamedTuple):
     """The sampled-data loop's own settings (:mod:`servolab.sampled`), as one argument.
 
@@ -129,6 +161,21 @@ class SampledSettings(NamedTuple):
     lam: np.ndarray
     implicit: bool
     bound: float
+
+
+# -- the bundles the kernels take, from a packed scenario ------------------------------
+@kernel
+def law_gains(model: Model) -> lk.LawGains:
+    """The estimator's settings of ``model`` (Gamma, kappa, the leakage target, delta,
+    theta_min)."""
+    e = model.epar
+    return lk.LawGains(model.gamma, e[E_KAPPA], model.target, e[E_DELTA], e[E_THMIN])
+
+
+@kernel
+def control_settings(model: Model) -> lp.ControlSettings:
+    """The control output's constants of ``model`` (the gains, the regressor's shape)."""
+    return lp.ControlSettings(model.cpar, model.beta, model.centers, model.widths)
 
 
 # -- sizes and layouts ----------------------------------------------------------------

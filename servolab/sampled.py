@@ -24,6 +24,7 @@ from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import loop as lp
 from servolab.kernels import plant as pk
+from servolab.kernels import rk4
 from servolab.params import Scenario
 from servolab.result import Result
 
@@ -111,10 +112,8 @@ def _build(config: md.Config) -> SampledLoop:
         xp = xp0.copy()
         xc = xc0.copy()
         work = digital.work_arrays(p)
-        psi = work[0]
-        sig = np.empty(6)
-        k = np.empty((4, n_plant))
-        xs = np.empty(n_plant)
+        psi, sig = work.psi, work.sig
+        stages = rk4.Stages(np.empty((4, n_plant)), np.empty(n_plant))
         z = np.empty(dk.N_STATES)
         rate = np.empty(dk.N_STATES)
         pipe = np.zeros(delay + 1)  # pipe[j] = u[k - j]
@@ -130,9 +129,8 @@ def _build(config: md.Config) -> SampledLoop:
             qdot = speed_estimate(settings, q_meas, q_prev, xp[1], z, rate)
             _store(XP, step, xp)  # (not XP[step] = xp: see _store)
             _store(XC, step, xc)
-            u = digital.configured_step(
-                ctrl, law, basis, projected, t, q_meas, qdot, math.nan, xc, T, model, work, sig
-            )
+            inp = digital.StepInput(t, q_meas, qdot, math.nan, T)
+            u = digital.configured_step(ctrl, law, basis, projected, inp, xc, model, work)
             for j in range(delay, 0, -1):
                 pipe[j] = pipe[j - 1]
             pipe[0] = u
@@ -142,7 +140,7 @@ def _build(config: md.Config) -> SampledLoop:
             _store(PSI, step, psi)
             jumped = t >= epar[md.E_TJUMP]
             pk.zoh_step(xp, u_plant, T, settings.n_sub, model.pp1 if jumped else model.pp0,
-                        friction, model.fp1 if jumped else model.fp0, k, xs)  # fmt: skip
+                        friction, model.fp1 if jumped else model.fp0, stages)  # fmt: skip
             q_prev = q_meas
             status = _finite_within(xp, settings.bound)
             if status == 0 and _finite_within(xc, math.inf) != 0:

@@ -24,6 +24,7 @@ from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import loop as lp
 from servolab.kernels import plant as pk
+from servolab.kernels import rk4
 from servolab.params import Scenario
 
 #: The scenario fields the sampled controller and plant take as ``params``.
@@ -34,12 +35,11 @@ PLANT_PARAMS = PARAMS["plant"] + ("encoder_resolution",)
 def _ctrl_eval(t, x, u, params):
     m = block_model(params)
     xn = np.array(x, dtype=float)
-    sig = np.empty(len(digital.STEP_SIGNALS))
     work = digital.work_arrays(int(m.ints[md.I_P]))
     cmd = digital.controller_step(
-        float(t), float(u[0]), float(u[1]), math.nan, xn, params["_T"], m, work, sig
+        float(t), float(u[0]), float(u[1]), math.nan, xn, params["_T"], m, work
     )
-    return cmd, xn, sig
+    return cmd, xn, work.sig
 
 
 def _ctrl_update(t, x, u, params):
@@ -130,8 +130,8 @@ def _plant_update(t, x, u, params):
     _check_bounded(t, "u", float(u[0]), params)
     u_plant = ck.saturate(float(pipe[d]), m.cpar[lp.C_ULIM])
     pk.zoh_step(xp, u_plant, params["_T"], params["_n_sub"], m.pp1 if jumped else m.pp0,
-                int(m.ints[md.I_FRICTION]), m.fp1 if jumped else m.fp0, np.empty((4, n)),
-                np.empty(n))  # fmt: skip
+                int(m.ints[md.I_FRICTION]), m.fp1 if jumped else m.fp0,
+                rk4.Stages(np.empty((4, n)), np.empty(n)))  # fmt: skip
     for name, v in zip(md.PLANT_STATES, xp, strict=False):
         _check_bounded(t, name, float(v), params)
     return np.concatenate([xp, pipe[:d]])

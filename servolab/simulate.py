@@ -88,17 +88,8 @@ def _simulate_fast(sc: Scenario) -> Result:
     model = md.pack(sc)
     loop = fast.compiled(md.config_of(model))
     announce_first_use("fast", [loop.march], md.config_text(loop.config))
-    every = int(round(sc.sample_dt / sc.rk4_step))
     X, S, PSI, status, t_bad, i_bad, v_bad, n_redone = fast.integrate(
-        md.initial_state(sc),
-        sc.t_final,
-        sc.rk4_step,
-        every,
-        sc.divergence_bound,
-        sc.refine_band,
-        sc.refine_substeps,
-        sc.rk4_tol,
-        model,
+        md.initial_state(sc), sc.t_final, md.fast_settings(sc), model
     )
     if status:
         _raise_diverged(sc, t_bad, i_bad, v_bad, divergence_reason(status, sc.divergence_bound))

@@ -59,7 +59,7 @@ def test_pq_step_is_exact_for_held_regressor():
     dP1, dQ1 = np.empty((p, p)), np.empty(p)
     n = 37
     for _ in range(n):
-        fk.pq_rates(P1, Q1, psif, x2, x2f, k, l, dP1, dQ1)
+        fk.pq_rates(fk.Filters(psif, P1, Q1), x2, x2f, k, l, fk.Filters(psif, dP1, dQ1))
         g = digital.exp_euler_gain(l, T)
         P1 += g * dP1
         Q1 += g * dQ1
@@ -76,7 +76,8 @@ def test_pq_step_keeps_p1_symmetric_psd(rows):
     P1, Q1 = np.zeros((p, p)), np.zeros(p)
     dP1, dQ1 = np.empty((p, p)), np.empty(p)
     for r in rows:
-        fk.pq_rates(P1, Q1, np.array(r), 0.0, 0.0, 0.1, l, dP1, dQ1)
+        psif = np.array(r)
+        fk.pq_rates(fk.Filters(psif, P1, Q1), 0.0, 0.0, 0.1, l, fk.Filters(psif, dP1, dQ1))
         P1 += digital.exp_euler_gain(l, T) * dP1
     np.testing.assert_allclose(P1, P1.T, atol=0)
     assert np.linalg.eigvalsh(P1)[0] >= -1e-9 * max(1.0, np.abs(P1).max())

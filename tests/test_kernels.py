@@ -59,9 +59,8 @@ def test_control_10_cancels_the_estimated_dynamics():
     theta = sc.true_theta()
     x1, x2, xd, xd_dot, xd_ddot = 0.05, 0.4, 0.02, 0.1, -1.0
     e1, e2, s = filters.control_error(x1, x2, xd, xd_dot, sc.Lambda)
-    u = controllers.adaptive_control(
-        s, e2, xd_ddot, _psi(sc, x1, x2, 0.0), theta, sc.k1, sc.Lambda, 0.0, 1e-3
-    )
+    gains = controllers.Gains(k1=sc.k1, lam=sc.Lambda, k2=0.0, width=0.0, floor=1e-3)
+    u = controllers.adaptive_control(s, e2, xd_ddot, _psi(sc, x1, x2, 0.0), theta, gains, 0.0)
     x2dot = theta @ _psi(sc, x1, x2, u)
     s_dot = sc.Lambda * e2 + x2dot - xd_ddot
     assert abs(s_dot + sc.k1 * s) < 1e-9

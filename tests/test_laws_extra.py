@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import servolab as sl
+from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
 from servolab.params import LAWS
 
@@ -71,7 +72,7 @@ def test_drem_law_splits_a_merged_sum_in_the_proportion_of_gamma():
     gamma = np.diag([25.0, 5.0, 5.0, 5.0, 10.0, 5.0])
     psi = A6[:, -1].copy()
     out = np.empty(6)
-    lk.drem_law(gamma, psi, psi, P, P @ theta6, np.zeros(6), 0.02, False, out)
+    lk.drem_law(gamma, psi, fk.Filters(psi, P, P @ theta6), np.zeros(6), 0.02, False, out)
     assert out[0] / out[4] == pytest.approx(25.0 / 10.0, rel=1e-12)
     # the identifiable sum moves towards theta_0 + theta_4 at rate gamma_0 + gamma_4
     S = np.empty(5)

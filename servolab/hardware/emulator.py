@@ -33,7 +33,7 @@ from servolab import model as md
 from servolab import scenarios
 from servolab.hardware import checks
 from servolab.hardware import protocol as pr
-from servolab.kernels import controllers
+from servolab.kernels import controllers, rk4
 from servolab.kernels import plant as pkern
 from servolab.params import Scenario
 
@@ -272,7 +272,7 @@ class EmulatedPlant:
         self._pp, self._fp, self._fcode = m.pp0, m.fp0, int(m.ints[md.I_FRICTION])
         self.substeps = int(substeps)
         n = md.n_plant(scenario)
-        self._work = (np.empty((4, n)), np.empty(n))
+        self._work = rk4.Stages(np.empty((4, n)), np.empty(n))
         self.x = np.zeros(n)
         self.step(0.0, 1e-3)  # compile (or load) the kernels now, not in the first tick
         self.reset()
@@ -290,7 +290,7 @@ class EmulatedPlant:
         """Integrate over ``period`` with ``volts`` held (the plant sees at most u_limit)."""
         u = controllers.saturate(float(volts), float(self.scenario.u_limit))
         pkern.zoh_step(
-            self.x, u, period, self.substeps, self._pp, self._fcode, self._fp, *self._work
+            self.x, u, period, self.substeps, self._pp, self._fcode, self._fp, self._work
         )
 
 

@@ -416,7 +416,7 @@ def run(
             first = rig.arm(watchdog_ms)  # the newest armed sample: nothing stale
             wall0 = time.perf_counter()  # the run's wall time: from the armed start
             base = rig.counters()  # the statistics are of the armed run
-            loop = _Loop(rig, ctl, first, duration, stats, out, progress, stop)
+            loop = _Loop(rig, ctl, first, duration, stats, out, progress=progress, stop=stop)
             loop.guard = Guard(limits, rig.period) if guard else None
             loop.run()
         stats.theta_hat_final = ctl.theta_hat.tolist()
@@ -445,6 +445,7 @@ class _Loop:
         duration: float,
         stats: LoopStats,
         out: RunLog | None,
+        *,
         progress: bool,
         stop: SignalStop | None,
     ):

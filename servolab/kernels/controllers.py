@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -12,6 +13,21 @@ ADAPTIVE = 0
 FINITE_TIME = 1
 PID = 2
 CODES = {"adaptive": ADAPTIVE, "finite-time": FINITE_TIME, "pid": PID}
+
+
+class Gains(NamedTuple):
+    """The gains of the controls (10) and (30), as one argument.
+
+    ``k1`` of (10)/(30), ``lam`` the Lambda of (5), ``k2`` and the switching ``width``
+    of (30) (Remark 5), and the ``floor`` that keeps the divisor theta_hat away from 0
+    (:func:`safe_divisor`).
+    """
+
+    k1: float
+    lam: float
+    k2: float
+    width: float
+    floor: float
 
 
 @kernel
@@ -46,42 +62,31 @@ def adaptive_control(
     xd_ddot: float,
     psi_w: np.ndarray,
     theta_hat: np.ndarray,
-    k1: float,
-    lam: float,
+    gains: Gains,
     robust: float,
-    floor: float,
 ) -> float:
     """Adaptive control, eq. (10): u = [-k1 s - W1^T phi1 + W2^T phi2 - Lambda e2 + xd''] / theta.
 
     ``psi_w`` is Psi (12) evaluated with u = 0, so that
     ``theta_hat[:-1] @ psi_w[:-1] = W1_hat^T phi1 - W2_hat^T phi2``; the last entry of
     ``theta_hat`` is theta_hat. ``robust`` is added inside the bracket (0 for (10);
-    -k2 sgn(s) for (30)).
+    -k2 sgn(s) for (30)). ``gains`` gives k1, Lambda and the floor of theta_hat.
     """
     p = theta_hat.shape[0]
     acc = 0.0
     for i in range(p - 1):
         acc += theta_hat[i] * psi_w[i]
-    return (-k1 * s - acc - lam * e2 + xd_ddot + robust) / safe_divisor(theta_hat[p - 1], floor)
+    divisor = safe_divisor(theta_hat[p - 1], gains.floor)
+    return (-gains.k1 * s - acc - gains.lam * e2 + xd_ddot + robust) / divisor
 
 
 @kernel
 def finite_time_control(
-    s: float,
-    e2: float,
-    xd_ddot: float,
-    psi_w: np.ndarray,
-    theta_hat: np.ndarray,
-    k1: float,
-    k2: float,
-    lam: float,
-    width: float,
-    floor: float,
+    s: float, e2: float, xd_ddot: float, psi_w: np.ndarray, theta_hat: np.ndarray, gains: Gains
 ) -> float:
     """Finite-time control, eq. (30): (10) with -k2 sgn(s) (or sat) inside the bracket."""
-    return adaptive_control(
-        s, e2, xd_ddot, psi_w, theta_hat, k1, lam, -k2 * switching(s, width), floor
-    )
+    robust = -gains.k2 * switching(s, gains.width)
+    return adaptive_control(s, e2, xd_ddot, psi_w, theta_hat, gains, robust)
 
 
 @kernel

@@ -2,9 +2,24 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from servolab._jit import kernel
+
+
+class Filters(NamedTuple):
+    """The filter bank's array states of (13)-(14), or their rates: as one argument.
+
+    ``psif`` is Psi_f (p,), ``P1`` the (p, p) matrix and ``Q1`` the (p,) vector of (14):
+    views of the loop state (:mod:`servolab.model` lays them out) or work arrays of the
+    same shapes. The filtered speed x2f is a scalar and is passed on its own.
+    """
+
+    psif: np.ndarray
+    P1: np.ndarray
+    Q1: np.ndarray
 
 
 @kernel
@@ -47,21 +62,19 @@ def filter_rates(
 
 @kernel
 def pq_rates(
-    P1: np.ndarray,
-    Q1: np.ndarray,
-    psif: np.ndarray,
+    f: Filters,
     x2: float,
     x2f: float,
     k: float,
     l: float,  # noqa: E741 - the paper's symbol
-    dP1: np.ndarray,
-    dQ1: np.ndarray,
+    rate: Filters,
 ) -> None:
-    """Intermediate matrix and vector of eq. (14).
+    """Intermediate matrix and vector of eq. (14), into ``rate.P1`` and ``rate.Q1``.
 
-    P1' = -l P1 + Psif Psif^T,   Q1' = -l Q1 + Psif (x2 - x2f) / k.
-    ``P1``/``dP1`` are (p, p) arrays, ``Q1``/``dQ1`` (p,) arrays.
+    P1' = -l P1 + Psif Psif^T,   Q1' = -l Q1 + Psif (x2 - x2f) / k,
+    with Psif, P1, Q1 those of ``f``; ``rate.psif`` is not touched (:func:`filter_rates`).
     """
+    psif, P1, Q1, dP1, dQ1 = f.psif, f.P1, f.Q1, rate.P1, rate.Q1
     p = psif.shape[0]
     y = (x2 - x2f) / k
     for i in range(p):

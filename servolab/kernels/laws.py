@@ -10,10 +10,12 @@ Gamma (positive definite), ``psi`` the regressor (12), ``s`` the control error (
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from servolab._jit import kernel
+from servolab.kernels.filters import Filters
 
 GRADIENT = 0
 SIGMA = 1
@@ -27,6 +29,38 @@ CODES = {
     "proposed": PROPOSED,
     "finite-time": FINITE_TIME,
 }
+
+
+class LawGains(NamedTuple):
+    """The estimator's settings, as one argument.
+
+    ``gamma`` the (p, p) learning gain Gamma; ``kappa`` the leakage gain of (21), (27),
+    (31); ``target`` the leakage target of (27) and the e-modification; ``delta`` the
+    regularisation of ||H1|| in (31); ``theta_min`` the bound of the projection
+    (:func:`project_lower`).
+    """
+
+    gamma: np.ndarray
+    kappa: float
+    target: np.ndarray
+    delta: float
+    theta_min: float
+
+
+class LawSignals(NamedTuple):
+    """The signals every law sees, as one argument.
+
+    ``psi`` the regressor (12), ``s`` the control error (5), ``filters`` the filter
+    bank's Psi_f (13), P1 and Q1 (14), ``yf`` = (x2 - x2f)/k = x2f' of (13), and ``H1``
+    the leakage (15) (a work array that :func:`servolab.kernels.loop.estimator_rate`
+    fills first).
+    """
+
+    psi: np.ndarray
+    s: float
+    filters: Filters
+    yf: float
+    H1: np.ndarray
 
 
 @kernel
@@ -184,27 +218,16 @@ def project_sample(theta_hat: np.ndarray, index: int, bound: float) -> None:
 
 @kernel
 def adaptation_rate(
-    law: int,
-    gamma: np.ndarray,
-    psi: np.ndarray,
-    s: float,
-    kappa: float,
-    theta_hat: np.ndarray,
-    target: np.ndarray,
-    P1: np.ndarray,
-    Q1: np.ndarray,
-    H1: np.ndarray,
-    psif: np.ndarray,
-    yf: float,
-    delta: float,
-    out: np.ndarray,
+    law: int, gains: LawGains, sig: LawSignals, theta_hat: np.ndarray, out: np.ndarray
 ) -> None:
     """Dispatch to the law with code ``law`` (see ``CODES``); writes into ``out``.
 
-    Every law sees the same signals: ``psi`` (12), ``s`` (5), the filtered regression
-    ``psif`` = Psi_f and ``yf`` = (x2 - x2f)/k = x2f' of (13), ``P1``, ``Q1`` (14) and
-    ``H1`` (15), so that a new law needs no change to any engine.
+    Every law sees the same signals (:class:`LawSignals`): ``psi`` (12), ``s`` (5), the
+    filtered regression Psi_f and ``yf`` = (x2 - x2f)/k = x2f' of (13), ``P1``, ``Q1``
+    (14) and ``H1`` (15), so that a new law needs no change to any engine.
     """
+    gamma, kappa, target, delta = gains.gamma, gains.kappa, gains.target, gains.delta
+    psi, s, f, yf, H1 = sig.psi, sig.s, sig.filters, sig.yf, sig.H1
     if law == GRADIENT:
         gradient_law(gamma, psi, s, out)
     elif law == SIGMA:
@@ -214,13 +237,13 @@ def adaptation_rate(
     elif law == PROPOSED:
         proposed_law(gamma, psi, s, kappa, H1, out)
     elif law == DREM:
-        drem_law(gamma, psi, psif, P1, Q1, theta_hat, DREM_DELTA, False, out)
+        drem_law(gamma, psi, f, theta_hat, DREM_DELTA, False, out)
     elif law == DREM_FT:
-        drem_law(gamma, psi, psif, P1, Q1, theta_hat, DREM_DELTA, True, out)
+        drem_law(gamma, psi, f, theta_hat, DREM_DELTA, True, out)
     elif law == COMPOSITE:
-        composite_law(gamma, psi, s, kappa, theta_hat, psif, yf, out)
+        composite_law(gamma, psi, s, kappa, theta_hat, f.psif, yf, out)
     else:
-        finite_time_law(gamma, psi, s, kappa, P1, H1, delta, out)
+        finite_time_law(gamma, psi, s, kappa, f.P1, H1, delta, out)
 
 
 # -- estimators beyond the paper, on the same filtered regression (13)-(14) -------------
@@ -413,15 +436,15 @@ def drem_power(S: float, e: float, delta: float) -> float:
 def drem_law(
     gamma: np.ndarray,
     psi: np.ndarray,
-    psif: np.ndarray,
-    P1: np.ndarray,
-    Q1: np.ndarray,
+    f: Filters,
     theta_hat: np.ndarray,
     delta: float,
     finite_time: bool,
     out: np.ndarray,
 ) -> None:
     """DREM on the identifiable part of Lemma 1's extended regression Q1 = P1 Theta.
+
+    ``f`` holds Psi_f, P1 and Q1 of the filter bank (13)-(14).
 
     1. :func:`collinear_groups` merges identical columns: group g carries
        phi_g = sum_{j in g} Theta_j, with its first column of Psi_f as regressor.
@@ -437,6 +460,7 @@ def drem_law(
     DREM is a pure estimator (no Psi s term): the control (10) uses its estimates by
     certainty equivalence.
     """
+    psif, P1, Q1 = f.psif, f.P1, f.Q1
     p = P1.shape[0]
     rep = np.empty(p, dtype=np.int64)
     n = collinear_groups(P1, psi, psif, COLLINEAR_TOL, ACTIVE_TOL, rep)

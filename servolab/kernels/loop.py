@@ -11,6 +11,8 @@ Controller settings ``cpar`` (indices ``C_*``)::
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from servolab._jit import kernel
@@ -19,58 +21,64 @@ from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
 from servolab.kernels import regressor as xk
 from servolab.kernels.controllers import ADAPTIVE, PID  # bare: see control_output
+from servolab.kernels.filters import Filters
+from servolab.kernels.laws import LawGains, LawSignals
+from servolab.kernels.reference import Reference
 
 C_LAMBDA, C_K1, C_K2, C_WIDTH, C_FLOOR, C_KP, C_KI, C_KD, C_ULIM = range(9)
 N_CPAR = 9
 
 
+class Measured(NamedTuple):
+    """What the controller measures: the position ``q`` [rad] and the speed ``qdot`` [rad/s]."""
+
+    q: float
+    qdot: float
+
+
+class ControlSettings(NamedTuple):
+    """The control output's constants, as one argument: the gains ``cpar`` (``C_*``)
+    and the regressor's ``beta``, RBF ``centers`` and ``widths``
+    (:func:`servolab.kernels.regressor.regressor`)."""
+
+    cpar: np.ndarray
+    beta: np.ndarray
+    centers: np.ndarray
+    widths: np.ndarray
+
+
 @kernel
 def control_output(
     ctrl: int,
-    q: float,
-    qdot: float,
-    xd: float,
-    xd_dot: float,
-    xd_ddot: float,
+    basis: int,
+    y: Measured,
+    ref: Reference,
     theta_hat: np.ndarray,
     e_int: float,
-    basis: int,
-    beta: np.ndarray,
-    centers: np.ndarray,
-    widths: np.ndarray,
-    cpar: np.ndarray,
+    settings: ControlSettings,
     psi: np.ndarray,
 ):
     """Control error (5), then (10), (30) or the PID, then the voltage limit.
 
-    ``q``, ``qdot`` are the measured signals. Fills ``psi`` with the regressor (12) at
-    the applied input and returns ``(e1, e2, s, u)``. The controller codes are compared
-    as bare names (``PID``, not ``ck.PID``): where ``ctrl`` is a compile-time constant
-    (the fast engine, :mod:`servolab.engine`) numba then drops the other controllers'
-    branches before it compiles them.
+    ``y`` holds the measured signals, ``ref`` the reference at this time; ``theta_hat``
+    and ``e_int`` are the controller's states. Fills ``psi`` with the regressor (12) of
+    ``basis`` at the applied input and returns ``(e1, e2, s, u)``. The controller codes
+    are compared as bare names (``PID``, not ``ck.PID``): where ``ctrl`` is a
+    compile-time constant (the fast engine, :mod:`servolab.engine`) numba then drops the
+    other controllers' branches before it compiles them.
     """
-    e1, e2, s = fk.control_error(q, qdot, xd, xd_dot, cpar[C_LAMBDA])
+    q, qdot = y.q, y.qdot
+    cpar, beta, centers, widths = settings.cpar, settings.beta, settings.centers, settings.widths
+    e1, e2, s = fk.control_error(q, qdot, ref.xd, ref.xd_dot, cpar[C_LAMBDA])
     if ctrl == PID:
         u = ck.pid_control(-e1, e_int, -e2, cpar[C_KP], cpar[C_KI], cpar[C_KD])
     else:
         xk.regressor(q, qdot, 0.0, basis, beta, centers, widths, psi)
+        gains = ck.Gains(cpar[C_K1], cpar[C_LAMBDA], cpar[C_K2], cpar[C_WIDTH], cpar[C_FLOOR])
         if ctrl == ADAPTIVE:
-            u = ck.adaptive_control(
-                s, e2, xd_ddot, psi, theta_hat, cpar[C_K1], cpar[C_LAMBDA], 0.0, cpar[C_FLOOR]
-            )
+            u = ck.adaptive_control(s, e2, ref.xd_ddot, psi, theta_hat, gains, 0.0)
         else:
-            u = ck.finite_time_control(
-                s,
-                e2,
-                xd_ddot,
-                psi,
-                theta_hat,
-                cpar[C_K1],
-                cpar[C_K2],
-                cpar[C_LAMBDA],
-                cpar[C_WIDTH],
-                cpar[C_FLOOR],
-            )
+            u = ck.finite_time_control(s, e2, ref.xd_ddot, psi, theta_hat, gains)
     u = ck.saturate(u, cpar[C_ULIM])
     if ctrl == PID:
         xk.regressor(q, qdot, u, basis, beta, centers, widths, psi)
@@ -84,44 +92,30 @@ def filter_bank_rates(
     qdot: float,
     psi: np.ndarray,
     x2f: float,
-    psif: np.ndarray,
-    P1: np.ndarray,
-    Q1: np.ndarray,
+    f: Filters,
     k: float,
     l: float,  # noqa: E741 - the paper's symbol
-    dpsif: np.ndarray,
-    dP1: np.ndarray,
-    dQ1: np.ndarray,
+    rate: Filters,
 ) -> float:
-    """Filters (13) and the matrices (14); writes the rates, returns x2f'."""
-    dx2f = fk.filter_rates(qdot, x2f, psi, psif, k, dpsif)
-    fk.pq_rates(P1, Q1, psif, qdot, x2f, k, l, dP1, dQ1)
+    """Filters (13) and the matrices (14) of the bank ``f``; writes ``rate``, returns x2f'."""
+    dx2f = fk.filter_rates(qdot, x2f, psi, f.psif, k, rate.psif)
+    fk.pq_rates(f, qdot, x2f, k, l, rate)
     return dx2f
 
 
 @kernel
 def estimator_rate(
     law: int,
-    gamma: np.ndarray,
-    psi: np.ndarray,
-    s: float,
-    kappa: float,
-    theta_hat: np.ndarray,
-    target: np.ndarray,
-    P1: np.ndarray,
-    Q1: np.ndarray,
-    psif: np.ndarray,
-    yf: float,
-    delta: float,
     projection: bool,
-    theta_min: float,
-    H1: np.ndarray,
+    gains: LawGains,
+    sig: LawSignals,
+    theta_hat: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """Leakage (15), the selected law, then the projection of theta_hat; into ``out``."""
-    fk.leakage(P1, Q1, theta_hat, H1)
-    lk.adaptation_rate(
-        law, gamma, psi, s, kappa, theta_hat, target, P1, Q1, H1, psif, yf, delta, out
-    )
+    """Leakage (15) into ``sig.H1``, the selected law, then the projection of theta_hat;
+    into ``out``."""
+    f = sig.filters
+    fk.leakage(f.P1, f.Q1, theta_hat, sig.H1)
+    lk.adaptation_rate(law, gains, sig, theta_hat, out)
     if projection:
-        lk.project_lower(theta_hat, out, theta_hat.shape[0] - 1, theta_min)
+        lk.project_lower(theta_hat, out, theta_hat.shape[0] - 1, gains.theta_min)

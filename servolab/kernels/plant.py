@@ -17,7 +17,7 @@ import numpy as np
 
 from servolab._jit import kernel
 from servolab.kernels.friction import friction_torque
-from servolab.kernels.rk4 import rk4_stage
+from servolab.kernels.rk4 import Stages, rk4_stage
 
 J, KE, KT, RA, LA, TL, TD, RIPPLE_AMPLITUDE, RIPPLE_PERIODS = range(9)
 N_PLANT_PARAMS = 9
@@ -119,12 +119,14 @@ def encoder_position(q: float, resolution: float) -> float:
 
 @kernel
 def zoh_step(x: np.ndarray, u: float, T: float, n_sub: int, pp: np.ndarray, fcode: int,
-             fp: np.ndarray, k: np.ndarray, xs: np.ndarray) -> None:  # fmt: skip
+             fp: np.ndarray, work: Stages) -> None:  # fmt: skip
     """Advance the plant over one sample of length ``T`` with ``u`` held (ZOH), in place.
 
-    ``n_sub`` classical RK4 steps (:mod:`servolab.kernels.rk4`) of :func:`plant_rate`;
-    ``k`` (4, n) and ``xs`` (n,) are work arrays of the plant's size.
+    ``n_sub`` classical RK4 steps (:mod:`servolab.kernels.rk4`) of :func:`plant_rate`
+    with the plant ``pp`` and friction ``fcode``/``fp``; ``work`` holds the RK4 work
+    arrays of the plant's size.
     """
+    k, xs = work.k, work.xs
     h = T / n_sub
     for _ in range(n_sub):
         for stage in range(4):

@@ -3,12 +3,21 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from servolab._jit import kernel
 
 
+class Reference(NamedTuple):
+    """The desired trajectory at one time: x_d and its first two derivatives."""
+
+    xd: float
+    xd_dot: float
+    xd_ddot: float
+
+
 @kernel
-def sine_reference(t: float, amplitude: float, omega: float, offset: float):
+def sine_reference(t: float, amplitude: float, omega: float, offset: float) -> Reference:
     """Sinusoidal reference x_d = offset + A sin(omega t) of sections V and VI.
 
     Section V uses x_d = 0.1 sin(2 pi t); section VI uses 0.4 sin(0.5 pi t),
@@ -17,12 +26,12 @@ def sine_reference(t: float, amplitude: float, omega: float, offset: float):
 
     Returns
     -------
-    tuple of float
+    Reference
         ``(x_d, dx_d/dt, d2x_d/dt2)``.
     """
     sn = math.sin(omega * t)
     cs = math.cos(omega * t)
-    return (
+    return Reference(
         offset + amplitude * sn,
         amplitude * omega * cs,
         -amplitude * omega * omega * sn,

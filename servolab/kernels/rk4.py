@@ -14,9 +14,19 @@ with it, the sampled-data engine and the emulator the plant between samples.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from servolab._jit import kernel
+
+
+class Stages(NamedTuple):
+    """The work arrays of a step, as one argument: ``k`` (4, n) the stage rates and
+    ``xs`` (n,) the next stage's point."""
+
+    k: np.ndarray
+    xs: np.ndarray
 
 
 @kernel
