@@ -41,6 +41,7 @@ import control as ct
 import numpy as np
 
 from servolab import model as md
+from servolab._jit import kernel
 from servolab.errors import ScenarioError
 from servolab.iosys import SGN_BAND, ServoBlock, ServoLoop, known_params, unknown_params_message
 from servolab.iosys import block_model as _model
@@ -88,13 +89,44 @@ def _default(sc: Scenario | None) -> Scenario:
 
 def _bundle(params, make):
     """``make(model)`` (:func:`servolab.model.law_gains`, ``control_settings``) of the
-    block's packed scenario, remembered in ``params`` while that scenario stays."""
+    block's packed scenario as a plain tuple (see :func:`_filter_bank_rates`),
+    remembered in ``params`` while that scenario stays."""
     m = _model(params)
     key = f"_bundle_{make.__name__}"
     last = params.get(key)
     if last is None or last[0] is not m:
-        last = params[key] = (m, make(m))
+        last = params[key] = (m, tuple(make(m)))
     return last[1]
+
+
+# -- the kernels the blocks call, with their bundles as plain tuples -------------------
+# numba types a NamedTuple argument from Python about ten times slower than a plain
+# tuple (a plain one is typed in C), and a block's function runs at every evaluation of
+# the right-hand side: the blocks hand the bundles over as plain tuples, in the order of
+# their fields, and these name them again in compiled code.
+@kernel
+def _filter_bank_rates(qdot, psi, x2f, f, k, l, rate):  # noqa: E741 - the paper's symbol
+    """:func:`servolab.kernels.loop.filter_bank_rates` with ``f`` and ``rate`` as plain
+    tuples of :class:`~servolab.kernels.filters.Filters`' fields."""
+    return lp.filter_bank_rates(qdot, psi, x2f, fk.Filters(*f), k, l, fk.Filters(*rate))
+
+
+@kernel
+def _estimator_rate(law, projection, gains, signals, theta_hat, out):
+    """:func:`servolab.kernels.loop.estimator_rate` with ``gains`` and ``signals`` as
+    plain tuples (``signals[2]`` too) of :class:`~servolab.kernels.laws.LawGains`' and
+    :class:`~servolab.kernels.laws.LawSignals`' fields."""
+    psi, s, f, yf, H1 = signals
+    sig = lk.LawSignals(psi, s, fk.Filters(*f), yf, H1)
+    lp.estimator_rate(law, projection, lk.LawGains(*gains), sig, theta_hat, out)
+
+
+@kernel
+def _control_output(ctrl, basis, y, ref, theta_hat, e_int, settings, psi):
+    """:func:`servolab.kernels.loop.control_output` with ``y``, ``ref`` and ``settings``
+    as plain tuples of their bundles' fields."""
+    return lp.control_output(ctrl, basis, lp.Measured(*y), rk.Reference(*ref), theta_hat,
+                             e_int, lp.ControlSettings(*settings), psi)  # fmt: skip
 
 
 # -- reference ------------------------------------------------------------------------
@@ -273,9 +305,8 @@ def _filters_update(t, x, u, params):
     dP1 = np.empty((p, p))
     dQ1 = np.empty(p)
     dpsif = np.empty(p)
-    dx[0] = lp.filter_bank_rates(float(u[1]), _psi(u, params), float(x2f),
-                                 fk.Filters(psif, P1, Q1), e[md.E_K], e[md.E_L],
-                                 fk.Filters(dpsif, dP1, dQ1))  # fmt: skip
+    dx[0] = _filter_bank_rates(float(u[1]), _psi(u, params), float(x2f), (psif, P1, Q1),
+                               e[md.E_K], e[md.E_L], (dpsif, dP1, dQ1))  # fmt: skip
     dx[1 : 1 + p], dx[1 + p : 1 + p + p * p], dx[1 + p + p * p :] = dpsif, dP1.ravel(), dQ1
     return dx
 
@@ -309,9 +340,9 @@ def _estimator_update(t, x, u, params):
     p = x.shape[0]
     psi, psif, P1, Q1, yf = _split_estimator_inputs(u, p)
     out = np.empty(p)
-    signals = lk.LawSignals(psi, float(u[0]), fk.Filters(psif, P1, Q1), yf, np.empty(p))
-    lp.estimator_rate(ints[md.I_LAW], ints[md.I_PROJECTION] != 0,
-                      _bundle(params, md.law_gains), signals, x, out)  # fmt: skip
+    signals = (psi, float(u[0]), (psif, P1, Q1), yf, np.empty(p))  # lk.LawSignals' fields
+    _estimator_rate(ints[md.I_LAW], ints[md.I_PROJECTION] != 0,
+                    _bundle(params, md.law_gains), signals, x, out)  # fmt: skip
     return out
 
 
@@ -347,11 +378,10 @@ def _controller_signals(x, u, params):
     ints = _scalars(params)[0]
     e_int = float(x[0]) if x.shape[0] else 0.0
     psi = np.empty(u.shape[0] - 5)
-    y = lp.Measured(float(u[0]), float(u[1]))
-    ref = rk.Reference(float(u[2]), float(u[3]), float(u[4]))
+    y, ref = (float(u[0]), float(u[1])), (float(u[2]), float(u[3]), float(u[4]))
     theta_hat, settings = np.ascontiguousarray(u[5:]), _bundle(params, md.control_settings)
-    return lp.control_output(ints[md.I_CTRL], ints[md.I_BASIS], y, ref, theta_hat, e_int,
-                             settings, psi)  # fmt: skip
+    return _control_output(ints[md.I_CTRL], ints[md.I_BASIS], y, ref, theta_hat, e_int,
+                           settings, psi)  # fmt: skip
 
 
 def _controller_output(t, x, u, params):

@@ -101,21 +101,6 @@ class StepInput(NamedTuple):
     T: float
 
 
-class Work(NamedTuple):
-    """The work arrays of :func:`controller_step` (:func:`work_arrays`), as one argument.
-
-    ``psi`` (p,) the regressor, ``H1`` (p,) the leakage, ``rate`` the rates of the filter
-    bank (a :class:`~servolab.kernels.filters.Filters` of (p,), (p, p), (p,)), ``dth``
-    (p,) the rate of Theta_hat, and ``sig`` which receives ``STEP_SIGNALS``.
-    """
-
-    psi: np.ndarray
-    H1: np.ndarray
-    rate: fk.Filters
-    dth: np.ndarray
-    sig: np.ndarray
-
-
 @kernel
 def controller_step(t, q, qdot, u_applied, x, T, model, work):
     """One sample of the discrete controller: command u[k] and the state update, in place.
@@ -134,9 +119,9 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work):
         Sampling period [s].
     model : Model
         The scenario packed by :func:`servolab.model.pack`.
-    work : Work
-        Work arrays (:func:`work_arrays`); ``work.sig`` receives ``STEP_SIGNALS`` of
-        this sample.
+    work : tuple
+        Work arrays (:func:`work_arrays`); its last, ``sig``, receives
+        ``STEP_SIGNALS`` of this sample.
 
     Returns
     -------
@@ -164,7 +149,8 @@ def configured_step(ctrl, law, basis, projected, inp, x, model, work):
     t, q, qdot, u_applied, T = inp
     epar = model.epar
     settings = md.control_settings(model)
-    psi, H1, rate, dth, sig = work
+    psi, H1, dpsif, dP1, dQ1, dth, sig = work
+    rate = fk.Filters(dpsif, dP1, dQ1)
     p = model.ints[md.I_P]
     i_x2f, i_pf, i_p1, i_q1, i_th, i_ei = md.offsets(0, p)
     n_delay = x.shape[0] - i_ei - 1
@@ -184,7 +170,6 @@ def configured_step(ctrl, law, basis, projected, inp, x, model, work):
     lp.estimator_rate(law, projected, md.law_gains(model), signals, theta_hat, dth)
     # advance every state with its discretisation (module docstring)
     psif, P1, Q1 = f
-    dpsif, dP1, dQ1 = rate
     g_f = exp_euler_gain(1.0 / k, T)
     g_l = exp_euler_gain(l, T)
     x[i_x2f] += g_f * dx2f
@@ -207,10 +192,17 @@ def configured_step(ctrl, law, basis, projected, inp, x, model, work):
 
 
 @kernel
-def work_arrays(p: int) -> Work:
-    """Work arrays of :func:`controller_step` for ``p`` parameters (compiled code too)."""
-    rate = fk.Filters(np.empty(p), np.empty((p, p)), np.empty(p))
-    return Work(np.empty(p), np.empty(p), rate, np.empty(p), np.empty(len(STEP_SIGNALS)))
+def work_arrays(p: int):
+    """Work arrays of :func:`controller_step` for ``p`` parameters (compiled code too).
+
+    ``(psi, H1, dpsif, dP1, dQ1, dth, sig)``: the regressor, the leakage, the rates of
+    the filter bank's Psi_f, P1 and Q1, of Theta_hat, and the sample's ``STEP_SIGNALS``,
+    of shapes (p,), (p,), (p,), (p, p), (p,), (p,), (6,). A plain tuple, not a named
+    one: numba types a plain tuple of arrays from Python at a fraction of the cost of a
+    NamedTuple, and :class:`DiscreteController` passes it at every sample.
+    """
+    return (np.empty(p), np.empty(p), np.empty(p), np.empty((p, p)), np.empty(p), np.empty(p),
+            np.empty(len(STEP_SIGNALS)))  # fmt: skip
 
 
 # -- Python API -------------------------------------------------------------------
@@ -316,7 +308,7 @@ class DiscreteController:
         self._model = md.pack(scenario)
         self._layout = md.controller_layout(scenario)
         self._work = work_arrays(scenario.n_params)
-        self.signals = self._work.sig  # the kernel writes a sample's signals here
+        self.signals = self._work[-1]  # the kernel writes a sample's signals here
         self.reset()
 
     def warm_up(self) -> None:

@@ -112,7 +112,7 @@ def _build(config: md.Config) -> SampledLoop:
         xp = xp0.copy()
         xc = xc0.copy()
         work = digital.work_arrays(p)
-        psi, sig = work.psi, work.sig
+        psi, sig = work[0], work[-1]
         stages = rk4.Stages(np.empty((4, n_plant)), np.empty(n_plant))
         z = np.empty(dk.N_STATES)
         rate = np.empty(dk.N_STATES)

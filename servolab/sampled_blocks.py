@@ -39,7 +39,7 @@ def _ctrl_eval(t, x, u, params):
     cmd = digital.controller_step(
         float(t), float(u[0]), float(u[1]), math.nan, xn, params["_T"], m, work
     )
-    return cmd, xn, work.sig
+    return cmd, xn, work[-1]
 
 
 def _ctrl_update(t, x, u, params):
