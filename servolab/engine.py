@@ -175,27 +175,13 @@ def _step(config: md.Config, closed_loop_rate):
     return rk4_step, step_error
 
 
-def _borrowing(config: md.Config):
-    """The borrowed views of the loop's work arrays, of this configuration's sizes."""
-    p = config.p
-    n = md.state_size(config.n_plant, p)
-    n_sig = len(SIGNALS) + p  # the signals and the regressor of a sample
-
-    @inlined_engine_function
-    def borrowed_work(work):
-        """``work`` (:class:`Work`) as borrowed views of constant lengths (``fixed``)."""
-        return Work(fixed(work.psi, p), fixed(work.H1, p), fixed(work.k, n),
-                    fixed(work.xs, n), fixed(work.sig, n_sig))  # fmt: skip
-
-    return borrowed_work
-
-
-def _march(config: md.Config, closed_loop_rate, step_error, borrowed_work):
+def _march(config: md.Config, closed_loop_rate, step_error):
     """The loop of :func:`integrate` for ``config`` (a closure :func:`compiled` compiles)."""
     n_plant, p, projected = config.n_plant, config.p, config.projection != 0
     i_th, i_ei = md.offsets(n_plant, p)[4:]
     n = i_ei + 1
     k_th = i_th + p - 1  # theta_hat[-1], the projected estimate
+    n_sig = len(SIGNALS) + p  # the signals and the regressor of a sample
 
     def march(n_steps, settings, model_in, stores_in, work_in, bufs_in):
         """The loop of :func:`integrate`, on borrowed views of its arguments.
@@ -228,7 +214,8 @@ def _march(config: md.Config, closed_loop_rate, step_error, borrowed_work):
         h, every, bound, band, n_sub, tol = settings
         model = _borrowed_model(model_in)
         X, S, PSI = fixed(stores_in.X, n), borrow(stores_in.S), fixed(stores_in.PSI, p)
-        work = borrowed_work(work_in)
+        work = Work(fixed(work_in.psi, p), fixed(work_in.H1, p), fixed(work_in.k, n),
+                    fixed(work_in.xs, n), fixed(work_in.sig, n_sig))  # fmt: skip
         bufs = fixed(bufs_in, n)
         x, xn, xm, xa = bufs[0], bufs[1], bufs[2], bufs[3]
         k, xs, sig = work.k, work.xs, work.sig
@@ -322,15 +309,19 @@ def _march(config: md.Config, closed_loop_rate, step_error, borrowed_work):
 
 def _build(config: md.Config) -> Loop:
     """Make the engine's functions for ``config``: the right-hand side, the step, the
-    march over the grid, and the entry points :func:`compiled` compiles."""
-    n = md.state_size(config.n_plant, config.p)
+    march over the grid, and the entry points :func:`compiled` compiles (their
+    arguments as borrowed views of constant lengths, ``fixed``)."""
+    p = config.p
+    n = md.state_size(config.n_plant, p)
+    n_sig = len(SIGNALS) + p
     closed_loop_rate = _right_hand_side(config)
     rk4_step, step_error = _step(config, closed_loop_rate)
-    borrowed_work = _borrowing(config)
-    march = _march(config, closed_loop_rate, step_error, borrowed_work)
+    march = _march(config, closed_loop_rate, step_error)
 
     def step(t, x_in, h, xnew_in, model_in, work_in):
-        model, work = _borrowed_model(model_in), borrowed_work(work_in)
+        model = _borrowed_model(model_in)
+        work = Work(fixed(work_in.psi, p), fixed(work_in.H1, p), fixed(work_in.k, n),
+                    fixed(work_in.xs, n), fixed(work_in.sig, n_sig))  # fmt: skip
         return rk4_step(t, fixed(x_in, n), h, fixed(xnew_in, n), model, work)
 
     name = md.config_name(config)
