@@ -29,6 +29,7 @@ from servolab._jit.cache import (
     source_hash,
 )
 from servolab._jit.inlining import (
+    BUNDLERS,
     CALLED_NOT_INLINED,
     DISPATCHERS,
     FLATTENED,
@@ -46,6 +47,7 @@ from servolab._jit.pruning import (
 from servolab._jit.views import borrow, fixed, square
 
 __all__ = [
+    "BUNDLERS",
     "CALLED_NOT_INLINED",
     "COMPILE_SECONDS",
     "DISPATCHERS",

@@ -37,11 +37,16 @@ DISPATCHERS = frozenset(
 FLATTENED = frozenset({"zoh_step", "differentiator_update", "filter_bank_rates"})
 
 
+#: Kernels inlined into every caller: those of :mod:`servolab.model` that only gather
+#: views of a packed scenario into a bundle (a call would count references to each).
+BUNDLERS = frozenset({"law_gains", "control_settings"})
+
+
 def _inline_wanted(caller, name: str) -> bool:
     """Whether the kernel ``name`` is inlined into the function ``caller`` (a numba
     ``FunctionIdentity``)."""
     module = caller.modname
-    if caller.func_name in FLATTENED:
+    if caller.func_name in FLATTENED or name in BUNDLERS:
         return True
     if module in INLINE_KERNELS_INTO:
         return name not in CALLED_NOT_INLINED
