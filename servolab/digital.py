@@ -47,12 +47,14 @@ from __future__ import annotations
 
 import math
 import threading
+from typing import NamedTuple
 
 import numpy as np
 
 from servolab import model as md
 from servolab._jit import first_call, kernel, specialised_function
 from servolab.kernels import differentiator as dk
+from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import reference as rk
@@ -85,7 +87,22 @@ def exp_euler_gain(a: float, T: float) -> float:
 
 
 # -- one sample of the controller -----------------------------------------------------
-def controller_step(t, q, qdot, u_applied, x, T, model, work, sig) -> float:
+class StepInput(NamedTuple):
+    """What the controller takes in at a sample, as one argument.
+
+    The sample time ``t`` [s], the measured position ``q`` [rad], the speed estimate
+    ``qdot`` [rad/s], the command ``u_applied`` [V] the plant sees over this sample (NaN:
+    the controller's own delay line) and the sampling period ``T`` [s].
+    """
+
+    t: float
+    q: float
+    qdot: float
+    u_applied: float
+    T: float
+
+
+def controller_step(t, q, qdot, u_applied, x, T, model, work) -> float:
     """One sample of the discrete controller: command u[k] and the state update, in place.
 
     Parameters
@@ -103,10 +120,8 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig) -> float:
     model : Model
         The scenario packed by :func:`servolab.model.pack`.
     work : tuple
-        Work arrays (psi, H1, dpsif, dP1, dQ1, dth) of shapes (p,), (p,), (p,), (p, p),
-        (p,), (p,): see :func:`work_arrays`.
-    sig : ndarray
-        Receives ``STEP_SIGNALS`` of this sample.
+        Work arrays (:func:`work_arrays`); its last, ``sig``, receives
+        ``STEP_SIGNALS`` of this sample.
 
     Returns
     -------
@@ -119,7 +134,7 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work, sig) -> float:
     projection (:func:`compiled_step`): called from Python, this looks the compiled
     function up at every call; :class:`DiscreteController` keeps it instead.
     """
-    return compiled_step(md.config_of(model))(t, q, qdot, u_applied, x, T, model, work, sig)
+    return compiled_step(md.config_of(model))(t, q, qdot, u_applied, x, T, model, work)
 
 
 _steps: dict[tuple, object] = {}
@@ -130,7 +145,7 @@ def compiled_step(config: md.Config):
     """:func:`configured_step` compiled for the controller part of ``config``.
 
     The controller, law, basis and projection are compile-time constants of the
-    function returned (``step(t, q, qdot, u_applied, x, T, model, work, sig)``), so only
+    function returned (``step(t, q, qdot, u_applied, x, T, model, work)``), so only
     their branches are compiled, as in the sampled-data engine (whose loop inlines the
     same :func:`configured_step`): a first lab run compiles one law, not all of them.
     Made once per process, compiled on its first call or loaded from numba's disk cache.
@@ -145,79 +160,49 @@ def compiled_step(config: md.Config):
 def _build_step(law: int, ctrl: int, basis: int, projection: int):
     projected = projection != 0
 
-    def step(t, q, qdot, u_applied, x, T, model, work, sig):
-        return configured_step(
-            ctrl, law, basis, projected, t, q, qdot, u_applied, x, T, model, work, sig
-        )
+    def step(t, q, qdot, u_applied, x, T, model, work):
+        inp = StepInput(t, q, qdot, u_applied, T)
+        return configured_step(ctrl, law, basis, projected, inp, x, model, work)
 
     name = md.controller_name(law, ctrl, basis, projection)
     return specialised_function(step, f"step_{name}")
 
 
 @kernel
-def configured_step(ctrl, law, basis, projected, t, q, qdot, u_applied, x, T, model, work, sig):
+def configured_step(ctrl, law, basis, projected, inp, x, model, work):
     """:func:`controller_step` for the controller, law, basis and projection given.
 
     ``ctrl``, ``law``, ``basis`` are the codes of ``model.ints``, ``projected`` whether
-    theta_hat is projected. The sampled-data engine, compiled per configuration
-    (:func:`servolab.sampled.compiled`), passes them as compile-time constants, so
-    that the other controllers' and laws' branches are dropped before they are compiled
-    (the codes are compared as bare names, ``PID`` not ``ck.PID``, for that).
+    theta_hat is projected; ``inp`` the sample's :class:`StepInput`. The sampled-data
+    engine, compiled per configuration (:func:`servolab.sampled.compiled`), passes the
+    codes as compile-time constants, so that the other controllers' and laws' branches
+    are dropped before they are compiled (the codes are compared as bare names, ``PID``
+    not ``ck.PID``, for that).
     """
-    cpar, epar = model.cpar, model.epar
-    beta, centers, widths = model.beta, model.centers, model.widths
-    psi, H1, dpsif, dP1, dQ1, dth = work
+    t, q, qdot, u_applied, T = inp
+    epar = model.epar
+    settings = md.control_settings(model)
+    psi, H1, dpsif, dP1, dQ1, dth, sig = work
+    rate = fk.Filters(dpsif, dP1, dQ1)
     p = model.ints[md.I_P]
     i_x2f, i_pf, i_p1, i_q1, i_th, i_ei = md.offsets(0, p)
     n_delay = x.shape[0] - i_ei - 1
-    xd, xd_dot, xd_ddot = rk.sine_reference(
-        t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF]
-    )
+    ref = rk.sine_reference(t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF])
     theta_hat = x[i_th:i_ei]
     e1, e2, s, u = lp.control_output(
-        ctrl,
-        q,
-        qdot,
-        xd,
-        xd_dot,
-        xd_ddot,
-        theta_hat,
-        x[i_ei],
-        basis,
-        beta,
-        centers,
-        widths,
-        cpar,
-        psi,
+        ctrl, basis, lp.Measured(q, qdot), ref, theta_hat, x[i_ei], settings, psi
     )
     if math.isnan(u_applied):
         u_applied = x[i_ei + 1 + n_delay - 1] if n_delay > 0 else u
     # the regressor (12) at the input the plant sees over this sample
-    xk.regressor(q, qdot, u_applied, basis, beta, centers, widths, psi)
+    xk.regressor(q, qdot, u_applied, basis, model.beta, model.centers, model.widths, psi)
     k, l = epar[md.E_K], epar[md.E_L]  # noqa: E741 - the paper's symbols
-    P1 = x[i_p1:i_q1].reshape((p, p))
-    Q1 = x[i_q1:i_th]
-    psif = x[i_pf:i_p1]
-    dx2f = lp.filter_bank_rates(qdot, psi, x[i_x2f], psif, P1, Q1, k, l, dpsif, dP1, dQ1)
-    lp.estimator_rate(
-        law,
-        model.gamma,
-        psi,
-        s,
-        epar[md.E_KAPPA],
-        theta_hat,
-        model.target,
-        P1,
-        Q1,
-        psif,
-        dx2f,
-        epar[md.E_DELTA],
-        projected,
-        epar[md.E_THMIN],
-        H1,
-        dth,
-    )
+    f = fk.Filters(x[i_pf:i_p1], x[i_p1:i_q1].reshape((p, p)), x[i_q1:i_th])
+    dx2f = lp.filter_bank_rates(qdot, psi, x[i_x2f], f, k, l, rate)
+    signals = lk.LawSignals(psi, s, f, dx2f, H1)
+    lp.estimator_rate(law, projected, md.law_gains(model), signals, theta_hat, dth)
     # advance every state with its discretisation (module docstring)
+    psif, P1, Q1 = f
     g_f = exp_euler_gain(1.0 / k, T)
     g_l = exp_euler_gain(l, T)
     x[i_x2f] += g_f * dx2f
@@ -235,14 +220,22 @@ def configured_step(ctrl, law, basis, projected, t, q, qdot, u_applied, x, T, mo
         x[i_ei + 1 + j] = x[i_ei + j]
     if n_delay > 0:
         x[i_ei + 1] = u
-    sig[0], sig[1], sig[2], sig[3], sig[4], sig[5] = xd, e1, e2, s, u, u_applied
+    sig[0], sig[1], sig[2], sig[3], sig[4], sig[5] = ref.xd, e1, e2, s, u, u_applied
     return u
 
 
 @kernel
 def work_arrays(p: int):
-    """Work arrays of :func:`controller_step` for ``p`` parameters (compiled code too)."""
-    return (np.empty(p), np.empty(p), np.empty(p), np.empty((p, p)), np.empty(p), np.empty(p))
+    """Work arrays of :func:`controller_step` for ``p`` parameters (compiled code too).
+
+    ``(psi, H1, dpsif, dP1, dQ1, dth, sig)``: the regressor, the leakage, the rates of
+    the filter bank's Psi_f, P1 and Q1, of Theta_hat, and the sample's ``STEP_SIGNALS``,
+    of shapes (p,), (p,), (p,), (p, p), (p,), (p,), (6,). A plain tuple, not a named
+    one: numba types a plain tuple of arrays from Python at a fraction of the cost of a
+    NamedTuple, and :class:`DiscreteController` passes it at every sample.
+    """
+    return (np.empty(p), np.empty(p), np.empty(p), np.empty((p, p)), np.empty(p), np.empty(p),
+            np.empty(len(STEP_SIGNALS)))  # fmt: skip
 
 
 # -- Python API -------------------------------------------------------------------
@@ -350,7 +343,7 @@ class DiscreteController:
         self._first = True  # its first call goes through servolab._jit.first_call
         self._layout = md.controller_layout(scenario)
         self._work = work_arrays(scenario.n_params)
-        self.signals = np.zeros(len(STEP_SIGNALS))
+        self.signals = self._work[-1]  # the kernel writes a sample's signals here
         self.reset()
 
     def warm_up(self) -> None:
@@ -372,7 +365,7 @@ class DiscreteController:
         """
         ua = math.nan if u_applied is None else float(u_applied)
         args = (float(t), float(q), float(qdot), ua, self.x, self.period, self._model,
-                self._work, self.signals)  # fmt: skip
+                self._work)  # fmt: skip
         if self._first:
             first_call(self._step, *args)
             self._first = False

@@ -94,6 +94,7 @@ def book(tmp_path_factory):
     jb = shutil.which("jupyter-book")
     if jb is None:
         pytest.fail("jupyter-book is not installed (it is part of the docs extra)")
+    nbtests.start_derivations(nbtests.session_dir(tmp_path_factory))
     nbtests.warm_up_kernels(nbtests.session_dir(tmp_path_factory))
     cache_dir = nbtests.shared_cache_dir(tmp_path_factory)
     # The notebooks first, each once per session (the notebook tests may be executing some

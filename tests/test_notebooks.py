@@ -10,6 +10,7 @@ every notebook with nbclient.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import fcntl
 import os
@@ -105,6 +106,36 @@ def warm_up_kernels(shared: Path | None = None) -> None:
             marker.touch()
 
 
+#: computes every derivations section into the session's shared folder (the notebooks'
+#: kernels and the book's report page read them from there)
+DERIVATIONS = "from derivations.report import run_all; run_all(include_numeric=True)"
+
+
+def start_derivations(shared: Path) -> None:
+    """Start computing the derivations once per session, in the background, so that the
+    notebook and the book page that show them read them instead of waiting for a worker
+    whose turn for tests/test_derivations.py comes later (one lock guards the shared
+    folder: a reader waits for the run, it does not compute the sections again). Only when
+    the session shares a folder (tests/conftest.py sets it); the process ends with the run,
+    or with this worker."""
+    from derivations.report import CACHE_VARIABLE
+
+    if not os.environ.get(CACHE_VARIABLE):
+        return
+    with locked(shared / "derivations-started.lock"):
+        marker = shared / "derivations-started"
+        if marker.exists():
+            return
+        proc = subprocess.Popen(
+            [sys.executable, "-c", DERIVATIONS],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        atexit.register(proc.kill)
+        marker.touch()
+
+
 def shared_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The jupyter-cache folder shared by the notebook tests and the book build."""
     return session_dir(tmp_path_factory) / "notebook-cache"
@@ -191,6 +222,7 @@ def _execute(path: Path, cache_dir: Path) -> tuple[nbformat.NotebookNode, float,
 
 @pytest.fixture(scope="module")
 def cache_dir(tmp_path_factory):
+    start_derivations(session_dir(tmp_path_factory))
     warm_up_kernels(session_dir(tmp_path_factory))
     return shared_cache_dir(tmp_path_factory)
 

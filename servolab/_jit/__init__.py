@@ -1,0 +1,170 @@
+"""The one place where kernels are compiled.
+
+Every kernel is a plain function of floats, 1-D/2-D float64 arrays and NamedTuples of
+them (named bundles, such as :class:`servolab.model.Model`), compiled with numba in
+``nopython`` mode and cached on disk (``cache=True``), so a second process loads the
+machine code instead of compiling again. Setting the environment variable
+``NUMBA_DISABLE_JIT=1`` runs the same functions as plain Python (useful for debugging).
+
+Its parts, by job: :mod:`~servolab._jit.cache` (the disk cache keyed by the sources,
+the first-use notice), :mod:`~servolab._jit.views` (borrowed views for the fast
+engine's loop), :mod:`~servolab._jit.inlining` (which kernel is inlined where) and
+:mod:`~servolab._jit.pruning` (the compiler that prunes dead branches before it
+inlines). Their public names are importable from here, with the decorators and
+:func:`first_call` (a configuration compiled once by processes that share the cache).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TypeVar
+
+try:
+    import fcntl
+except ImportError:  # not on Windows: compiles there take no lock
+    fcntl = None
+
+import numba
+
+from servolab._jit.cache import (
+    COMPILE_SECONDS,
+    NOTICE_VARIABLE,
+    _KeyedCache,
+    announce_first_use,
+    in_disk_cache,
+    source_hash,
+)
+from servolab._jit.inlining import (
+    BUNDLERS,
+    CALLED_NOT_INLINED,
+    DISPATCHERS,
+    FLATTENED,
+    INLINE_DISPATCHERS_INTO,
+    INLINE_KERNELS_INTO,
+    _into_the_engine,
+)
+from servolab._jit.pruning import (
+    MISSING_HOOKS,
+    PRIVATE_HOOKS,
+    CompilerHooksMissing,
+    PruningCompiler,
+    missing_hooks,
+)
+from servolab._jit.views import borrow, fixed, square
+
+__all__ = [
+    "BUNDLERS",
+    "CALLED_NOT_INLINED",
+    "COMPILE_SECONDS",
+    "DISPATCHERS",
+    "FLATTENED",
+    "INLINE_DISPATCHERS_INTO",
+    "INLINE_KERNELS_INTO",
+    "MISSING_HOOKS",
+    "NOTICE_VARIABLE",
+    "PRIVATE_HOOKS",
+    "CompilerHooksMissing",
+    "PruningCompiler",
+    "announce_first_use",
+    "borrow",
+    "engine_function",
+    "first_call",
+    "fixed",
+    "in_disk_cache",
+    "inlined_engine_function",
+    "kernel",
+    "missing_hooks",
+    "source_hash",
+    "specialised_function",
+    "square",
+]
+
+F = TypeVar("F", bound=Callable)
+
+
+def _pipeline() -> dict:
+    """The compiler option of every kernel and engine function: :class:`PruningCompiler`
+    (:mod:`~servolab._jit.pruning`), or numba's own where numba lacks its hooks
+    (:data:`MISSING_HOOKS`)."""
+    return {} if PruningCompiler is None else {"pipeline_class": PruningCompiler}
+
+
+def kernel(fn: F) -> F:
+    """Compile ``fn`` as a servolab kernel (numba ``njit``, cached, no fastmath).
+
+    Inlined at numba-IR level into the fast engine (:data:`INLINE_KERNELS_INTO`), the
+    dispatching kernels into the sampled-data engine (:data:`DISPATCHERS`), every kernel
+    into a :data:`FLATTENED` one, and into nothing else. A call between compiled
+    functions reference-counts each array argument (about sixty per right-hand side);
+    inlining halves the fast engine's time. Everywhere else (the blocks, the
+    discrete-time controller, the emulator) a kernel stays a plain call, so their first
+    compile is not lengthened by it. Compiled by :class:`PruningCompiler` (which decides
+    on inlining without translating every callee) where numba has its hooks.
+    """
+    return numba.njit(cache=True, nogil=True, inline=_into_the_engine, **_pipeline())(fn)
+
+
+def engine_function(fn: F) -> F:
+    """Compile an engine-level function (numba ``njit``, cached, not inlined).
+
+    For helpers of the fast engine that are the same for every configuration.
+    """
+    return numba.njit(cache=True, nogil=True)(fn)
+
+
+def inlined_engine_function(fn: F) -> F:
+    """Compile an engine-level function that is inlined (numba IR) into its callers.
+
+    For the fast engine's closed-loop right-hand side and RK4 step, each with one call
+    site: a call of a compiled function reference-counts each array argument, and the
+    right-hand side takes about twenty of them four times a step. They are closures of
+    one configuration (:mod:`servolab.engine`), never compiled on their own.
+    """
+    return numba.njit(nogil=True, inline="always")(fn)
+
+
+def specialised_function(fn: F, name: str) -> F:
+    """Compile a closure made for one configuration (numba ``njit``), cached under ``name``.
+
+    ``name`` must describe the configuration completely: it names the cache files (one
+    index per configuration) and keys the cache entry (:class:`_KeyedCache`). Call it
+    the first time through :func:`first_call`, so that processes sharing the cache
+    compile it once between them.
+    """
+    fn.__qualname__ = f"{fn.__qualname__.split('.<locals>')[0]}.{name}"
+    dispatcher = numba.njit(nogil=True, **_pipeline())(fn)
+    dispatcher.servolab_name = name
+    if _KeyedCache is not None:
+        dispatcher._cache = _KeyedCache(fn, name)
+    return dispatcher
+
+
+def first_call(dispatcher, *args) -> None:
+    """Compile ``dispatcher`` (a :func:`specialised_function`) for ``args``, or load it
+    from the disk cache, holding a lock on its name in the cache folder.
+
+    Processes that share the cache (the test suite's workers, the notebooks' kernels,
+    a sweep's processes) and meet a configuration at the same time would otherwise
+    each compile it; with the lock, the first compiles and saves it, the others wait and
+    then load it. Nothing is done when this process has it compiled already, or numba
+    is disabled; where the folder cannot be written, it is compiled without the lock.
+    """
+    if numba.config.DISABLE_JIT or dispatcher.signatures:
+        return
+    signature = tuple(dispatcher.typeof_pyval(a) for a in args)
+    path = Path(numba.config.CACHE_DIR) / f"{dispatcher.servolab_name}.lock"
+    try:
+        if fcntl is None:
+            raise OSError("no fcntl")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle = open(path, "a")
+    except OSError:
+        dispatcher.compile(signature)
+        return
+    with handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            dispatcher.compile(signature)
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
