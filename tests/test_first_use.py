@@ -90,10 +90,11 @@ def test_compile_notice_can_be_silenced(monkeypatch, capsys):
     function not yet compiled (here, nor in the cache) would get; unset, it is printed.
     (In-process: the line's text on a real first compile is the test above.)"""
     from servolab import _jit
+    from servolab._jit import cache
 
     monkeypatch.delenv("NUMBA_DISABLE_JIT", raising=False)
     fresh = _jit.specialised_function(lambda x: x, f"notice_probe_{os.getpid()}")
-    monkeypatch.setattr(_jit, "_announced", set())
+    monkeypatch.setattr(cache, "_announced", set())
     monkeypatch.setenv(_jit.NOTICE_VARIABLE, "0")
     assert not _jit.announce_first_use("fast", [fresh], "law probe")
     assert capsys.readouterr().err == ""
