@@ -46,13 +46,12 @@ The controller's state is laid out by :func:`servolab.model.controller_layout`::
 from __future__ import annotations
 
 import math
-import threading
 from typing import NamedTuple
 
 import numpy as np
 
 from servolab import model as md
-from servolab._jit import first_call, kernel, specialised_function
+from servolab._jit import first_call, kernel, made_once, specialised_function
 from servolab.kernels import differentiator as dk
 from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
@@ -137,10 +136,6 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work) -> float:
     return compiled_step(md.config_of(model))(t, q, qdot, u_applied, x, T, model, work)
 
 
-_steps: dict[tuple, object] = {}
-_steps_lock = threading.Lock()
-
-
 def compiled_step(config: md.Config):
     """:func:`configured_step` compiled for the controller part of ``config``.
 
@@ -150,14 +145,11 @@ def compiled_step(config: md.Config):
     same :func:`configured_step`): a first lab run compiles one law, not all of them.
     Made once per process, compiled on its first call or loaded from numba's disk cache.
     """
-    key = (config.law, config.controller, config.basis, config.projection)
-    with _steps_lock:
-        if key not in _steps:
-            _steps[key] = _build_step(*key)
-        return _steps[key]
+    return _step_of(config.law, config.controller, config.basis, config.projection)
 
 
-def _build_step(law: int, ctrl: int, basis: int, projection: int):
+@made_once
+def _step_of(law: int, ctrl: int, basis: int, projection: int):
     projected = projection != 0
 
     def step(t, q, qdot, u_applied, x, T, model, work):
@@ -366,9 +358,10 @@ class DiscreteController:
         ua = math.nan if u_applied is None else float(u_applied)
         args = (float(t), float(q), float(qdot), ua, self.x, self.period, self._model,
                 self._work)  # fmt: skip
-        if self._first:
-            first_call(self._step, *args)
+        if self._first:  # not first_call at every sample: its check costs more than a step
+            u = first_call(self._step, *args)
             self._first = False
+            return float(u)
         return float(self._step(*args))
 
     def _get(self, name: str) -> np.ndarray:

@@ -28,7 +28,6 @@ against a C program of the same loop.
 from __future__ import annotations
 
 import math
-import threading
 from typing import NamedTuple
 
 import numpy as np
@@ -40,6 +39,7 @@ from servolab._jit import (
     first_call,
     fixed,
     inlined_engine_function,
+    made_once,
     specialised_function,
     square,
 )
@@ -345,17 +345,11 @@ def _borrowed_model(model):
     )  # fmt: skip
 
 
-_loops: dict[md.Config, Loop] = {}
-_loops_lock = threading.Lock()
-
-
+@made_once
 def compiled(config: md.Config) -> Loop:
     """The engine's functions for ``config``, made once per process (numba compiles them
     on their first call, or loads them from its disk cache)."""
-    with _loops_lock:
-        if config not in _loops:
-            _loops[config] = _build(config)
-        return _loops[config]
+    return _build(config)
 
 
 def work_arrays(n: int, p: int) -> Work:
@@ -411,9 +405,7 @@ def integrate(x0: np.ndarray, t_final: float, settings: md.FastSettings, model: 
     bufs = np.empty((4, n))
     bufs[0] = x0
     args = (n_steps, settings, model, Stores(X, S, PSI), work_arrays(n, p), bufs)
-    march = compiled(config).march
-    first_call(march, *args)
-    j, status, t_end, i_bad, v_bad, n_redone = march(*args)
+    j, status, t_end, i_bad, v_bad, n_redone = first_call(compiled(config).march, *args)
     if status:
         return X[:j], S[:j], PSI[:j], status, t_end, i_bad, v_bad, n_redone
     return X, S, PSI, 0, t_final, -1, 0.0, n_redone
@@ -430,5 +422,4 @@ def rk4_step(t, x, h, xnew, model) -> float:
     if x.shape != (n,) or xnew.shape != (n,):
         raise ValueError(f"x and xnew must have shape ({n},), not {x.shape}, {xnew.shape}")
     args = (t, x, h, xnew, model, work_arrays(n, config.p))
-    first_call(compiled(config).rk4_step, *args)
-    return compiled(config).rk4_step(*args)
+    return first_call(compiled(config).rk4_step, *args)

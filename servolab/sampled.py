@@ -11,14 +11,19 @@ controller is :func:`servolab.digital.controller_step`. Layouts and packing come
 from __future__ import annotations
 
 import math
-import threading
 from typing import NamedTuple
 
 import numpy as np
 
 from servolab import digital
 from servolab import model as md
-from servolab._jit import announce_first_use, first_call, kernel, specialised_function
+from servolab._jit import (
+    announce_first_use,
+    first_call,
+    kernel,
+    made_once,
+    specialised_function,
+)
 from servolab.errors import ScenarioError, SimulationDiverged, divergence_reason
 from servolab.kernels import arrays as ak
 from servolab.kernels import controllers as ck
@@ -145,18 +150,12 @@ def _build(config: md.Config) -> SampledLoop:
     )
 
 
-_loops: dict[md.Config, SampledLoop] = {}
-_loops_lock = threading.Lock()
-
-
+@made_once
 def compiled(config: md.Config) -> SampledLoop:
     """The sampled-data loop for ``config``, made once per process (numba compiles it on
     its first call, or loads it from its disk cache), as the fast engine's
     (:func:`servolab.engine.compiled`)."""
-    with _loops_lock:
-        if config not in _loops:
-            _loops[config] = _build(config)
-        return _loops[config]
+    return _build(config)
 
 
 def settings_of(
@@ -248,8 +247,7 @@ def simulate_sampled(
     loop = compiled(md.config_of(model))
     announce_first_use("sampled", [loop.run], md.config_text(loop.config))
     args = (md.initial_plant_state(sc), md.initial_controller_state(sc), n, settings, model)
-    first_call(loop.run, *args)
-    XP, XC, S, PSI, status, k_bad = loop.run(*args)
+    XP, XC, S, PSI, status, k_bad = first_call(loop.run, *args)
     if status:
         bad = np.flatnonzero(~np.isfinite(XP[-1]) | (np.abs(XP[-1]) > sc.divergence_bound))
         signal = md.PLANT_STATES[int(bad[0])] if bad.size else "controller state"

@@ -16,6 +16,9 @@ inlines). Their public names are importable from here, with the decorators and
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -74,6 +77,7 @@ __all__ = [
     "in_disk_cache",
     "inlined_engine_function",
     "kernel",
+    "made_once",
     "missing_hooks",
     "source_hash",
     "specialised_function",
@@ -140,31 +144,54 @@ def specialised_function(fn: F, name: str) -> F:
     return dispatcher
 
 
-def first_call(dispatcher, *args) -> None:
-    """Compile ``dispatcher`` (a :func:`specialised_function`) for ``args``, or load it
-    from the disk cache, holding a lock on its name in the cache folder.
+def made_once(build: F) -> F:
+    """``build`` memoised by its arguments for this process, under a lock: the functions of
+    each configuration are made once (numba compiles them on their first call, or loads
+    them from the disk cache), however many threads ask for them at once."""
+    made: dict = {}
+    lock = threading.Lock()
+
+    @functools.wraps(build)
+    def get(*key):
+        with lock:
+            if key not in made:
+                made[key] = build(*key)
+            return made[key]
+
+    return get
+
+
+def first_call(dispatcher, *args):
+    """``dispatcher(*args)`` (a :func:`specialised_function`); its first call in this
+    process compiles it, or loads it from the disk cache, holding a lock on its name in
+    the cache folder.
 
     Processes that share the cache (the test suite's workers, the notebooks' kernels,
     a sweep's processes) and meet a configuration at the same time would otherwise
     each compile it; with the lock, the first compiles and saves it, the others wait and
-    then load it. Nothing is done when this process has it compiled already, or numba
-    is disabled; where the folder cannot be written, it is compiled without the lock.
+    then load it. No lock is taken when this process has it compiled already or numba
+    is disabled, and none where it cannot be (no ``fcntl``, a folder that cannot be
+    written): it is compiled without.
     """
-    if numba.config.DISABLE_JIT or dispatcher.signatures:
-        return
-    signature = tuple(dispatcher.typeof_pyval(a) for a in args)
-    path = Path(numba.config.CACHE_DIR) / f"{dispatcher.servolab_name}.lock"
+    if not (numba.config.DISABLE_JIT or dispatcher.signatures):
+        signature = tuple(dispatcher.typeof_pyval(a) for a in args)
+        with _held(Path(numba.config.CACHE_DIR) / f"{dispatcher.servolab_name}.lock"):
+            dispatcher.compile(signature)
+    return dispatcher(*args)
+
+
+@contextlib.contextmanager
+def _held(path: Path):
+    """An exclusive lock on the file ``path`` while inside (released when it is closed),
+    or none where it cannot be taken."""
     try:
         if fcntl is None:
             raise OSError("no fcntl")
         path.parent.mkdir(parents=True, exist_ok=True)
         handle = open(path, "a")
     except OSError:
-        dispatcher.compile(signature)
+        yield
         return
     with handle:
         fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            dispatcher.compile(signature)
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+        yield
