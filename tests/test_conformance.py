@@ -304,21 +304,33 @@ def test_hello_resets_the_counters(link):
     assert (t.bad_cobs, t.bad_crc, t.bad_type) == (0, 0, 0)
 
 
+def _answered_then_silent(link, watchdog_ms: int, mv: int, *, answers: int, most: int):
+    """Arm with ``watchdog_ms``, answer ``answers`` samples with ``mv`` [mV], then stay
+    silent until the device trips: ``(k, seen)``, the last answered sample and every
+    sample after it, the trip last (at most ``most``). None if an answer came late (this
+    test process was descheduled: the device rightly tripped)."""
+    link.arm(watchdog_ms)
+    try:
+        for _ in range(answers):
+            k, n = link.answer(mv)
+    except AssertionError:
+        return None
+    seen = [n]
+    while not seen[-1].flags & TRIPPED:
+        seen.append(link.next())
+        assert len(seen) < most, "no trip"
+    return k, seen
+
+
 def test_watchdog_trips_within_its_time_and_one_period_and_rearms(link):
     """The first tick more than 50 ms after the last command trips: with the last answer
     on time (it arrived between its sample k and k+1), that is sample k + 6, 60 ms on."""
     link.hello()
     for _attempt in range(5):
-        link.arm(0)  # the default, 50 ms
-        try:
-            for _ in range(10):
-                k, n = link.answer(800)
-        except AssertionError:
-            continue  # this test process was descheduled: the device rightly tripped
-        seen = [n]
-        while not seen[-1].flags & TRIPPED:
-            seen.append(link.next())
-            assert len(seen) < 100, "no trip"
+        run = _answered_then_silent(link, 0, 800, answers=10, most=100)  # 0: the default
+        if run is None:
+            continue
+        k, seen = run
         trip = seen[-1]
         since = (trip.time_us - k.time_us) & 0xFFFFFFFF
         assert WATCHDOG_MS * 1000 < since <= WATCHDOG_MS * 1000 + PERIOD_US + 1000
@@ -496,16 +508,10 @@ def test_watchdog_range_and_trip_where_the_period_is_not_a_whole_ms(name, rate_h
         assert t.flags == HANDSHAKE | ARM_REJECTED
         late: list[int] = []
         for _attempt in range(5):
-            lk.arm(smallest)
-            try:
-                for _ in range(3):
-                    k, n = lk.answer(400)
-            except AssertionError:
-                continue  # this test process was descheduled: the device rightly tripped
-            seen = [n]
-            while not seen[-1].flags & TRIPPED:
-                seen.append(lk.next())
-                assert len(seen) < 1000, "no trip"
+            run = _answered_then_silent(lk, smallest, 400, answers=3, most=1000)
+            if run is None:
+                continue
+            k, seen = run
             trip = seen[-1]
             since = (trip.time_us - k.time_us) & 0xFFFFFFFF
             assert smallest * 1000 < since, since  # never early
