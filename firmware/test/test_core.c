@@ -310,6 +310,24 @@ static void test_handshake_and_arm(void)
 
 /* An ARM with a watchdog out of max(20 ms, 2 periods)..10000 ms changes nothing but
  * ARM_REJECTED; an accepted ARM clears it. */
+/* On a device of period ``period_us`` (and default watchdog ``config_ms``, 0: EMU's), an
+ * ARM one below ``smallest`` [ms] is rejected and ``smallest``, sent at ``arm_at``, taken. */
+static void check_smallest_watchdog(uint32_t period_us, uint16_t config_ms, uint16_t smallest,
+                                    uint32_t arm_at)
+{
+    sl_config c = EMU;
+    sl_board board = {fb_set, fb_write, NULL, &fb};
+    c.period_us = period_us;
+    if (config_ms)
+        c.watchdog_ms = config_ms;
+    sl_init(&dev, &c, &board, 0);
+    hello(SL_PROTOCOL_VERSION, 0);
+    arm((uint16_t)(smallest - 1), 0);
+    CHECK_EQ(tick(period_us, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARM_REJECTED);
+    arm(smallest, arm_at);
+    CHECK_EQ(tick(2 * period_us, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARMED);
+}
+
 static void test_arm_range(void)
 {
     static const uint16_t bad_10ms[] = {1, 19, 10001, 65535};
@@ -336,30 +354,11 @@ static void test_arm_range(void)
     t = tick(90000, 0);
     CHECK_EQ(t.flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARMED);
     CHECK_EQ(dev.watchdog_ms, 10000);
-    { /* at 20 ms a period, the smallest watchdog is two periods: 40 ms */
-        sl_config c = EMU;
-        sl_board board = {fb_set, fb_write, NULL, &fb};
-        c.period_us = 20000;
-        sl_init(&dev, &c, &board, 0);
-        hello(SL_PROTOCOL_VERSION, 0);
-        arm(39, 0);
-        CHECK_EQ(tick(20000, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARM_REJECTED);
-        arm(40, 21000);
-        CHECK_EQ(tick(40000, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARMED);
-    }
-    { /* at 30 Hz (33333 us, not a whole ms) two periods are 66.666 ms: rounded UP to
-       * 67 (66 would trip on one late sample); issue 23, defect 3 */
-        sl_config c = EMU;
-        sl_board board = {fb_set, fb_write, NULL, &fb};
-        c.period_us = 33333;
-        c.watchdog_ms = 67;
-        sl_init(&dev, &c, &board, 0);
-        hello(SL_PROTOCOL_VERSION, 0);
-        arm(66, 0);
-        CHECK_EQ(tick(33333, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARM_REJECTED);
-        arm(67, 34000);
-        CHECK_EQ(tick(66666, 0).flags, SL_FLAG_HANDSHAKE | SL_FLAG_ARMED);
-    }
+    /* at 20 ms a period, the smallest watchdog is two periods: 40 ms */
+    check_smallest_watchdog(20000, 0, 40, 21000);
+    /* at 30 Hz (33333 us, not a whole ms) two periods are 66.666 ms: rounded UP to 67
+     * (66 would trip on one late sample); issue 23, defect 3 */
+    check_smallest_watchdog(33333, 67, 67, 34000);
 }
 
 static void test_command_applied_at_next_tick_and_clamped(void)
