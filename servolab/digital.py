@@ -131,9 +131,11 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work) -> float:
     -----
     :func:`configured_step` compiled for the model's controller, law, basis and
     projection (:func:`compiled_step`): called from Python, this looks the compiled
-    function up at every call; :class:`DiscreteController` keeps it instead.
+    function up at every call (its first through :func:`servolab._jit.first_call`);
+    :class:`DiscreteController` keeps it instead.
     """
-    return compiled_step(md.config_of(model))(t, q, qdot, u_applied, x, T, model, work)
+    step = compiled_step(md.config_of(model))
+    return first_call(step, t, q, qdot, u_applied, x, T, model, work)
 
 
 def compiled_step(config: md.Config):
@@ -156,7 +158,7 @@ def _step_of(law: int, ctrl: int, basis: int, projection: int):
         inp = StepInput(t, q, qdot, u_applied, T)
         return configured_step(ctrl, law, basis, projected, inp, x, model, work)
 
-    name = md.controller_name(law, ctrl, basis, projection)
+    name = md.controller_config_name(law, ctrl, basis, projection)
     return specialised_function(step, f"step_{name}")
 
 

@@ -287,8 +287,8 @@ class ServoLoop(ct.InterconnectedSystem):
         every other subsystem, a user's own included, is taken to.
         """
         if getattr(self, "_order_of", None) is not self.connect_map:
-            self._order, self._order_of = _evaluation_order(self), self.connect_map
             self._offsets = _subsystem_offsets(self.syslist)
+            self._order, self._order_of = _evaluation_order(self, self._offsets), self.connect_map
         return self._order
 
     def linearize(self, x0, u0=None, *args, **kwargs):  # noqa: D102 - python-control's
@@ -320,9 +320,9 @@ def _subsystem_offsets(syslist) -> list[tuple[int, ...]]:
     return offsets
 
 
-def _evaluation_order(loop) -> list[int] | None:
-    """A topological order of ``loop.syslist`` by the feedthrough of ``connect_map``."""
-    offsets = _subsystem_offsets(loop.syslist)
+def _evaluation_order(loop, offsets) -> list[int] | None:
+    """A topological order of ``loop.syslist`` by the feedthrough of ``connect_map``
+    (``offsets``: :func:`_subsystem_offsets` of the subsystems)."""
     cmap = np.asarray(loop.connect_map)
     needs = []
     for k, s in enumerate(loop.syslist):

@@ -97,30 +97,31 @@ def config_of(model: Model) -> Config:
     return Config(*(int(v) for v in model.ints))
 
 
-def _code_names(config: Config) -> list[str]:
-    names = zip((lk.CODES, ck.CODES, xk.CODES, frk.CODES), config[:4], strict=True)
-    return [next(k for k, v in codes.items() if v == c) for codes, c in names]
+def _code_names(codes) -> list[str]:
+    """The names of ``codes``, the first of (law, controller, basis, friction)."""
+    tables = (lk.CODES, ck.CODES, xk.CODES, frk.CODES)[: len(codes)]
+    return [next(k for k, v in t.items() if v == c) for t, c in zip(tables, codes, strict=True)]
+
+
+def _identifier(words) -> str:
+    return "_".join(w.replace("-", "") for w in words)
 
 
 def config_name(config: Config) -> str:
     """A name of ``config`` that is an identifier, e.g. ``proposed_adaptive_linear_...``."""
-    words = _code_names(config) + [f"proj{config.projection}", f"n{config.n_plant}"]
-    return "_".join(w.replace("-", "") for w in [*words, f"p{config.p}"])
+    words = _code_names(config[:4]) + [f"proj{config.projection}", f"n{config.n_plant}"]
+    return _identifier([*words, f"p{config.p}"])
 
 
-def controller_name(law: int, controller: int, basis: int, projection: int) -> str:
+def controller_config_name(law: int, controller: int, basis: int, projection: int) -> str:
     """A name (an identifier) of the controller part of a configuration, e.g.
     ``proposed_adaptive_reduced_proj1``: what the discrete controller is compiled for."""
-    words = [
-        next(k for k, v in codes.items() if v == c)
-        for codes, c in zip((lk.CODES, ck.CODES, xk.CODES), (law, controller, basis), strict=True)
-    ]
-    return "_".join(w.replace("-", "") for w in [*words, f"proj{projection}"])
+    return _identifier([*_code_names((law, controller, basis)), f"proj{projection}"])
 
 
 def config_text(config: Config) -> str:
     """``config`` in words, e.g. ``law proposed, controller adaptive, basis linear, p = 6``."""
-    law, ctrl, basis, friction = _code_names(config)
+    law, ctrl, basis, friction = _code_names(config[:4])
     return f"law {law}, controller {ctrl}, basis {basis}, p = {config.p}"
 
 
