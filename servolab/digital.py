@@ -131,7 +131,7 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work) -> float:
     -----
     :func:`configured_step` compiled for the model's controller, law, basis and
     projection (:func:`compiled_step`): called from Python, this looks the compiled
-    function up at every call (its first through :func:`servolab._jit.first_call`);
+    function up at every call (its first through ``servolab._jit.first_call``);
     :class:`DiscreteController` keeps it instead.
     """
     step = compiled_step(md.config_of(model))
