@@ -21,6 +21,7 @@ from suite_rules import (  # noqa: E402, F401
     pytest_collection_modifyitems,
     pytest_runtest_makereport,
     pytest_xdist_make_scheduler,
+    same_package_path,
 )
 
 
@@ -37,12 +38,14 @@ def cached_run():
 
 
 def pytest_configure(config):
-    """One derivations run per test session: every process of the session (the xdist
-    workers, the notebooks' kernels, the book's build) reads the sections that one of them
-    computed (``derivations.report.CACHE_VARIABLE``). Set before the workers start, so that
-    they inherit it; a folder of the user's own is kept."""
+    """Every process of the session imports the tests' servolab
+    (``suite_rules.same_package_path``), and one derivations run serves the whole session:
+    every process (the xdist workers, the notebooks' kernels, the book's build) reads the
+    sections that one of them computed (``derivations.report.CACHE_VARIABLE``). Set before
+    the workers start, so that they inherit it; a folder of the user's own is kept."""
     from derivations.report import CACHE_VARIABLE
 
+    same_package_path(sl.__file__)
     if hasattr(config, "workerinput") or os.environ.get(CACHE_VARIABLE):
         return
     folder = tempfile.mkdtemp(prefix="servolab-derivations-")

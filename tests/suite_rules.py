@@ -6,11 +6,14 @@
   starts a long file when the others are nearly done.
 * Files that share what one process computes run in one worker (:data:`SAME_WORKER`).
 * With ``CI`` set nothing may skip: CI installs every tool, so a skip there is a failure.
+* Every process the suite starts imports the servolab the tests import
+  (:func:`same_package_path`).
 """
 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -72,3 +75,20 @@ def pytest_runtest_makereport(item, call):
         reason = report.longrepr[-1] if isinstance(report.longrepr, tuple) else report.longrepr
         report.outcome = "failed"
         report.longrepr = f"skipped with CI set ({reason}): in CI nothing may skip"
+
+
+def same_package_path(package_file: str) -> None:
+    """Make every process the suite starts import the package whose ``__init__.py`` is
+    ``package_file`` (the servolab the tests import): its folder's parent goes first on
+    ``PYTHONPATH``, which subprocesses inherit.
+
+    With a non-editable install (``.ci/run`` runs ``pip install .``) the tests import the
+    working tree (``python -m pytest`` puts it first on ``sys.path``), but a process started
+    in another folder (the notebooks' kernels in ``notebooks/``, the CLI in a temporary
+    folder) would import the installed copy: other files, so numba compiles every kernel
+    again for them (its disk cache is keyed by the source file), and the suite would check
+    two copies."""
+    root = str(Path(package_file).resolve().parents[1])
+    paths = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    if root not in paths:
+        os.environ["PYTHONPATH"] = os.pathsep.join([root, *paths])

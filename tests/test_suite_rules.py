@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
 
 #: a conftest with the suite's rules only (tests/ is on the path)
@@ -44,3 +47,22 @@ def test_long_files_are_handed_out_first(pytester, monkeypatch):
         "test_yy.py",
         "test_aa.py",
     ]
+
+
+def test_started_processes_import_the_tests_package(tmp_path, monkeypatch):
+    """An installed copy on the path (as after ``pip install .``) does not win over the
+    package the tests import, in a process started in another folder."""
+    import suite_rules
+
+    import servolab
+
+    installed = tmp_path / "site" / "servolab"
+    installed.mkdir(parents=True)
+    (installed / "__init__.py").write_text("")
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path / "site"))
+    suite_rules.same_package_path(servolab.__file__)
+    found = subprocess.run(
+        [sys.executable, "-c", "import servolab; print(servolab.__file__)"],
+        cwd=tmp_path, capture_output=True, text=True, check=True,
+    ).stdout.strip()  # fmt: skip
+    assert found == servolab.__file__
