@@ -13,8 +13,13 @@ import servolab as sl
 LAWS = ["gradient", "sigma", "emod", "proposed", "finite-time"]
 
 
+#: the laws that tests/test_reference.py does not check on the blocks engine (it checks
+#: proposed, gradient and finite-time, both engines, against the independent reference)
+BLOCKS_ONLY_HERE = [law for law in LAWS if law not in ("proposed", "gradient", "finite-time")]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("law", BLOCKS_ONLY_HERE)
 def test_blocks_and_fast_engines_agree_on_sim_a(law):
     sc = sl.scenarios.get("sim-a", law=law, t_final=1.0)
     fast, blocks = sl.simulate(sc, "fast"), sl.simulate(sc, "blocks")
@@ -26,8 +31,10 @@ def test_blocks_and_fast_engines_agree_on_sim_a(law):
 
 @pytest.mark.slow
 def test_blocks_and_fast_engines_agree_across_the_jump_with_noise():
-    # sim-b's jump moved to 0.3 s: held noise makes RK45 restart every millisecond
-    sc = sl.scenarios.get("sim-b", law="proposed", jump_time=0.3, t_final=0.6)
+    # sim-b's jump moved to 0.15 s: held noise makes RK45 restart every millisecond, so the
+    # window is short (0.3 s). A blocks engine that missed the jump would be off by 0.07
+    # in theta_hat (the fast engine without the jump), 70 times the tolerance.
+    sc = sl.scenarios.get("sim-b", law="proposed", jump_time=0.15, t_final=0.3)
     fast, blocks = sl.simulate(sc, "fast"), sl.simulate(sc, "blocks")
     np.testing.assert_allclose(fast.q_meas - fast.q, blocks.q_meas - blocks.q, atol=1e-15)
     assert np.max(np.abs(fast.theta_hat - blocks.theta_hat)) < 1e-3
@@ -35,8 +42,10 @@ def test_blocks_and_fast_engines_agree_across_the_jump_with_noise():
 
 @pytest.mark.slow
 def test_blocks_and_fast_engines_agree_where_theta_hat_slides_on_its_bound():
-    """sim-b's gradient law: theta_hat reaches theta_min at about 0.3 s; u ~ 500 V there."""
-    sc = sl.scenarios.get("sim-b", law="gradient", t_final=0.6)
+    """sim-b's gradient law with theta_min = 2: theta_hat reaches it at about 0.17 s and
+    slides on it to the end of the window (0.3 s; with the default theta_min = 0.1 it comes
+    at 0.32 s). Without the projection theta_hat would end 1.7 below the bound."""
+    sc = sl.scenarios.get("sim-b", law="gradient", theta_min=2.0, t_final=0.3)
     fast, blocks = sl.simulate(sc, "fast"), sl.simulate(sc, "blocks")
     assert fast.theta_hat[:, -1].min() == sc.theta_min  # the window covers the bound
     assert np.max(np.abs(fast.theta_hat - blocks.theta_hat)) < 1e-3
@@ -181,10 +190,12 @@ def test_closed_loop_accepts_a_replacement_block():
 
 @pytest.mark.parametrize("engine", ["fast", "blocks"])
 def test_a_destabilised_loop_raises_with_time_and_signal(engine):
-    """theta_hat(0) of the wrong sign, frozen estimates: the loop is unstable."""
+    """theta_hat(0) of the wrong sign, frozen estimates: the loop is unstable. (The law
+    is (27) as printed, whose configuration other tests compile too: frozen, any law is.)"""
     sc = sl.scenarios.get(
         "sim-a",
-        law="gradient",
+        law="sigma",
+        sigma_target="zero",
         gamma=(1e-9,) * 6,
         projection=False,
         theta0=(0, 0, 0, 0, 0, -5.0),
