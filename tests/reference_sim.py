@@ -179,8 +179,17 @@ def control_error(prm, t, q_meas, x2):
 
 
 @njit(cache=True)
-def control(prm, t, q_meas, x2, th):
-    """(10) (or (30) for the finite-time law, with sat(s/w)): returns (u, s)."""
+def switching(prm, s):
+    """The switching term of (30) as servolab regularises it: sat(s/w), w = ``prm[WIDTH]``."""
+    return min(1.0, max(-1.0, s / prm[WIDTH]))
+
+
+@njit(cache=True)
+def control_with(prm, t, q_meas, x2, th, switch):
+    """(10), or (30) with ``switch`` in place of sgn(s) (the finite-time law): (u, s).
+
+    ``switch`` is the value of the switching term: sat(s/w) here, sgn(s) or Filippov's
+    equivalent value on s = 0 in ``tests/sliding_reference.py``."""
     s, e2, xd2 = control_error(prm, t, q_meas, x2)
     phi = regressor(prm, x2, 0.0)
     known = 0.0  # W1^ phi1 - W2^ phi2
@@ -188,8 +197,15 @@ def control(prm, t, q_meas, x2, th):
         known += th[i] * phi[i]
     bracket = -prm[K1C] * s - known - prm[LAMBDA] * e2 + xd2
     if prm[LAW] == 2.0:
-        bracket -= prm[K2C] * min(1.0, max(-1.0, s / prm[WIDTH]))
+        bracket -= prm[K2C] * switch
     return bracket / th[P - 1], s
+
+
+@njit(cache=True)
+def control(prm, t, q_meas, x2, th):
+    """(10) (or (30) for the finite-time law, with sat(s/w)): returns (u, s)."""
+    s = control_error(prm, t, q_meas, x2)[0]
+    return control_with(prm, t, q_meas, x2, th, switching(prm, s))
 
 
 @njit(cache=True)
@@ -201,23 +217,38 @@ def law_rate(prm, psi, s, P1, Q1, th):
     H1 = P1 @ th - Q1  # (15)
     if prm[LAW] == 0.0:
         return g * (psi * s - prm[KAPPA] * H1)
-    norm = math.sqrt(H1 @ H1 + prm[DELTA] ** 2)
+    norm = math.sqrt(H1 @ H1 + prm[DELTA] ** 2)  # ||H1|| as printed when prm[DELTA] = 0
+    if norm == 0.0:  # H1 = 0 with delta = 0: only at t = 0, where P1 = 0 too, and
+        return g * psi * s  # ||P1' H1||/||H1|| <= ||P1|| -> 0: the term's limit is 0
     return g * (psi * s - prm[KAPPA] * (P1.T @ H1) / norm)
 
 
 @njit(cache=True)
+def acceleration_of(prm, x2, u):
+    """x2' of (3) with the Coulomb term's sign ``prm[SIGN]`` of the segment."""
+    friction = prm[TC] * prm[SIGN] + prm[BV] * x2
+    return (prm[K1] * u - prm[K2] * x2 - prm[TL] - friction) / prm[J]
+
+
+@njit(cache=True)
 def rate_of(t, x, prm):
-    """The closed loop: (10)/(30), (3), (13), (14), the law, the projection."""
+    """The closed loop: (10)/(30) with sat(s/w), (3), (13), (14), the law, the projection."""
+    s = control_error(prm, t, x[IQ] + prm[NOISE], x[IV])[0]
+    return rate_with(t, x, prm, switching(prm, s))
+
+
+@njit(cache=True)
+def rate_with(t, x, prm, switch):
+    """:func:`rate_of` with the switching term of (30) set to ``switch``."""
     x2, x2f = x[IV], x[IXF]
     psif = x[PF0:P10]
     P1 = np.ascontiguousarray(x[P10:Q10]).reshape(P, P)
     Q1, th = x[Q10:TH0], x[TH0:N_STATE]
-    u, s = control(prm, t, x[IQ] + prm[NOISE], x2, th)
+    u, s = control_with(prm, t, x[IQ] + prm[NOISE], x2, th, switch)
     psi = regressor(prm, x2, u)
     dx = np.empty(N_STATE)
     dx[IQ] = x2
-    friction = prm[TC] * prm[SIGN] + prm[BV] * x2
-    dx[IV] = (prm[K1] * u - prm[K2] * x2 - prm[TL] - friction) / prm[J]
+    dx[IV] = acceleration_of(prm, x2, u)
     yf = (x2 - x2f) / prm[KF]
     dx[IXF] = yf
     # entry by entry: numba compiles a slice assignment of an array with a shape check
