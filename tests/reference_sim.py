@@ -22,6 +22,10 @@ Conventions matched (read off servolab's scenario, re-implemented here): the noi
 ``default_rng(seed).uniform(-a, a, n)`` held on ``[i dt, (i+1) dt)`` and added to the
 measured position only (the velocity is measured exactly); the jump applies from ``t = 3``
 on; ``||H1||`` in (31) is ``sqrt(||H1||^2 + delta^2)``; (30) uses ``sat(s/0.01)``.
+
+``tests/sliding_reference.py`` reuses these functions for (30)/(31) as printed (sgn(s) and
+||H1||, with Filippov's equivalent control on s = 0): :func:`rate_with` and
+:func:`control_with` take the switching term's value as an argument for that.
 """
 
 from __future__ import annotations
