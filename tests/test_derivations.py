@@ -316,102 +316,57 @@ def test_a_shared_folder_computes_each_section_once_per_state_of_the_sources(tmp
 # every row has a mutation test (the audit)
 # ---------------------------------------------------------------------------------------
 
-#: row -> the test (in test_derivations_{mutations,gaps,crosscheck}.py) that feeds its check a
-#: broken input and sees the verdict move; ``None`` only for a ``reading`` row (nothing is
-#: computed there that could come out otherwise)
-MUTATION_TESTS: dict[str, str | None] = {
-    "(6) line 1": "test_eq6_detects_wrong_error_definition",
-    "(6) line 2": "test_eq6_detects_wrong_error_definition",
-    "(9)": "test_eq9_detects_wrong_friction_sign",
-    "(12)": "test_eq12_detects_wrong_regressor_sign",
-    "(11) line 1": "test_eq11_line1_detects_a_wrong_plant",
-    "(11) line 2": "test_eq11_detects_wrong_control_sign",
-    "(11) line 3": "test_eq11_detects_wrong_control_sign",
-    "(32)": "test_eq32_detects_dropped_sliding_term",
-    "(16)": "test_eq16_detects_wrong_forgetting_sign",
-    "P1 symmetry": "test_p1_symmetry_detects_nonsymmetric_forcing",
-    "(17)": "test_eq17_exact_when_filter_starts_at_x2",
-    "Lemma 1 (18)": "test_lemma1_verified_when_exact_and_detects_mutations",
-    "Lemma 1 bound": "test_delta_bound_detects_slower_kernel",
-    "Lemma 2 proof, (19), (20)": "test_integrand_check_detects_wrong_filter",
-    "Lemma 2 / Thm 1-2": "test_p1_at_zero_depends_on_initial_value",
-    "(19)": "test_eq19_and_eq20_detect_dropped_head_term",
-    "(20)": "test_eq19_and_eq20_detect_dropped_head_term",
-    "text after (19)": "test_text_after_19_is_verified_when_the_printed_bound_is_the_kernel",
-    "Lemma 2, last step": "test_filter_pe_detects_wrong_filter",
-    "Lemma 2, first part": None,
-    "Lemma 2, second part": "test_lemma2_second_part_is_corrected_and_holds_for_a_pe_regressor",
-    "V (sim-a regressor)": "test_sim_regressor_with_distinct_columns_is_not_flagged",
-    "(23) line 1": "test_eq23_detects_wrong_law_sign_and_nonsymmetric_gamma",
-    "(23) line 2": "test_eq23_detects_dropped_delta",
-    "(24) line 1": "test_eq24_detects_wrong_law_sign",
-    "(24) line 2": "test_eq24_detects_wrong_law_sign",
-    "Theorem 1, Omega": "test_omega_detects_wrong_comparison_constant",
-    "Theorem 1, eps = 0": "test_ideal_case_detects_wrong_sign",
-    "(26)": "test_laws_detect_mutations",
-    "(28)": "test_laws_detect_mutations",
-    "(29)": "test_laws_detect_mutations",
-    "III-C (27)": "test_sigma_target_is_verified_without_the_leak",
-    "III-C (29) scalar": "test_scalar_transfer_is_exact_for_a_constant_p1",
-    "(33)": "test_eq33_detects_wrong_sign",
-    "(35) line 1": "test_eq35_detects_dropped_sliding_term",
-    "(35) line 2": "test_eq35_detects_law_without_p1_transpose",
-    "(35) line 3": "test_eq35_line3_detects_a_wrong_norm",
-    "(36)": "test_eq36_detects_doubled_lyapunov_function",
-    "(36) settling time": "test_settling_time_is_verified_with_a_free_name_and_an_invertible_start",
-    "Lemma 1 (numeric)": "test_lemma1_numeric_detects_wrong_sign",
-    "(23) (numeric)": "test_eq23_numeric_detects_wrong_gain",
-    "V (numeric PE)": "test_excitation_numeric_finds_null_direction",
-    "Lemma 1, Thm 1-2: Psi bounded": (
-        "test_circular_boundedness_names_u_and_closes_for_a_bounded_regressor"
-    ),
-    "(7)-(8), NN compact set (V)": "test_compact_set_bound_is_computed_from_eps",
-    "Thm 1-2, semiglobal": "test_semiglobal_question_vanishes_for_a_global_basis",
-    "Thm 2, gain conditions": "test_gain_conditions_are_explicit_without_k2_in_the_regressor",
-    "Thm 2, solutions of (30)/(31)": (
-        "test_filippov_argument_fails_if_the_switch_acts_where_it_does_not_vanish"
-    ),
-    "(29) BIBO, P1 only PSD": (
-        "test_bibo_counterexample_grows_like_sqrt_t_and_a_pe_regressor_does_not"
-    ),
-    "(29) in section V, null direction": (
-        "test_null_direction_is_conserved_only_for_identical_columns"
-    ),
-    "Thm 2, V(0) and T_d": "test_v0_row_follows_p1_at_zero_and_the_printed_name",
-    "Thm 2, Barbalat step": "test_barbalat_needs_a_bounded_derivative_and_no_slack",
-    "Lemma 1 term in Thm 1-2": "test_x20_term_vanishes_when_the_filter_starts_at_x2",
-    "(21) with projection, Thm 1": "test_projection_needs_theta_inside_and_a_diagonal_gain",
-    "(31) with projection, Thm 2": "test_projection_needs_theta_inside_and_a_diagonal_gain",
-    "Thm 1 on [0, T)": "test_before_window_bound_fails_for_a_law_with_cubic_growth",
-    "(36) mu~1 uniform in t": "test_uniform_rate_counterexample_needs_an_integrable_rate",
-    "III-C (28) BIBO": "test_sigma_bibo_fails_for_an_indefinite_gain",
-    "III-C (29) ultimate bound": "test_ultimate_bound_of_sigma_mod_depends_on_theta",
-    "(5) e1, e2 from s": "test_tracking_errors_unbounded_for_a_wrong_sign_of_lambda",
-    "(1) -> (2), L_a dropped": "test_inductance_reduction_detects_a_wrong_back_emf",
-}
-
-
 MODULES = ("mutations", "gaps", "crosscheck")
+
+
+def _declared_flips() -> dict[str, list[str]]:
+    """Row -> the tests of test_derivations_{mutations,gaps,crosscheck}.py that declare, by
+    ``@flips(row)`` (``verdict_flips``), that they move its verdict."""
+    import importlib
+
+    declared: dict[str, list[str]] = {}
+    for m in MODULES:
+        module = importlib.import_module(f"test_derivations_{m}")
+        for name, test in vars(module).items():
+            if name.startswith("test_") and callable(test):
+                for eq in getattr(test, "flips", ()):
+                    declared.setdefault(eq, []).append(f"{m}::{name}")
+    return declared
 
 
 def test_every_row_has_a_mutation_test(rows, monkeypatch):
     """Each row of the report (the symbolic ones here, the numeric cross-checks by name) is
-    listed with a test that exists; only ``reading`` rows may have none."""
-    import importlib
-    import inspect
-
+    declared by a test that moves its verdict; only ``reading`` rows have none (nothing is
+    computed there that could come out otherwise). The declarations are read, not run: each
+    declaring test checks, when it runs, that it saw the row with two statuses."""
     from derivations import crosscheck
 
     monkeypatch.setattr(crosscheck, "servolab_available", lambda: False)  # names only
-    names = [r.equation for r in rows] + [r.equation for r in crosscheck.checks()]
-    assert sorted(set(names)) == sorted(MUTATION_TESTS), "rows without an entry, or stale ones"
+    names = {r.equation for r in rows} | {r.equation for r in crosscheck.checks()}
     readings = {r.equation for r in rows if r.status == READING}
-    modules = [importlib.import_module(f"test_derivations_{m}") for m in MODULES]
-    for eq, ref in MUTATION_TESTS.items():
-        if ref is None:
-            assert eq in readings, f"{eq!r} is not a reading: it needs a mutation test"
-            continue
-        found = [getattr(m, ref) for m in modules if hasattr(m, ref)]
-        assert len(found) == 1, f"{ref} (for {eq!r}) is not one test of {MODULES}"
-        test = found[0]
-        assert "status" in inspect.getsource(test), f"{ref} asserts no verdict"
+    declared = _declared_flips()
+    assert not set(declared) - names, f"declared rows the report has not: {set(declared) - names}"
+    assert not readings & set(declared), f"readings declared as moved: {readings & set(declared)}"
+    missing = names - readings - set(declared)
+    assert not missing, f"rows no mutation test moves: {sorted(missing)}"
+    # a row turned into a reading escapes this audit: that is a decision, made here
+    assert readings == {"Lemma 2, first part"}, readings
+
+
+def test_flips_fails_a_test_that_does_not_move_its_row():
+    """The decorator the audit relies on: a row seen with one status fails the test, a row
+    seen with two passes, rows a fixture hands in count, and a row never built fails."""
+    from verdict_flips import flips
+
+    def build(*statuses: str) -> list[Row]:
+        return [Row("(x)", "c", status, "n") for status in statuses]
+
+    unpatched = Row.__init__
+    with pytest.raises(AssertionError, match=r"\(x\)': \['verified'\]"):
+        flips("(x)")(lambda: build(VERIFIED, VERIFIED))()
+    with pytest.raises(AssertionError, match=r"\(y\)': \[\]"):
+        flips("(x)", "(y)")(lambda: build(VERIFIED, FALSIFIED))()
+    assert len(flips("(x)")(lambda: build(VERIFIED, FALSIFIED))()) == 2
+    handed = build(CORRECTED)
+    flips("(x)")(lambda rows: build(VERIFIED))(handed)
+    assert Row.__init__ is unpatched  # restored, also after a failure

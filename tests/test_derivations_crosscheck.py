@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from verdict_flips import flips
 
 from derivations import crosscheck as cc
 from derivations.core import FALSIFIED, UNVERIFIABLE, VERIFIED
@@ -21,11 +22,14 @@ def lemma1_runs():
     return cc.lemma1_trajectories()
 
 
-def test_lemma1_numeric_holds(lemma1_runs):
+@flips("Lemma 1 (numeric)")
+def test_lemma1_numeric_holds_and_detects_wrong_sign(lemma1_runs):
     row = cc.check_lemma1_numeric(lemma1_runs)[0]
     assert row.status == VERIFIED, row.note
     fine = cc.lemma1_exact_residuals(lemma1_runs[1])
     assert fine["residual"] < 0.1 * min(fine["Delta"], fine["D"])  # both terms resolved
+    bad = tuple(cc.mutate(tr, theta_true=2 * tr.theta_hat - tr.theta_true) for tr in lemma1_runs)
+    assert cc.check_lemma1_numeric(bad)[0].status == FALSIFIED
 
 
 def test_lemma1_numeric_needs_the_x20_term_and_delta(lemma1_runs):
@@ -35,22 +39,15 @@ def test_lemma1_numeric_needs_the_x20_term_and_delta(lemma1_runs):
     assert cc.check_lemma1_numeric(no_delta)[0].status == FALSIFIED
 
 
-def test_eq23_numeric_holds(trajectories):
-    row = cc.check_eq23_numeric(trajectories)[0]
-    assert row.status == VERIFIED, row.note
-
-
-def test_lemma1_numeric_detects_wrong_sign(lemma1_runs):
-    bad = tuple(cc.mutate(tr, theta_true=2 * tr.theta_hat - tr.theta_true) for tr in lemma1_runs)
-    assert cc.check_lemma1_numeric(bad)[0].status == FALSIFIED
-
-
 def test_lemma1_numeric_detects_wrong_forgetting_factor(lemma1_runs):
     bad = tuple(cc.mutate(tr, P1=tr.P1 * 1.05) for tr in lemma1_runs)
     assert cc.check_lemma1_numeric(bad)[0].status == FALSIFIED
 
 
-def test_eq23_numeric_detects_wrong_gain(trajectories):
+@flips("(23) (numeric)")
+def test_eq23_numeric_holds_and_detects_wrong_gain(trajectories):
+    row = cc.check_eq23_numeric(trajectories)[0]
+    assert row.status == VERIFIED, row.note
     bad = tuple(cc.mutate(tr, kappa=0.9 * tr.kappa) for tr in trajectories)
     assert cc.check_eq23_numeric(bad)[0].status == FALSIFIED
     bad_g = tuple(
@@ -76,6 +73,7 @@ def test_unavailable_servolab_gives_unverifiable(monkeypatch):
     assert all(r.status == UNVERIFIABLE and r.note == "servolab not available" for r in rows)
 
 
+@flips("V (numeric PE)")
 def test_excitation_numeric_finds_null_direction(trajectories):
     row = cc.check_excitation_numeric(trajectories[0])[0]
     assert row.status == FALSIFIED, row.note

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
+from verdict_flips import flips
 
 from derivations import error_dynamics as ed
 from derivations import filtered_regression as fr
@@ -46,6 +47,7 @@ def test_the_report_runs_the_gap_rows():
     assert any("gaps" in name for name in names)
 
 
+@flips("Lemma 1, Thm 1-2: Psi bounded")
 def test_circular_boundedness_names_u_and_closes_for_a_bounded_regressor(rows):
     row = next(r for r in rows if r.equation == "Lemma 1, Thm 1-2: Psi bounded")
     assert "Psi_6 = u" in row.note and "small-gain" in row.note
@@ -61,6 +63,7 @@ def test_compact_set_is_needed_when_the_friction_error_grows():
     assert gaps.check_compact_set(cubic, numeric=False)[0].status == FALSIFIED
 
 
+@flips("(7)-(8), NN compact set (V)")
 def test_compact_set_bound_is_computed_from_eps(rows):
     row = next(r for r in rows if r.equation == "(7)-(8), NN compact set (V)")
     assert "sup |eps| over R^2 = T_c/J" in row.note
@@ -70,12 +73,14 @@ def test_compact_set_bound_is_computed_from_eps(rows):
     assert wavy.status == GAP  # bounded, but not monotone: no sup computed, no verdict
 
 
-def test_semiglobal_question_vanishes_for_a_global_basis():
+@flips("Thm 1-2, semiglobal")
+def test_semiglobal_question_vanishes_for_a_global_basis(rows):  # rows: the report's verdict
     x2 = sp.Symbol("x2", real=True)
     row = gaps.check_semiglobal(sp.Matrix([-x2, -1]))[0]
     assert row.status == VERIFIED
 
 
+@flips("Thm 2, gain conditions")
 def test_gain_conditions_are_explicit_without_k2_in_the_regressor(rows):
     row = next(r for r in rows if r.equation == "Thm 2, gain conditions")
     assert "|b| < 1" in row.note and "sgn" in row.note.replace("sign", "sgn")
@@ -83,6 +88,7 @@ def test_gain_conditions_are_explicit_without_k2_in_the_regressor(rows):
     assert row10.status == CORRECTED
 
 
+@flips("Thm 2, solutions of (30)/(31)")
 def test_filippov_argument_fails_if_the_switch_acts_where_it_does_not_vanish():
     d, sigma, b = gaps.filippov_defs(1)
     assert gaps.check_filippov((d, sigma, b), numeric=False)[0].status == VERIFIED
@@ -92,16 +98,19 @@ def test_filippov_argument_fails_if_the_switch_acts_where_it_does_not_vanish():
     assert gaps.check_filippov((bad_b, sigma, b), numeric=False)[0].status == FALSIFIED
 
 
-def test_bibo_counterexample_grows_like_sqrt_t_and_a_pe_regressor_does_not():
+@flips("(29) BIBO, P1 only PSD")
+def test_bibo_counterexample_grows_like_sqrt_t_and_a_pe_regressor_does_not(rows):
     vals = [abs(gaps.bibo_run(lambda t: (1 + t) ** -0.5, T)) for T in (1e3, 1e4)]
     assert 2.8 < vals[1] / vals[0] < 3.5  # sqrt(10) = 3.16
     assert gaps.check_bibo(lambda t: 1.0)[0].status == VERIFIED
 
 
-def test_null_direction_is_conserved_only_for_identical_columns():
+@flips("(29) in section V, null direction")
+def test_null_direction_is_conserved_only_for_identical_columns(rows):
     assert gaps.check_null_direction(identical=False, numeric=False)[0].status == FALSIFIED
 
 
+@flips("Thm 2, V(0) and T_d")
 def test_v0_row_follows_p1_at_zero_and_the_printed_name():
     d = fr.default_defs(2)
     pd = fr.mutate(d, P10=sp.eye(2))

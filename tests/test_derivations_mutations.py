@@ -8,6 +8,7 @@ dimensions keep them fast; the unmutated verdict is asserted alongside as a cont
 from __future__ import annotations
 
 import sympy as sp
+from verdict_flips import flips
 
 from derivations import error_dynamics as ed
 from derivations import filtered_regression as fr
@@ -15,6 +16,9 @@ from derivations import laws, lemma1, lemma2, steps, theorem1, theorem2
 from derivations.core import CORRECTED, FALSIFIED, GAP, VERIFIED, t
 
 OK = (VERIFIED, CORRECTED)
+#: random samples of a control run (the paper's definitions, expected to hold): fewer than a
+#: mutation's search needs, since a control that holds finds nothing whatever the count
+CONTROL_SAMPLES = 50
 
 
 def _status(rows, equation):
@@ -26,6 +30,7 @@ def _status(rows, equation):
 # ---------------------------------------------------------------------------------------
 
 
+@flips("(6) line 1", "(6) line 2")
 def test_eq6_detects_wrong_error_definition():
     d = ed.default_defs(1, 1)
     assert _status(ed.check_eq6(d), "(6) line 2") == VERIFIED
@@ -35,6 +40,7 @@ def test_eq6_detects_wrong_error_definition():
     assert _status(rows, "(6) line 2") == FALSIFIED
 
 
+@flips("(9)")
 def test_eq9_detects_wrong_friction_sign():
     d = ed.default_defs(1, 1)
     assert _status(ed.check_eq9(d), "(9)") == VERIFIED
@@ -42,6 +48,7 @@ def test_eq9_detects_wrong_friction_sign():
     assert _status(ed.check_eq9(bad), "(9)") == FALSIFIED
 
 
+@flips("(11) line 2", "(11) line 3")
 def test_eq11_detects_wrong_control_sign():
     d = ed.default_defs(2, 3)
     assert _status(ed.check_eq11(d), "(11) line 3") == VERIFIED
@@ -52,6 +59,7 @@ def test_eq11_detects_wrong_control_sign():
     assert _status(rows, "(11) line 2") == FALSIFIED
 
 
+@flips("(11) line 1")
 def test_eq11_line1_detects_a_wrong_plant():
     d = ed.default_defs(1, 1)
     assert _status(ed.check_eq11(d), "(11) line 1") == VERIFIED
@@ -66,6 +74,7 @@ def test_eq11_detects_dropped_friction_compensation():
     assert _status(ed.check_eq11(bad), "(11) line 3") == FALSIFIED
 
 
+@flips("(12)")
 def test_eq12_detects_wrong_regressor_sign():
     d = ed.default_defs(1, 1)
     assert _status(ed.check_eq12(d), "(12)") == VERIFIED
@@ -73,6 +82,7 @@ def test_eq12_detects_wrong_regressor_sign():
     assert _status(ed.check_eq12(bad), "(12)") == FALSIFIED
 
 
+@flips("(32)")
 def test_eq32_detects_dropped_sliding_term():
     d = ed.default_defs(1, 1)
     assert _status(ed.check_eq32(d), "(32)") == VERIFIED
@@ -85,6 +95,7 @@ def test_eq32_detects_dropped_sliding_term():
 # ---------------------------------------------------------------------------------------
 
 
+@flips("(17)")
 def test_eq17_exact_when_filter_starts_at_x2():
     d = fr.default_defs(2)
     assert _status(fr.check_eq17(d), "(17)") == CORRECTED
@@ -98,6 +109,7 @@ def test_eq17_detects_wrong_filter():
     assert _status(fr.check_eq17(bad), "(17)") == FALSIFIED
 
 
+@flips("(16)")
 def test_eq16_detects_wrong_forgetting_sign():
     d = fr.default_defs(1)
     assert _status(fr.check_eq16(d), "(16)") == VERIFIED
@@ -105,12 +117,15 @@ def test_eq16_detects_wrong_forgetting_sign():
     assert _status(fr.check_eq16(bad), "(16)") == FALSIFIED
 
 
+@flips("P1 symmetry")
 def test_p1_symmetry_detects_nonsymmetric_forcing():
     d = fr.default_defs(2)
+    assert _status(fr.check_eq16(d), "P1 symmetry") == VERIFIED
     bad = fr.mutate(d, P1_dot=-d.ell * d.P1 + d.Psif * d.Psi.T)
     assert _status(fr.check_eq16(bad), "P1 symmetry") == FALSIFIED
 
 
+@flips("Lemma 1 (18)")
 def test_lemma1_verified_when_exact_and_detects_mutations():
     d = lemma1.default_defs(2)
     assert _status(lemma1.check_lemma1(d), "Lemma 1 (18)") == CORRECTED
@@ -134,6 +149,7 @@ def test_lemma1_verified_when_exact_and_detects_mutations():
 # ---------------------------------------------------------------------------------------
 
 
+@flips("(23) line 1", "(23) line 2")
 def test_eq23_detects_wrong_law_sign_and_nonsymmetric_gamma():
     d = theorem1.default_defs(2)
     assert _status(theorem1.check_eq23(d), "(23) line 2") == VERIFIED
@@ -150,8 +166,10 @@ def test_eq23_detects_dropped_delta():
     assert _status(theorem1.check_eq23(bad), "(23) line 2") == FALSIFIED
 
 
+@flips("(24) line 1", "(24) line 2")
 def test_eq24_detects_wrong_law_sign():
     d = theorem1.default_defs(1)
+    assert {r.status for r in theorem1.check_eq24(d, n_random=CONTROL_SAMPLES)} == {VERIFIED}
     bad = theorem1.mutate(d, law=d.Gamma * (-d.Psi * d.s - d.kappa * d.H1))
     rows = theorem1.check_eq24(bad, n_random=300)
     assert _status(rows, "(24) line 1") == FALSIFIED
@@ -165,6 +183,7 @@ def test_eq24_detects_missing_half_in_v():
     assert _status(rows, "(24) line 1") not in OK
 
 
+@flips("Theorem 1, eps = 0")
 def test_ideal_case_detects_wrong_sign():
     d = theorem1.default_defs(1)
     assert _status(theorem1.check_ideal(d), "Theorem 1, eps = 0") == VERIFIED
@@ -177,6 +196,7 @@ def test_ideal_case_detects_wrong_sign():
 # ---------------------------------------------------------------------------------------
 
 
+@flips("(26)", "(28)", "(29)")
 def test_laws_detect_mutations():
     d = laws.default_defs(2)
     assert all(r.status == VERIFIED for r in laws.check_laws(d))
@@ -194,6 +214,7 @@ def test_laws_detect_mutations():
 # ---------------------------------------------------------------------------------------
 
 
+@flips("(33)")
 def test_eq33_detects_wrong_sign():
     d = theorem2.default_defs(1)
     assert theorem2.check_eq33(d)[0].status == VERIFIED
@@ -208,6 +229,7 @@ def test_eq33_detects_wrong_sign():
     assert theorem2.check_eq33(bad)[0].status == FALSIFIED
 
 
+@flips("(35) line 2")
 def test_eq35_detects_law_without_p1_transpose():
     d = theorem2.default_defs(2)
     rows = theorem2.check_eq35(d)
@@ -216,6 +238,7 @@ def test_eq35_detects_law_without_p1_transpose():
     assert _status(theorem2.check_eq35(bad), "(35) line 2") == FALSIFIED
 
 
+@flips("(35) line 3")
 def test_eq35_line3_detects_a_wrong_norm():
     d = theorem2.default_defs(1)
 
@@ -224,18 +247,22 @@ def test_eq35_line3_detects_a_wrong_norm():
         def normH1(self):  # ||H1||/2: the Cauchy-Schwarz slack of line 3 turns negative
             return sp.sqrt((self.H1.T * self.H1)[0, 0]) / 2
 
+    assert _status(theorem2.check_eq35(d), "(35) line 3") == VERIFIED
     bad = HalfNorm(**{f: getattr(d, f) for f in d.__dataclass_fields__})
     assert _status(theorem2.check_eq35(bad), "(35) line 3") == FALSIFIED
 
 
+@flips("(35) line 1")
 def test_eq35_detects_dropped_sliding_term():
     d = theorem2.default_defs(1)
+    assert _status(theorem2.check_eq35(d), "(35) line 1") == VERIFIED
     bad = theorem2.mutate(d, sdot=-d.k1 * d.s + (d.Theta_t.T * d.Psi)[0, 0] + d.eps)
     rows = theorem2.check_eq35(bad)
     assert _status(rows, "(35) line 1") == FALSIFIED
     assert _status(rows, "(35) line 2") == FALSIFIED
 
 
+@flips("(36)")
 def test_eq36_detects_doubled_lyapunov_function():
     d = theorem2.default_defs(2)
     assert theorem2.check_eq36(d)[0].status == CORRECTED
@@ -248,12 +275,16 @@ def test_eq36_detects_doubled_lyapunov_function():
 # ---------------------------------------------------------------------------------------
 
 
+@flips("(19)", "(20)")
 def test_eq19_and_eq20_detect_dropped_head_term():
+    control = lemma2.check_eq19_20(n_random=CONTROL_SAMPLES)
+    assert _status(control, "(19)") == VERIFIED and _status(control, "(20)") == VERIFIED
     rows = lemma2.check_eq19_20(n_random=200, head_weight=0.0)
     assert _status(rows, "(19)") == FALSIFIED
     assert _status(rows, "(20)") == FALSIFIED
 
 
+@flips("Lemma 2 / Thm 1-2")
 def test_p1_at_zero_depends_on_initial_value():
     d = fr.default_defs(2)
     assert lemma2.check_p1_at_zero(d)[0].status == CORRECTED
@@ -261,6 +292,7 @@ def test_p1_at_zero_depends_on_initial_value():
     assert lemma2.check_p1_at_zero(pd)[0].status == VERIFIED
 
 
+@flips("Lemma 2 proof, (19), (20)")
 def test_integrand_check_detects_wrong_filter():
     d = fr.default_defs(2)
     assert lemma2.check_integrand(d)[0].status == CORRECTED
@@ -268,6 +300,7 @@ def test_integrand_check_detects_wrong_filter():
     assert lemma2.check_integrand(bad)[0].status == FALSIFIED
 
 
+@flips("V (sim-a regressor)")
 def test_sim_regressor_with_distinct_columns_is_not_flagged():
     psi = lemma2.section5_regressor()
     assert lemma2.check_sim_regressor(psi)[0].status == FALSIFIED
@@ -281,12 +314,14 @@ def test_sim_regressor_with_distinct_columns_is_not_flagged():
 # ---------------------------------------------------------------------------------------
 
 
+@flips("Lemma 2, second part")
 def test_lemma2_second_part_is_corrected_and_holds_for_a_pe_regressor():
     row = lemma2.check_second_part()[0]
     assert row.status == CORRECTED and "log((T + t + 1)/(t + 1))" in row.note
     assert lemma2.check_second_part(sp.Integer(1) + 0 * t)[0].status == VERIFIED
 
 
+@flips("text after (19)")
 def test_text_after_19_is_verified_when_the_printed_bound_is_the_kernel():
     assert lemma2.check_text_after_19()[0].status == CORRECTED
     tt = sp.Symbol("t", positive=True)
@@ -294,6 +329,7 @@ def test_text_after_19_is_verified_when_the_printed_bound_is_the_kernel():
     assert lemma2.check_text_after_19(kernel)[0].status == VERIFIED
 
 
+@flips("Lemma 2, last step")
 def test_filter_pe_detects_wrong_filter():
     d = fr.default_defs(2)
     assert lemma2.check_filter_pe(d)[0].status == VERIFIED
@@ -301,11 +337,13 @@ def test_filter_pe_detects_wrong_filter():
     assert lemma2.check_filter_pe(bad)[0].status == FALSIFIED
 
 
+@flips("Lemma 1 bound")
 def test_delta_bound_detects_slower_kernel():
     assert lemma1.check_delta_bound()[0].status == VERIFIED
     assert lemma1.check_delta_bound(rate_scale=sp.Rational(1, 2))[0].status == FALSIFIED
 
 
+@flips("Theorem 1, Omega")
 def test_omega_detects_wrong_comparison_constant():
     assert theorem1.check_omega()[0].status == VERIFIED
     assert theorem1.check_omega(gamma_scale=2)[0].status == FALSIFIED
@@ -316,6 +354,7 @@ def test_settling_time_needs_the_square_root():
     assert theorem2.check_settling(power=sp.Integer(1))[0].status not in OK
 
 
+@flips("(36) settling time")
 def test_settling_time_is_verified_with_a_free_name_and_an_invertible_start():
     renamed = ed.PRINTED_SETTLING.replace("T_d=", "T_s=")
     row = theorem2.check_settling(settling=renamed, P10=sp.eye(1))[0]
@@ -324,6 +363,7 @@ def test_settling_time_is_verified_with_a_free_name_and_an_invertible_start():
     assert only_p1.status == CORRECTED and "T_d" not in only_p1.note.split("Corrections")[1]
 
 
+@flips("III-C (27)")
 def test_sigma_target_is_verified_without_the_leak():
     d = laws.default_defs(1)
     assert laws.check_sigma_target(d)[0].status == CORRECTED
@@ -331,6 +371,7 @@ def test_sigma_target_is_verified_without_the_leak():
     assert laws.check_sigma_target(no_leak)[0].status == VERIFIED
 
 
+@flips("III-C (29) scalar")
 def test_scalar_transfer_is_exact_for_a_constant_p1():
     assert laws.check_scalar_transfer()[0].status == CORRECTED
     constant = sp.Symbol("P1c", positive=True)
@@ -342,6 +383,7 @@ def test_scalar_transfer_is_exact_for_a_constant_p1():
 # ---------------------------------------------------------------------------------------
 
 
+@flips("Thm 2, Barbalat step")
 def test_barbalat_needs_a_bounded_derivative_and_no_slack():
     assert steps.check_barbalat()[0].status == CORRECTED
     slack = steps.check_barbalat(slack=sp.Symbol("gamma", positive=True))[0]
@@ -352,6 +394,7 @@ def test_barbalat_needs_a_bounded_derivative_and_no_slack():
     assert row.status == GAP and "thetah" in row.note
 
 
+@flips("Lemma 1 term in Thm 1-2")
 def test_x20_term_vanishes_when_the_filter_starts_at_x2():
     f = fr.default_defs(1)
     row = steps.check_x20_carried(f)[0]
@@ -359,6 +402,7 @@ def test_x20_term_vanishes_when_the_filter_starts_at_x2():
     assert steps.check_x20_carried(fr.mutate(f, x2f0=f.x20))[0].status == VERIFIED
 
 
+@flips("(21) with projection, Thm 1", "(31) with projection, Thm 2")
 def test_projection_needs_theta_inside_and_a_diagonal_gain():
     assert [r.status for r in steps.check_projection()] == [CORRECTED, CORRECTED]
     full = steps.check_projection(gamma="full")
@@ -367,6 +411,7 @@ def test_projection_needs_theta_inside_and_a_diagonal_gain():
     assert [r.status for r in outside] == [FALSIFIED, FALSIFIED]
 
 
+@flips("Thm 1 on [0, T)")
 def test_before_window_bound_fails_for_a_law_with_cubic_growth():
     d = theorem1.default_defs(1)
     assert steps.check_before_window(d)[0].status == VERIFIED
@@ -375,22 +420,26 @@ def test_before_window_bound_fails_for_a_law_with_cubic_growth():
     assert steps.check_before_window(theorem1.mutate(d, law=cubic))[0].status == GAP
 
 
+@flips("(36) mu~1 uniform in t")
 def test_uniform_rate_counterexample_needs_an_integrable_rate():
     assert steps.check_uniform_rate()[0].status == CORRECTED
     assert steps.check_uniform_rate(1 / (1 + t))[0].status == VERIFIED
 
 
+@flips("III-C (28) BIBO")
 def test_sigma_bibo_fails_for_an_indefinite_gain():
     assert steps.check_sigma_bibo()[0].status == CORRECTED
     assert steps.check_sigma_bibo(sp.Matrix([[1, 2], [2, 1]]))[0].status == FALSIFIED
 
 
+@flips("III-C (29) ultimate bound")
 def test_ultimate_bound_of_sigma_mod_depends_on_theta():
     row = steps.check_ultimate_29()[0]
     assert row.status == CORRECTED and "D/P" in row.note
     assert steps.check_ultimate_29("sigma")[0].status == FALSIFIED
 
 
+@flips("(5) e1, e2 from s")
 def test_tracking_errors_unbounded_for_a_wrong_sign_of_lambda():
     d = ed.default_defs(1, 1)
     assert steps.check_tracking_errors(d)[0].status == VERIFIED
@@ -398,6 +447,7 @@ def test_tracking_errors_unbounded_for_a_wrong_sign_of_lambda():
     assert steps.check_tracking_errors(bad)[0].status == FALSIFIED
 
 
+@flips("(1) -> (2), L_a dropped")
 def test_inductance_reduction_detects_a_wrong_back_emf():
     assert steps.check_inductance()[0].status == CORRECTED
     assert steps.check_inductance(back_emf_sign=-1)[0].status == FALSIFIED
