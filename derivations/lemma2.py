@@ -52,15 +52,16 @@ def check_integrand(defs: fr.FilterDefs | None = None) -> list[Row]:
     ok_fixed = is_zero(sol - as_fixed)
     ok_printed = is_zero(sol - as_printed)
     claim = "P1 = int_0^t e^{-l(t-tau)} Psi_f'(tau) Psi_f(tau) dtau >= sigma I (proof of Lemma 2)"
+    eq = "Lemma 2 proof, (19), (20)"  # one name whatever the verdict
     if ok_printed:
-        return [Row("Lemma 2 proof", claim, VERIFIED, "printed integrand reproduces (14)")]
+        return [Row(eq, claim, VERIFIED, "printed integrand reproduces (14)")]
     if ok_fixed:
-        return [Row("Lemma 2 proof, (19), (20)", claim, CORRECTED,
+        return [Row(eq, claim, CORRECTED,
                     f"Psi_f'Psi_f has shape {printed.shape}, P1 has shape {(p, p)}; even read as "
                     "Psi_f'Psi_f I it is not the solution of (14). Corrected: Psi_f Psi_f' "
                     "(outer product), which reproduces (14)/(16) exactly (dsolve); the same "
                     "misprint runs through (19) and (20)")]
-    return [Row("Lemma 2 proof", claim, FALSIFIED, "neither integrand reproduces (14)")]
+    return [Row(eq, claim, FALSIFIED, "neither integrand reproduces (14)")]
 
 
 def check_p1_at_zero(defs: fr.FilterDefs | None = None) -> list[Row]:
