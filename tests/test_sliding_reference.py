@@ -5,7 +5,8 @@ kept (event s = 0, Filippov's equivalent control on the surface). The window is 
 holds the reaching of s = 0 (0.174 s, after a transversal crossing at 0.090 s), a velocity
 reversal on the surface (0.25 s), and ends before the law's own sliding mode on H1 = 0
 (about 0.37 s, which the reference does not integrate: it stops there,
-``sliding_reference.H1_FLOOR``). One reference run (about 1.5 s) serves every test.
+``sliding_reference.H1_FLOOR``). One reference run (about 1.5 s) serves every test but one,
+which runs k2 = 0.5 to see the loop leave the surface where the sliding condition fails.
 
 Theorem 2's bound. T_d = 2 sqrt(V(0))/mu~1 with V of (34) and mu~1 of (36) is not finite
 for sim-a: P1(0) = 0 leaves V(0) undefined, and the regressor's first and fifth columns are
@@ -88,6 +89,21 @@ def test_on_the_surface_s_stays_zero_while_the_sliding_condition_holds():
     after = ref.t > ref.t_reach
     assert np.max(np.abs(ref.s[after])) <= S_DRIFT and abs(ref.s[0]) > 0.1
     assert ref.min_norm_h1 > sr.H1_FLOOR  # the law's ||H1|| stays away from 0 in the window
+
+
+def test_the_loop_leaves_the_surface_where_the_sliding_condition_fails():
+    """With k2 = 0.5 < eps_N = Tc/J the switching term cannot absorb the Coulomb jump at the
+    reversal (0.25 s): sigma_eq reaches -1 just before it, the loop leaves the surface,
+    and comes back twice (with the paper's k2 = 1, sigma_eq only comes to -0.95 there)."""
+    weak = sr.simulate(replace(rs.SIM_A, law="finite-time", t_final=T, k2=0.5), TIMES)
+    stays = weak.intervals
+    assert len(stays) >= 2 and stays[0][1] < 0.25 < stays[1][0], stays
+    ends, starts = [b for _, b in stays[:-1]], [a for a, _ in stays[1:]]
+    assert all(e < a for e, a in zip(ends, starts, strict=True)), stays  # off in between
+    assert weak.sigma_on_surface[0] == pytest.approx(-1.0, abs=1e-9)  # left at sigma_eq = -1
+    assert weak.sigma_on_surface[1] < 1.0 and weak.max_s_sliding <= S_DRIFT
+    between = (weak.t > stays[1][1]) & (weak.t < stays[2][0])
+    assert np.all(np.abs(weak.s[between]) > 10 * S_DRIFT)  # off the surface s is not 0
 
 
 def test_regularised_engine_stays_within_the_boundary_layer_of_the_sliding_reference():
