@@ -5,7 +5,7 @@ kept (event s = 0, Filippov's equivalent control on the surface). The window is 
 holds the reaching of s = 0 (0.174 s, after a transversal crossing at 0.090 s), a velocity
 reversal on the surface (0.25 s), and ends before the law's own sliding mode on H1 = 0
 (about 0.37 s, which the reference does not integrate: it stops there,
-``sliding_reference.H1_FLOOR``). One reference run (about 1.5 s) serves every test but one,
+``sliding_reference.H1_FLOOR``). One reference run (about a second) serves every test but one,
 which runs k2 = 0.5 to see the loop leave the surface where the sliding condition fails.
 
 Theorem 2's bound. T_d = 2 sqrt(V(0))/mu~1 with V of (34) and mu~1 of (36) is not finite
