@@ -104,42 +104,13 @@ def _stop(proc: subprocess.Popen) -> None:
 
 # -- the paper's claim on the emulated rig --------------------------------------------
 def test_exp1_proposed_tracks_better_than_pid_on_the_emulator(tmp_path):
-    """8 s at 100 Hz each, both laws at once against two emulator processes. The
-    watchdog is armed at 500 ms and the link timeout is 1 s here: this test is about
-    tracking, and a host process descheduled for more than 50 ms (or 200 ms: seen once)
-    on a busy CI machine would trip the defaults (both have their own tests)."""
-    emus = [_emulator() for _ in range(2)]
-    results, errors = {}, []
-    for law in ("proposed", "pid"):  # compile here, not in one thread while the other runs
-        DiscreteController(resolve_scenario("exp-1", law)).warm_up()
-
-    def one(law, url):
-        try:
-            results[law] = run(
-                "exp-1",
-                law,
-                url,
-                8.0,
-                tmp_path / f"{law}.csv",
-                watchdog_ms=CALM_WATCHDOG_MS,
-                link_timeout=1.0,
-            )
-        except Exception as exc:  # noqa: BLE001 - reported below
-            errors.append(exc)
-
-    try:
-        threads = [
-            threading.Thread(target=one, args=(law, url))
-            for law, (_, url) in zip(("proposed", "pid"), emus, strict=True)
-        ]
-        for th in threads:
-            th.start()
-        for th in threads:
-            th.join(60)
-    finally:
-        for proc, _ in emus:
-            _stop(proc)
-    assert not errors, errors
+    """8 s at 100 Hz each, on the emulated rig in device time (``speedup=inf``: the same
+    samples as the real-time emulator, tests/test_speedup.py): this test is about
+    tracking; the real-time link, its watchdog and its faults have their own tests."""
+    results = {}
+    for law in ("proposed", "pid"):
+        with hardware.setup(connected=False, speedup=math.inf) as rig:
+            results[law] = run("exp-1", law, rig, 8.0, tmp_path / f"{law}.csv")
     rms = {}
     for law, stats in results.items():
         log = read_log(tmp_path / f"{law}.csv")
