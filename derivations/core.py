@@ -17,8 +17,10 @@ from dataclasses import dataclass
 
 import sympy as sp
 from sympy.core.function import AppliedUndef
+from sympy.polys.domains import QQ
+from sympy.polys.orderings import lex
 from sympy.polys.polyerrors import CoercionFailed
-from sympy.polys.rings import sring
+from sympy.polys.rings import PolyRing
 
 __all__ = [
     "VERIFIED",
@@ -257,19 +259,145 @@ def _numerically_nonzero(e: sp.Expr, trials: int = 3) -> bool:
     return False
 
 
+class RationalForm:
+    """Expressions as ``numerator / denominator`` over one sparse polynomial ring.
+
+    Every part of an expression that is not a sum, a product, an integer power or a rational
+    number (a symbol, ``sqrt(x)``, ``exp(x)``, ``Abs(x)``, ...) is a generator of the ring,
+    independent of the others; the expression tree is evaluated in the ring without
+    expanding it as SymPy expressions (``together``/``expand`` are what made the zero tests
+    slow).  The denominator is kept as a product of monic factors with exponents (a sum
+    brings its terms to the least common multiple of their factors), so an expression is
+    identically zero iff its numerator is the zero polynomial: the denominator is a product
+    of polynomials none of which is zero.  A zero numerator is therefore a proof that the
+    expression is 0 wherever it is defined, with its generators free; a non-zero numerator
+    proves nothing when generators are related (``sqrt(x)**2 = x``).
+
+    Parameters
+    ----------
+    exprs : sequence of expressions
+        Evaluated over one ring (:attr:`ring`); :attr:`parts` holds ``(numerator,
+        {factor: exponent})`` for each.
+    """
+
+    def __init__(self, exprs: Sequence[sp.Expr]) -> None:
+        gens: dict[sp.Expr, None] = {}
+        for e in exprs:
+            self._collect(sp.sympify(e), gens, set())
+        self.ring = PolyRing(list(gens) or [sp.Dummy("_1")], QQ, lex)
+        self._gen = dict(zip(gens, self.ring.gens, strict=False))
+        self._memo: dict[sp.Expr, tuple] = {}
+        self.parts = [self._eval(sp.sympify(e)) for e in exprs]
+
+    @staticmethod
+    def _atom(e: sp.Expr) -> tuple[sp.Expr, int] | None:
+        """``(generator, exponent)`` for a leaf of the tree, None for a sum/product/power
+        that is evaluated (rational numbers are ground elements)."""
+        if e.is_Rational or e.is_Add or e.is_Mul:
+            return None
+        if e.is_Pow:
+            b, x = e.args
+            if x.is_Integer:
+                return None
+            if x.is_Rational:  # b**(p/q) = (b**(1/q))**p
+                return sp.Pow(b, sp.Rational(1, x.q), evaluate=False), int(x.p)
+        return e, 1
+
+    def _collect(self, e: sp.Expr, gens: dict, seen: set) -> None:
+        if e in seen:
+            return
+        seen.add(e)
+        atom = self._atom(e)
+        if atom is not None:
+            gens.setdefault(atom[0], None)
+        elif e.is_Add or e.is_Mul:
+            for a in e.args:
+                self._collect(a, gens, seen)
+        elif e.is_Pow:
+            self._collect(e.args[0], gens, seen)
+
+    def _eval(self, e: sp.Expr) -> tuple:
+        hit = self._memo.get(e)
+        if hit is not None:
+            return hit
+        ring = self.ring
+        if e.is_Rational:
+            out = (ring.ground_new(QQ(int(e.p), int(e.q))), {})
+        elif e.is_Add:
+            out = (ring.zero, {})
+            for a in e.args:
+                out = self._add(out, self._eval(a))
+        elif e.is_Mul:
+            out = (ring.one, {})
+            for a in e.args:
+                out = self._mul(out, self._eval(a))
+        else:
+            atom = self._atom(e)
+            if atom is None:  # integer power
+                out = self._pow(self._eval(e.args[0]), int(e.args[1]))
+            else:
+                out = self._pow((self._gen[atom[0]], {}), atom[1])
+        self._memo[e] = out
+        return out
+
+    @staticmethod
+    def _add(a: tuple, b: tuple) -> tuple:
+        (na, da), (nb, db) = a, b
+        if not na:
+            return b
+        if not nb:
+            return a
+        if da == db:
+            return na + nb, da
+        lcm = dict(da)
+        for f, k in db.items():
+            lcm[f] = max(lcm.get(f, 0), k)
+        for f, k in lcm.items():
+            if da.get(f, 0) < k:
+                na = na * f ** (k - da.get(f, 0))
+            if db.get(f, 0) < k:
+                nb = nb * f ** (k - db.get(f, 0))
+        return na + nb, lcm
+
+    @staticmethod
+    def _mul(a: tuple, b: tuple) -> tuple:
+        (na, da), (nb, db) = a, b
+        den = dict(da)
+        for f, k in db.items():
+            den[f] = den.get(f, 0) + k
+        return na * nb, den
+
+    def _pow(self, a: tuple, k: int) -> tuple:
+        num, den = a
+        if k >= 0:
+            return num**k, {f: j * k for f, j in den.items()}
+        if not num:
+            raise ZeroDivisionError("1/0 in a zero test")
+        # 1/(num/den) = den/num: num's constant goes to the numerator, its monic part below
+        top = self.ring.one
+        for f, j in den.items():
+            top = top * f**j
+        lc = num.LC
+        top = top * self.ring.ground_new(1 / lc)
+        low = {} if num.is_ground else {num.monic(): 1}
+        return self._pow((top, low), -k)
+
+    def is_zero(self, i: int = 0) -> bool:
+        """True if expression ``i`` is identically 0 (its numerator is the zero polynomial)."""
+        return not self.parts[i][0]
+
+
 @functools.lru_cache(maxsize=4096)
 def _ring_zero(e: sp.Expr) -> bool:
-    """True if the numerator of ``together(e)`` is 0 as a polynomial in its generators
-    (sparse ring arithmetic; non-polynomial parts such as ``exp(x)`` count as independent
+    """True if ``e`` is 0 as a rational function of its generators (:class:`RationalForm`:
+    sparse ring arithmetic; non-polynomial parts such as ``exp(x)`` count as independent
     generators, so True is a proof; False proves nothing)."""
     if e == 0:
         return True
     try:
-        num, _ = sp.fraction(sp.together(e))
-        _, poly = sring(num)
-    except (sp.PolynomialError, CoercionFailed, TypeError, ValueError):
+        return RationalForm([e]).is_zero()
+    except (sp.PolynomialError, CoercionFailed, TypeError, ValueError, ZeroDivisionError):
         return False
-    return poly == 0
 
 
 @functools.lru_cache(maxsize=4096)

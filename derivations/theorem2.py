@@ -13,7 +13,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import sympy as sp
-from sympy.polys.rings import sring
 
 from . import error_dynamics as ed
 from . import filtered_regression as fr
@@ -22,6 +21,7 @@ from .core import (
     FALSIFIED,
     UNVERIFIABLE,
     VERIFIED,
+    RationalForm,
     Row,
     ddt,
     fmat,
@@ -110,37 +110,49 @@ def is_zero_sn(expr: sp.Expr, d: Thm2Defs) -> bool:
     """Zero test with ``|s| = sgn(s) s``, ``sgn(s) = +-1`` and ``||H1||^2 = H1'H1``.
 
     ``sgn(s)`` becomes a symbol ``sg`` and the numerator is reduced modulo ``sg^2 = 1`` and
-    ``||H1||^2 = H1'H1`` (sparse polynomial ring): what is left, ``A + B sg + C ||H1|| +
-    D sg ||H1||``, vanishes for both signs iff A, B, C, D all vanish (the ``||H1||`` part as
-    before: exact when the reduced numerator is 0)."""
+    ``||H1||^2 = H1'H1`` (sparse polynomial ring, :class:`~derivations.core.RationalForm`):
+    what is left, ``A + B sg + C ||H1|| + D sg ||H1||``, vanishes for both signs iff A, B,
+    C, D all vanish (the ``||H1||`` part as before: exact when the reduced numerator is 0).
+    The denominator's factors are reduced the same way for ``sg = +1`` and ``sg = -1``; a
+    factor that vanishes there makes the test fail (the numerator would prove nothing)."""
     nH = sp.Symbol("_normH1", positive=True)
     sg = sp.Symbol("_sgn_s", real=True)
     e = expr.xreplace({sp.sign(d.s): sg, sp.Abs(d.s): sg * d.s})
     e = e.xreplace({d.normH1: nH, 1 / d.normH1: 1 / nH})
     both, _ = freeze(sp.Matrix([e, (d.H1.T * d.H1)[0, 0]]))
-    frozen, N = both[0], both[1]
-    num, _den = sp.fraction(sp.together(frozen))
-    ring, (p, n_poly) = sring([num, N])
-    if p == 0:
-        return True
+    form = RationalForm([both[0], both[1]])
+    (p, den), (n_poly, n_den) = form.parts
+    if n_den:
+        return False  # cannot happen: H1'H1 is a polynomial
+    ring = form.ring
     gens = ring.symbols
     i_s = gens.index(sg) if sg in gens else None
     i_h = gens.index(nH) if nH in gens else None
     if i_h is not None and n_poly.degree(i_h) > 0:
         return False  # cannot happen: H1'H1 holds no ||H1||
     powers = [ring.one]
-    total = ring.zero
-    for monom, coeff in p.terms():
-        m = list(monom)
-        k = 0
-        if i_s is not None:
-            m[i_s] %= 2
-        if i_h is not None:
-            k, m[i_h] = divmod(m[i_h], 2)
-        while len(powers) <= k:
-            powers.append(powers[-1] * n_poly)
-        total += ring({tuple(m): coeff}) * powers[k]
-    return total == 0
+
+    def reduce(poly):
+        total = ring.zero
+        for monom, coeff in poly.terms():
+            m = list(monom)
+            k = 0
+            if i_s is not None:
+                m[i_s] %= 2
+            if i_h is not None:
+                k, m[i_h] = divmod(m[i_h], 2)
+            while len(powers) <= k:
+                powers.append(powers[-1] * n_poly)
+            total += ring({tuple(m): coeff}) * powers[k]
+        return total
+
+    if reduce(p) != 0:
+        return False
+    for factor in den:
+        for sign in (1, -1) if i_s is not None else (1,):
+            if reduce(factor.subs(ring.gens[i_s], sign) if i_s is not None else factor) == 0:
+                return False
+    return True
 
 
 def check_eq33(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list[Row]:
