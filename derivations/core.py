@@ -549,7 +549,8 @@ def _generic_linear_solution() -> tuple[sp.Expr, sp.Symbol, sp.Symbol, sp.Functi
     y0 = sp.Symbol("_y0", real=True)
     g = sp.Function("_g", real=True)
     y = sp.Function("_y", real=True)
-    sol = sp.dsolve(sp.Eq(y(t).diff(t), -a * y(t) + g(t)), y(t), hint="1st_linear").rhs
+    sol = sp.dsolve(sp.Eq(y(t).diff(t), -a * y(t) + g(t)), y(t), hint="1st_linear",
+                   simplify=False).rhs  # odesimp only reorders this solution
     # dsolve returns an antiderivative; fix it as the integral from 0 (the constant is C1)
     sol = sol.replace(
         lambda e: isinstance(e, sp.Integral) and len(e.limits[0]) == 1,

@@ -14,7 +14,6 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 
 __all__ = ["SearchResult", "search"]
 
@@ -93,6 +92,8 @@ def search(
     -------
     SearchResult
     """
+    from scipy.optimize import minimize  # here: only the searches need scipy
+
     rng = np.random.default_rng(seed)
     tried = 0
     best = (np.inf, None)

@@ -15,7 +15,6 @@ from collections.abc import Callable
 
 import numpy as np
 import sympy as sp
-from scipy.integrate import solve_ivp
 
 from . import error_dynamics as ed
 from . import filtered_regression as fr
@@ -71,11 +70,22 @@ def unbounded_entries(Psi: sp.Matrix, signals: dict[str, sp.Expr]) -> list[int]:
             if not ex.has(s):  # constant in this signal: its own value is the limit
                 lims = [ex, ex]
             else:
-                lims = [sp.limit(ex, s, lim) for lim in (sp.oo, -sp.oo)]
+                lims = [_limit(ex, s, lim) for lim in (sp.oo, -sp.oo)]
             if not all(lim.is_finite for lim in lims):
                 out.append(i)
                 break
     return out
+
+
+def _limit(e: sp.Expr, x: sp.Symbol, to: sp.Expr) -> sp.Expr:
+    """``limit(e, x, to)``, a sum term by term when every term's limit is finite (then the
+    sum's limit is their sum; SymPy's limit of tanh(b1 x) - tanh(b2 x) at once is ten times
+    slower); otherwise the limit of the whole."""
+    if e.is_Add:
+        parts = [sp.limit(a, x, to) for a in e.args]
+        if all(p.is_finite for p in parts):
+            return sp.Add(*parts)
+    return sp.limit(e, x, to)
 
 
 def check_circular(Psi: sp.Matrix | None = None, numeric: bool = True) -> list[Row]:
@@ -543,6 +553,8 @@ def bibo_run(
     def rhs(tt, y):
         psif, P1, th = y
         return [(psi(tt) - psif) / k, -ell * P1 + psif**2, -kappa_gamma * P1 * th - gamma * psi(tt)]
+
+    from scipy.integrate import solve_ivp  # here: scipy.integrate costs 0.7 s to import
 
     sol = solve_ivp(rhs, (0.0, t_end), [0.0, 0.0, 0.0], method="LSODA", rtol=1e-9, atol=1e-12)
     return float(sol.y[2, -1])

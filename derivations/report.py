@@ -43,8 +43,8 @@ SECTIONS: tuple[tuple[str, Callable[[], list[Row]]], ...] = (
 #: the sections' checks in pieces that can run side by side (each piece returns rows; a
 #: section's rows are its pieces' rows in this order, the same as its ``checks()``)
 PARTS: dict[Callable[[], list[Row]], tuple[Callable[[], list[Row]], ...]] = {
-    theorem1.checks: (theorem1.check_eq23, theorem1.check_eq24, theorem1.check_omega,
-                      theorem1.check_ideal),
+    theorem1.checks: (theorem1.check_eq23, theorem1.check_eq24_line1,
+                      theorem1.check_eq24_line2, theorem1.check_omega, theorem1.check_ideal),
     theorem2.checks: (theorem2.check_eq33, theorem2.check_eq35, theorem2.check_eq36,
                       theorem2.check_settling),
 }
@@ -223,17 +223,30 @@ def cached_sections(include_numeric: bool = False,
     return {name: _CACHE[name, include_numeric] for name in names}
 
 
-def _run_parallel(jobs: list[tuple[str, Callable[[], list[Row]]]], workers: int):
-    """The jobs on a pool of ``workers`` fresh processes (spawned: nothing of this process's
-    state, threads or caches is shared), largest first; None if the pool cannot start."""
+def _pool_context():
+    """Fresh processes for the pool: forked from a server process that has imported
+    :mod:`derivations` once and nothing else (``forkserver``: nothing of this process's
+    state, threads or caches is shared, and no worker pays the 1-2 s of importing SymPy,
+    NumPy and the checks again); spawned where there is no ``forkserver``."""
     import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["derivations.report"])
+    return context
+
+
+def _run_parallel(jobs: list[tuple[str, Callable[[], list[Row]]]], workers: int):
+    """The jobs on a pool of ``workers`` fresh processes (:func:`_pool_context`), largest
+    first; None if the pool cannot start."""
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
     order = sorted(range(len(jobs)), key=lambda i: -COST.get(_key(jobs[i][1]), 1.0))
     try:
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
-                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+                                 mp_context=_pool_context()) as pool:
             futures = {i: pool.submit(_run_piece, jobs[i][1], jobs[i][0]) for i in order}
             return [futures[i].result() for i in range(len(jobs))]
     except (BrokenProcessPool, OSError):

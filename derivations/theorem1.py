@@ -272,8 +272,12 @@ def _numeric_margin_24(d: Thm1Defs, which: str):
 
 
 def check_eq24(defs: Thm1Defs | None = None, dims: Sequence[tuple[int, str]] = DIMS,
-               n_random: int = 800) -> list[Row]:
-    """(24): both inequalities, mu~ and gamma, by certificate; plus a falsification search."""
+               n_random: int = 800, lines: Sequence[str] = ("a", "b")) -> list[Row]:
+    """(24): both inequalities, mu~ and gamma, by certificate; plus a falsification search.
+
+    ``lines`` picks the rows: ``"a"`` the first inequality, ``"b"`` the second (each is
+    independent of the other: :func:`check_eq24_line1` and :func:`check_eq24_line2` run
+    them side by side)."""
     all_defs = [defs] if defs is not None else [default_defs(n, g) for n, g in dims]
     rows = []
     claim_a = ("V' <= -(k1 - 1/(2eta1)) s^2 - kappa(sigma1 - 1/(2eta1))||Theta~||^2 "
@@ -281,6 +285,8 @@ def check_eq24(defs: Thm1Defs | None = None, dims: Sequence[tuple[int, str]] = D
     claim_b = ("... <= -mu~ V + gamma, mu~ = min{2(k1-1/(2eta1)), 2kappa(sigma1-1/(2eta1))/"
                "lambda_max(Gamma^-1)}, gamma = eta1(eps_N^2 + kappa eps_Nf^2)/2")
     for which, claim, eq in (("a", claim_a, "(24) line 1"), ("b", claim_b, "(24) line 2")):
+        if which not in lines:
+            continue
         failed = None
         parts = ""
         for d in all_defs:
@@ -309,6 +315,16 @@ def check_eq24(defs: Thm1Defs | None = None, dims: Sequence[tuple[int, str]] = D
             rows.append(Row(eq, claim, UNVERIFIABLE,
                             f"certificate fails (n={small.n}) and {res.describe()}"))
     return rows
+
+
+def check_eq24_line1() -> list[Row]:
+    """The row of (24)'s first inequality (:func:`check_eq24`)."""
+    return check_eq24(lines=("a",))
+
+
+def check_eq24_line2() -> list[Row]:
+    """The row of (24)'s second inequality (:func:`check_eq24`)."""
+    return check_eq24(lines=("b",))
 
 
 def _mu_conditions() -> str:
@@ -380,5 +396,6 @@ def mutate(defs: Thm1Defs, **changes: object) -> Thm1Defs:
     return replace(defs, **changes)
 
 
-__all__ = ["Thm1Defs", "default_defs", "vdot", "check_eq23", "check_eq24", "check_omega",
+__all__ = ["Thm1Defs", "default_defs", "vdot", "check_eq23", "check_eq24", "check_eq24_line1",
+           "check_eq24_line2", "check_omega",
            "check_ideal", "checks", "mutate", "certificate_24a", "certificate_24b"]
