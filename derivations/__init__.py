@@ -23,18 +23,20 @@ Every check is a function whose definitions are an overridable argument, so a te
 pass mutated definitions and see the verdict change.
 """
 
-from .core import (
-    CORRECTED,
-    ERROR,
-    FALSIFIED,
-    GAP,
-    READING,
-    STATUSES,
-    UNVERIFIABLE,
-    VERIFIED,
-    Row,
-)
-from .report import run_all
+import importlib
+
+#: the public names, imported from their module on first use (``python -m derivations``
+#: starts its process pool before SymPy is imported: :mod:`derivations.pool`)
+_FROM = {"Row": "core", "STATUSES": "core", "VERIFIED": "core", "CORRECTED": "core",
+         "FALSIFIED": "core", "UNVERIFIABLE": "core", "GAP": "core", "READING": "core",
+         "ERROR": "core", "run_all": "report"}
+
+
+def __getattr__(name: str) -> object:
+    if name in _FROM:
+        return getattr(importlib.import_module(f".{_FROM[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["Row", "run_all", "STATUSES", "VERIFIED", "CORRECTED", "FALSIFIED", "UNVERIFIABLE",
            "GAP", "READING", "ERROR"]

@@ -7,9 +7,10 @@ Prints the table of checks; exits 1 if a check raised an exception, 0 otherwise 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
-from .report import has_errors, run_all, to_text, write
+from . import pool
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -23,6 +24,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timings", action="store_true",
                         help="print wall-clock and CPU seconds per section")
     args = parser.parse_args(argv)
+    if (os.cpu_count() or 1) >= 2:
+        pool.start()  # its server imports the checks while this process does
+    from .report import has_errors, run_all, to_text, write
+
     timings: dict[str, float] = {}
     cpu: dict[str, float] = {}
     rows = run_all(include_numeric=not args.no_numeric, timings=timings, cpu=cpu)

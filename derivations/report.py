@@ -23,6 +23,7 @@ from . import (
     theorem2,
 )
 from .core import ERROR, READING, Row, call_safely
+from .pool import context as pool_context
 
 #: (name, function) in the paper's order
 SECTIONS: tuple[tuple[str, Callable[[], list[Row]]], ...] = (
@@ -223,30 +224,16 @@ def cached_sections(include_numeric: bool = False,
     return {name: _CACHE[name, include_numeric] for name in names}
 
 
-def _pool_context():
-    """Fresh processes for the pool: forked from a server process that has imported
-    :mod:`derivations` once and nothing else (``forkserver``: nothing of this process's
-    state, threads or caches is shared, and no worker pays the 1-2 s of importing SymPy,
-    NumPy and the checks again); spawned where there is no ``forkserver``."""
-    import multiprocessing
-
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["derivations.report"])
-    return context
-
-
 def _run_parallel(jobs: list[tuple[str, Callable[[], list[Row]]]], workers: int):
-    """The jobs on a pool of ``workers`` fresh processes (:func:`_pool_context`), largest
-    first; None if the pool cannot start."""
+    """The jobs on a pool of ``workers`` fresh processes (:func:`derivations.pool.context`),
+    largest first; None if the pool cannot start."""
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
     order = sorted(range(len(jobs)), key=lambda i: -COST.get(_key(jobs[i][1]), 1.0))
     try:
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
-                                 mp_context=_pool_context()) as pool:
+                                 mp_context=pool_context()) as pool:
             futures = {i: pool.submit(_run_piece, jobs[i][1], jobs[i][0]) for i in order}
             return [futures[i].result() for i in range(len(jobs))]
     except (BrokenProcessPool, OSError):
