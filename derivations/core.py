@@ -259,6 +259,29 @@ def _numerically_nonzero(e: sp.Expr, trials: int = 3) -> bool:
     return False
 
 
+def _instance_nonzero(e: sp.Expr, trials: int = 2) -> bool:
+    """True if ``e`` (an expression in generic functions of time, holding integrals) is
+    provably not identically zero: it is non-zero for one instance of its functions, every
+    generic function a constant ``f(x) = c_f`` (its derivatives 0), at a random rational
+    point, the integrals evaluated numerically to 30 digits.  False means "no witness"."""
+    consts = {f: sp.Symbol(f"_c_{f.func.__name__}", real=True)
+              for f in e.atoms(AppliedUndef)}
+    inst = e.xreplace(consts).replace(lambda a: isinstance(a, sp.Derivative),
+                                      lambda a: a.doit())
+    if inst.has(AppliedUndef, sp.Derivative, sp.Subs):
+        return False
+    syms = sorted(inst.free_symbols, key=sp.default_sort_key)
+    rng = random.Random(54321)
+    for _ in range(trials):
+        try:
+            value = complex(sp.N(inst.xreplace(_random_point(syms, rng)), 30))
+        except (TypeError, ValueError, ZeroDivisionError):
+            continue
+        if value == value and abs(value) > 1e-12 and abs(value) != float("inf"):
+            return True
+    return False
+
+
 class RationalForm:
     """Expressions as ``numerator / denominator`` over one sparse polynomial ring.
 
@@ -433,6 +456,8 @@ def is_zero(expr: sp.Expr | sp.MatrixBase | Sequence[sp.Expr]) -> bool | None:
             return None
         if _cancels(e):
             continue
+        if orig.has(sp.Integral) and _instance_nonzero(orig):
+            return None
         if orig.has(sp.Integral) and _is_zero_integral(orig):
             continue
         if _simplifies(e):
