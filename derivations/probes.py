@@ -104,14 +104,13 @@ def gain_thresholds(t0: float = 0.5, **overrides) -> dict[str, float]:
     Pdot = -sc.l * r.P1 + np.einsum("ni,nj->nij", r.psi_f, r.psi_f)
     Gi = np.linalg.inv(sc.gamma_matrix)
     idx = np.arange(r.at(t0), r.t.size)
-    k2s, kappas, lmin = [], [], []
-    for i in idx:
-        Pi = np.linalg.inv(r.P1[i])
-        k2s.append(EPS_N_SIM_A + abs(Delta[i] @ Pi @ r.psi[i]))
-        Ds = -Pi @ Pdot[i] @ Pi @ Delta[i] + Pi @ Ddot[i]
-        kappas.append(float(np.linalg.norm(Pi @ Gi @ Ds)))
-        lmin.append(float(np.linalg.eigvalsh(r.P1[i])[0]))
-    kappas_a = np.asarray(kappas)
+    # every sample at once (stacked matrices; the same products as one sample at a time)
+    Pi = np.linalg.inv(r.P1[idx])
+    D, psi = Delta[idx][:, None, :], r.psi[idx][:, :, None]
+    k2s = EPS_N_SIM_A + np.abs((D @ Pi @ psi)[:, 0, 0])
+    Ds = -Pi @ Pdot[idx] @ Pi @ D.transpose(0, 2, 1) + Pi @ Ddot[idx][:, :, None]
+    kappas_a = np.linalg.norm((Pi @ Gi @ Ds)[:, :, 0], axis=1)
+    lmin = np.linalg.eigvalsh(r.P1[idx])[:, 0]
     j = int(np.argmax(kappas_a))
     return {
         "k2": float(sc.k2),
