@@ -48,6 +48,8 @@ __all__ = [
     "solve_linear_ode",
     "certificate_residual",
     "short",
+    "inverse",
+    "RationalForm",
 ]
 
 VERIFIED = "verified"
@@ -141,6 +143,17 @@ def smat(name: str, n: int, symmetric: bool = False, diagonal: bool = False) -> 
         return sp.Symbol(f"{name}_{i}{j}", real=True)
 
     return sp.Matrix(n, n, entry)
+
+
+@functools.lru_cache(maxsize=64)
+def _inverse(m: sp.ImmutableMatrix) -> sp.ImmutableMatrix:
+    return m.inv()
+
+
+def inverse(m: sp.MatrixBase) -> sp.Matrix:
+    """``m.inv()``, computed once per matrix and process (the symbolic inverse of a generic
+    P1(t) costs 0.1-0.3 s, and Theorem 2's checks need it again and again)."""
+    return sp.Matrix(_inverse(sp.ImmutableMatrix(m)))
 
 
 def short(expr: object, limit: int = 160) -> str:

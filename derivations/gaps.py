@@ -28,6 +28,7 @@ from .core import (
     fn,
     freeze,
     fvec,
+    inverse,
     is_zero,
     numeric_residual,
     short,
@@ -424,7 +425,7 @@ def filippov_defs(n: int = 2, u_in_psi: bool = True) -> tuple[t2.Thm2Defs, sp.Sy
 
 def _u_factor(d: t2.Thm2Defs) -> sp.Expr:
     """``1 + (P1^-1 Delta)_p / theta^``: how u of (30) in Psi scales the k2 terms of V'."""
-    a = d.P1.inv() * d.Delta
+    a = inverse(d.P1) * d.Delta
     return 1 + a[d.n - 1] / d.Theta_hat[d.n - 1]
 
 
@@ -632,7 +633,7 @@ def check_null_direction(identical: bool = True, numeric: bool = True) -> list[R
         "(31)": G * (Psi * s - kappa * P1.T * H1 / nH),
     }
     # Theta~' = -Theta^': d/dt v'Gamma^-1 Theta~ = -v'Gamma^-1 Theta^'
-    rates = {k: (-(v.T * G.inv()) * law)[0, 0] for k, law in laws.items()}
+    rates = {k: (-(v.T * inverse(G)) * law)[0, 0] for k, law in laws.items()}
     # a random point decides "not zero" fast; SymPy proves zero
     conserved = all(numeric_residual(r, trials=2)[0] < 1e-12 and is_zero(r) for r in rates.values())
     claim = (

@@ -39,6 +39,7 @@ from .core import (
     certificate_residual,
     ddt,
     fn,
+    inverse,
     is_zero,
     short,
     solve_linear_ode,
@@ -176,7 +177,7 @@ def _projection_change(G: sp.Matrix, tau: sp.Matrix, y: sp.Matrix) -> sp.Expr:
     ep = sp.zeros(n, 1)
     ep[n - 1] = 1
     proj_minus = -ep * (G * tau)[n - 1]  # Proj(G tau) - G tau
-    return (y.T * G.inv() * proj_minus)[0, 0]
+    return (y.T * inverse(G) * proj_minus)[0, 0]
 
 
 def _sign_search(expr: sp.Expr, active: dict, seed: int = 5, trials: int = 40) -> dict | None:
@@ -280,7 +281,7 @@ def check_before_window(defs: t1.Thm1Defs | None = None) -> list[Row]:
         Term(d.kappa * (Tt.T * d.P1 * Tt)[0, 0], "P1 >= 0 (by (16), for every t)"),
         Term.square(d.kappa / 2, Tt - d.Delta, "Theta~ - Delta"),
         Term(d.kappa * (eNf**2 - (d.Delta.T * d.Delta)[0, 0]) / 2, "||Delta|| <= eps_Nf"),
-        Term(d.kappa * lam / 2 * (Tt.T * d.Gamma.inv() * Tt)[0, 0] - d.kappa * nrm / 2,
+        Term(d.kappa * lam / 2 * (Tt.T * inverse(d.Gamma) * Tt)[0, 0] - d.kappa * nrm / 2,
              "lambda_max(Gamma) Gamma^-1 >= I"),
         Term.square(d.kappa * lam / 2, d.s, "s"),
     ]

@@ -25,6 +25,7 @@ from .core import (
     fmat,
     fn,
     fvec,
+    inverse,
     judge_equal,
     smat,
     solve_linear_ode,
@@ -82,7 +83,7 @@ def default_defs(n: int = 2, gamma: str = "full") -> Thm1Defs:
         sdot=-k1 * s + (Theta_t.T * Psi)[0, 0] + eps,
         law=Gamma * (Psi * s - kappa * H1),
         H1=H1,
-        V=s**2 / 2 + (Theta_t.T * Gamma.inv() * Theta_t)[0, 0] / 2,
+        V=s**2 / 2 + (Theta_t.T * inverse(Gamma) * Theta_t)[0, 0] / 2,
     )
 
 
@@ -186,7 +187,7 @@ def certificate_24b(d: Thm1Defs) -> list[Term]:
     Tt, n = d.Theta_t, d.n
     a = d.k1 - 1 / (2 * eta1)
     b = d.kappa * (sigma1 - 1 / (2 * eta1))
-    Ginv = d.Gamma.inv()
+    Ginv = inverse(d.Gamma)
     return [
         Term((2 * a - mu) * d.s**2 / 2, "mu <= 2(k1 - 1/(2 eta1))"),
         Term(lam / 2 * (2 * b / lam - mu) * _norm2(Tt),
@@ -216,26 +217,30 @@ def _numeric_margin_24(d: Thm1Defs, which: str):
     def softplus(x: float) -> float:
         return float(np.log1p(np.exp(-abs(x))) + max(x, 0.0)) + 1e-3
 
+    eye = np.eye(n)
+    # where each part of z goes (slices of z: the same numbers as reading z one by one)
+    cut = np.cumsum([8, n, n, n, n * n, n * n])
+
     def sampler(z: np.ndarray) -> dict:
-        it = iter(z)
+        z = np.asarray(z, dtype=float)
         pt: dict[str, object] = {}
-        pt["eta1"] = softplus(next(it))
-        pt["sigma1"] = 1 / (2 * pt["eta1"]) + softplus(next(it))
-        pt["k1"] = 1 / (2 * pt["eta1"]) + softplus(next(it))
-        pt["kappa"] = softplus(next(it))
-        pt["eps_N"] = softplus(next(it))
-        pt["eps_Nf"] = softplus(next(it))
-        pt["s"] = 3 * next(it)
-        pt["eps"] = pt["eps_N"] * np.tanh(next(it))
-        tt = np.array([next(it) for _ in range(n)])
-        dv = np.array([next(it) for _ in range(n)])
-        pt["Delta"] = pt["eps_Nf"] * dv / (1e-9 + np.linalg.norm(dv)) * np.tanh(np.linalg.norm(dv))
+        pt["eta1"] = softplus(z[0])
+        pt["sigma1"] = 1 / (2 * pt["eta1"]) + softplus(z[1])
+        pt["k1"] = 1 / (2 * pt["eta1"]) + softplus(z[2])
+        pt["kappa"] = softplus(z[3])
+        pt["eps_N"] = softplus(z[4])
+        pt["eps_Nf"] = softplus(z[5])
+        pt["s"] = 3 * z[6]
+        pt["eps"] = pt["eps_N"] * np.tanh(z[7])
+        tt, dv, psi = z[cut[0]:cut[1]].copy(), z[cut[1]:cut[2]], z[cut[2]:cut[3]].copy()
+        norm = np.linalg.norm(dv)
+        pt["Delta"] = pt["eps_Nf"] * dv / (1e-9 + norm) * np.tanh(norm)
         pt["Theta~"] = tt
-        pt["Psi"] = np.array([next(it) for _ in range(n)])
-        B = np.array([next(it) for _ in range(n * n)]).reshape(n, n)
-        pt["P1"] = pt["sigma1"] * np.eye(n) + B @ B.T
-        C = np.array([next(it) for _ in range(n * n)]).reshape(n, n)
-        G = C @ C.T + 0.05 * np.eye(n)
+        pt["Psi"] = psi
+        B = z[cut[3]:cut[4]].reshape(n, n)
+        pt["P1"] = pt["sigma1"] * eye + B @ B.T
+        C = z[cut[4]:cut[5]].reshape(n, n)
+        G = C @ C.T + 0.05 * eye
         if diagonal:
             G = np.diag(np.diag(G))
         pt["Gamma"] = G
@@ -375,7 +380,7 @@ def check_ideal(defs: Thm1Defs | None = None, dims=((1, "full"), (2, "full"))) -
                  "lambda_min(P1) >= sigma1"),
             Term(lam / 2 * (2 * d.kappa * sigma1 / lam - mu) * _norm2(Tt),
                  "mu <= 2 kappa sigma1/lambda_max(Gamma^-1)"),
-            Term(mu / 2 * (Tt.T * (lam * sp.eye(n) - d.Gamma.inv()) * Tt)[0, 0],
+            Term(mu / 2 * (Tt.T * (lam * sp.eye(n) - inverse(d.Gamma)) * Tt)[0, 0],
                  "lambda_max(Gamma^-1) I - Gamma^-1 >= 0"),
         ]
         ok, parts = certificate_residual(-mu * d.V - V_dot, terms)

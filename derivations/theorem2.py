@@ -28,6 +28,7 @@ from .core import (
     fn,
     freeze,
     fvec,
+    inverse,
     is_zero,
     judge_equal,
     smat,
@@ -73,7 +74,7 @@ class Thm2Defs:
     @property
     def Delta_star(self) -> sp.Matrix:
         """``Delta* = -P1^-1 P1' P1^-1 Delta + P1^-1 Delta'`` (33)."""
-        Pi = self.P1.inv()
+        Pi = inverse(self.P1)
         return -Pi * sp.diff(self.P1, t) * Pi * self.Delta + Pi * sp.diff(self.Delta, t)
 
 
@@ -88,14 +89,14 @@ def default_defs(n: int = 2) -> Thm2Defs:
     Theta_t = Theta - Theta_hat
     H1 = -P1 * Theta_t + Delta
     nH = sp.sqrt((H1.T * H1)[0, 0])
-    Pi = P1.inv()
+    Pi = inverse(P1)
     return Thm2Defs(
         n=n, s=s, Theta=Theta, Theta_hat=Theta_hat, Psi=Psi, eps=eps, Delta=Delta, P1=P1,
         Gamma=Gamma, k1=k1, k2=k2, kappa=kappa,
         sdot=-k1 * s - k2 * sp.sign(s) + (Theta_t.T * Psi)[0, 0] + eps,
         law=Gamma * (Psi * s - kappa * P1.T * H1 / nH),
         H1=H1,
-        V=s**2 / 2 + (H1.T * Pi * Gamma.inv() * Pi * H1)[0, 0] / 2,
+        V=s**2 / 2 + (H1.T * Pi * inverse(Gamma) * Pi * H1)[0, 0] / 2,
     )
 
 
@@ -159,10 +160,10 @@ def check_eq33(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list
     """(33): derivative of ``P1^-1 H1``."""
     all_defs = [defs] if defs is not None else [default_defs(n) for n in dims]
     for d in all_defs:
-        y = d.P1.inv() * d.H1
+        y = inverse(d.P1) * d.H1
         derived = sp.diff(y, t)
-        middle = (-sp.diff(d.Theta_t, t) + sp.diff(d.P1.inv(), t) * d.Delta
-                  + d.P1.inv() * sp.diff(d.Delta, t))
+        middle = (-sp.diff(d.Theta_t, t) + sp.diff(inverse(d.P1), t) * d.Delta
+                  + inverse(d.P1) * sp.diff(d.Delta, t))
         final = sp.diff(d.Theta_hat, t) + d.Delta_star
         for label, printed in (("middle", middle), ("final", final)):
             st, note = judge_equal(derived, printed)
@@ -177,9 +178,9 @@ def check_eq33(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list
 
 
 def _lines35(d: Thm2Defs, eN: sp.Symbol):
-    Pi = d.P1.inv()
+    Pi = inverse(d.P1)
     PiT = Pi
-    Gi = d.Gamma.inv()
+    Gi = inverse(d.Gamma)
     Tt, Ds = d.Theta_t, d.Delta_star
     a = (d.Delta.T * Pi * d.Psi)[0, 0]
     b = Pi * Gi * Ds
@@ -260,7 +261,7 @@ def _symmetry_note() -> str:
     for sym in (True, False):
         P = smat("P", 2, symmetric=sym)
         h = svec("h", 2)
-        st, _ = judge_equal((h.T * P.inv() * P.T * h)[0, 0], (h.T * h)[0, 0])
+        st, _ = judge_equal((h.T * inverse(P) * P.T * h)[0, 0], (h.T * h)[0, 0])
         out.append(st)
     return (f"the step H1'P1^-1 Gamma^-1 Gamma kappa P1'H1/||H1|| = kappa||H1|| needs "
             f"H1'P1^-1 P1'H1 = ||H1||^2: {out[0]} for symmetric P1, {out[1]} for a generic "
