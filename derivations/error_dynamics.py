@@ -257,7 +257,7 @@ def check_eq11(defs: ErrorDefs | None = None, dims=DIMS) -> list[Row]:
         fix_text = "-k1 s + W1~'phi1 - W2~'phi2 + theta~ u + eps"
         r2 = judge_equal(derived, line2, [(fix_text, line2_fix)])
         if r2[0] == CORRECTED:
-            resid = sp.simplify(line2 - derived)
+            resid = sp.cancel(line2 - derived)  # a polynomial: cancel is its normal form
             r2 = (r2[0], f"printed - derived = {short(resid)}; " + r2[1].split("; ", 1)[1])
         r3 = judge_equal(derived, line3)
         return r1, r2, r3

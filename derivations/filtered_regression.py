@@ -131,7 +131,7 @@ class Eq17Result:
 def analyse_17(d: FilterDefs) -> Eq17Result:
     """Differentiate ``z`` along (12)-(13), then solve its ODE from ``z(0)``."""
     z = residual_17(d)
-    homog = sp.simplify(d.k * ddt(z, d.rules()) + z)
+    homog = sp.cancel(d.k * ddt(z, d.rules()) + z)  # rational in the frozen values
     z0 = sp.simplify(z.subs(t, 0).xreplace(d.at_zero()))
     sol = solve_linear_ode(1 / d.k, homog / d.k, z0)
     return Eq17Result(homog, z0, sp.simplify(sol))
@@ -141,14 +141,15 @@ def check_eq17(defs: FilterDefs | None = None, dims: Sequence[int] = DIMS) -> li
     """(17): ``x2f' = Theta'Psi_f + eps_f = (x2 - x2f)/k`` and when it is exact."""
     all_defs = [defs] if defs is not None else [default_defs(p) for p in dims]
     claim = "x2f' = Theta'Psi_f + eps_f = (x2 - x2f)/k (filter 1/(ks+1) applied to (12))"
+    results = []
     for d in all_defs:
         res = analyse_17(d)
+        results.append(res)
         if is_zero(res.homogeneity) is not True:
             return [Row("(17)", claim, FALSIFIED,
                         f"z = x2f' - Theta'Psi_f - eps_f obeys k z' + z = {short(res.homogeneity)}"
                         f" != 0 (p={d.p}); the filters do not commute with (12)")]
-    d = all_defs[0]
-    res = analyse_17(d)
+    d, res = all_defs[0], results[0]
     if is_zero(res.z0):
         return [Row("(17)", claim, VERIFIED,
                     "z = x2f' - Theta'Psi_f - eps_f obeys k z' + z = 0 with z(0) = 0, so z = 0"

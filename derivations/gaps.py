@@ -754,30 +754,20 @@ def _v0_probe() -> dict:
     return probes.p1_singularity_probe()
 
 
-def checks_symbolic_first(numeric: bool = True) -> list[Row]:
-    """The first rows of :func:`checks` (Psi/u, compact set, semiglobal): a piece that
-    ``derivations.report`` runs beside :func:`checks_rest`."""
+def checks(numeric: bool = True) -> list[Row]:
+    """All rows of this module (numeric probes with servolab when ``numeric``); one piece of
+    the pool of ``derivations.report``: its probes share one import of servolab and the
+    cached runs of :func:`derivations.probes.run`."""
     return (
         check_circular(numeric=numeric)
         + check_compact_set(numeric=numeric)
         + check_semiglobal()
-    )
-
-
-def checks_rest(numeric: bool = True) -> list[Row]:
-    """The other rows of :func:`checks` (gains, Filippov, BIBO, null direction, V(0))."""
-    return (
-        check_gain_conditions(numeric=numeric)
+        + check_gain_conditions(numeric=numeric)
         + check_filippov(numeric=numeric)
         + check_bibo()
         + check_null_direction(numeric=numeric)
         + check_v0_and_td(numeric=numeric)
     )
-
-
-def checks(numeric: bool = True) -> list[Row]:
-    """All rows of this module (numeric probes with servolab when ``numeric``)."""
-    return checks_symbolic_first(numeric) + checks_rest(numeric)
 
 
 __all__ = [
@@ -794,7 +784,5 @@ __all__ = [
     "check_bibo",
     "check_null_direction",
     "check_v0_and_td",
-    "checks_symbolic_first",
-    "checks_rest",
     "checks",
 ]

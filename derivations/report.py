@@ -63,8 +63,7 @@ _DEFAULT_SECTIONS = SECTIONS
 
 def _pieces(func: Callable[[], list[Row]], include_numeric: bool) -> list[Callable[[], list[Row]]]:
     if func is gaps.checks:  # symbolic verdicts always; servolab probes when numeric
-        return [functools.partial(gaps.checks_symbolic_first, numeric=include_numeric),
-                functools.partial(gaps.checks_rest, numeric=include_numeric)]
+        return [functools.partial(gaps.checks, numeric=include_numeric)]
     return list(PARTS.get(func, (func,)))
 
 
