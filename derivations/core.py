@@ -576,20 +576,28 @@ def judge_equal(
 
 
 # ---------------------------------------------------------------------------------------
-# linear first-order ODEs, solved once with dsolve
+# linear first-order ODEs, solved once by SymPy's ODE solver
 # ---------------------------------------------------------------------------------------
 
 
 @functools.lru_cache(maxsize=1)
 def _generic_linear_solution() -> tuple[sp.Expr, sp.Symbol, sp.Symbol, sp.Function]:
-    """Solve ``y' = -a y + g(t), y(0) = y0`` with :func:`sympy.dsolve` (hint 1st_linear)."""
+    """Solve ``y' = -a y + g(t), y(0) = y0`` with SymPy's first-order linear solver
+    (``FirstLinear``, what :func:`sympy.dsolve` runs for the hint ``1st_linear``; called
+    directly, without dsolve's classification of the equation against every other hint,
+    which costs ten times the solution)."""
+    from sympy.solvers.ode.single import FirstLinear, SingleODEProblem
+
     a = sp.Symbol("_a", positive=True)
     y0 = sp.Symbol("_y0", real=True)
     g = sp.Function("_g", real=True)
     y = sp.Function("_y", real=True)
-    sol = sp.dsolve(sp.Eq(y(t).diff(t), -a * y(t) + g(t)), y(t), hint="1st_linear",
-                   simplify=False).rhs  # odesimp only reorders this solution
-    # dsolve returns an antiderivative; fix it as the integral from 0 (the constant is C1)
+    (sol,) = FirstLinear(SingleODEProblem(y(t).diff(t) + a * y(t) - g(t), y(t), t)
+                         ).get_general_solution()
+    # the integrating factor's integral of the constant a, done as dsolve does
+    sol = sol.rhs.replace(lambda e: isinstance(e, sp.Integral) and not e.has(g),
+                          lambda e: e.doit())
+    # the solver returns an antiderivative; fix it as the integral from 0 (the constant is C1)
     sol = sol.replace(
         lambda e: isinstance(e, sp.Integral) and len(e.limits[0]) == 1,
         lambda e: sp.Integral(e.function.subs(t, r), (r, 0, t)),
@@ -603,7 +611,8 @@ def _generic_linear_solution() -> tuple[sp.Expr, sp.Symbol, sp.Symbol, sp.Functi
 def solve_linear_ode(a: sp.Expr, forcing: sp.Expr, y0: sp.Expr) -> sp.Expr:
     """Solution of ``y' = -a y + forcing(t)``, ``y(0) = y0`` (``a`` constant).
 
-    The generic solution is obtained once from :func:`sympy.dsolve` and the forcing is
+    The generic solution is obtained once from SymPy's ODE solver (the ``1st_linear`` of
+    :func:`sympy.dsolve`) and the forcing is
     substituted into it; ``forcing`` may contain generic functions of ``t``.
     """
     sol, a_s, y0_s, g = _generic_linear_solution()

@@ -49,14 +49,15 @@ PARTS: dict[Callable[[], list[Row]], tuple[Callable[[], list[Row]], ...]] = {
     theorem2.checks: (theorem2.check_eq33, theorem2.check_eq35, theorem2.check_eq36,
                       theorem2.check_settling),
 }
-#: rough CPU seconds of each piece on a quiet machine, measured (largest first is handed
-#: out first; a piece not named costs 1)
+#: rough CPU seconds of each piece on a quiet machine, measured with a warm numba cache
+#: (largest first is handed out first; a piece not named costs 1)
 COST: dict[str, float] = {
-    "check_eq35@theorem2": 9.0, "check_eq24@theorem1": 8.0, "checks_rest@gaps": 7.0,
-    "checks_symbolic_first@gaps": 7.0, "checks@lemma1": 4.5, "check_eq23@theorem1": 3.5,
-    "checks@error_dynamics": 3.3, "checks@laws": 2.9, "checks@steps": 2.8,
-    "checks@filtered_regression": 2.7, "check_eq33@theorem2": 2.5, "checks@lemma2": 2.3,
-    "checks@crosscheck": 2.2, "check_eq36@theorem2": 1.9, "check_omega@theorem1": 1.2,
+    "checks@gaps": 7.0, "checks@lemma1": 2.5, "check_eq24_line1@theorem1": 2.0,
+    "check_eq24_line2@theorem1": 2.0, "check_eq36@theorem2": 2.0, "checks@error_dynamics": 1.8,
+    "checks@lemma2": 1.8, "check_eq35@theorem2": 1.8, "checks@steps": 1.6,
+    "checks@crosscheck": 1.5, "checks@laws": 1.3, "checks@filtered_regression": 1.0,
+    "check_eq33@theorem2": 0.8, "check_eq23@theorem1": 0.7, "check_settling@theorem2": 0.4,
+    "check_omega@theorem1": 0.3, "check_ideal@theorem1": 0.1,
 }
 _DEFAULT_SECTIONS = SECTIONS
 

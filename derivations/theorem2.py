@@ -298,16 +298,20 @@ def _search36(d: Thm2Defs, corrected: bool, n_random: int = 1500):
     def sp_(x: float) -> float:
         return float(np.log1p(np.exp(-abs(x))) + max(x, 0.0)) + 1e-3
 
+    eye = np.eye(n)
+    # where each part of z goes (slices of z: the same numbers as reading z one by one)
+    cut = np.cumsum([3, n, n * n, 1, n * n])
+
     def sampler(z: np.ndarray) -> dict:
-        it = iter(z)
-        pt: dict[str, object] = {"s": next(it), "c1": sp_(next(it)), "c2": sp_(next(it))}
-        pt["H1"] = np.array([next(it) for _ in range(n)])
-        B = np.array([next(it) for _ in range(n * n)]).reshape(n, n)
-        sig = sp_(next(it))
-        pt["P1"] = sig * np.eye(n) + B @ B.T
-        C = np.array([next(it) for _ in range(n * n)]).reshape(n, n)
-        pt["Gamma"] = C @ C.T + 0.01 * np.eye(n)
-        pt["sigma1"] = float(np.min(np.linalg.eigvalsh(pt["P1"]))) * (1 - np.tanh(next(it)) ** 2)
+        z = np.asarray(z, dtype=float)
+        pt: dict[str, object] = {"s": z[0], "c1": sp_(z[1]), "c2": sp_(z[2])}
+        pt["H1"] = z[cut[0]:cut[1]].copy()
+        B = z[cut[1]:cut[2]].reshape(n, n)
+        sig = sp_(z[cut[2]])
+        pt["P1"] = sig * eye + B @ B.T
+        C = z[cut[3]:cut[4]].reshape(n, n)
+        pt["Gamma"] = C @ C.T + 0.01 * eye
+        pt["sigma1"] = float(np.min(np.linalg.eigvalsh(pt["P1"]))) * (1 - np.tanh(z[cut[4]]) ** 2)
         return pt
 
     def values(pt: dict) -> list:

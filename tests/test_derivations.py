@@ -279,6 +279,24 @@ def test_the_pool_gives_the_rows_of_a_sequential_run_in_the_papers_order(rows):
         "(36)",
         "(36) settling time",
     ]
+    (thm1,) = [n for n in names if n.startswith("Theorem 1")]
+    assert [r.equation for r in shared[thm1]][:4] == [
+        "(23) line 1",
+        "(23) line 2",
+        "(24) line 1",
+        "(24) line 2",
+    ]
+
+
+def test_the_schedule_names_every_piece_of_the_pool():
+    """report.COST (the order the pool hands pieces out) names exactly the pieces there are."""
+    pieces = {
+        report._key(piece)
+        for _, func in report.SECTIONS
+        for numeric in (False, True)
+        for piece in report._pieces(func, numeric)
+    }
+    assert set(report.COST) == pieces
 
 
 def test_readings_of_the_text_are_counted_apart(rows):
