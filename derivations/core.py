@@ -287,7 +287,11 @@ def _instance_nonzero(e: sp.Expr, trials: int = 2) -> bool:
     rng = random.Random(54321)
     for _ in range(trials):
         try:
-            value = complex(sp.N(inst.xreplace(_random_point(syms, rng)), 30))
+            at = inst.xreplace(_random_point(syms, rng))
+            # each integral by quadrature first: evaluated whole, a sum of integrals that
+            # cancel (an identity) would make evalf raise its precision again and again
+            at = at.replace(lambda a: isinstance(a, sp.Integral), lambda a: a.evalf(30))
+            value = complex(sp.N(at, 30))
         except (TypeError, ValueError, ZeroDivisionError):
             continue
         if value == value and abs(value) > 1e-12 and abs(value) != float("inf"):

@@ -20,16 +20,20 @@ from derivations.core import (
     FALSIFIED,
     READING,
     VERIFIED,
+    RationalForm,
     Row,
     Term,
+    _instance_nonzero,
     certificate_residual,
     ddt,
     fn,
+    freeze,
     is_zero,
     judge_equal,
     solve_linear_ode,
     t,
 )
+from derivations.core import r as r_
 from derivations.falsify import search
 
 
@@ -218,6 +222,30 @@ def test_is_zero_and_judge_equal():
     st, note = judge_equal(2 * x, 3 * x)
     assert st == FALSIFIED and "at" in note
     assert judge_equal(2 * x, 3 * x, [("fixed", 2 * x)])[0] == CORRECTED
+
+
+def test_rational_form_proves_rational_identities_and_only_those():
+    """The ring evaluation behind is_zero: a zero numerator is a proof (denominators cancel
+    through their least common multiple), a wrong sign or power leaves a non-zero one."""
+    x, y = fn("x"), fn("y")
+    h = sp.sqrt(x**2 + y**2)
+    identity = x / (x + y) + y / (x + y) - 1 + (h + 1) ** 2 / h - h - 2 - 1 / h
+    frozen, _ = freeze(identity)
+    assert RationalForm([frozen]).is_zero()
+    for wrong in (identity + 1 / (x + y) ** 2, identity.subs(y, -y) + 2 * y / (x - y)):
+        frozen, _ = freeze(wrong)
+        assert not RationalForm([frozen]).is_zero()
+
+
+def test_an_integral_identity_has_no_witness_and_a_wrong_one_has():
+    """is_zero's witness of non-zero for integrals (every generic function a constant,
+    quadrature) never fires on an identity; it ends the search on a wrong one."""
+    f, ell = fn("f", r_), sp.Symbol("l", positive=True)
+    left = sp.Integral(f * sp.exp(-ell * (t - r_)), (r_, 0, t))
+    right = sp.exp(-ell * t) * sp.Integral(f * sp.exp(ell * r_), (r_, 0, t))
+    assert not _instance_nonzero(left - right)
+    assert _instance_nonzero(left - 2 * right)
+    assert is_zero(left - 2 * right) is None
 
 
 def test_ddt_uses_rules():
