@@ -754,20 +754,32 @@ def _v0_probe() -> dict:
     return probes.p1_singularity_probe()
 
 
-def checks(numeric: bool = True) -> list[Row]:
-    """All rows of this module (numeric probes with servolab when ``numeric``); one piece of
-    the pool of ``derivations.report``: its probes share one import of servolab and the
-    cached runs of :func:`derivations.probes.run`."""
+def checks_symbolic_first(numeric: bool = True) -> list[Row]:
+    """The first rows of :func:`checks` (Psi/u, compact set, semiglobal): a piece that
+    ``derivations.report`` runs beside :func:`checks_rest` (their probes need four
+    configurations of servolab's fast engine: with an empty numba cache the two pieces
+    compile them side by side)."""
     return (
         check_circular(numeric=numeric)
         + check_compact_set(numeric=numeric)
         + check_semiglobal()
-        + check_gain_conditions(numeric=numeric)
+    )
+
+
+def checks_rest(numeric: bool = True) -> list[Row]:
+    """The other rows of :func:`checks` (gains, Filippov, BIBO, null direction, V(0))."""
+    return (
+        check_gain_conditions(numeric=numeric)
         + check_filippov(numeric=numeric)
         + check_bibo()
         + check_null_direction(numeric=numeric)
         + check_v0_and_td(numeric=numeric)
     )
+
+
+def checks(numeric: bool = True) -> list[Row]:
+    """All rows of this module (numeric probes with servolab when ``numeric``)."""
+    return checks_symbolic_first(numeric) + checks_rest(numeric)
 
 
 __all__ = [
@@ -784,5 +796,7 @@ __all__ = [
     "check_bibo",
     "check_null_direction",
     "check_v0_and_td",
+    "checks_symbolic_first",
+    "checks_rest",
     "checks",
 ]

@@ -52,19 +52,21 @@ PARTS: dict[Callable[[], list[Row]], tuple[Callable[[], list[Row]], ...]] = {
 #: rough CPU seconds of each piece on a quiet machine, measured with a warm numba cache
 #: (largest first is handed out first; a piece not named costs 1)
 COST: dict[str, float] = {
-    "checks@gaps": 7.0, "checks@lemma1": 2.5, "check_eq24_line1@theorem1": 2.0,
-    "check_eq24_line2@theorem1": 2.0, "check_eq36@theorem2": 2.0, "checks@error_dynamics": 1.8,
-    "checks@lemma2": 1.8, "check_eq35@theorem2": 1.8, "checks@steps": 1.6,
-    "checks@crosscheck": 1.5, "checks@laws": 1.3, "checks@filtered_regression": 1.0,
-    "check_eq33@theorem2": 0.8, "check_eq23@theorem1": 0.7, "check_settling@theorem2": 0.4,
-    "check_omega@theorem1": 0.3, "check_ideal@theorem1": 0.1,
+    "checks_rest@gaps": 4.0, "checks_symbolic_first@gaps": 3.5, "checks@lemma1": 2.5,
+    "check_eq24_line1@theorem1": 2.0, "check_eq24_line2@theorem1": 2.0,
+    "check_eq36@theorem2": 2.0, "checks@error_dynamics": 1.8, "checks@lemma2": 1.8,
+    "check_eq35@theorem2": 1.8, "checks@steps": 1.6, "checks@crosscheck": 1.5,
+    "checks@laws": 1.3, "checks@filtered_regression": 1.0, "check_eq33@theorem2": 0.8,
+    "check_eq23@theorem1": 0.7, "check_settling@theorem2": 0.4, "check_omega@theorem1": 0.3,
+    "check_ideal@theorem1": 0.1,
 }
 _DEFAULT_SECTIONS = SECTIONS
 
 
 def _pieces(func: Callable[[], list[Row]], include_numeric: bool) -> list[Callable[[], list[Row]]]:
     if func is gaps.checks:  # symbolic verdicts always; servolab probes when numeric
-        return [functools.partial(gaps.checks, numeric=include_numeric)]
+        return [functools.partial(gaps.checks_symbolic_first, numeric=include_numeric),
+                functools.partial(gaps.checks_rest, numeric=include_numeric)]
     return list(PARTS.get(func, (func,)))
 
 
