@@ -27,11 +27,15 @@ def context() -> BaseContext:
 
 def start() -> None:
     """Start the server of :func:`context` now (it imports :data:`PRELOAD` while the caller
-    goes on); a no-op where processes are spawned."""
+    goes on); a no-op where processes are spawned, or where the server cannot start (the
+    pool then finds out itself and the sections run in this process)."""
     if context().get_start_method() == "forkserver":
         from multiprocessing import forkserver
 
-        forkserver.ensure_running()
+        try:
+            forkserver.ensure_running()
+        except OSError:
+            pass
 
 
 __all__ = ["PRELOAD", "context", "start"]
