@@ -17,8 +17,10 @@ from dataclasses import dataclass
 
 import sympy as sp
 from sympy.core.function import AppliedUndef
+from sympy.polys.domains import QQ
+from sympy.polys.orderings import lex
 from sympy.polys.polyerrors import CoercionFailed
-from sympy.polys.rings import sring
+from sympy.polys.rings import PolyRing
 
 __all__ = [
     "VERIFIED",
@@ -46,6 +48,8 @@ __all__ = [
     "solve_linear_ode",
     "certificate_residual",
     "short",
+    "inverse",
+    "RationalForm",
 ]
 
 VERIFIED = "verified"
@@ -139,6 +143,17 @@ def smat(name: str, n: int, symmetric: bool = False, diagonal: bool = False) -> 
         return sp.Symbol(f"{name}_{i}{j}", real=True)
 
     return sp.Matrix(n, n, entry)
+
+
+@functools.lru_cache(maxsize=64)
+def _inverse(m: sp.ImmutableMatrix) -> sp.ImmutableMatrix:
+    return m.inv()
+
+
+def inverse(m: sp.MatrixBase) -> sp.Matrix:
+    """``m.inv()``, computed once per matrix and process (the symbolic inverse of a generic
+    P1(t) costs 0.1-0.3 s, and Theorem 2's checks need it again and again)."""
+    return sp.Matrix(_inverse(sp.ImmutableMatrix(m)))
 
 
 def short(expr: object, limit: int = 160) -> str:
@@ -257,19 +272,172 @@ def _numerically_nonzero(e: sp.Expr, trials: int = 3) -> bool:
     return False
 
 
+def _instance_nonzero(e: sp.Expr, trials: int = 2) -> bool:
+    """True if ``e`` (an expression in generic functions of time, holding integrals) is
+    provably not identically zero: it is non-zero for one instance of its functions, every
+    generic function a constant ``f(x) = c_f`` (its derivatives 0), at a random rational
+    point, the integrals evaluated numerically to 30 digits.  False means "no witness"."""
+    consts = {f: sp.Symbol(f"_c_{f.func.__name__}", real=True)
+              for f in e.atoms(AppliedUndef)}
+    inst = e.xreplace(consts).replace(lambda a: isinstance(a, sp.Derivative),
+                                      lambda a: a.doit())
+    if inst.has(AppliedUndef, sp.Derivative, sp.Subs):
+        return False
+    syms = sorted(inst.free_symbols, key=sp.default_sort_key)
+    rng = random.Random(54321)
+    for _ in range(trials):
+        try:
+            at = inst.xreplace(_random_point(syms, rng))
+            # each integral by quadrature first: evaluated whole, a sum of integrals that
+            # cancel (an identity) would make evalf raise its precision again and again
+            at = at.replace(lambda a: isinstance(a, sp.Integral), lambda a: a.evalf(30))
+            value = complex(sp.N(at, 30))
+        except (TypeError, ValueError, ZeroDivisionError):
+            continue
+        if value == value and abs(value) > 1e-12 and abs(value) != float("inf"):
+            return True
+    return False
+
+
+class RationalForm:
+    """Expressions as ``numerator / denominator`` over one sparse polynomial ring.
+
+    Every part of an expression that is not a sum, a product, an integer power or a rational
+    number (a symbol, ``sqrt(x)``, ``exp(x)``, ``Abs(x)``, ...) is a generator of the ring,
+    independent of the others; the expression tree is evaluated in the ring without
+    expanding it as SymPy expressions (``together``/``expand`` are what made the zero tests
+    slow).  The denominator is kept as a product of monic factors with exponents (a sum
+    brings its terms to the least common multiple of their factors), so an expression is
+    identically zero iff its numerator is the zero polynomial: the denominator is a product
+    of polynomials none of which is zero.  A zero numerator is therefore a proof that the
+    expression is 0 wherever it is defined, with its generators free; a non-zero numerator
+    proves nothing when generators are related (``sqrt(x)**2 = x``).
+
+    Parameters
+    ----------
+    exprs : sequence of expressions
+        Evaluated over one ring (:attr:`ring`); :attr:`parts` holds ``(numerator,
+        {factor: exponent})`` for each.
+    """
+
+    def __init__(self, exprs: Sequence[sp.Expr]) -> None:
+        gens: dict[sp.Expr, None] = {}
+        for e in exprs:
+            self._collect(sp.sympify(e), gens, set())
+        self.ring = PolyRing(list(gens) or [sp.Dummy("_1")], QQ, lex)
+        self._gen = dict(zip(gens, self.ring.gens, strict=False))
+        self._memo: dict[sp.Expr, tuple] = {}
+        self.parts = [self._eval(sp.sympify(e)) for e in exprs]
+
+    @staticmethod
+    def _atom(e: sp.Expr) -> tuple[sp.Expr, int] | None:
+        """``(generator, exponent)`` for a leaf of the tree, None for a sum/product/power
+        that is evaluated (rational numbers are ground elements)."""
+        if e.is_Rational or e.is_Add or e.is_Mul:
+            return None
+        if e.is_Pow:
+            b, x = e.args
+            if x.is_Integer:
+                return None
+            if x.is_Rational:  # b**(p/q) = (b**(1/q))**p
+                return sp.Pow(b, sp.Rational(1, x.q), evaluate=False), int(x.p)
+        return e, 1
+
+    def _collect(self, e: sp.Expr, gens: dict, seen: set) -> None:
+        if e in seen:
+            return
+        seen.add(e)
+        atom = self._atom(e)
+        if atom is not None:
+            gens.setdefault(atom[0], None)
+        elif e.is_Add or e.is_Mul:
+            for a in e.args:
+                self._collect(a, gens, seen)
+        elif e.is_Pow:
+            self._collect(e.args[0], gens, seen)
+
+    def _eval(self, e: sp.Expr) -> tuple:
+        hit = self._memo.get(e)
+        if hit is not None:
+            return hit
+        ring = self.ring
+        if e.is_Rational:
+            out = (ring.ground_new(QQ(int(e.p), int(e.q))), {})
+        elif e.is_Add:
+            out = (ring.zero, {})
+            for a in e.args:
+                out = self._add(out, self._eval(a))
+        elif e.is_Mul:
+            out = (ring.one, {})
+            for a in e.args:
+                out = self._mul(out, self._eval(a))
+        else:
+            atom = self._atom(e)
+            if atom is None:  # integer power
+                out = self._pow(self._eval(e.args[0]), int(e.args[1]))
+            else:
+                out = self._pow((self._gen[atom[0]], {}), atom[1])
+        self._memo[e] = out
+        return out
+
+    @staticmethod
+    def _add(a: tuple, b: tuple) -> tuple:
+        (na, da), (nb, db) = a, b
+        if not na:
+            return b
+        if not nb:
+            return a
+        if da == db:
+            return na + nb, da
+        lcm = dict(da)
+        for f, k in db.items():
+            lcm[f] = max(lcm.get(f, 0), k)
+        for f, k in lcm.items():
+            if da.get(f, 0) < k:
+                na = na * f ** (k - da.get(f, 0))
+            if db.get(f, 0) < k:
+                nb = nb * f ** (k - db.get(f, 0))
+        return na + nb, lcm
+
+    @staticmethod
+    def _mul(a: tuple, b: tuple) -> tuple:
+        (na, da), (nb, db) = a, b
+        den = dict(da)
+        for f, k in db.items():
+            den[f] = den.get(f, 0) + k
+        return na * nb, den
+
+    def _pow(self, a: tuple, k: int) -> tuple:
+        num, den = a
+        if k >= 0:
+            return num**k, {f: j * k for f, j in den.items()}
+        if not num:
+            raise ZeroDivisionError("1/0 in a zero test")
+        # 1/(num/den) = den/num: num's constant goes to the numerator, its monic part below
+        top = self.ring.one
+        for f, j in den.items():
+            top = top * f**j
+        lc = num.LC
+        top = top * self.ring.ground_new(1 / lc)
+        low = {} if num.is_ground else {num.monic(): 1}
+        return self._pow((top, low), -k)
+
+    def is_zero(self, i: int = 0) -> bool:
+        """True if expression ``i`` is identically 0 (its numerator is the zero polynomial)."""
+        return not self.parts[i][0]
+
+
 @functools.lru_cache(maxsize=4096)
 def _ring_zero(e: sp.Expr) -> bool:
-    """True if the numerator of ``together(e)`` is 0 as a polynomial in its generators
-    (sparse ring arithmetic; non-polynomial parts such as ``exp(x)`` count as independent
+    """True if ``e`` is 0 as a rational function of its generators (:class:`RationalForm`:
+    sparse ring arithmetic; non-polynomial parts such as ``exp(x)`` count as independent
     generators, so True is a proof; False proves nothing)."""
     if e == 0:
         return True
     try:
-        num, _ = sp.fraction(sp.together(e))
-        _, poly = sring(num)
-    except (sp.PolynomialError, CoercionFailed, TypeError, ValueError):
+        return RationalForm([e]).is_zero()
+    except (sp.PolynomialError, CoercionFailed, TypeError, ValueError, ZeroDivisionError):
         return False
-    return poly == 0
 
 
 @functools.lru_cache(maxsize=4096)
@@ -305,6 +473,8 @@ def is_zero(expr: sp.Expr | sp.MatrixBase | Sequence[sp.Expr]) -> bool | None:
             return None
         if _cancels(e):
             continue
+        if orig.has(sp.Integral) and _instance_nonzero(orig):
+            return None
         if orig.has(sp.Integral) and _is_zero_integral(orig):
             continue
         if _simplifies(e):
@@ -410,19 +580,28 @@ def judge_equal(
 
 
 # ---------------------------------------------------------------------------------------
-# linear first-order ODEs, solved once with dsolve
+# linear first-order ODEs, solved once by SymPy's ODE solver
 # ---------------------------------------------------------------------------------------
 
 
 @functools.lru_cache(maxsize=1)
 def _generic_linear_solution() -> tuple[sp.Expr, sp.Symbol, sp.Symbol, sp.Function]:
-    """Solve ``y' = -a y + g(t), y(0) = y0`` with :func:`sympy.dsolve` (hint 1st_linear)."""
+    """Solve ``y' = -a y + g(t), y(0) = y0`` with SymPy's first-order linear solver
+    (``FirstLinear``, what :func:`sympy.dsolve` runs for the hint ``1st_linear``; called
+    directly, without dsolve's classification of the equation against every other hint,
+    which costs ten times the solution)."""
+    from sympy.solvers.ode.single import FirstLinear, SingleODEProblem
+
     a = sp.Symbol("_a", positive=True)
     y0 = sp.Symbol("_y0", real=True)
     g = sp.Function("_g", real=True)
     y = sp.Function("_y", real=True)
-    sol = sp.dsolve(sp.Eq(y(t).diff(t), -a * y(t) + g(t)), y(t), hint="1st_linear").rhs
-    # dsolve returns an antiderivative; fix it as the integral from 0 (the constant is C1)
+    (sol,) = FirstLinear(SingleODEProblem(y(t).diff(t) + a * y(t) - g(t), y(t), t)
+                         ).get_general_solution()
+    # the integrating factor's integral of the constant a, done as dsolve does
+    sol = sol.rhs.replace(lambda e: isinstance(e, sp.Integral) and not e.has(g),
+                          lambda e: e.doit())
+    # the solver returns an antiderivative; fix it as the integral from 0 (the constant is C1)
     sol = sol.replace(
         lambda e: isinstance(e, sp.Integral) and len(e.limits[0]) == 1,
         lambda e: sp.Integral(e.function.subs(t, r), (r, 0, t)),
@@ -436,7 +615,8 @@ def _generic_linear_solution() -> tuple[sp.Expr, sp.Symbol, sp.Symbol, sp.Functi
 def solve_linear_ode(a: sp.Expr, forcing: sp.Expr, y0: sp.Expr) -> sp.Expr:
     """Solution of ``y' = -a y + forcing(t)``, ``y(0) = y0`` (``a`` constant).
 
-    The generic solution is obtained once from :func:`sympy.dsolve` and the forcing is
+    The generic solution is obtained once from SymPy's ODE solver (the ``1st_linear`` of
+    :func:`sympy.dsolve`) and the forcing is
     substituted into it; ``forcing`` may contain generic functions of ``t``.
     """
     sol, a_s, y0_s, g = _generic_linear_solution()

@@ -15,7 +15,6 @@ from collections.abc import Callable
 
 import numpy as np
 import sympy as sp
-from scipy.integrate import solve_ivp
 
 from . import error_dynamics as ed
 from . import filtered_regression as fr
@@ -29,6 +28,7 @@ from .core import (
     fn,
     freeze,
     fvec,
+    inverse,
     is_zero,
     numeric_residual,
     short,
@@ -71,11 +71,22 @@ def unbounded_entries(Psi: sp.Matrix, signals: dict[str, sp.Expr]) -> list[int]:
             if not ex.has(s):  # constant in this signal: its own value is the limit
                 lims = [ex, ex]
             else:
-                lims = [sp.limit(ex, s, lim) for lim in (sp.oo, -sp.oo)]
+                lims = [_limit(ex, s, lim) for lim in (sp.oo, -sp.oo)]
             if not all(lim.is_finite for lim in lims):
                 out.append(i)
                 break
     return out
+
+
+def _limit(e: sp.Expr, x: sp.Symbol, to: sp.Expr) -> sp.Expr:
+    """``limit(e, x, to)``, a sum term by term when every term's limit is finite (then the
+    sum's limit is their sum; SymPy's limit of tanh(b1 x) - tanh(b2 x) at once is ten times
+    slower); otherwise the limit of the whole."""
+    if e.is_Add:
+        parts = [sp.limit(a, x, to) for a in e.args]
+        if all(p.is_finite for p in parts):
+            return sp.Add(*parts)
+    return sp.limit(e, x, to)
 
 
 def check_circular(Psi: sp.Matrix | None = None, numeric: bool = True) -> list[Row]:
@@ -414,7 +425,7 @@ def filippov_defs(n: int = 2, u_in_psi: bool = True) -> tuple[t2.Thm2Defs, sp.Sy
 
 def _u_factor(d: t2.Thm2Defs) -> sp.Expr:
     """``1 + (P1^-1 Delta)_p / theta^``: how u of (30) in Psi scales the k2 terms of V'."""
-    a = d.P1.inv() * d.Delta
+    a = inverse(d.P1) * d.Delta
     return 1 + a[d.n - 1] / d.Theta_hat[d.n - 1]
 
 
@@ -544,6 +555,8 @@ def bibo_run(
         psif, P1, th = y
         return [(psi(tt) - psif) / k, -ell * P1 + psif**2, -kappa_gamma * P1 * th - gamma * psi(tt)]
 
+    from scipy.integrate import solve_ivp  # here: scipy.integrate costs 0.7 s to import
+
     sol = solve_ivp(rhs, (0.0, t_end), [0.0, 0.0, 0.0], method="LSODA", rtol=1e-9, atol=1e-12)
     return float(sol.y[2, -1])
 
@@ -620,7 +633,7 @@ def check_null_direction(identical: bool = True, numeric: bool = True) -> list[R
         "(31)": G * (Psi * s - kappa * P1.T * H1 / nH),
     }
     # Theta~' = -Theta^': d/dt v'Gamma^-1 Theta~ = -v'Gamma^-1 Theta^'
-    rates = {k: (-(v.T * G.inv()) * law)[0, 0] for k, law in laws.items()}
+    rates = {k: (-(v.T * inverse(G)) * law)[0, 0] for k, law in laws.items()}
     # a random point decides "not zero" fast; SymPy proves zero
     conserved = all(numeric_residual(r, trials=2)[0] < 1e-12 and is_zero(r) for r in rates.values())
     claim = (
@@ -743,7 +756,9 @@ def _v0_probe() -> dict:
 
 def checks_symbolic_first(numeric: bool = True) -> list[Row]:
     """The first rows of :func:`checks` (Psi/u, compact set, semiglobal): a piece that
-    ``derivations.report`` runs beside :func:`checks_rest`."""
+    ``derivations.report`` runs beside :func:`checks_rest` (their probes need four
+    configurations of servolab's fast engine: with an empty numba cache the two pieces
+    compile them side by side)."""
     return (
         check_circular(numeric=numeric)
         + check_compact_set(numeric=numeric)

@@ -13,7 +13,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import sympy as sp
-from sympy.polys.rings import sring
 
 from . import error_dynamics as ed
 from . import filtered_regression as fr
@@ -22,12 +21,14 @@ from .core import (
     FALSIFIED,
     UNVERIFIABLE,
     VERIFIED,
+    RationalForm,
     Row,
     ddt,
     fmat,
     fn,
     freeze,
     fvec,
+    inverse,
     is_zero,
     judge_equal,
     smat,
@@ -73,7 +74,7 @@ class Thm2Defs:
     @property
     def Delta_star(self) -> sp.Matrix:
         """``Delta* = -P1^-1 P1' P1^-1 Delta + P1^-1 Delta'`` (33)."""
-        Pi = self.P1.inv()
+        Pi = inverse(self.P1)
         return -Pi * sp.diff(self.P1, t) * Pi * self.Delta + Pi * sp.diff(self.Delta, t)
 
 
@@ -88,14 +89,14 @@ def default_defs(n: int = 2) -> Thm2Defs:
     Theta_t = Theta - Theta_hat
     H1 = -P1 * Theta_t + Delta
     nH = sp.sqrt((H1.T * H1)[0, 0])
-    Pi = P1.inv()
+    Pi = inverse(P1)
     return Thm2Defs(
         n=n, s=s, Theta=Theta, Theta_hat=Theta_hat, Psi=Psi, eps=eps, Delta=Delta, P1=P1,
         Gamma=Gamma, k1=k1, k2=k2, kappa=kappa,
         sdot=-k1 * s - k2 * sp.sign(s) + (Theta_t.T * Psi)[0, 0] + eps,
         law=Gamma * (Psi * s - kappa * P1.T * H1 / nH),
         H1=H1,
-        V=s**2 / 2 + (H1.T * Pi * Gamma.inv() * Pi * H1)[0, 0] / 2,
+        V=s**2 / 2 + (H1.T * Pi * inverse(Gamma) * Pi * H1)[0, 0] / 2,
     )
 
 
@@ -110,47 +111,59 @@ def is_zero_sn(expr: sp.Expr, d: Thm2Defs) -> bool:
     """Zero test with ``|s| = sgn(s) s``, ``sgn(s) = +-1`` and ``||H1||^2 = H1'H1``.
 
     ``sgn(s)`` becomes a symbol ``sg`` and the numerator is reduced modulo ``sg^2 = 1`` and
-    ``||H1||^2 = H1'H1`` (sparse polynomial ring): what is left, ``A + B sg + C ||H1|| +
-    D sg ||H1||``, vanishes for both signs iff A, B, C, D all vanish (the ``||H1||`` part as
-    before: exact when the reduced numerator is 0)."""
+    ``||H1||^2 = H1'H1`` (sparse polynomial ring, :class:`~derivations.core.RationalForm`):
+    what is left, ``A + B sg + C ||H1|| + D sg ||H1||``, vanishes for both signs iff A, B,
+    C, D all vanish (the ``||H1||`` part as before: exact when the reduced numerator is 0).
+    The denominator's factors are reduced the same way for ``sg = +1`` and ``sg = -1``; a
+    factor that vanishes there makes the test fail (the numerator would prove nothing)."""
     nH = sp.Symbol("_normH1", positive=True)
     sg = sp.Symbol("_sgn_s", real=True)
     e = expr.xreplace({sp.sign(d.s): sg, sp.Abs(d.s): sg * d.s})
     e = e.xreplace({d.normH1: nH, 1 / d.normH1: 1 / nH})
     both, _ = freeze(sp.Matrix([e, (d.H1.T * d.H1)[0, 0]]))
-    frozen, N = both[0], both[1]
-    num, _den = sp.fraction(sp.together(frozen))
-    ring, (p, n_poly) = sring([num, N])
-    if p == 0:
-        return True
+    form = RationalForm([both[0], both[1]])
+    (p, den), (n_poly, n_den) = form.parts
+    if n_den:
+        return False  # cannot happen: H1'H1 is a polynomial
+    ring = form.ring
     gens = ring.symbols
     i_s = gens.index(sg) if sg in gens else None
     i_h = gens.index(nH) if nH in gens else None
     if i_h is not None and n_poly.degree(i_h) > 0:
         return False  # cannot happen: H1'H1 holds no ||H1||
     powers = [ring.one]
-    total = ring.zero
-    for monom, coeff in p.terms():
-        m = list(monom)
-        k = 0
-        if i_s is not None:
-            m[i_s] %= 2
-        if i_h is not None:
-            k, m[i_h] = divmod(m[i_h], 2)
-        while len(powers) <= k:
-            powers.append(powers[-1] * n_poly)
-        total += ring({tuple(m): coeff}) * powers[k]
-    return total == 0
+
+    def reduce(poly):
+        total = ring.zero
+        for monom, coeff in poly.terms():
+            m = list(monom)
+            k = 0
+            if i_s is not None:
+                m[i_s] %= 2
+            if i_h is not None:
+                k, m[i_h] = divmod(m[i_h], 2)
+            while len(powers) <= k:
+                powers.append(powers[-1] * n_poly)
+            total += ring({tuple(m): coeff}) * powers[k]
+        return total
+
+    if reduce(p) != 0:
+        return False
+    for factor in den:
+        for sign in (1, -1) if i_s is not None else (1,):
+            if reduce(factor.subs(ring.gens[i_s], sign) if i_s is not None else factor) == 0:
+                return False
+    return True
 
 
 def check_eq33(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list[Row]:
     """(33): derivative of ``P1^-1 H1``."""
     all_defs = [defs] if defs is not None else [default_defs(n) for n in dims]
     for d in all_defs:
-        y = d.P1.inv() * d.H1
+        y = inverse(d.P1) * d.H1
         derived = sp.diff(y, t)
-        middle = (-sp.diff(d.Theta_t, t) + sp.diff(d.P1.inv(), t) * d.Delta
-                  + d.P1.inv() * sp.diff(d.Delta, t))
+        middle = (-sp.diff(d.Theta_t, t) + sp.diff(inverse(d.P1), t) * d.Delta
+                  + inverse(d.P1) * sp.diff(d.Delta, t))
         final = sp.diff(d.Theta_hat, t) + d.Delta_star
         for label, printed in (("middle", middle), ("final", final)):
             st, note = judge_equal(derived, printed)
@@ -165,9 +178,9 @@ def check_eq33(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list
 
 
 def _lines35(d: Thm2Defs, eN: sp.Symbol):
-    Pi = d.P1.inv()
+    Pi = inverse(d.P1)
     PiT = Pi
-    Gi = d.Gamma.inv()
+    Gi = inverse(d.Gamma)
     Tt, Ds = d.Theta_t, d.Delta_star
     a = (d.Delta.T * Pi * d.Psi)[0, 0]
     b = Pi * Gi * Ds
@@ -248,7 +261,7 @@ def _symmetry_note() -> str:
     for sym in (True, False):
         P = smat("P", 2, symmetric=sym)
         h = svec("h", 2)
-        st, _ = judge_equal((h.T * P.inv() * P.T * h)[0, 0], (h.T * h)[0, 0])
+        st, _ = judge_equal((h.T * inverse(P) * P.T * h)[0, 0], (h.T * h)[0, 0])
         out.append(st)
     return (f"the step H1'P1^-1 Gamma^-1 Gamma kappa P1'H1/||H1|| = kappa||H1|| needs "
             f"H1'P1^-1 P1'H1 = ||H1||^2: {out[0]} for symmetric P1, {out[1]} for a generic "
@@ -285,16 +298,20 @@ def _search36(d: Thm2Defs, corrected: bool, n_random: int = 1500):
     def sp_(x: float) -> float:
         return float(np.log1p(np.exp(-abs(x))) + max(x, 0.0)) + 1e-3
 
+    eye = np.eye(n)
+    # where each part of z goes (slices of z: the same numbers as reading z one by one)
+    cut = np.cumsum([3, n, n * n, 1, n * n])
+
     def sampler(z: np.ndarray) -> dict:
-        it = iter(z)
-        pt: dict[str, object] = {"s": next(it), "c1": sp_(next(it)), "c2": sp_(next(it))}
-        pt["H1"] = np.array([next(it) for _ in range(n)])
-        B = np.array([next(it) for _ in range(n * n)]).reshape(n, n)
-        sig = sp_(next(it))
-        pt["P1"] = sig * np.eye(n) + B @ B.T
-        C = np.array([next(it) for _ in range(n * n)]).reshape(n, n)
-        pt["Gamma"] = C @ C.T + 0.01 * np.eye(n)
-        pt["sigma1"] = float(np.min(np.linalg.eigvalsh(pt["P1"]))) * (1 - np.tanh(next(it)) ** 2)
+        z = np.asarray(z, dtype=float)
+        pt: dict[str, object] = {"s": z[0], "c1": sp_(z[1]), "c2": sp_(z[2])}
+        pt["H1"] = z[cut[0]:cut[1]].copy()
+        B = z[cut[1]:cut[2]].reshape(n, n)
+        sig = sp_(z[cut[2]])
+        pt["P1"] = sig * eye + B @ B.T
+        C = z[cut[3]:cut[4]].reshape(n, n)
+        pt["Gamma"] = C @ C.T + 0.01 * eye
+        pt["sigma1"] = float(np.min(np.linalg.eigvalsh(pt["P1"]))) * (1 - np.tanh(z[cut[4]]) ** 2)
         return pt
 
     def values(pt: dict) -> list:
