@@ -316,8 +316,8 @@ class RationalForm:
     Parameters
     ----------
     exprs : sequence of expressions
-        Evaluated over one ring (:attr:`ring`); :attr:`parts` holds ``(numerator,
-        {factor: exponent})`` for each.
+        Evaluated over one ring (the attribute ``ring``, a SymPy ``PolyRing``); the
+        attribute ``parts`` holds ``(numerator, {factor: exponent})`` for each.
     """
 
     def __init__(self, exprs: Sequence[sp.Expr]) -> None:
