@@ -18,29 +18,34 @@ from pathlib import Path
 import pytest
 
 #: Seconds each long test file takes on a quiet 2-core machine with an empty cache (measured
-#: with ``python benchmarks/budget.py``).
+#: with ``python benchmarks/budget.py``; the book's file with the notebooks' tests joined to
+#: it, :data:`SAME_WORKER`).
 SLOW_FILES = {
-    "test_book.py": 440,
-    "test_notebooks.py": 260,
-    "test_reference.py": 190,
-    "test_engines.py": 165,
-    "test_first_use.py": 80,
-    "test_derivations.py": 60,
-    "test_paper_claims.py": 55,
-    "test_conformance.py": 48,
-    "test_runner.py": 41,
-    "test_derivations_mutations.py": 40,
-    "test_first_run.py": 39,
-    "test_troubleshooting.py": 26,
-    "test_analysis.py": 24,
-    "test_rbf_basis.py": 20,
-    "test_digital.py": 15,
+    "test_book.py": 330,
+    "test_reference.py": 116,
+    "test_conformance.py": 44,
+    "test_engines.py": 40,
+    "test_first_use.py": 40,
+    "test_paper_claims.py": 28,
+    "test_runner.py": 26,
+    "test_troubleshooting.py": 22,
+    "test_derivations_mutations.py": 22,
+    "test_first_run.py": 18,
+    "test_rbf_basis.py": 16,
+    "test_digital.py": 13,
+    "test_derivations.py": 8,
 }
 
 
-#: Files that read what another file's tests compute once per process (the derivations'
-#: rows, ``derivations.report.cached_sections``): each runs in that file's worker.
-SAME_WORKER = {"test_derivations_gaps.py": "test_derivations.py"}
+#: Files that read what another file's tests compute: each runs in that file's worker. The
+#: derivations' rows are computed once per process (``derivations.report.cached_sections``);
+#: the notebooks are executed once per session, shared by the notebooks' tests and the book
+#: (tests/test_notebooks.py): in one worker, neither file waits for the other to finish a
+#: notebook (split between two workers, each waited about a minute for the other).
+SAME_WORKER = {
+    "test_derivations_gaps.py": "test_derivations.py",
+    "test_notebooks.py": "test_book.py",
+}
 
 
 @pytest.hookimpl(optionalhook=True)

@@ -21,6 +21,8 @@ import re
 import shutil
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -112,15 +114,42 @@ def book(tmp_path_factory):
     }
     config_path = out / "_config.yml"
     config_path.write_text(yaml.safe_dump(config, sort_keys=False))
-    # A CPU-bound process beside the build, which still executes the cells of the
-    # derivations report: the book must build on a busy machine.
+    # A CPU-bound process beside the build while it executes the cells of its Markdown
+    # pages (the derivations report, the errata table): the book must build on a busy
+    # machine. It stops once they are all executed (stored in the cache), so that it does
+    # not slow the rest of the test session for the rest of the build.
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    beside: dict[str, bool] = {}
+    watch = threading.Thread(target=_stop_when_executed, args=(hog, cache_dir, beside), daemon=True)
+    watch.start()
     try:
         proc = _build(jb, config_path, out)
     finally:
         hog.kill()
         hog.wait()
+    watch.join()
+    proc.pages_executed_beside_the_hog = beside.get("executed", False)
     return proc, out / "_build" / "html"
+
+
+#: the book's Markdown pages with code cells, which the build itself executes
+EXECUTED_PAGES = sorted(p for p in BOOK.glob("*.md") if "{code-cell}" in p.read_text())
+
+
+def _stop_when_executed(hog: subprocess.Popen, cache_dir: Path, beside: dict) -> None:
+    """Kill ``hog`` once every page of :data:`EXECUTED_PAGES` is in the execution cache
+    (the build stores a page there when its cells have run), and say so in ``beside``; the
+    build's end kills it otherwise."""
+    from jupyter_cache import get_cache
+
+    cache = get_cache(str(cache_dir))
+    wanted = {str(p) for p in EXECUTED_PAGES}
+    while hog.poll() is None:
+        if wanted <= {r.uri for r in cache.list_cache_records()}:
+            beside["executed"] = True
+            hog.kill()
+            return
+        time.sleep(0.5)
 
 
 def _build(jb: str, config_path: Path, out: Path) -> subprocess.CompletedProcess:
@@ -196,6 +225,8 @@ def test_book_builds_with_warnings_as_errors(book):
         "\n".join(problems) or log[-5000:]
     ) + execution_reports(html)
     assert (html / "index.html").exists()
+    # the pages the build executes ran while the CPU hog did
+    assert EXECUTED_PAGES and proc.pages_executed_beside_the_hog
     for line in log.splitlines():
         if "Executed notebook in" in line or "Using cached notebook" in line:
             print(line)
