@@ -30,6 +30,7 @@ on; ``||H1||`` in (31) is ``sqrt(||H1||^2 + delta^2)``; (30) uses ``sat(s/0.01)`
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -385,6 +386,26 @@ def _events(
     return events, kinds
 
 
+def _rate_with(tt, xx, prm):
+    return rate_of(tt, xx, prm)
+
+
+def to_first_event(fun, span, x, events, rtol, atol):
+    """One DOP853 segment from ``x`` at ``span[0]`` to ``span[1]`` or to the first of
+    ``events``: ``(solution with dense output, the time it stops, the index of the event
+    that stopped it or None)``."""
+    sol = solve_ivp(
+        fun, span, x, method="DOP853", rtol=rtol, atol=atol, events=events, dense_output=True
+    )
+    if sol.status < 0:
+        raise RuntimeError(f"DOP853 failed at t = {sol.t[-1]}: {sol.message}")
+    t_stop, fired = span[1], None
+    for i, te in enumerate(sol.t_events):
+        if te.size and te[0] <= t_stop:
+            t_stop, fired = float(te[0]), i
+    return sol, t_stop, fired
+
+
 def simulate(c: Case, t_eval: np.ndarray, rtol: float = 1e-12, atol: float = 1e-12) -> RefResult:
     """Integrate ``c`` piecewise with DOP853; return the states at ``t_eval``.
 
@@ -423,23 +444,9 @@ def simulate(c: Case, t_eval: np.ndarray, rtol: float = 1e-12, atol: float = 1e-
             m = replace(mode)
             prm = numbers(c, m)
             events, kinds = _events(c, m, prm, t, x, s_dir)
-            sol = solve_ivp(
-                lambda tt, xx, prm=prm: rate_of(tt, xx, prm),
-                (t, t_end),
-                x,
-                method="DOP853",
-                rtol=rtol,
-                atol=atol,
-                events=events,
-                dense_output=True,
-            )
-            if sol.status < 0:
-                raise RuntimeError(f"DOP853 failed at t = {sol.t[-1]}: {sol.message}")
+            fun = functools.partial(_rate_with, prm=prm)
+            sol, t_stop, fired = to_first_event(fun, (t, t_end), x, events, rtol, atol)
             nfev += sol.nfev
-            t_stop, fired = t_end, None
-            for i, te in enumerate(sol.t_events):
-                if te.size and te[0] <= t_stop:
-                    t_stop, fired = float(te[0]), i
             sel = (t_eval >= t) & (t_eval <= t_stop)
             if np.any(sel):
                 out[sel] = sol.sol(t_eval[sel]).T

@@ -33,7 +33,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import reference_sim as rs
-from scipy.integrate import solve_ivp
 
 #: ||H1||/||P1|| below this (t > 0) ends the run: the law (31) starts sliding on H1 = 0
 #: (in sim-a at about 0.37 s: ||H1||/||P1|| falls from 1.6e-3 at 0.3625 s to 8.5e-5 at 0.375 s,
@@ -173,16 +172,7 @@ def simulate(
             kinds.append("surface")
         events.append(_terminal(lambda tt, xx: xx[rs.ITH][5] - c.theta_min, -1.0))
         kinds.append("bound")
-        sol = solve_ivp(
-            fun, (t, c.t_final), x, "DOP853", rtol=rtol, atol=atol, events=events,
-            dense_output=True,
-        )  # fmt: skip
-        if sol.status < 0:
-            raise RuntimeError(f"DOP853 failed at t = {sol.t[-1]}: {sol.message}")
-        t_stop, fired = c.t_final, None
-        for i, te in enumerate(sol.t_events):
-            if te.size and te[0] <= t_stop:
-                t_stop, fired = float(te[0]), i
+        sol, t_stop, fired = rs.to_first_event(fun, (t, c.t_final), x, events, rtol, atol)
         sel = (t_eval >= t) & (t_eval <= t_stop)
         if np.any(sel):
             out[sel] = sol.sol(t_eval[sel]).T
