@@ -255,21 +255,34 @@ def _random_point(syms: Sequence[sp.Symbol], rng: random.Random) -> dict[sp.Symb
     return point
 
 
-def _numerically_nonzero(e: sp.Expr, trials: int = 3) -> bool:
-    """True if ``e`` is provably not identically zero: its exact value at a random rational
-    point (evaluated to 30 digits) is non-zero.  False means "no witness found"."""
-    if e.has(sp.Integral):
-        return False
+def _nonzero_at_random_points(e: sp.Expr, trials: int, seed: int,
+                              prepare: Callable[[sp.Expr], sp.Expr] = lambda a: a) -> bool:
+    """True if ``e``'s exact value at one of ``trials`` random rational points (``prepare``d,
+    then evaluated to 30 digits) is non-zero and finite.  False means "no witness found"."""
     syms = sorted(e.free_symbols, key=sp.default_sort_key)
-    rng = random.Random(12345)
+    rng = random.Random(seed)
     for _ in range(trials):
         try:
-            value = complex(sp.N(e.xreplace(_random_point(syms, rng)), 30))
+            value = complex(sp.N(prepare(e.xreplace(_random_point(syms, rng))), 30))
         except (TypeError, ValueError, ZeroDivisionError):
             continue
         if value == value and abs(value) > 1e-12 and abs(value) != float("inf"):
             return True
     return False
+
+
+def _numerically_nonzero(e: sp.Expr, trials: int = 3) -> bool:
+    """True if ``e`` is provably not identically zero: its exact value at a random rational
+    point (evaluated to 30 digits) is non-zero.  False means "no witness found"."""
+    if e.has(sp.Integral):
+        return False
+    return _nonzero_at_random_points(e, trials, seed=12345)
+
+
+def _integrals_by_quadrature(e: sp.Expr) -> sp.Expr:
+    """Each integral of ``e`` evaluated to 30 digits: evaluated whole, a sum of integrals
+    that cancel (an identity) would make evalf raise its precision again and again."""
+    return e.replace(lambda a: isinstance(a, sp.Integral), lambda a: a.evalf(30))
 
 
 def _instance_nonzero(e: sp.Expr, trials: int = 2) -> bool:
@@ -283,20 +296,7 @@ def _instance_nonzero(e: sp.Expr, trials: int = 2) -> bool:
                                       lambda a: a.doit())
     if inst.has(AppliedUndef, sp.Derivative, sp.Subs):
         return False
-    syms = sorted(inst.free_symbols, key=sp.default_sort_key)
-    rng = random.Random(54321)
-    for _ in range(trials):
-        try:
-            at = inst.xreplace(_random_point(syms, rng))
-            # each integral by quadrature first: evaluated whole, a sum of integrals that
-            # cancel (an identity) would make evalf raise its precision again and again
-            at = at.replace(lambda a: isinstance(a, sp.Integral), lambda a: a.evalf(30))
-            value = complex(sp.N(at, 30))
-        except (TypeError, ValueError, ZeroDivisionError):
-            continue
-        if value == value and abs(value) > 1e-12 and abs(value) != float("inf"):
-            return True
-    return False
+    return _nonzero_at_random_points(inst, trials, seed=54321, prepare=_integrals_by_quadrature)
 
 
 class RationalForm:
