@@ -149,11 +149,9 @@ def is_zero_sn(expr: sp.Expr, d: Thm2Defs) -> bool:
 
     if reduce(p) != 0:
         return False
-    for factor in den:
-        for sign in (1, -1) if i_s is not None else (1,):
-            if reduce(factor.subs(ring.gens[i_s], sign) if i_s is not None else factor) == 0:
-                return False
-    return True
+    # each factor of the denominator for sgn(s) = +1 and -1 (or as it is, without sgn(s))
+    cases = [[]] if i_s is None else [[(ring.gens[i_s], 1)], [(ring.gens[i_s], -1)]]
+    return all(reduce(factor.subs(c)) != 0 for factor in den for c in cases)
 
 
 def check_eq33(defs: Thm2Defs | None = None, dims: Sequence[int] = DIMS) -> list[Row]:
