@@ -30,7 +30,6 @@ on; ``||H1||`` in (31) is ``sqrt(||H1||^2 + delta^2)``; (30) uses ``sat(s/0.01)`
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -345,14 +344,15 @@ def _breaks(c: Case) -> np.ndarray:
     return np.unique(np.array(pts))
 
 
-def _event(fun, direction: float):
+def terminal(fun, direction: float):
+    """``fun`` as a terminal event of ``solve_ivp`` crossing zero in ``direction``."""
     fun.terminal = True
     fun.direction = direction
     return fun
 
 
-def _s_level(prm: np.ndarray, level: float):
-    """Event ``s - level`` (the kinks of sat(s/w) in (30))."""
+def s_level(prm: np.ndarray, level: float):
+    """Event ``s - level`` (the kinks of sat(s/w) in (30); ``level`` 0: the surface s = 0)."""
     return lambda tt, xx: control_error(prm, tt, xx[IQ] + prm[NOISE], xx[IV])[0] - level
 
 
@@ -369,31 +369,27 @@ def _events(
     c: Case, m: Mode, prm: np.ndarray, t: float, x: np.ndarray, s_dir: dict
 ) -> tuple[list, list]:
     """Terminal events of a segment and what each one means."""
-    events = [_event(lambda tt, xx: xx[IV], -m.sign)]
+    events = [terminal(lambda tt, xx: xx[IV], -m.sign)]
     kinds: list = ["reversal"]
     if c.law == "finite-time":
         for sgn in (1.0, -1.0):
-            g = _s_level(prm, sgn * c.switch_width)
+            g = s_level(prm, sgn * c.switch_width)
             # from above the level the first crossing is downwards, and vice versa
-            events.append(_event(g, s_dir[sgn] or (-1.0 if g(t, x) > 0 else 1.0)))
+            events.append(terminal(g, s_dir[sgn] or (-1.0 if g(t, x) > 0 else 1.0)))
             kinds.append(("s", sgn))
     if m.clamped:
-        events.append(_event(lambda tt, xx: release_rate(tt, xx, prm), 1.0))
+        events.append(terminal(lambda tt, xx: release_rate(tt, xx, prm), 1.0))
         kinds.append("release")
     else:
-        events.append(_event(lambda tt, xx: xx[ITH][5] - c.theta_min, -1.0))
+        events.append(terminal(lambda tt, xx: xx[ITH][5] - c.theta_min, -1.0))
         kinds.append("bound")
     return events, kinds
 
 
-def _rate_with(tt, xx, prm):
-    return rate_of(tt, xx, prm)
-
-
 def to_first_event(fun, span, x, events, rtol, atol):
     """One DOP853 segment from ``x`` at ``span[0]`` to ``span[1]`` or to the first of
-    ``events``: ``(solution with dense output, the time it stops, the index of the event
-    that stopped it or None)``."""
+    ``events``: ``(solution with dense output, the time it stops, the state there, the
+    index of the event that stopped it or None)``."""
     sol = solve_ivp(
         fun, span, x, method="DOP853", rtol=rtol, atol=atol, events=events, dense_output=True
     )
@@ -403,7 +399,8 @@ def to_first_event(fun, span, x, events, rtol, atol):
     for i, te in enumerate(sol.t_events):
         if te.size and te[0] <= t_stop:
             t_stop, fired = float(te[0]), i
-    return sol, t_stop, fired
+    x_stop = sol.sol(t_stop) if fired is not None else sol.y[:, -1].copy()
+    return sol, t_stop, x_stop, fired
 
 
 def simulate(c: Case, t_eval: np.ndarray, rtol: float = 1e-12, atol: float = 1e-12) -> RefResult:
@@ -444,13 +441,13 @@ def simulate(c: Case, t_eval: np.ndarray, rtol: float = 1e-12, atol: float = 1e-
             m = replace(mode)
             prm = numbers(c, m)
             events, kinds = _events(c, m, prm, t, x, s_dir)
-            fun = functools.partial(_rate_with, prm=prm)
-            sol, t_stop, fired = to_first_event(fun, (t, t_end), x, events, rtol, atol)
+            sol, t_stop, x, fired = to_first_event(
+                lambda tt, xx, prm=prm: rate_of(tt, xx, prm), (t, t_end), x, events, rtol, atol
+            )
             nfev += sol.nfev
             sel = (t_eval >= t) & (t_eval <= t_stop)
             if np.any(sel):
                 out[sel] = sol.sol(t_eval[sel]).T
-            x = sol.sol(t_stop) if fired is not None else sol.y[:, -1].copy()
             t = t_stop
             if fired is None:
                 break

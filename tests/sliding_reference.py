@@ -105,16 +105,6 @@ class SlidingRun:
         return self.x[:, rs.IQ]
 
 
-def _terminal(fun, direction: float):
-    fun.terminal, fun.direction = True, direction
-    return fun
-
-
-def _s(prm):
-    """The event s = 0 (and s along a segment)."""
-    return lambda tt, xx: rs.control_error(prm, tt, xx[rs.IQ], xx[rs.IV])[0]
-
-
 def _leave(prm, side: float):
     """The event sigma_eq = side (+-1): the sliding condition fails on that side."""
     return lambda tt, xx: sigma_eq(tt, xx, prm) - side
@@ -159,20 +149,20 @@ def simulate(
     sigmas = np.full(t_eval.size, np.nan)  # the switching value at each sample
     while t < c.t_final:
         prm = rs.numbers(c, mode)
-        events = [_terminal(lambda tt, xx: xx[rs.IV], -mode.sign)]
+        events = [rs.terminal(lambda tt, xx: xx[rs.IV], -mode.sign)]
         kinds = ["reversal"]
         if sigma == SLIDING:
             fun = lambda tt, xx, prm=prm: sliding_rate(tt, xx, prm)  # noqa: E731
             for side in (1.0, -1.0):
-                events.append(_terminal(_leave(prm, side), side))
+                events.append(rs.terminal(_leave(prm, side), side))
                 kinds.append(("leave", side))
         else:
             fun = lambda tt, xx, prm=prm, sg=sigma: rs.rate_with(tt, xx, prm, sg)  # noqa: E731
-            events.append(_terminal(_s(prm), -sigma))
+            events.append(rs.terminal(rs.s_level(prm, 0.0), -sigma))
             kinds.append("surface")
-        events.append(_terminal(lambda tt, xx: xx[rs.ITH][5] - c.theta_min, -1.0))
+        events.append(rs.terminal(lambda tt, xx: xx[rs.ITH][5] - c.theta_min, -1.0))
         kinds.append("bound")
-        sol, t_stop, fired = rs.to_first_event(fun, (t, c.t_final), x, events, rtol, atol)
+        sol, t_stop, x, fired = rs.to_first_event(fun, (t, c.t_final), x, events, rtol, atol)
         sel = (t_eval >= t) & (t_eval <= t_stop)
         if np.any(sel):
             out[sel] = sol.sol(t_eval[sel]).T
@@ -185,12 +175,12 @@ def simulate(
         if min_h1 < H1_FLOOR:
             raise NotIntegrated(f"||H1||/||P1|| = {min_h1:.3g} < {H1_FLOOR}: sliding on H1 = 0")
         if sigma == SLIDING:
-            s_grid = [_s(prm)(ti, xi) for ti, xi in zip(grid, states, strict=True)]
+            s_of = rs.s_level(prm, 0.0)
+            s_grid = [s_of(ti, xi) for ti, xi in zip(grid, states, strict=True)]
             max_s = max(max_s, float(np.max(np.abs(s_grid))))
             sg = [sigma_eq(ti, xi, prm) for ti, xi in zip(grid, states, strict=True)]
             sig_lo, sig_hi = min(sig_lo, min(sg)), max(sig_hi, max(sg))
             intervals[-1][1] = t_stop
-        x = sol.sol(t_stop) if fired is not None else sol.y[:, -1].copy()
         t = t_stop
         if fired is None:
             break
