@@ -115,7 +115,7 @@ def book(tmp_path_factory):
     config_path = out / "_config.yml"
     config_path.write_text(yaml.safe_dump(config, sort_keys=False))
     # A CPU-bound process beside the build while it executes the cells of its Markdown
-    # pages (the derivations report, the errata table): the book must build on a busy
+    # pages (EXECUTED_PAGES: the derivations report): the book must build on a busy
     # machine. It stops once they are all executed (stored in the cache), so that it does
     # not slow the rest of the test session for the rest of the build.
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
