@@ -51,6 +51,7 @@ sphinx:
     - sphinx-mathjax-offline
   local_extensions:
     servolab_docs: _ext/
+    execute_ahead: _ext/          # the notebooks executed in parallel before Sphinx reads
   config:
     myst_heading_anchors: 3
     nb_execution_raise_on_error: true

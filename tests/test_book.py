@@ -227,6 +227,12 @@ def test_book_builds_with_warnings_as_errors(book):
     assert (html / "index.html").exists()
     # the pages the build executes ran while the CPU hog did
     assert EXECUTED_PAGES and proc.pages_executed_beside_the_hog
+    # ... ahead of Sphinx's reading (book/_ext/execute_ahead.py), so that myst-nb found every
+    # page in the cache and executed none itself
+    ahead = [line for line in log.splitlines() if line.startswith("execute_ahead: ")]
+    for page in EXECUTED_PAGES:
+        assert any(f" {page.name} executed in " in line for line in ahead), ahead
+    assert "Executed notebook in" not in log
     for line in log.splitlines():
         if "Executed notebook in" in line or "Using cached notebook" in line:
             print(line)

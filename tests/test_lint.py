@@ -20,14 +20,14 @@ def _ruff(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_ruff_is_clean():
-    out = _ruff("check", "servolab", "derivations", "tests", "benchmarks")
+    out = _ruff("check", "servolab", "derivations", "tests", "benchmarks", "book/_ext")
     assert out.returncode == 0, out.stdout + out.stderr
 
 
 def test_ruff_format_is_clean():
-    """servolab, tests and benchmarks are as ``ruff format`` writes them. (derivations/ is
+    """servolab, tests, benchmarks and the book's extensions are as ``ruff format`` writes them. (derivations/ is
     not: its long report strings would exceed the line length once re-indented.)"""
-    out = _ruff("format", "--check", "servolab", "tests", "benchmarks")
+    out = _ruff("format", "--check", "servolab", "tests", "benchmarks", "book/_ext")
     assert out.returncode == 0, out.stdout + out.stderr
 
 
