@@ -25,8 +25,9 @@ def test_ruff_is_clean():
 
 
 def test_ruff_format_is_clean():
-    """servolab, tests, benchmarks and the book's extensions are as ``ruff format`` writes them. (derivations/ is
-    not: its long report strings would exceed the line length once re-indented.)"""
+    """servolab, tests, benchmarks and the book's extensions are as ``ruff format`` writes
+    them. (derivations/ is not: its long report strings would exceed the line length once
+    re-indented.)"""
     out = _ruff("format", "--check", "servolab", "tests", "benchmarks", "book/_ext")
     assert out.returncode == 0, out.stdout + out.stderr
 
