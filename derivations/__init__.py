@@ -38,5 +38,10 @@ def __getattr__(name: str) -> object:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+def __dir__() -> list[str]:
+    """The module's names with the public ones not imported yet (tab completion)."""
+    return sorted(set(globals()) | set(_FROM))
+
+
 __all__ = ["Row", "run_all", "STATUSES", "VERIFIED", "CORRECTED", "FALSIFIED", "UNVERIFIABLE",
            "GAP", "READING", "ERROR"]

@@ -589,15 +589,19 @@ def _generic_linear_solution() -> tuple[sp.Expr, sp.Symbol, sp.Symbol, sp.Functi
     """Solve ``y' = -a y + g(t), y(0) = y0`` with SymPy's first-order linear solver
     (``FirstLinear``, what :func:`sympy.dsolve` runs for the hint ``1st_linear``; called
     directly, without dsolve's classification of the equation against every other hint,
-    which costs ten times the solution)."""
-    from sympy.solvers.ode.single import FirstLinear, SingleODEProblem
-
+    which costs ten times the solution). ``FirstLinear`` is not public SymPy: where a
+    release has moved it, :func:`sympy.dsolve` with that hint gives the same solution."""
     a = sp.Symbol("_a", positive=True)
     y0 = sp.Symbol("_y0", real=True)
     g = sp.Function("_g", real=True)
     y = sp.Function("_y", real=True)
-    (sol,) = FirstLinear(SingleODEProblem(y(t).diff(t) + a * y(t) - g(t), y(t), t)
-                         ).get_general_solution()
+    ode = y(t).diff(t) + a * y(t) - g(t)
+    try:
+        from sympy.solvers.ode.single import FirstLinear, SingleODEProblem
+    except ImportError:
+        sol = sp.dsolve(ode, y(t), hint="1st_linear", simplify=False)
+    else:
+        (sol,) = FirstLinear(SingleODEProblem(ode, y(t), t)).get_general_solution()
     # the integrating factor's integral of the constant a, done as dsolve does
     sol = sol.rhs.replace(lambda e: isinstance(e, sp.Integral) and not e.has(g),
                           lambda e: e.doit())

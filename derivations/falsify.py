@@ -49,6 +49,12 @@ class SearchResult:
         return f"no counterexample in {self.tried} points (smallest margin {self.margin:.3g})"
 
 
+def positive(x: float) -> float:
+    """A positive number from any real ``x`` (softplus, plus 1e-3 to stay off 0): how the
+    searches map an unconstrained sample to a gain or bound that must be positive."""
+    return float(np.log1p(np.exp(-abs(x))) + max(x, 0.0)) + 1e-3
+
+
 def _fmt(v: object) -> str:
     a = np.asarray(v, dtype=float)
     if a.ndim == 0:

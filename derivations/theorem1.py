@@ -32,7 +32,7 @@ from .core import (
     svec,
     t,
 )
-from .falsify import search
+from .falsify import positive, search
 
 #: (n, Gamma structure) pairs: full symmetric Gamma for small n, diagonal at the paper's 6
 DIMS: tuple[tuple[int, str], ...] = ((1, "full"), (2, "full"), (3, "full"), (6, "diagonal"))
@@ -214,9 +214,6 @@ def _numeric_margin_24(d: Thm1Defs, which: str):
 
     diagonal = _gamma_kind(d) == "diagonal"  # once, not per sample
 
-    def softplus(x: float) -> float:
-        return float(np.log1p(np.exp(-abs(x))) + max(x, 0.0)) + 1e-3
-
     eye = np.eye(n)
     # where each part of z goes (slices of z: the same numbers as reading z one by one)
     cut = np.cumsum([8, n, n, n, n * n, n * n])
@@ -224,12 +221,12 @@ def _numeric_margin_24(d: Thm1Defs, which: str):
     def sampler(z: np.ndarray) -> dict:
         z = np.asarray(z, dtype=float)
         pt: dict[str, object] = {}
-        pt["eta1"] = softplus(z[0])
-        pt["sigma1"] = 1 / (2 * pt["eta1"]) + softplus(z[1])
-        pt["k1"] = 1 / (2 * pt["eta1"]) + softplus(z[2])
-        pt["kappa"] = softplus(z[3])
-        pt["eps_N"] = softplus(z[4])
-        pt["eps_Nf"] = softplus(z[5])
+        pt["eta1"] = positive(z[0])
+        pt["sigma1"] = 1 / (2 * pt["eta1"]) + positive(z[1])
+        pt["k1"] = 1 / (2 * pt["eta1"]) + positive(z[2])
+        pt["kappa"] = positive(z[3])
+        pt["eps_N"] = positive(z[4])
+        pt["eps_Nf"] = positive(z[5])
         pt["s"] = 3 * z[6]
         pt["eps"] = pt["eps_N"] * np.tanh(z[7])
         tt, dv, psi = z[cut[0]:cut[1]].copy(), z[cut[1]:cut[2]], z[cut[2]:cut[3]].copy()

@@ -35,7 +35,7 @@ from .core import (
     svec,
     t,
 )
-from .falsify import search
+from .falsify import positive, search
 
 DIMS: tuple[int, ...] = (1, 2)
 
@@ -293,19 +293,16 @@ def _search36(d: Thm2Defs, corrected: bool, n_random: int = 1500):
         dict.fromkeys(d.P1)) + list(dict.fromkeys(d.Gamma))
     V_f = sp.lambdify(args, d.V, "numpy")
 
-    def sp_(x: float) -> float:
-        return float(np.log1p(np.exp(-abs(x))) + max(x, 0.0)) + 1e-3
-
     eye = np.eye(n)
     # where each part of z goes (slices of z: the same numbers as reading z one by one)
     cut = np.cumsum([3, n, n * n, 1, n * n])
 
     def sampler(z: np.ndarray) -> dict:
         z = np.asarray(z, dtype=float)
-        pt: dict[str, object] = {"s": z[0], "c1": sp_(z[1]), "c2": sp_(z[2])}
+        pt: dict[str, object] = {"s": z[0], "c1": positive(z[1]), "c2": positive(z[2])}
         pt["H1"] = z[cut[0]:cut[1]].copy()
         B = z[cut[1]:cut[2]].reshape(n, n)
-        sig = sp_(z[cut[2]])
+        sig = positive(z[cut[2]])
         pt["P1"] = sig * eye + B @ B.T
         C = z[cut[3]:cut[4]].reshape(n, n)
         pt["Gamma"] = C @ C.T + 0.01 * eye

@@ -7,6 +7,7 @@ Mutation tests live in ``test_derivations_mutations.py``; the numerical cross-ch
 from __future__ import annotations
 
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -263,6 +264,26 @@ def test_solve_linear_ode_satisfies_its_ode():
     # and a concrete forcing against the closed form
     conc = solve_linear_ode(2, sp.Integer(4), 1).doit()
     assert sp.simplify(conc - (2 - sp.exp(-2 * t))) == 0
+
+
+def test_public_names_are_listed_before_their_import():
+    import derivations
+
+    assert set(derivations.__all__) <= set(dir(derivations))
+
+
+def test_linear_ode_solution_without_sympys_private_solver(monkeypatch):
+    """Where a SymPy release has moved ``FirstLinear`` (not public SymPy), the solution comes
+    from ``dsolve`` and is the same expression."""
+    from derivations import core
+
+    with_solver = core._generic_linear_solution()
+    core._generic_linear_solution.cache_clear()
+    monkeypatch.setitem(sys.modules, "sympy.solvers.ode.single", None)  # import fails
+    try:
+        assert core._generic_linear_solution() == with_solver
+    finally:
+        core._generic_linear_solution.cache_clear()
 
 
 def test_certificate_rejects_wrong_identity_and_negative_weight():
