@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -135,11 +136,20 @@ json.dump(sorted(found, reverse=True), sys.stdout)
 """
 
 
+#: the line book/_ext/execute_ahead.py logs for each page it executed
+AHEAD = re.compile(r"execute_ahead: (\S+) executed in ([\d.]+) s \(slowest cell ([\d.]+) s\)")
+
+
 def book(tmp: str) -> float:
-    out = Path(tmp) / "book"
+    """The book built from nothing (no jupyter cache, empty numba cache); with each page's
+    time and slowest cell as the build ran them, side by side."""
+    out, log = Path(tmp) / "book", Path(tmp) / "book.log"
     cmd = ["jupyter-book", "build", "book", "--path-output", str(out), "-W", "-n", "--keep-going"]
-    seconds, code = timed_run(cmd, fresh_env(tmp), Path(tmp) / "book.log")
+    seconds, code = timed_run(cmd, fresh_env(tmp), log)
     print(f"book: {seconds:.0f} s (exit {code}; every notebook executed, empty caches)")
+    pages = sorted(AHEAD.findall(log.read_text()), key=lambda m: -float(m[2]))
+    for name, page_s, cell_s in pages:
+        print(f"      {name}: {float(page_s):6.1f} s, slowest cell {float(cell_s):5.1f} s")
     return seconds
 
 

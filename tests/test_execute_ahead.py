@@ -127,3 +127,14 @@ def test_only_the_cache_mode_executes_ahead(tmp_path):
         ahead.execute_ahead(None, env, ["a"])
         assert not (tmp_path / "ran").exists() and not (tmp_path / "cache").exists()
         env = _env(tmp_path)
+
+
+def test_a_cells_time_is_read_and_its_stamps_removed():
+    cell = nbformat.v4.new_code_cell("pass")
+    cell.metadata["execution"] = {
+        "iopub.execute_input": "2026-12-17T10:00:01.250000Z",
+        "shell.execute_reply": "2026-12-17T10:00:03.000000Z",
+    }
+    assert ahead._cell_seconds(cell) == 1.75
+    assert "execution" not in cell.metadata  # else the stored copy never matches the page
+    assert ahead._cell_seconds(nbformat.v4.new_code_cell("pass")) == 0.0

@@ -6,7 +6,8 @@ idle. Before Sphinx reads (``env-before-read-docs``), this extension executes ev
 read that is a notebook (a ``.ipynb`` or a MyST text notebook) and that myst-nb's cache does
 not hold, one notebook per process on every core, and stores each in that cache as myst-nb
 stores it (jupyter-cache's ``add_nb_to_project`` and ``cache_notebook_bundle``, with the
-execution time): myst-nb then finds every page cached ("Using cached notebook").
+execution time): myst-nb then finds every page cached ("Using cached notebook"). The build's
+log gives each notebook's time and its slowest cell's, measured as it ran beside the others.
 
 Each notebook runs as myst-nb would run it (jupyter-cache's ``single_nb_execution`` in the
 notebook's own folder, with the book's cell timeout and ``allow_errors``), in a process of
@@ -21,6 +22,7 @@ to myst-nb.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -67,7 +69,7 @@ def _earlier_seconds(cache) -> dict[str, float]:
 
 def _execute(path: Path, notebook, timeout: int | None, allow_errors: bool) -> tuple:
     """Run ``notebook`` (of ``path``) in a process of its own; return (executed notebook or
-    None, seconds, error text or None)."""
+    None, seconds, slowest cell's seconds, error text or None)."""
     import nbformat
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -77,10 +79,10 @@ def _execute(path: Path, notebook, timeout: int | None, allow_errors: bool) -> t
                json.dumps({"timeout": timeout, "allow_errors": allow_errors})]  # fmt: skip
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0 or not done.exists():
-            return None, float("nan"), proc.stderr[-2000:] or f"exit {proc.returncode}"
+            return None, math.nan, math.nan, proc.stderr[-2000:] or f"exit {proc.returncode}"
         report = json.loads(proc.stdout)
         executed = nbformat.read(done, as_version=4) if report["error"] is None else None
-        return executed, report["seconds"], report["error"]
+        return executed, report["seconds"], report["slowest_cell"], report["error"]
 
 
 def execute_ahead(app, env, docnames: list[str]) -> None:
@@ -108,7 +110,7 @@ def execute_ahead(app, env, docnames: list[str]) -> None:
                    for path, nb, fmt in jobs}  # fmt: skip
         for future in as_completed(futures):
             path, read_fmt = futures[future]
-            executed, seconds, error = future.result()
+            executed, seconds, slowest, error = future.result()
             if executed is None:
                 logger.info(f"execute_ahead: {path.name} failed ({error.splitlines()[-1:]}); "
                             "myst-nb executes it again and reports it")  # fmt: skip
@@ -119,7 +121,8 @@ def execute_ahead(app, env, docnames: list[str]) -> None:
                 stage = cache.add_nb_to_project(str(path))
             bundle = CacheBundleIn(executed, stage.uri, data={"execution_seconds": seconds})
             cache.cache_notebook_bundle(bundle, check_validity=False, overwrite=True)
-            logger.info(f"execute_ahead: {path.name} executed in {seconds:.1f} s")
+            logger.info(f"execute_ahead: {path.name} executed in {seconds:.1f} s "
+                        f"(slowest cell {slowest:.1f} s)")  # fmt: skip
 
 
 def setup(app):
@@ -127,18 +130,33 @@ def setup(app):
     return {"parallel_read_safe": True, "parallel_write_safe": True}
 
 
+def _cell_seconds(cell) -> float:
+    """How long ``cell`` ran [s], from the times nbclient stamps into its metadata
+    (removed: jupyter-cache hashes cell metadata, so a stored copy with them would never
+    match the page again)."""
+    from datetime import datetime
+
+    stamps = cell.get("metadata", {}).pop("execution", {})
+    begin, end = stamps.get("iopub.execute_input"), stamps.get("shell.execute_reply")
+    if not (begin and end):
+        return 0.0
+    return (datetime.fromisoformat(end[:26]) - datetime.fromisoformat(begin[:26])).total_seconds()
+
+
 def _main(given: str, cwd: str, done: str, options: str) -> None:
     """Execute the notebook ``given`` in folder ``cwd`` as myst-nb does, write it to
-    ``done`` and print its time and error (or null) as JSON."""
+    ``done`` and print its time, its slowest cell's and its error (or null) as JSON."""
     import nbformat
     from jupyter_cache.executors.utils import single_nb_execution
 
     opts = json.loads(options)
     notebook = nbformat.read(given, as_version=4)
     result = single_nb_execution(notebook, cwd=cwd, timeout=opts["timeout"],
-                                 allow_errors=opts["allow_errors"], meta_override=True)  # fmt: skip
+                                 allow_errors=opts["allow_errors"], meta_override=True,
+                                 record_timing=True)  # fmt: skip
+    slowest = max((_cell_seconds(cell) for cell in result.nb.cells), default=0.0)
     nbformat.write(result.nb, done)
-    print(json.dumps({"seconds": result.time, "error": result.exc_string}))
+    print(json.dumps({"seconds": result.time, "slowest_cell": slowest, "error": result.exc_string}))
 
 
 if __name__ == "__main__":
