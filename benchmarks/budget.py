@@ -14,7 +14,9 @@ loop (``benchmarks/c_reference/loop.c``, 15 s of sim-a; 0.037-0.13 s on the mach
 far), so that times from different machines can be compared. Budgets (issue on the checks'
 budget, quiet 2-core machine): suite <= 8 min, derivations <= 20 s, book <= 3 min, and no
 notebook cell over a quarter of the book's cell timeout ("cells": the slowest cell, from an
-execution of every notebook with nbclient's cell timings on an empty numba cache).
+execution of every notebook and of the book's pages with code cells, one after another, with
+nbclient's cell timings on an empty numba cache; ``--only book`` also prints each page's
+slowest cell as the build ran it, beside the other pages).
 """
 
 from __future__ import annotations
@@ -121,9 +123,14 @@ from datetime import datetime
 from pathlib import Path
 import nbformat
 from nbclient import NotebookClient
+from myst_nb.core.config import NbParserConfig
+from myst_nb.core.read import create_nb_reader
+from myst_parser.config.main import MdParserConfig
 found = []
-for path in sorted(Path("notebooks").glob("*.ipynb")):
-    nb = nbformat.read(path, 4)
+pages = [p for p in sorted(Path("book").glob("*.md")) if "{code-cell}" in p.read_text()]
+for path in sorted(Path("notebooks").glob("*.ipynb")) + pages:
+    text = path.read_text()
+    nb = create_nb_reader(str(path), MdParserConfig(), NbParserConfig(), text).read(text)
     NotebookClient(nb, timeout=600, kernel_name="python3", record_timing=True,
                    resources={"metadata": {"path": str(path.parent)}}).execute()
     for i, cell in enumerate(nb.cells):
@@ -168,8 +175,8 @@ def cells(tmp: str) -> float:
     found = json.loads(proc.stdout)
     limit = CELL_TIMEOUT / 4
     print(
-        f"cells: every notebook in {seconds:.0f} s; the slowest cells (limit: a quarter of "
-        f"the {CELL_TIMEOUT} s cell timeout, {limit:g} s):"
+        f"cells: every notebook and executed page in {seconds:.0f} s; the slowest cells "
+        f"(limit: a quarter of the {CELL_TIMEOUT} s cell timeout, {limit:g} s):"
     )
     for s, where in found[:6]:
         print(f"      {s:7.1f}  {where}{'  OVER' if s > limit else ''}")
