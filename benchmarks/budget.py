@@ -118,14 +118,14 @@ def derivations(tmp: str) -> float:
 
 
 CELLS = """
-import json, sys, time
-from datetime import datetime
+import json, sys
 from pathlib import Path
-import nbformat
 from nbclient import NotebookClient
 from myst_nb.core.config import NbParserConfig
 from myst_nb.core.read import create_nb_reader
 from myst_parser.config.main import MdParserConfig
+sys.path.insert(0, "book/_ext")
+from execute_ahead import _cell_seconds  # a cell's time from nbclient's stamps
 found = []
 pages = [p for p in sorted(Path("book").glob("*.md")) if "{code-cell}" in p.read_text()]
 for path in sorted(Path("notebooks").glob("*.ipynb")) + pages:
@@ -133,12 +133,7 @@ for path in sorted(Path("notebooks").glob("*.ipynb")) + pages:
     nb = create_nb_reader(str(path), MdParserConfig(), NbParserConfig(), text).read(text)
     NotebookClient(nb, timeout=600, kernel_name="python3", record_timing=True,
                    resources={"metadata": {"path": str(path.parent)}}).execute()
-    for i, cell in enumerate(nb.cells):
-        stamps = cell.get("metadata", {}).get("execution", {})
-        begin, end = stamps.get("iopub.execute_input"), stamps.get("shell.execute_reply")
-        if begin and end:
-            span = datetime.fromisoformat(end[:26]) - datetime.fromisoformat(begin[:26])
-            found.append((span.total_seconds(), f"{path.name} cell {i}"))
+    found += [(_cell_seconds(cell), f"{path.name} cell {i}") for i, cell in enumerate(nb.cells)]
 json.dump(sorted(found, reverse=True), sys.stdout)
 """
 
