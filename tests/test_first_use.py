@@ -1,7 +1,7 @@
 """The first ``simulate`` on an empty cache says that it compiles; later ones do not.
 
 Runs the fast engine in fresh processes with their own (empty) cache folder: the first
-compiles two configurations (the proposed and the gradient law, about ten seconds each
+compiles two configurations (the proposed and the gradient law, 5-6 s each
 here) and prints one line on stderr for each, the second loads the cache and prints
 nothing. The sampled-data engine, compiled per configuration too, is run alike (one
 configuration, a few samples).
@@ -71,8 +71,11 @@ def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     lines = [s for s in first.splitlines() if MESSAGE in s]
     assert len(lines) == 2, first
     assert "law proposed" in lines[0] and "law gradient" in lines[1], lines
+    from servolab import _jit
+
+    low, high = _jit.COMPILE_SECONDS["fast"]  # the range over the machines met, not one time
     for line in lines:
-        assert "once" in line and " s " in line and str(tmp_path / "cache") in line
+        assert "once" in line and f"({low}-{high} s " in line and str(tmp_path / "cache") in line
     # the sampled-data engine: its controller and law are called from the loop itself
     # (the dispatching kernels inlined), no other controller or law is typed; announced
     # once, with its configuration

@@ -41,11 +41,13 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = _cache_dir()
 
 
-#: Rough first-compile time [s] of a configuration of each engine, measured by
-#: ``benchmarks/engines.py`` (2 cores); the first-use message quotes it. The sampled-data
-#: engine's first configuration also compiles the kernels all of them share (later ones
-#: take about 2 s).
-COMPILE_SECONDS = {"fast": 8, "sampled": 6}
+#: First-compile time [s] of a configuration of each engine, as a range over the machines
+#: met (the first-use message quotes it): 5.9 s (fast, sim-a) and 8.0 s (sampled, exp-1) on
+#: a 2-core machine whose C reference loop takes 0.043 s (``benchmarks/engines.py``,
+#: ``benchmarks/budget.py``), scaled up to one where it takes 0.13 s, the slowest met. The
+#: sampled-data engine's first configuration also compiles the kernels all of them share
+#: (later ones take about 3 s there).
+COMPILE_SECONDS = {"fast": (5, 20), "sampled": (7, 25)}
 _announced: set[tuple[str, str]] = set()
 #: The environment variable that silences the first-use line when it is ``0``.
 NOTICE_VARIABLE = "SERVOLAB_COMPILE_NOTICE"
@@ -77,12 +79,12 @@ def announce_first_use(engine: str, functions, what: str = "") -> bool:
         _announced.add((engine, what))
         if all(in_disk_cache(fn) for fn in functions):
             return False
-        seconds = COMPILE_SECONDS.get(engine, 30)
+        low, high = COMPILE_SECONDS.get(engine, (5, 30))
+        took = f"{low}-{high} s by the machine's speed"
         scope = (
-            f" for {what} with numba (about {seconds} s on a 2-core machine); each "
-            "configuration is compiled once"
+            f" for {what} with numba ({took}); each configuration is compiled once"
             if what
-            else f" with numba (about {seconds} s on a 2-core machine); this happens once"
+            else f" with numba ({took}); this happens once"
         )
         print(
             f"servolab: compiling the {engine} engine{scope}, later runs load it from "
