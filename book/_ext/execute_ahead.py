@@ -62,7 +62,7 @@ def _pending(env, docnames: list[str], cache) -> list[tuple[Path, object, dict |
 def _earlier_seconds(cache) -> dict[str, float]:
     """Execution time [s] of each page in an earlier build's cache records, by path."""
     return {
-        record.uri: float(record.data.get("execution_seconds") or 0.0)
+        record.uri: float((record.data or {}).get("execution_seconds") or 0.0)
         for record in cache.list_cache_records()
     }
 
@@ -80,7 +80,7 @@ def _execute(path: Path, notebook, timeout: int | None, allow_errors: bool) -> t
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0 or not done.exists():
             return None, math.nan, math.nan, proc.stderr[-2000:] or f"exit {proc.returncode}"
-        report = json.loads(proc.stdout)
+        report = json.loads(proc.stdout.strip().splitlines()[-1])  # the report is the last line
         executed = nbformat.read(done, as_version=4) if report["error"] is None else None
         return executed, report["seconds"], report["slowest_cell"], report["error"]
 
@@ -112,7 +112,8 @@ def execute_ahead(app, env, docnames: list[str]) -> None:
             path, read_fmt = futures[future]
             executed, seconds, slowest, error = future.result()
             if executed is None:
-                logger.info(f"execute_ahead: {path.name} failed ({error.splitlines()[-1:]}); "
+                last = (error.strip().splitlines() or ["no message"])[-1]
+                logger.info(f"execute_ahead: {path.name} failed ({last}); "
                             "myst-nb executes it again and reports it")  # fmt: skip
                 continue
             if read_fmt is not None:
@@ -126,6 +127,7 @@ def execute_ahead(app, env, docnames: list[str]) -> None:
 
 
 def setup(app):
+    """Register :func:`execute_ahead` with Sphinx (run before any page is read)."""
     app.connect("env-before-read-docs", execute_ahead)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
 
