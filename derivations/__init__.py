@@ -43,5 +43,4 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_FROM))
 
 
-__all__ = ["Row", "run_all", "STATUSES", "VERIFIED", "CORRECTED", "FALSIFIED", "UNVERIFIABLE",
-           "GAP", "READING", "ERROR"]
+__all__ = list(_FROM)

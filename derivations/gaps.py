@@ -756,9 +756,10 @@ def _v0_probe() -> dict:
 
 def checks_symbolic_first(numeric: bool = True) -> list[Row]:
     """The first rows of :func:`checks` (Psi/u, compact set, semiglobal): a piece that
-    ``derivations.report`` runs beside :func:`checks_rest` (their probes need four
+    ``derivations.report`` runs beside :func:`checks_rest` (their probes need five
     configurations of servolab's fast engine: with an empty numba cache the two pieces
-    compile them side by side)."""
+    compile them side by side, and the one that meets a configuration the other is
+    compiling waits for it, ``servolab._jit.first_call``)."""
     return (
         check_circular(numeric=numeric)
         + check_compact_set(numeric=numeric)
