@@ -49,7 +49,8 @@ with warnings.catch_warnings(record=True) as caught:
     print(len(ours), issubclass(_jit.CompilerHooksMissing, UserWarning), ours[0].message)
     print(_jit.PruningCompiler is None, digital.exp_euler_gain(0.0, 0.01))
     plain = numba.core.compiler.Compiler
-    print(digital.exp_euler_gain._compiler.pipeline_class is plain)
+    print(digital.exp_euler_gain._compiler.pipeline_class is plain,
+          type(digital.exp_euler_gain._cache) is numba.core.caching.FunctionCache)
     scale = 3.0
     def probe(x):
         return digital.exp_euler_gain(0.0, x) * scale
@@ -74,7 +75,7 @@ def test_numba_without_its_private_hooks_compiles_plainly_with_one_warning(tmp_p
     lines = proc.stdout.splitlines()
     assert lines[0].startswith("1 True numba "), lines
     assert "numba.core.untyped_passes.InlineInlinables" in lines[0], lines
-    assert lines[1:] == ["True 0.01", "True", "1.5 True", "True", "1"], lines
+    assert lines[1:] == ["True 0.01", "True True", "1.5 True", "True", "1"], lines
 
 
 def test_this_numba_has_every_hook():
@@ -136,3 +137,76 @@ def test_processes_that_meet_a_configuration_together_compile_it_once(tmp_path):
     assert all(p.returncode == 0 for p in procs), [err[-2000:] for _, err in outs]
     results = sorted(out.split() for out, _ in outs)
     assert results == [["2.0", "0", "1"], ["2.0", "1", "0"]], results
+
+
+#: A kernel and a configuration's function that calls it (servolab._jit.linking): run with
+#: the same cache three times; the third time with the kernel's cache entry deleted and
+#: another function compiled first, so the kernel is compiled again under a new symbol.
+SHARED_CODE = """
+import json, sys
+import numba
+from servolab import _jit
+from servolab._jit import linking
+
+@_jit.kernel
+def tripled(x):
+    return 3.0 * x
+
+def caller(x):
+    return tripled(x) + 1.0
+
+if sys.argv[1] == "recompiled":
+    numba.njit(lambda x: x)(1.0)  # moves numba's counter of compiled functions on
+f = _jit.specialised_function(caller, "shared_code_probe")
+value = _jit.first_call(f, 2.0)
+(cres,) = f.overloads.values()
+(callee,) = tripled.overloads.values()
+symbol = callee.fndesc.mangled_name
+lines = [] if sum(f._cache_hits.values()) else cres.library.get_llvm_str().splitlines()
+print(json.dumps({
+    "value": value,
+    "symbol": symbol,
+    "declared": any(ln.startswith("declare") and symbol in ln for ln in lines),
+    "defined": any(ln.startswith("define") and symbol in ln for ln in lines),
+    "dependencies": [[m, q, [str(a) for a in args]]
+                     for m, q, args in getattr(cres.library, linking.DEPENDENCIES, ())],
+    "hits": [sum(f._cache_hits.values()), sum(tripled._cache_hits.values())],
+}))
+"""
+
+
+def test_a_kernel_is_called_not_compiled_into_its_caller_and_cached_safely(tmp_path):
+    """The caller's machine code calls the kernel's (declared, not defined in its module);
+    a second process loads both from the cache, the caller's dependency first; when the
+    kernel is compiled again (its cache entry gone, a new symbol), the cached caller that
+    calls the old symbol is compiled again instead of loaded. Without the symbols checked
+    (``resolved``) the third process dies (signal 11: the JIT calls a symbol it could not
+    resolve); without the dependency loaded first, the second compiles the caller again."""
+    import json
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    script = tmp_path / "shared_code.py"  # a file: numba caches functions of files only
+    script.write_text(SHARED_CODE)
+
+    def run(phase):
+        proc = subprocess.run(
+            [sys.executable, str(script), phase], env=env, capture_output=True, text=True,
+            timeout=120,
+        )  # fmt: skip
+        assert proc.returncode == 0, (phase, proc.stderr[-3000:])
+        return json.loads(proc.stdout.splitlines()[-1])
+
+    first = run("first")
+    assert first["value"] == 7.0 and first["hits"] == [0, 0]
+    assert first["declared"] and not first["defined"], first
+    assert first["dependencies"] == [["__main__", "tripled", ["float64"]]]
+    loaded = run("loaded")
+    assert loaded["value"] == 7.0 and loaded["hits"] == [1, 1]
+    assert loaded["symbol"] == first["symbol"]
+    for path in (tmp_path / "cache").rglob("*tripled*"):
+        path.unlink()
+    again = run("recompiled")
+    assert again["symbol"] != first["symbol"]  # the case under test
+    assert again["value"] == 7.0 and again["hits"] == [0, 0]
+    assert again["declared"] and not again["defined"]

@@ -8,10 +8,12 @@ machine code instead of compiling again. Setting the environment variable
 
 Its parts, by job: :mod:`~servolab._jit.cache` (the disk cache keyed by the sources,
 the first-use notice), :mod:`~servolab._jit.views` (borrowed views for the fast
-engine's loop), :mod:`~servolab._jit.inlining` (which kernel is inlined where) and
+engine's loop), :mod:`~servolab._jit.inlining` (which kernel is inlined where),
 :mod:`~servolab._jit.pruning` (the compiler that prunes dead branches before it
-inlines). Their public names are importable from here, with the decorators and
-:func:`first_call` (a configuration compiled once by processes that share the cache).
+inlines) and :mod:`~servolab._jit.linking` (a kernel's machine code called by the
+functions that do not inline it, not compiled again into each). Their public names are
+importable from here, with the decorators and :func:`first_call` (a configuration
+compiled once by processes that share the cache).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import numba
 from servolab._jit.cache import (
     COMPILE_SECONDS,
     NOTICE_VARIABLE,
+    SharedCodeCache,
     _KeyedCache,
     announce_first_use,
     in_disk_cache,
@@ -106,7 +109,10 @@ def kernel(fn: F) -> F:
     compile is not lengthened by it. Compiled by :class:`PruningCompiler` (which decides
     on inlining without translating every callee) where numba has its hooks.
     """
-    return numba.njit(cache=True, nogil=True, inline=_into_the_engine, **_pipeline())(fn)
+    dispatcher = numba.njit(cache=True, nogil=True, inline=_into_the_engine, **_pipeline())(fn)
+    if SharedCodeCache is not None:
+        dispatcher._cache = SharedCodeCache(fn)
+    return dispatcher
 
 
 def engine_function(fn: F) -> F:

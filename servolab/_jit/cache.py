@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numba
 
+from servolab._jit.linking import shared_code
 from servolab._jit.pruning import MISSING_HOOKS
 
 _PACKAGE = Path(__file__).resolve().parent.parent
@@ -96,11 +97,11 @@ def announce_first_use(engine: str, functions, what: str = "") -> bool:
 
 
 def _define_keyed_cache():
-    """Define :class:`_KeyedCache` (numba's ``FunctionCache`` exists) and return it."""
-    from numba.core.caching import FunctionCache
+    """Define :class:`_KeyedCache` (numba has the hooks it needs) and return it."""
 
-    class _KeyedCache(FunctionCache):
-        """numba's disk cache of a function, keyed by ``key`` instead of its closure variables.
+    class _KeyedCache(SharedCodeCache):
+        """servolab's disk cache of a function (:class:`~servolab._jit.linking.shared_code`),
+        keyed by ``key`` instead of its closure variables.
 
         numba keys a closure's cache entry by a pickle of its closure variables; the
         compiled functions a specialised engine's closure calls pickle with a random id, so
@@ -119,4 +120,7 @@ def _define_keyed_cache():
     return _KeyedCache
 
 
-_KeyedCache = None if "numba.core.caching.FunctionCache" in MISSING_HOOKS else _define_keyed_cache()
+#: The disk cache of a kernel (its callees' machine code shared: :mod:`servolab._jit.linking`),
+#: None where numba lacks a hook (numba's own cache is used).
+SharedCodeCache = None if MISSING_HOOKS else shared_code().cache
+_KeyedCache = None if MISSING_HOOKS else _define_keyed_cache()

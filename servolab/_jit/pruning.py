@@ -21,6 +21,7 @@ import warnings
 import numba
 
 from servolab._jit.inlining import _inline_wanted, _into_the_engine
+from servolab._jit.linking import shared_code
 
 
 class CompilerHooksMissing(UserWarning):
@@ -55,6 +56,14 @@ PRIVATE_HOOKS = (
     ("numba.core.inline_closurecall", "InlineWorker.inline_ir"),
     ("numba.core.inline_closurecall", "InlineWorker.run_untyped_passes"),
     ("numba.core.caching", "FunctionCache"),
+    ("numba.core.caching", "CompileResultCacheImpl"),
+    ("numba.core.codegen", "JITCodeLibrary.finalize"),
+    ("numba.core.codegen", "JITCodeLibrary.enable_object_caching"),
+    ("numba.core.codegen", "JitEngine.is_symbol_defined"),
+    ("numba.core.compiler_machinery", "LoweringPass"),
+    ("numba.core.typed_passes", "NativeLowering"),
+    ("numba.core.sigutils", "normalize_signature"),
+    ("llvmlite.binding", "parse_bitcode"),
 )
 
 
@@ -77,6 +86,7 @@ def _define_pruning_compiler():
     from numba.core import inline_closurecall as _icc
     from numba.core import ir as _ir
     from numba.core import postproc as _postproc
+    from numba.core import typed_passes as _tp
     from numba.core import untyped_passes as _up
     from numba.core.analysis import compute_cfg_from_blocks, dead_branch_prune
     from numba.core.compiler_machinery import register_pass
@@ -214,11 +224,16 @@ def _define_pruning_compiler():
         return target.value if isinstance(target, _ir.Global | _ir.FreeVar) else None
 
     class PruningCompiler(_compiler.CompilerBase):
-        """numba's nopython compiler with :class:`_PruneThenInline` (``pipeline_class``)."""
+        """numba's nopython compiler with :class:`_PruneThenInline` (``pipeline_class``),
+        whose functions call the servolab kernels they do not inline
+        (:mod:`~servolab._jit.linking`)."""
 
         def define_pipelines(self):
             pm = _compiler.DefaultPassBuilder.define_nopython_pipeline(self.state)
             _swap_inlining(pm)
+            at = next(i for i, (cls, _) in enumerate(pm.passes) if cls is _tp.NativeLowering)
+            pm.passes.insert(at, (shared_code().library_pass, "servolab's code library"))
+            pm.finalize()
             return [pm]
 
     return PruningCompiler
