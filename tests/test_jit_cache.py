@@ -210,3 +210,10 @@ def test_a_kernel_is_called_not_compiled_into_its_caller_and_cached_safely(tmp_p
     assert again["symbol"] != first["symbol"]  # the case under test
     assert again["value"] == 7.0 and again["hits"] == [0, 0]
     assert again["declared"] and not again["defined"]
+
+
+def test_an_entry_numba_wrote_itself_is_compiled_again_not_misread():
+    """A ``NUMBA_CACHE_DIR`` may hold an entry numba's own cache wrote for the same source
+    (a CompileResult's ten fields, no list of callees): it is a miss, not an error."""
+    impl = _jit.SharedCodeCache._impl_class(_twice)
+    assert impl.rebuild(None, tuple(range(10))) is None

@@ -106,11 +106,13 @@ def kernel(fn: F) -> F:
     functions reference-counts each array argument (about sixty per right-hand side);
     inlining halves the fast engine's time. Everywhere else (the blocks, the
     discrete-time controller, the emulator) a kernel stays a plain call, so their first
-    compile is not lengthened by it. Compiled by :class:`PruningCompiler` (which decides
-    on inlining without translating every callee) where numba has its hooks.
+    compile is not lengthened by it; from servolab's own compiled functions, a call of the
+    kernel's machine code, compiled once (:mod:`~servolab._jit.linking`). Compiled by
+    :class:`PruningCompiler` (which decides on inlining without translating every callee)
+    where numba has its hooks.
     """
     dispatcher = numba.njit(cache=True, nogil=True, inline=_into_the_engine, **_pipeline())(fn)
-    if SharedCodeCache is not None:
+    if SharedCodeCache is not None and not numba.config.DISABLE_JIT:
         dispatcher._cache = SharedCodeCache(fn)
     return dispatcher
 

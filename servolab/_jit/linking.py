@@ -120,6 +120,8 @@ def shared_code() -> SharedCode:
             return (getattr(cres.library, DEPENDENCIES, ()), super().reduce(cres))
 
         def rebuild(self, target_context, payload):
+            if not (isinstance(payload, tuple) and len(payload) == 2):
+                return None  # numba's own entry (a NUMBA_CACHE_DIR of older code): compiled
             dependencies, inner = payload
             if not (_load(dependencies) and resolved(target_context.codegen(), inner[0])):
                 return None  # compiled again (and saved) by the caller of the cache
