@@ -524,16 +524,21 @@ class Emulator:
         return out
 
     def _tick(self, now: float, t0: float) -> bytes:
-        frame = self.firmware.tick(now, self.plant.count(), self._watchdog_clock(t0))
+        """The sample due at ``now`` [s since ``t0``], judged by the watchdog at that time
+        on its clock (:meth:`_watchdog_clock`), however late this process runs it: a
+        device's tick runs on its timer, so a tick run late must not see the host's
+        silence as longer than it was at the tick's time (a trip a sample early)."""
+        frame = self.firmware.tick(now, self.plant.count(), now - self._stalled_for)
         self._step_plant()
         return frame
 
     def _watchdog_clock(self, t0: float) -> float:
         """The watchdog's clock [s]: wall time since ``t0`` less this process's stalls.
 
-        The host's commands are stamped with it and the watchdog compares it, so a stall
-        of the emulator (noted by :meth:`_select`) is not counted against the host, and
-        a silence of the host while the emulator runs, catching up or not, is.
+        The host's commands are stamped with it and each tick is judged at its own time on
+        it (:meth:`_tick`), so a stall of the emulator (noted by :meth:`_select`) is not
+        counted against the host, and a silence of the host while the emulator runs,
+        catching up or not, is.
         """
         return time.perf_counter() - t0 - self._stalled_for
 
