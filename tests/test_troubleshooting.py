@@ -1,5 +1,6 @@
 """Every statement of docs/troubleshooting.md: the numba cache (where it lives, that a second
-process loads it, clearing and moving it), running without a display, the emulator's ports.
+process loads it, clearing and moving it, each sampled configuration calling the shared
+kernels), running without a display, the emulator's ports.
 
 The cache tests run a small kernel (``friction.stribeck``) in fresh processes with their own
 home and cache folders, so they neither use nor disturb the user's cache.
@@ -121,6 +122,28 @@ def _plot(tmp_path: Path, **env_vars: str | None) -> tuple[str, Path]:
     )
     assert proc.returncode == 0, proc.stderr
     return proc.stdout.strip(), png
+
+
+def test_the_sampled_engines_loop_calls_the_kernels_its_configurations_share():
+    """docs/troubleshooting.md: each sampled configuration's machine code calls the machine
+    code of the kernels the configurations share. Its cache entry names them, and its code
+    declares ``zoh_step`` without defining it (numba alone would have compiled it in)."""
+    from llvmlite import binding as llvm
+
+    import servolab as sl
+    from servolab import model as md
+    from servolab import sampled
+
+    sc = sl.scenarios.get("exp-1", t_final=0.02)
+    sl.simulate(sc, "sampled")  # compiled or loaded (the suite meets it anyway)
+    files = sampled.compiled(md.config_of(md.pack(sc))).run._cache._cache_file
+    payloads = [files._load_data(name) for name in files._load_index().values()]
+    assert payloads
+    for dependencies, inner in payloads:
+        assert ("servolab.kernels.plant", "zoh_step") in {(m, q) for m, q, _ in dependencies}
+        _, kind, (_, shared_bitcode) = inner[0]
+        zoh = [f for f in llvm.parse_bitcode(shared_bitcode).functions if "zoh_step" in f.name]
+        assert kind == "object" and zoh and all(f.is_declaration for f in zoh)
 
 
 def test_reproduce_draws_with_agg_whatever_the_environment_says():
