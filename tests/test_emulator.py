@@ -368,7 +368,7 @@ def test_the_watchdog_does_not_count_the_emulators_own_stall(monkeypatch):
 
     t0 = time.perf_counter()
     emu.firmware.receive(pr.Arm().frame(), emu._watchdog_clock(t0))
-    emu._tick(0.0, t0)
+    emu._tick(0.0)
     monkeypatch.setattr(select, "select", descheduled)
     emu._select([], time.perf_counter())
     monkeypatch.setattr(select, "select", real)
@@ -376,10 +376,10 @@ def test_the_watchdog_does_not_count_the_emulators_own_stall(monkeypatch):
     assert 0.08 <= emu._stalled_for < wall
     assert emu._watchdog_clock(t0) < wall - 0.075
     emu.firmware.receive(pr.Command(0, 900).frame(), emu._watchdog_clock(t0))
-    m1 = _telemetry(emu._tick(time.perf_counter() - t0, t0))  # a tick due now
+    m1 = _telemetry(emu._tick(time.perf_counter() - t0))  # a tick due now
     assert m1.applied_mv == 900 and not m1.flags & pr.FLAG_WATCHDOG_TRIPPED
     time.sleep(0.06)  # now the host is silent while the emulator runs: that counts
-    m2 = _telemetry(emu._tick(time.perf_counter() - t0, t0))
+    m2 = _telemetry(emu._tick(time.perf_counter() - t0))
     assert m2.flags & pr.FLAG_WATCHDOG_TRIPPED
 
 
@@ -391,11 +391,11 @@ def test_a_tick_run_late_is_judged_by_the_watchdog_at_its_own_time():
     emu = _paced_emulator()
     t0 = time.perf_counter() - 1.0
     emu.firmware.receive(pr.Arm().frame(), emu._watchdog_clock(t0))
-    emu._tick(emu._watchdog_clock(t0), t0)  # sample 0, on time
+    emu._tick(emu._watchdog_clock(t0))  # sample 0, on time
     stamp = emu._watchdog_clock(t0)
     emu.firmware.receive(pr.Command(0, 900).frame(), stamp)  # 5 ms after sample 0, say
     due = stamp + 0.045  # sample 5: 45 ms after the command
     time.sleep(0.06)  # this process runs it 15 ms late (no stall noted)
-    late = _telemetry(emu._tick(due, t0))
+    late = _telemetry(emu._tick(due))
     assert late.applied_mv == 900 and not late.flags & pr.FLAG_WATCHDOG_TRIPPED
-    assert _telemetry(emu._tick(due + T, t0)).flags & pr.FLAG_WATCHDOG_TRIPPED
+    assert _telemetry(emu._tick(due + T)).flags & pr.FLAG_WATCHDOG_TRIPPED

@@ -523,10 +523,10 @@ class Emulator:
             self.injected["garbage"] += 1
         return out
 
-    def _tick(self, now: float, t0: float) -> bytes:
-        """The sample due at ``now`` [s since ``t0``], judged by the watchdog at that time
-        on its clock (:meth:`_watchdog_clock`), however late this process runs it: a
-        device's tick runs on its timer, so a tick run late must not see the host's
+    def _tick(self, now: float) -> bytes:
+        """The sample due at ``now`` [s since the session's start], judged by the watchdog
+        at that time on its clock (:meth:`_watchdog_clock`), however late this process runs
+        it: a device's tick runs on its timer, so a tick run late must not see the host's
         silence as longer than it was at the tick's time (a trip a sample early)."""
         frame = self.firmware.tick(now, self.plant.count(), now - self._stalled_for)
         self._step_plant()
@@ -658,7 +658,7 @@ class Emulator:
             if self._tick_due(next_tick, time.perf_counter()):
                 next_tick = self._schedule(next_tick)
                 self.lateness.append(time.perf_counter() - next_tick)
-                frame = self._tick(next_tick - t0, t0)
+                frame = self._tick(next_tick - t0)
                 next_tick += self.period
                 if client is not None and not self.faults.mute:
                     client = self._send(client, self._outgoing(frame))
@@ -708,7 +708,7 @@ class Emulator:
             if self._tick_due(next_tick, time.perf_counter()):
                 next_tick = self._schedule(next_tick)
                 self.lateness.append(time.perf_counter() - next_tick)
-                frame = self._tick(next_tick - t0, t0)
+                frame = self._tick(next_tick - t0)
                 next_tick += self.period
                 if not self.faults.mute:
                     self._write_pty(self._outgoing(frame))
