@@ -46,7 +46,7 @@ class SharedCode(NamedTuple):
 
 def _origin(module: str, qualname: str, args) -> tuple | None:
     """How to find a compiled function again: a module-level function only."""
-    return None if "<locals>" in qualname or "." in qualname else (module, qualname, tuple(args))
+    return None if "." in qualname else (module, qualname, tuple(args))  # also "<locals>"
 
 
 def _load(dependencies) -> bool:
@@ -123,7 +123,10 @@ def shared_code() -> SharedCode:
             if not (isinstance(payload, tuple) and len(payload) == 2):
                 return None  # numba's own entry (a NUMBA_CACHE_DIR of older code): compiled
             dependencies, inner = payload
-            if not (_load(dependencies) and resolved(target_context.codegen(), inner[0])):
+            # with no callee left out, every compiled function the code calls is linked in
+            if dependencies and not (
+                _load(dependencies) and resolved(target_context.codegen(), inner[0])
+            ):
                 return None  # compiled again (and saved) by the caller of the cache
             return super().rebuild(target_context, inner)
 
