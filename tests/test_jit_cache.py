@@ -33,6 +33,13 @@ def test_editing_a_callee_changes_the_cache_key(tmp_path):
     assert _jit.source_hash(copy) != before
 
 
+def _own_cache(tmp_path: Path) -> dict[str, str]:
+    """The environment of a process that compiles into its own cache under ``tmp_path``."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    return env
+
+
 #: A process whose numba lacks one of the private hooks ``_jit`` uses: servolab still
 #: imports, warns once, and compiles kernels and per-configuration functions with numba's
 #: own pipeline (tiny functions here; building an engine's closures compiles nothing).
@@ -64,8 +71,7 @@ with warnings.catch_warnings(record=True) as caught:
 
 
 def test_numba_without_its_private_hooks_compiles_plainly_with_one_warning(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
-    env.pop("NUMBA_DISABLE_JIT", None)
+    env = _own_cache(tmp_path)
     script = tmp_path / "without_hook.py"  # a file: numba caches functions of files only
     script.write_text(WITHOUT_HOOK)
     proc = subprocess.run(
@@ -119,8 +125,7 @@ print(f(0.5), sum(f._cache_misses.values()), sum(f._cache_hits.values()))
 def test_processes_that_meet_a_configuration_together_compile_it_once(tmp_path):
     """Two processes sharing a cache: the first compiles (and saves) under the lock, the
     second waits and loads it. Without the lock both compile (two cache misses)."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
-    env.pop("NUMBA_DISABLE_JIT", None)
+    env = _own_cache(tmp_path)
     script = tmp_path / "shared.py"  # a file: numba caches functions of files only
     script.write_text(SHARED_FIRST_CALL)
     procs = [
@@ -184,8 +189,7 @@ def test_a_kernel_is_called_not_compiled_into_its_caller_and_cached_safely(tmp_p
     resolve); without the dependency loaded first, the second compiles the caller again."""
     import json
 
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
-    env.pop("NUMBA_DISABLE_JIT", None)
+    env = _own_cache(tmp_path)
     script = tmp_path / "shared_code.py"  # a file: numba caches functions of files only
     script.write_text(SHARED_CODE)
 
