@@ -160,8 +160,10 @@ def tripled(x):
 def caller(x):
     return tripled(x) + 1.0
 
-if sys.argv[1] == "recompiled":
-    numba.njit(lambda x: x)(1.0)  # moves numba's counter of compiled functions on
+if sys.argv[1] != "first":  # moves numba's counter of compiled functions on
+    [numba.njit(lambda x: x)(1.0) for _ in range(3)]
+if sys.argv[1] == "renamed":  # as a callee named by another rule would be (older code)
+    linking.stable_uid = lambda module, qualname: 12345
 f = _jit.specialised_function(caller, "shared_code_probe")
 value = _jit.first_call(f, 2.0)
 (cres,) = f.overloads.values()
@@ -182,10 +184,13 @@ print(json.dumps({
 
 def test_a_kernel_is_called_not_compiled_into_its_caller_and_cached_safely(tmp_path):
     """The caller's machine code calls the kernel's (declared, not defined in its module);
-    a second process loads both from the cache, the caller's dependency first; when the
-    kernel is compiled again (its cache entry gone, a new symbol), the cached caller that
-    calls the old symbol is compiled again instead of loaded. Without the symbols checked
-    (``resolved``) the third process dies (signal 11: the JIT calls a symbol it could not
+    a second process loads both from the cache, the caller's dependency first. A process
+    that compiles the kernel itself (its cache entry gone, as when two processes meet an
+    empty cache) names it as every process does, so it loads the cached caller; one whose
+    kernel has another name compiles the caller again instead of loading it. Without the
+    stable name (``linking.stable_uid``, a repr of the inline cost model without an
+    address) the third process compiles the caller again; without the symbols checked
+    (``resolved``) the fourth dies (signal 11: the JIT calls a symbol it could not
     resolve); without the dependency loaded first, the second compiles the caller again."""
     import json
 
@@ -201,6 +206,10 @@ def test_a_kernel_is_called_not_compiled_into_its_caller_and_cached_safely(tmp_p
         assert proc.returncode == 0, (phase, proc.stderr[-3000:])
         return json.loads(proc.stdout.splitlines()[-1])
 
+    def forget_the_kernel():
+        for path in (tmp_path / "cache").rglob("*tripled*"):
+            path.unlink()
+
     first = run("first")
     assert first["value"] == 7.0 and first["hits"] == [0, 0]
     assert first["declared"] and not first["defined"], first
@@ -208,12 +217,15 @@ def test_a_kernel_is_called_not_compiled_into_its_caller_and_cached_safely(tmp_p
     loaded = run("loaded")
     assert loaded["value"] == 7.0 and loaded["hits"] == [1, 1]
     assert loaded["symbol"] == first["symbol"]
-    for path in (tmp_path / "cache").rglob("*tripled*"):
-        path.unlink()
+    forget_the_kernel()
     again = run("recompiled")
-    assert again["symbol"] != first["symbol"]  # the case under test
-    assert again["value"] == 7.0 and again["hits"] == [0, 0]
-    assert again["declared"] and not again["defined"]
+    assert again["symbol"] == first["symbol"]
+    assert again["value"] == 7.0 and again["hits"] == [1, 0]  # the kernel compiled here
+    forget_the_kernel()
+    renamed = run("renamed")
+    assert renamed["symbol"] != first["symbol"]  # the case the check of symbols is for
+    assert renamed["value"] == 7.0 and renamed["hits"] == [0, 0]
+    assert renamed["declared"] and not renamed["defined"]
 
 
 def test_an_entry_numba_wrote_itself_is_compiled_again_not_misread():

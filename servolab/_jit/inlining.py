@@ -53,7 +53,22 @@ def _inline_wanted(caller, name: str) -> bool:
     return module in INLINE_DISPATCHERS_INTO and name in DISPATCHERS
 
 
-def _into_the_engine(expr, caller_ir, callee_ir) -> bool:
+class _IntoTheEngine:
     """numba inlining cost model: inline a kernel into the fast engine (and a dispatching
-    kernel into the sampled-data engine) only (:func:`_inline_wanted`)."""
-    return _inline_wanted(caller_ir.func_id, callee_ir.func_id.func_name)
+    kernel into the sampled-data engine) only (:func:`_inline_wanted`).
+
+    An object, not a function, for its ``repr``: numba writes the repr of a function's
+    compile flags, this model among them, into the name of its machine code, and a
+    function's repr holds its address, which differs in every process. Named the same
+    everywhere, a kernel is called by the same name by the cached callers of every
+    process (:func:`servolab._jit.linking.stable_uid` does the same for numba's counter).
+    """
+
+    def __call__(self, expr, caller_ir, callee_ir) -> bool:
+        return _inline_wanted(caller_ir.func_id, callee_ir.func_id.func_name)
+
+    def __repr__(self) -> str:
+        return f"{__name__}._into_the_engine"
+
+
+_into_the_engine = _IntoTheEngine()

@@ -13,15 +13,21 @@ to the bit (no fast-math: inlining does not change the floating-point operations
 
 A caller's disk-cache entry then holds a call of its callees' machine code, so it names
 them (module, name, argument types; :data:`DEPENDENCIES`). Loading the entry loads them
-first. An entry that calls a symbol that is not the one now loaded (another process
-compiled its own copy of the callee and wrote the cache after) is compiled again, not
-loaded: the JIT would abort the process on a symbol it cannot resolve.
+first. A kernel's machine code has the same name in every process (:func:`stable_uid`):
+numba names a compiled function by a counter of the process, so a process that had
+compiled its own copy of a callee (two processes meeting an empty cache together: the test
+suite's workers, ``python -m derivations``) called it by another name than the cached
+caller did, and compiled the caller again. An entry that still calls a symbol that is not
+the one now loaded is compiled again, not loaded: the JIT would abort the process on a
+symbol it cannot resolve.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import importlib
+import sys
 from typing import NamedTuple
 
 #: The attribute of a kernel's code library that says how to load it in another process:
@@ -47,6 +53,22 @@ class SharedCode(NamedTuple):
 def _origin(module: str, qualname: str, args) -> tuple | None:
     """How to find a compiled function again: a module-level function only."""
     return None if "." in qualname else (module, qualname, tuple(args))  # also "<locals>"
+
+
+def stable_uid(module: str, qualname: str) -> int:
+    """The number numba puts in the machine-code name of the kernel ``module.qualname``
+    (an ABI tag ``v<uid>`` of its Itanium-mangled name) in place of its counter of the
+    process's compiled functions: the same in every process, so that a cached caller's call
+    of a kernel names the kernel as any process compiles or loads it."""
+    return int(hashlib.sha256(f"{module}:{qualname}".encode()).hexdigest()[:15], 16)
+
+
+def _canonical(func_id) -> bool:
+    """Whether the function numba compiles (``func_id``) is its module's function of that
+    name, the one :func:`_load` finds (not a copy made by exec or a reloaded module, which
+    keep numba's own counter: the two never share a name)."""
+    found = getattr(sys.modules.get(func_id.modname), func_id.func_qualname, None)
+    return getattr(found, "py_func", None) is func_id.func
 
 
 def _load(dependencies) -> bool:
@@ -92,11 +114,15 @@ def shared_code() -> SharedCode:
             LoweringPass.__init__(self)
 
         def run_pass(self, state):
+            fid = state.func_ir.func_id
+            origin = _origin(fid.modname, fid.func_qualname, state.args)
+            if origin is not None and _canonical(fid):
+                fid.unique_id = stable_uid(fid.modname, fid.func_qualname)
+                fid.unique_name = f"{fid.func_qualname}${fid.unique_id}"
             if state.library is None:
-                fid = state.func_id
                 library = SharedCodeLibrary(state.targetctx.codegen(), fid.func_qualname)
                 library.enable_object_caching()
-                setattr(library, ORIGIN, _origin(fid.modname, fid.func_qualname, state.args))
+                setattr(library, ORIGIN, origin)
                 state.library = library
             return False
 
@@ -147,4 +173,4 @@ def shared_code() -> SharedCode:
     return SharedCode(SharedCodeLibraryPass, SharedCodeCache)
 
 
-__all__ = ["DEPENDENCIES", "ORIGIN", "SYMBOL_PREFIX", "SharedCode", "shared_code"]
+__all__ = ["DEPENDENCIES", "ORIGIN", "SYMBOL_PREFIX", "SharedCode", "shared_code", "stable_uid"]
