@@ -228,6 +228,26 @@ def test_a_kernel_is_called_not_compiled_into_its_caller_and_cached_safely(tmp_p
     assert renamed["declared"] and not renamed["defined"]
 
 
+def test_only_a_modules_own_first_function_of_a_name_gets_the_stable_name(monkeypatch):
+    """A kernel's machine-code name is the same in every process only for the function its
+    module holds, and the first of that name: a reloaded module's function keeps numba's
+    counter, so that two functions never share a name in the JIT."""
+    from types import FunctionType, SimpleNamespace
+
+    from servolab._jit import linking
+    from servolab.kernels import laws
+
+    def identity(func):
+        return SimpleNamespace(modname=laws.__name__, func_qualname="_gain", func=func)
+
+    assert linking._canonical(identity(laws._gain.py_func))
+    assert not linking._canonical(identity(laws.project_lower.py_func))  # not its _gain
+    own = laws._gain.py_func
+    reloaded = FunctionType(own.__code__, own.__globals__, own.__name__)  # as reload makes
+    monkeypatch.setattr(laws, "_gain", SimpleNamespace(py_func=reloaded))
+    assert not linking._canonical(identity(reloaded))
+
+
 def test_an_entry_numba_wrote_itself_is_compiled_again_not_misread():
     """A ``NUMBA_CACHE_DIR`` may hold an entry numba's own cache wrote for the same source
     (a CompileResult's ten fields, no list of callees): it is a miss, not an error."""

@@ -63,12 +63,18 @@ def stable_uid(module: str, qualname: str) -> int:
     return int(hashlib.sha256(f"{module}:{qualname}".encode()).hexdigest()[:15], 16)
 
 
+#: The function that owns the stable name of each (module, qualified name) in this process.
+_OWNERS: dict[tuple[str, str], object] = {}
+
+
 def _canonical(func_id) -> bool:
     """Whether the function numba compiles (``func_id``) is its module's function of that
-    name, the one :func:`_load` finds (not a copy made by exec or a reloaded module, which
-    keep numba's own counter: the two never share a name)."""
-    found = getattr(sys.modules.get(func_id.modname), func_id.func_qualname, None)
-    return getattr(found, "py_func", None) is func_id.func
+    name, the one :func:`_load` finds, and the first of that name here. A copy (made by
+    exec, or a reloaded module's) keeps numba's own counter, so that two functions never
+    share a name in the JIT."""
+    func, key = func_id.func, (func_id.modname, func_id.func_qualname)
+    found = getattr(sys.modules.get(key[0]), key[1], None)
+    return getattr(found, "py_func", None) is func and _OWNERS.setdefault(key, func) is func
 
 
 def _load(dependencies) -> bool:
