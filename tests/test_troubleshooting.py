@@ -1,6 +1,7 @@
 """Every statement of docs/troubleshooting.md: the numba cache (where it lives, that a second
 process loads it, clearing and moving it, each sampled configuration calling the shared
-kernels), running without a display, the emulator's ports.
+kernels, processes side by side naming a kernel alike), running without a display, the
+emulator's ports.
 
 The cache tests run a small kernel (``friction.stribeck``) in fresh processes with their own
 home and cache folders, so they neither use nor disturb the user's cache.
@@ -144,6 +145,34 @@ def test_the_sampled_engines_loop_calls_the_kernels_its_configurations_share():
         _, kind, (_, shared_bitcode) = inner[0]
         zoh = [f for f in llvm.parse_bitcode(shared_bitcode).functions if "zoh_step" in f.name]
         assert kind == "object" and zoh and all(f.is_declaration for f in zoh)
+
+
+#: the machine-code name of a shared kernel, after compiling ``sys.argv[1]`` other functions
+NAMED_KERNEL = """
+import json, sys, numba, numpy as np, servolab
+from servolab.kernels import laws
+for _ in range(int(sys.argv[1])):  # another history of compiles: numba's counter moves on
+    numba.njit(lambda x: x)(1.0)
+laws._gain(np.ones((2, 2)), np.ones(2), np.empty(2))
+print(json.dumps([c.fndesc.mangled_name for c in laws._gain.overloads.values()]))
+"""
+
+
+def test_processes_side_by_side_name_a_kernel_alike(tmp_path):
+    """docs/troubleshooting.md: processes that meet an empty cache side by side load what
+    the others compiled. A cached configuration calls the shared kernels by name, so each
+    process names a kernel alike, whatever it compiled before (the loading itself, in
+    ``tests/test_jit_cache.py``'s ``recompiled`` process)."""
+    env = _env(tmp_path, XDG_CACHE_HOME=str(tmp_path / "cache"))
+    names = []
+    for before in ("0", "3"):
+        proc = subprocess.run([sys.executable, "-c", NAMED_KERNEL, before], env=env,
+                              capture_output=True, text=True, timeout=120)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        names.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        for path in (tmp_path / "cache").rglob("*_gain*"):
+            path.unlink()  # the second process compiles it too
+    assert len(names[0]) == 1 and names[0] == names[1]
 
 
 def test_reproduce_draws_with_agg_whatever_the_environment_says():
