@@ -13,9 +13,10 @@ sub-steps where it needs it (near q_dot = 0; where its embedded error estimate i
 see :func:`integrate`. Only the output samples are stored.
 
 Speed: the loop is compiled once per :class:`~servolab.model.Config` (law, controller,
-basis, plant friction, projection and the state's size), with these as compile-time
-constants (:func:`compiled`). numba then drops the branches of the other laws and
-controllers before it inlines and types them (``servolab._jit.PruningCompiler``;
+basis, plant friction and the state's size), with these as compile-time constants
+(:func:`compiled`); the projection on or off is read from the packed scenario as the loop
+runs (a branch per step, so one compile serves both). numba then drops the branches of
+the other laws and controllers before it inlines and types them (``servolab._jit.PruningCompiler``;
 ``tests/test_first_use.py`` checks it), so a configuration compiles only the code it
 runs, and the loops over the state have constant lengths (``servolab._jit.fixed``),
 which LLVM unrolls. The RK4 step is written into the loop and the right-hand side is
@@ -58,6 +59,8 @@ SIGNALS = ("q_ref", "q_meas", "e1", "s", "u")
 MAX_SPLITS = 3
 #: Most sub-steps a step is redone in when its error estimate is above the tolerance.
 MAX_SUBSTEPS = 64
+#: ``Config.projection`` of the loops :func:`compiled` makes: either, read as they run.
+EITHER_PROJECTION = -1
 
 
 class Loop(NamedTuple):
@@ -100,10 +103,9 @@ class Stores(NamedTuple):
 
 def _right_hand_side(config: md.Config):
     """The closed loop's right-hand side for ``config``, inlined into its callers."""
-    law, ctrl, basis, friction, projection, n_plant, p = config
+    law, ctrl, basis, friction, _, n_plant, p = config
     o, i_pf, i_p1, i_q1, i_th, i_ei = md.offsets(n_plant, p)
     is_pid = ctrl == ck.PID
-    projected = projection != 0
 
     @inlined_engine_function
     def closed_loop_rate(t, t_hold, x, dx, model, work, keep):
@@ -134,6 +136,7 @@ def _right_hand_side(config: md.Config):
         rate = fk.Filters(dx[i_pf:i_p1], square(dx[i_p1:i_q1], p), dx[i_q1:i_th])
         dx[o] = lp.filter_bank_rates(x[1], psi, x[o], f, epar[md.E_K], epar[md.E_L], rate)
         signals = lk.LawSignals(psi, s, f, dx[o], work.H1)
+        projected = model.ints[md.I_PROJECTION] != 0
         lp.estimator_rate(law, projected, md.law_gains(model), signals, theta_hat, dx[i_th:i_ei])
         dx[i_ei] = -e1 if is_pid else 0.0
 
@@ -179,7 +182,7 @@ def _step(config: md.Config, closed_loop_rate):
 
 def _march(config: md.Config, closed_loop_rate, step_error):
     """The loop of :func:`integrate` for ``config`` (a closure :func:`compiled` compiles)."""
-    n_plant, p, projected = config.n_plant, config.p, config.projection != 0
+    n_plant, p = config.n_plant, config.p
     i_th, i_ei = md.offsets(n_plant, p)[4:]
     n = i_ei + 1
     k_th = i_th + p - 1  # theta_hat[-1], the projected estimate
@@ -222,6 +225,7 @@ def _march(config: md.Config, closed_loop_rate, step_error):
         x, xn, xm, xa = bufs[0], bufs[1], bufs[2], bufs[3]
         k, xs, sig = work.k, work.xs, work.sig
         theta_min = model.epar[md.E_THMIN]
+        projected = model.ints[md.I_PROJECTION] != 0
         n_redone = 0
         j = 0
         for step in range(n_steps + 1):
@@ -345,10 +349,15 @@ def _borrowed_model(model):
     )  # fmt: skip
 
 
-@made_once
 def compiled(config: md.Config) -> Loop:
     """The engine's functions for ``config``, made once per process (numba compiles them
-    on their first call, or loads them from its disk cache)."""
+    on their first call, or loads them from its disk cache); the same for either
+    ``config.projection`` (:data:`EITHER_PROJECTION`)."""
+    return _compiled(config._replace(projection=EITHER_PROJECTION))
+
+
+@made_once
+def _compiled(config: md.Config) -> Loop:
     return _build(config)
 
 

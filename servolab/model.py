@@ -75,12 +75,14 @@ class Model(NamedTuple):
 
 
 class Config(NamedTuple):
-    """What the fast engine is compiled for: the integer settings of a :class:`Model`.
+    """What the engines are compiled for: the integer settings of a :class:`Model`.
 
     The codes of the law (:mod:`servolab.kernels.laws`), controller
     (:mod:`~servolab.kernels.controllers`), basis (:mod:`~servolab.kernels.regressor`)
     and plant friction (:mod:`~servolab.kernels.friction`), the projection (0/1), the
     number of plant states and of parameters: ``Model.ints`` in the order of ``I_*``.
+    The fast engine reads the projection as it runs (one compile for both: its loops
+    have ``projection = -1``, :data:`servolab.engine.EITHER_PROJECTION`).
     """
 
     law: int
@@ -109,7 +111,8 @@ def _identifier(words) -> str:
 
 def config_name(config: Config) -> str:
     """A name of ``config`` that is an identifier, e.g. ``proposed_adaptive_linear_...``."""
-    words = _code_names(config[:4]) + [f"proj{config.projection}", f"n{config.n_plant}"]
+    proj = "projeither" if config.projection < 0 else f"proj{config.projection}"
+    words = [*_code_names(config[:4]), proj, f"n{config.n_plant}"]
     return _identifier([*words, f"p{config.p}"])
 
 

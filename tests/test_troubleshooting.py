@@ -1,7 +1,7 @@
 """Every statement of docs/troubleshooting.md: the numba cache (where it lives, that a second
 process loads it, clearing and moving it, each sampled configuration calling the shared
-kernels, processes side by side naming a kernel alike), running without a display, the
-emulator's ports.
+kernels, processes side by side naming a kernel alike, one fast loop for the projection on
+and off), running without a display, the emulator's ports.
 
 The cache tests run a small kernel (``friction.stribeck``) in fresh processes with their own
 home and cache folders, so they neither use nor disturb the user's cache.
@@ -145,6 +145,25 @@ def test_the_sampled_engines_loop_calls_the_kernels_its_configurations_share():
         _, kind, (_, shared_bitcode) = inner[0]
         zoh = [f for f in llvm.parse_bitcode(shared_bitcode).functions if "zoh_step" in f.name]
         assert kind == "object" and zoh and all(f.is_declaration for f in zoh)
+
+
+def test_one_fast_loop_serves_the_projection_on_and_off():
+    """docs/troubleshooting.md: the fast engine's configuration leaves the projection out
+    (read as the loop runs). One compiled loop serves both settings, and each run obeys its
+    own: sim-b's gradient law with theta_min = 2 slides on the bound with the projection and
+    ends well below it without."""
+    import numpy as np
+
+    import servolab as sl
+    from servolab import engine
+    from servolab import model as md
+
+    on = sl.scenarios.get("sim-b", law="gradient", theta_min=2.0, t_final=0.3)
+    off = on.replace(projection=False)
+    loops = [engine.compiled(md.config_of(md.pack(sc))) for sc in (on, off)]
+    assert loops[0] is loops[1] and loops[0].config.projection == engine.EITHER_PROJECTION
+    low = [float(np.min(sl.simulate(sc).theta_hat[:, -1])) for sc in (on, off)]
+    assert low[0] == on.theta_min and low[1] < on.theta_min - 1.0, low
 
 
 #: the machine-code name of a shared kernel, after compiling ``sys.argv[1]`` other functions
