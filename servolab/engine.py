@@ -59,8 +59,6 @@ SIGNALS = ("q_ref", "q_meas", "e1", "s", "u")
 MAX_SPLITS = 3
 #: Most sub-steps a step is redone in when its error estimate is above the tolerance.
 MAX_SUBSTEPS = 64
-#: ``Config.projection`` of the loops :func:`compiled` makes: either, read as they run.
-EITHER_PROJECTION = -1
 
 
 class Loop(NamedTuple):
@@ -352,8 +350,8 @@ def _borrowed_model(model):
 def compiled(config: md.Config) -> Loop:
     """The engine's functions for ``config``, made once per process (numba compiles them
     on their first call, or loads them from its disk cache); the same for either
-    ``config.projection`` (:data:`EITHER_PROJECTION`)."""
-    return _compiled(config._replace(projection=EITHER_PROJECTION))
+    ``config.projection`` (:data:`servolab.model.EITHER_PROJECTION`)."""
+    return _compiled(config._replace(projection=md.EITHER_PROJECTION))
 
 
 @made_once

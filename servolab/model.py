@@ -82,7 +82,7 @@ class Config(NamedTuple):
     and plant friction (:mod:`~servolab.kernels.friction`), the projection (0/1), the
     number of plant states and of parameters: ``Model.ints`` in the order of ``I_*``.
     The fast engine reads the projection as it runs (one compile for both: its loops
-    have ``projection = -1``, :data:`servolab.engine.EITHER_PROJECTION`).
+    have ``projection =`` :data:`EITHER_PROJECTION`).
     """
 
     law: int
@@ -92,6 +92,10 @@ class Config(NamedTuple):
     projection: int
     n_plant: int
     p: int
+
+
+#: ``Config.projection`` of a loop that reads the projection as it runs (the fast engine's).
+EITHER_PROJECTION = -1
 
 
 def config_of(model: Model) -> Config:
@@ -111,7 +115,7 @@ def _identifier(words) -> str:
 
 def config_name(config: Config) -> str:
     """A name of ``config`` that is an identifier, e.g. ``proposed_adaptive_linear_...``."""
-    proj = "projeither" if config.projection < 0 else f"proj{config.projection}"
+    proj = "projeither" if config.projection == EITHER_PROJECTION else f"proj{config.projection}"
     words = [*_code_names(config[:4]), proj, f"n{config.n_plant}"]
     return _identifier([*words, f"p{config.p}"])
 

@@ -161,7 +161,7 @@ def test_one_fast_loop_serves_the_projection_on_and_off():
     on = sl.scenarios.get("sim-b", law="gradient", theta_min=2.0, t_final=0.3)
     off = on.replace(projection=False)
     loops = [engine.compiled(md.config_of(md.pack(sc))) for sc in (on, off)]
-    assert loops[0] is loops[1] and loops[0].config.projection == engine.EITHER_PROJECTION
+    assert loops[0] is loops[1] and loops[0].config.projection == md.EITHER_PROJECTION
     low = [float(np.min(sl.simulate(sc).theta_hat[:, -1])) for sc in (on, off)]
     assert low[0] == on.theta_min and low[1] < on.theta_min - 1.0, low
 
