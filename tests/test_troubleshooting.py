@@ -46,10 +46,14 @@ def _env(tmp_path: Path, **set_vars: str) -> dict[str, str]:
     return env
 
 
-def _kernel_run(env: dict[str, str]) -> dict:
+def _kernel_run(
+    env: dict[str, str], script: str = KERNEL_RUN, *args: str, timeout: float = 300
+) -> dict:
+    """Run ``script`` (default :data:`KERNEL_RUN`) in a fresh process; its last line's JSON."""
     proc = subprocess.run(
-        [sys.executable, "-c", KERNEL_RUN], env=env, capture_output=True, text=True, timeout=300
-    )
+        [sys.executable, "-c", script, *args], env=env, capture_output=True, text=True,
+        timeout=timeout,
+    )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -185,10 +189,7 @@ def test_processes_side_by_side_name_a_kernel_alike(tmp_path):
     env = _env(tmp_path, XDG_CACHE_HOME=str(tmp_path / "cache"))
     names = []
     for before in ("0", "3"):
-        proc = subprocess.run([sys.executable, "-c", NAMED_KERNEL, before], env=env,
-                              capture_output=True, text=True, timeout=120)  # fmt: skip
-        assert proc.returncode == 0, proc.stderr[-3000:]
-        names.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        names.append(_kernel_run(env, NAMED_KERNEL, before, timeout=120))
         for path in (tmp_path / "cache").rglob("*_gain*"):
             path.unlink()  # the second process compiles it too
     assert len(names[0]) == 1 and names[0] == names[1]
