@@ -118,7 +118,7 @@ def _estimator_rate(law, projection, gains, signals, theta_hat, out):
     :class:`~servolab.kernels.laws.LawSignals`' fields."""
     psi, s, f, yf, H1 = signals
     sig = lk.LawSignals(psi, s, fk.Filters(*f), yf, H1)
-    lp.estimator_rate(law, projection, lk.LawGains(*gains), sig, theta_hat, out)
+    lp.estimator_rate(law, law, projection, lk.LawGains(*gains), sig, theta_hat, out)
 
 
 @kernel

@@ -194,7 +194,7 @@ def configured_step(ctrl, law, basis, projected, inp, x, model, work):
     f = fk.Filters(x[i_pf:i_p1], x[i_p1:i_q1].reshape((p, p)), x[i_q1:i_th])
     dx2f = lp.filter_bank_rates(qdot, psi, x[i_x2f], f, k, l, rate)
     signals = lk.LawSignals(psi, s, f, dx2f, H1)
-    lp.estimator_rate(law, projected, md.law_gains(model), signals, theta_hat, dth)
+    lp.estimator_rate(law, law, projected, md.law_gains(model), signals, theta_hat, dth)
     # advance every state with its discretisation (module docstring)
     psif, P1, Q1 = f
     g_f = exp_euler_gain(1.0 / k, T)

@@ -14,16 +14,18 @@ see :func:`integrate`. Only the output samples are stored.
 
 Speed: the loop is compiled once per :class:`~servolab.model.Config` (law, controller,
 basis, plant friction and the state's size), with these as compile-time constants
-(:func:`compiled`); the projection on or off is read from the packed scenario as the loop
-runs (a branch per step, so one compile serves both). numba then drops the branches of
-the other laws and controllers before it inlines and types them (``servolab._jit.PruningCompiler``;
-``tests/test_first_use.py`` checks it), so a configuration compiles only the code it
-runs, and the loops over the state have constant lengths (``servolab._jit.fixed``),
-which LLVM unrolls. The RK4 step is written into the loop and the right-hand side is
-inlined into it once (the samples' signals are those of the first stage of a step, not
-a second evaluation), and the loop runs on borrowed views of its arrays
-(``servolab._jit.borrow``: no reference counting). ``benchmarks/engines.py`` times it
-against a C program of the same loop.
+(:func:`compiled`), with two exceptions read from the packed scenario as the loop runs
+(:func:`servolab.model.loop_config`): the projection on or off (a branch per step), and
+which of the four gradient-type laws (25), (27), e-modification, (21) it is (a branch
+per right-hand side), so one compile serves both settings and all four laws. numba then
+drops the branches of the other laws and controllers before it inlines and types them
+(``servolab._jit.PruningCompiler``; ``tests/test_first_use.py`` checks it), so a
+configuration compiles only the code it runs, and the loops over the state have constant
+lengths (``servolab._jit.fixed``), which LLVM unrolls. The RK4 step is written into the
+loop and the right-hand side is inlined into it once (the samples' signals are those of
+the first stage of a step, not a second evaluation), and the loop runs on borrowed views
+of its arrays (``servolab._jit.borrow``: no reference counting).
+``benchmarks/engines.py`` times it against a C program of the same loop.
 """
 
 from __future__ import annotations
@@ -135,7 +137,9 @@ def _right_hand_side(config: md.Config):
         dx[o] = lp.filter_bank_rates(x[1], psi, x[o], f, epar[md.E_K], epar[md.E_L], rate)
         signals = lk.LawSignals(psi, s, f, dx[o], work.H1)
         projected = model.ints[md.I_PROJECTION] != 0
-        lp.estimator_rate(law, projected, md.law_gains(model), signals, theta_hat, dx[i_th:i_ei])
+        chosen = model.ints[md.I_LAW]  # read only where law is lk.ANY_GRADIENT_TYPE
+        lp.estimator_rate(law, chosen, projected, md.law_gains(model), signals, theta_hat,
+                          dx[i_th:i_ei])  # fmt: skip
         dx[i_ei] = -e1 if is_pid else 0.0
 
     return closed_loop_rate
@@ -349,9 +353,10 @@ def _borrowed_model(model):
 
 def compiled(config: md.Config) -> Loop:
     """The engine's functions for ``config``, made once per process (numba compiles them
-    on their first call, or loads them from its disk cache); the same for either
-    ``config.projection`` (:data:`servolab.model.EITHER_PROJECTION`)."""
-    return _compiled(config._replace(projection=md.EITHER_PROJECTION))
+    on their first call, or loads them from its disk cache): those of
+    :func:`servolab.model.loop_config`, the same for either projection and for each of the
+    gradient-type laws."""
+    return _compiled(md.loop_config(config))
 
 
 @made_once

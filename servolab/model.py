@@ -81,8 +81,9 @@ class Config(NamedTuple):
     (:mod:`~servolab.kernels.controllers`), basis (:mod:`~servolab.kernels.regressor`)
     and plant friction (:mod:`~servolab.kernels.friction`), the projection (0/1), the
     number of plant states and of parameters: ``Model.ints`` in the order of ``I_*``.
-    The fast engine reads the projection as it runs (one compile for both: its loops
-    have ``projection =`` :data:`EITHER_PROJECTION`).
+    The fast engine reads the projection and a gradient-type law as it runs (one compile
+    for each setting of either: its loops have the :func:`loop_config` of a
+    configuration).
     """
 
     law: int
@@ -98,14 +99,26 @@ class Config(NamedTuple):
 EITHER_PROJECTION = -1
 
 
+def loop_config(config: Config) -> Config:
+    """The :class:`Config` the fast engine's loop for ``config`` is compiled for: the
+    projection :data:`EITHER_PROJECTION` and a gradient-type law (``GRADIENT_TYPE_LAWS`` of
+    :mod:`servolab.kernels.laws`) ``ANY_GRADIENT_TYPE``, both read as the loop runs."""
+    law = lk.ANY_GRADIENT_TYPE if config.law in lk.GRADIENT_TYPE_LAWS else config.law
+    return config._replace(law=law, projection=EITHER_PROJECTION)
+
+
 def config_of(model: Model) -> Config:
     """The :class:`Config` of a packed scenario."""
     return Config(*(int(v) for v in model.ints))
 
 
+#: the laws' names, and the name of :data:`~servolab.kernels.laws.ANY_GRADIENT_TYPE`
+_LAW_NAMES = {**lk.CODES, "gradient-type": lk.ANY_GRADIENT_TYPE}
+
+
 def _code_names(codes) -> list[str]:
     """The names of ``codes``, the first of (law, controller, basis, friction)."""
-    tables = (lk.CODES, ck.CODES, xk.CODES, frk.CODES)[: len(codes)]
+    tables = (_LAW_NAMES, ck.CODES, xk.CODES, frk.CODES)[: len(codes)]
     return [next(k for k, v in t.items() if v == c) for t, c in zip(tables, codes, strict=True)]
 
 
@@ -129,6 +142,8 @@ def controller_config_name(law: int, controller: int, basis: int, projection: in
 def config_text(config: Config) -> str:
     """``config`` in words, e.g. ``law proposed, controller adaptive, basis linear, p = 6``."""
     law, ctrl, basis, friction = _code_names(config[:4])
+    if config.law == lk.ANY_GRADIENT_TYPE:
+        law = f"{law} ({', '.join(_code_names((c,))[0] for c in lk.GRADIENT_TYPE_LAWS)})"
     return f"law {law}, controller {ctrl}, basis {basis}, p = {config.p}"
 
 

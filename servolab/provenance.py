@@ -149,14 +149,15 @@ def compiled_kind(engine: str, scenario: Scenario) -> str:
     """What a run of ``scenario`` compiles, as a :func:`warm_up` kind.
 
     The fast and the sampled-data engines are compiled per configuration
-    (:func:`servolab.engine.compiled`, :func:`servolab.sampled.compiled`), the blocks
-    engine once.
+    (:func:`servolab.engine.compiled`, :func:`servolab.sampled.compiled`; the fast one
+    for its :func:`servolab.model.loop_config`), the blocks engine once.
     """
     if engine not in ("fast", "sampled"):
         return engine
     from servolab import model as md
 
-    return f"{engine} {md.config_name(md.config_of(md.pack(scenario)))}"
+    config = md.config_of(md.pack(scenario))
+    return f"{engine} {md.config_name(md.loop_config(config) if engine == 'fast' else config)}"
 
 
 def short(scenario: Scenario, samples: int = 10) -> Scenario:

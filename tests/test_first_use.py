@@ -1,8 +1,9 @@
 """The first ``simulate`` on an empty cache says that it compiles; later ones do not.
 
 Runs the fast engine in fresh processes with their own (empty) cache folder: the first
-compiles two configurations (the proposed and the gradient law, 5-6 s each
-here) and prints one line on stderr for each, the second loads the cache and prints
+compiles two configurations (the gradient-type laws' loop, which serves the proposed and
+the gradient law, and the finite-time law's; 6-8 s each here) and prints one line on
+stderr for each, the second loads the cache and prints
 nothing. The sampled-data engine, compiled per configuration too, is run alike (one
 configuration, a few samples).
 """
@@ -20,13 +21,18 @@ from servolab import engine, model as md, sampled
 sc = sl.scenarios.get("sim-a", t_final=0.01)
 sl.simulate(sc)
 sl.simulate(sc)
-sl.simulate(sc.replace(law="gradient"))
-for law in ("proposed", "gradient"):  # compiled here (not loaded): the typed code is known
-    loop = engine.compiled(md.config_of(md.pack(sc.replace(law=law))))
-    cres = next(iter(loop.march.overloads.values()))
+sl.simulate(sc.replace(law="gradient"))  # the proposed law's loop: no second line
+sl.simulate(sc.replace(law="finite-time"))  # a configuration of its own
+loops = {law: engine.compiled(md.config_of(md.pack(sc.replace(law=law))))
+         for law in ("proposed", "gradient", "finite-time")}
+print("shared", loops["proposed"] is loops["gradient"], loops["proposed"] is loops["finite-time"])
+for law in ("proposed", "finite-time"):  # compiled here (not loaded): the typed code is known
+    cres = next(iter(loops[law].march.overloads.values()))
     if hasattr(cres.type_annotation, "typemap"):
         types = " ".join(str(t) for t in cres.type_annotation.typemap.values())
-        print(law, "drem_law" in types, "composite_law" in types, "_general_gain" in types)
+        names = ("drem_law", "composite_law", "finite_time_law", "gradient_law", "sigma_law",
+                 "emod_law", "proposed_law", "_general_gain")
+        print(law, *(k in types for k in names))
 if os.environ.get("WITH_SAMPLED"):  # the sampled-data engine: one configuration, twice
     exp = sl.scenarios.get("exp-1", t_final=0.05)
     sl.simulate(exp, "sampled")
@@ -64,13 +70,18 @@ def _run(tmp_path, **set_vars: str) -> tuple[str, str]:
 
 def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     typed, first = _run(tmp_path, WITH_SAMPLED="1")
-    # each configuration compiles only its own law: the other laws' branches (here the
-    # two laws the engine calls rather than inlines) are gone; the general-gain branch,
+    # the four gradient-type laws share one loop, which picks the law as it runs; each
+    # configuration compiles only its own laws: the other laws' branches are gone (DREM
+    # and composite, finite-time or the gradient-type laws); the general-gain branch,
     # which depends on Gamma's values, stays
-    assert typed.split("\n")[:2] == ["proposed False False True", "gradient False False True"]
+    out = typed.split("\n")
+    assert out[0] == "shared True False", typed
+    assert out[1] == "proposed False False False True True True True True", typed
+    assert out[2] == "finite-time False False True False False False False True", typed
     lines = [s for s in first.splitlines() if MESSAGE in s]
     assert len(lines) == 2, first
-    assert "law proposed" in lines[0] and "law gradient" in lines[1], lines
+    assert "law gradient-type (gradient, sigma, emod, proposed)," in lines[0], lines
+    assert "law finite-time, controller finite-time" in lines[1], lines
     from servolab import _jit
 
     low, high = _jit.COMPILE_SECONDS["fast"]  # the range over the machines met, not one time
@@ -79,9 +90,9 @@ def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     # the sampled-data engine: its controller and law are called from the loop itself
     # (the dispatching kernels inlined), no other controller or law is typed; announced
     # once, with its configuration
-    assert typed.split("\n")[2] == "sampled True True False False False", typed
+    assert out[3] == "sampled True True False False False", typed
     # the lab's discrete controller (exp-1 with its PID): only the PID's code is compiled
-    assert typed.split("\n")[3] == "digital True False False", typed
+    assert out[4] == "digital True False False", typed
     (line,) = [s for s in first.splitlines() if SAMPLED in s]
     assert "law proposed, controller adaptive, basis reduced" in line and "once" in line
     second = _run(tmp_path, WITH_SAMPLED="1")[1]

@@ -170,6 +170,32 @@ def test_one_fast_loop_serves_the_projection_on_and_off():
     assert low[0] == on.theta_min and low[1] < on.theta_min - 1.0, low
 
 
+def test_one_fast_loop_serves_the_four_gradient_type_laws():
+    """docs/troubleshooting.md: the four gradient-type laws share one compiled loop, which
+    picks the law as it runs, and each run follows its own law: over the same 50 ms of
+    sim-a the four estimates end apart, by 0.17 to 6.9 (each law's agreement with the
+    blocks engine or the independent reference is tests/test_engines.py's and
+    tests/test_reference.py's). The finite-time law keeps a loop of its own."""
+    import numpy as np
+
+    import servolab as sl
+    from servolab import engine
+    from servolab import model as md
+    from servolab.kernels import laws as lk
+
+    base = sl.scenarios.get("sim-a", t_final=0.05)
+    names = [n for n, c in lk.CODES.items() if c in lk.GRADIENT_TYPE_LAWS]
+    assert sorted(names) == ["emod", "gradient", "proposed", "sigma"]
+    loops = {n: engine.compiled(md.config_of(md.pack(base.replace(law=n))))
+             for n in [*names, "finite-time"]}  # fmt: skip
+    assert all(loops[n] is loops["proposed"] for n in names)
+    assert loops["proposed"].config.law == lk.ANY_GRADIENT_TYPE
+    assert loops["finite-time"] is not loops["proposed"]
+    ends = [sl.simulate(base.replace(law=n)).theta_hat[-1] for n in names]
+    gaps = [np.max(np.abs(a - b)) for i, a in enumerate(ends) for b in ends[i + 1 :]]
+    assert min(gaps) > 0.05, gaps
+
+
 #: the machine-code name of a shared kernel, after compiling ``sys.argv[1]`` other functions
 NAMED_KERNEL = """
 import json, sys, numba, numpy as np, servolab

@@ -27,7 +27,14 @@ CALLED_NOT_INLINED = frozenset({"drem_law", "composite_law", "_general_gain"})
 INLINE_DISPATCHERS_INTO = frozenset({"servolab.sampled", "servolab.digital"})
 #: The kernels that choose by a code of :class:`servolab.model.Config`.
 DISPATCHERS = frozenset(
-    {"configured_step", "control_output", "regressor", "estimator_rate", "adaptation_rate"}
+    {
+        "configured_step",
+        "control_output",
+        "regressor",
+        "estimator_rate",
+        "adaptation_rate",
+        "gradient_type_rate",
+    }
 )
 
 

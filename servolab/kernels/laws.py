@@ -29,6 +29,14 @@ CODES = {
     "proposed": PROPOSED,
     "finite-time": FINITE_TIME,
 }
+#: The gradient-type laws, Theta_hat' = Gamma (Psi s - leakage): (25), (27), the
+#: e-modification and (21). Their kernels are small and alike, so the fast engine compiles
+#: one loop for the four and picks the law as it runs (:data:`ANY_GRADIENT_TYPE`).
+GRADIENT_TYPE_LAWS = (GRADIENT, SIGMA, EMOD, PROPOSED)
+#: ``law`` of :func:`adaptation_rate` that stands for any of :data:`GRADIENT_TYPE_LAWS`: the
+#: one of the argument ``chosen``, read as the code runs (not a law of its own: not in
+#: ``CODES``).
+ANY_GRADIENT_TYPE = -1
 
 
 class LawGains(NamedTuple):
@@ -217,33 +225,56 @@ def project_sample(theta_hat: np.ndarray, index: int, bound: float) -> None:
 
 
 @kernel
-def adaptation_rate(
+def gradient_type_rate(
     law: int, gains: LawGains, sig: LawSignals, theta_hat: np.ndarray, out: np.ndarray
 ) -> None:
-    """Dispatch to the law with code ``law`` (see ``CODES``); writes into ``out``.
-
-    Every law sees the same signals (:class:`LawSignals`): ``psi`` (12), ``s`` (5), the
-    filtered regression Psi_f and ``yf`` = (x2 - x2f)/k = x2f' of (13), ``P1``, ``Q1``
-    (14) and ``H1`` (15), so that a new law needs no change to any engine.
-    """
-    gamma, kappa, target, delta = gains.gamma, gains.kappa, gains.target, gains.delta
-    psi, s, f, yf, H1 = sig.psi, sig.s, sig.filters, sig.yf, sig.H1
+    """Dispatch to the gradient-type law with code ``law`` (one of
+    :data:`GRADIENT_TYPE_LAWS`); writes into ``out``."""
+    gamma, kappa, target = gains.gamma, gains.kappa, gains.target
+    psi, s = sig.psi, sig.s
     if law == GRADIENT:
         gradient_law(gamma, psi, s, out)
     elif law == SIGMA:
         sigma_law(gamma, psi, s, kappa, theta_hat, target, out)
     elif law == EMOD:
         emod_law(gamma, psi, s, kappa, theta_hat, target, out)
-    elif law == PROPOSED:
-        proposed_law(gamma, psi, s, kappa, H1, out)
+    else:
+        proposed_law(gamma, psi, s, kappa, sig.H1, out)
+
+
+@kernel
+def adaptation_rate(
+    law: int,
+    chosen: int,
+    gains: LawGains,
+    sig: LawSignals,
+    theta_hat: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Dispatch to the law with code ``law`` (see ``CODES``); writes into ``out``.
+
+    ``law`` may also be :data:`ANY_GRADIENT_TYPE`: then ``chosen``, one of
+    :data:`GRADIENT_TYPE_LAWS`, picks the law as the code runs (the fast engine passes
+    ``law`` as a compile-time constant, so that numba drops the branches of the laws it
+    does not serve); otherwise ``chosen`` is not read. Every law sees the same signals
+    (:class:`LawSignals`): ``psi`` (12), ``s`` (5), the filtered regression Psi_f and
+    ``yf`` = (x2 - x2f)/k = x2f' of (13), ``P1``, ``Q1`` (14) and ``H1`` (15), so that a
+    new law needs no change to any engine.
+    """
+    gamma, kappa, delta = gains.gamma, gains.kappa, gains.delta
+    psi, s, f, yf, H1 = sig.psi, sig.s, sig.filters, sig.yf, sig.H1
+    if law == ANY_GRADIENT_TYPE:
+        gradient_type_rate(chosen, gains, sig, theta_hat, out)
     elif law == DREM:
         drem_law(gamma, psi, f, theta_hat, DREM_DELTA, False, out)
     elif law == DREM_FT:
         drem_law(gamma, psi, f, theta_hat, DREM_DELTA, True, out)
     elif law == COMPOSITE:
         composite_law(gamma, psi, s, kappa, theta_hat, f.psif, yf, out)
-    else:
+    elif law == FINITE_TIME:
         finite_time_law(gamma, psi, s, kappa, f.P1, H1, delta, out)
+    else:
+        gradient_type_rate(law, gains, sig, theta_hat, out)
 
 
 # -- estimators beyond the paper, on the same filtered regression (13)-(14) -------------

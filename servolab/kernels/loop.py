@@ -106,6 +106,7 @@ def filter_bank_rates(
 @kernel
 def estimator_rate(
     law: int,
+    chosen: int,
     projection: bool,
     gains: LawGains,
     sig: LawSignals,
@@ -113,9 +114,11 @@ def estimator_rate(
     out: np.ndarray,
 ) -> None:
     """Leakage (15) into ``sig.H1``, the selected law, then the projection of theta_hat;
-    into ``out``."""
+    into ``out``. ``law`` and ``chosen`` as in :func:`~servolab.kernels.laws.adaptation_rate`
+    (``law`` the code, ``chosen`` read only where ``law`` is
+    :data:`~servolab.kernels.laws.ANY_GRADIENT_TYPE`)."""
     f = sig.filters
     fk.leakage(f.P1, f.Q1, theta_hat, sig.H1)
-    lk.adaptation_rate(law, gains, sig, theta_hat, out)
+    lk.adaptation_rate(law, chosen, gains, sig, theta_hat, out)
     if projection:
         lk.project_lower(theta_hat, out, theta_hat.shape[0] - 1, gains.theta_min)
