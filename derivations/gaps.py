@@ -754,23 +754,28 @@ def _v0_probe() -> dict:
     return probes.p1_singularity_probe()
 
 
+def compiled_loop(index: int) -> list[Row]:
+    """A piece of this section with no rows: the probes' fast-engine loop ``index``
+    compiled or loaded (:func:`derivations.probes.compile_loop`)."""
+    from . import probes
+
+    probes.compile_loop(index)
+    return []
+
+
 def checks_symbolic_first(numeric: bool = True) -> list[Row]:
-    """The first rows of :func:`checks` (Psi/u, compact set, semiglobal): a piece that
-    ``derivations.report`` runs beside :func:`checks_rest` (their probes need five
-    configurations of servolab's fast engine: with an empty numba cache the two pieces
-    compile them side by side, and the one that meets a configuration the other is
-    compiling waits for it, ``servolab._jit.first_call``)."""
-    return (
-        check_circular(numeric=numeric)
-        + check_compact_set(numeric=numeric)
-        + check_semiglobal()
-    )
+    """The first rows of :func:`checks` (Psi/u, compact set): a piece that
+    ``derivations.report`` runs beside :func:`checks_rest`, after the pieces that compile
+    the fast-engine loops their probes run (:func:`compiled_loop`)."""
+    return check_circular(numeric=numeric) + check_compact_set(numeric=numeric)
 
 
 def checks_rest(numeric: bool = True) -> list[Row]:
-    """The other rows of :func:`checks` (gains, Filippov, BIBO, null direction, V(0))."""
+    """The other rows of :func:`checks` (semiglobal, gains, Filippov, BIBO, null direction,
+    V(0))."""
     return (
-        check_gain_conditions(numeric=numeric)
+        check_semiglobal()
+        + check_gain_conditions(numeric=numeric)
         + check_filippov(numeric=numeric)
         + check_bibo()
         + check_null_direction(numeric=numeric)
@@ -797,6 +802,7 @@ __all__ = [
     "check_bibo",
     "check_null_direction",
     "check_v0_and_td",
+    "compiled_loop",
     "checks_symbolic_first",
     "checks_rest",
     "checks",

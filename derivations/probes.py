@@ -18,6 +18,27 @@ EPS_N_SIM_A = 0.07 / 0.1
 REDUCED = {"basis": "reduced", "theta0": (0.0, 0.0, 0.0, 0.0, 5.0), "gamma": (25, 5, 5, 5, 5)}
 
 
+#: The fast engine's loops that the probes run, as (preset, overrides), one scenario each:
+#: sim-a's (its gradient-type laws share one loop, sim-b's too: ``servolab.model.loop_config``),
+#: the finite-time law's, and the finite-time law's on the reduced basis.
+LOOPS: tuple[tuple[str, dict], ...] = (
+    ("sim-a", {}),
+    ("sim-a", {"law": "finite-time"}),
+    ("sim-a", {**REDUCED, "law": "finite-time"}),
+)
+
+
+def compile_loop(index: int) -> None:
+    """Compile (or load from numba's cache) the loop of ``LOOPS[index]``, with a run of 1 ms.
+
+    ``derivations.report`` runs these first, side by side with the symbolic checks, so
+    that no probe waits in the middle of its check for a compile in another process."""
+    import servolab as sl
+
+    name, overrides = LOOPS[index]
+    sl.simulate(sl.scenarios.get(name, **overrides, t_final=1e-3), engine="fast")
+
+
 @functools.lru_cache(maxsize=32)
 def run(name: str, **overrides):
     """One cached fast-engine run of preset ``name``."""
@@ -170,6 +191,8 @@ def null_direction_probe(**overrides) -> dict[str, float]:
 
 
 __all__ = [
+    "LOOPS",
+    "compile_loop",
     "run",
     "paper_runs",
     "pole_probe",

@@ -18,6 +18,7 @@ from . import (
     laws,
     lemma1,
     lemma2,
+    probes,
     steps,
     theorem1,
     theorem2,
@@ -50,9 +51,11 @@ PARTS: dict[Callable[[], list[Row]], tuple[Callable[[], list[Row]], ...]] = {
                       theorem2.check_settling),
 }
 #: rough CPU seconds of each piece on a quiet machine, measured with a warm numba cache
-#: (largest first is handed out first; a piece not named costs 1)
+#: (largest first is handed out first; a piece not named costs 1); a compiled_loop piece
+#: costs a compile on an empty cache
 COST: dict[str, float] = {
-    "checks_rest@gaps": 4.0, "checks_symbolic_first@gaps": 3.5, "checks@lemma1": 2.5,
+    "compiled_loop@gaps": 7.0, "checks_symbolic_first@gaps": 2.6, "checks_rest@gaps": 2.3,
+    "checks@lemma1": 2.5,
     "check_eq24_line1@theorem1": 2.0, "check_eq24_line2@theorem1": 2.0,
     "check_eq36@theorem2": 2.0, "checks@error_dynamics": 1.8, "checks@lemma2": 1.8,
     "check_eq35@theorem2": 1.8, "checks@steps": 1.6, "checks@crosscheck": 1.5,
@@ -63,9 +66,18 @@ COST: dict[str, float] = {
 _DEFAULT_SECTIONS = SECTIONS
 
 
+#: the ranks of :func:`_run_parallel`'s order: the probes' loops compiled first (the
+#: symbolic pieces run beside them), the pieces with probes last (their loops are ready by
+#: then), the rest between; within a rank, largest first (:data:`COST`)
+RANK: dict[str, int] = {"compiled_loop@gaps": 0, "checks_rest@gaps": 2,
+                        "checks_symbolic_first@gaps": 2}
+
+
 def _pieces(func: Callable[[], list[Row]], include_numeric: bool) -> list[Callable[[], list[Row]]]:
     if func is gaps.checks:  # symbolic verdicts always; servolab probes when numeric
-        return [functools.partial(gaps.checks_symbolic_first, numeric=include_numeric),
+        loops = [functools.partial(gaps.compiled_loop, i)
+                 for i in range(len(probes.LOOPS))] if include_numeric else []
+        return [*loops, functools.partial(gaps.checks_symbolic_first, numeric=include_numeric),
                 functools.partial(gaps.checks_rest, numeric=include_numeric)]
     return list(PARTS.get(func, (func,)))
 
@@ -226,13 +238,25 @@ def cached_sections(include_numeric: bool = False,
     return {name: _CACHE[name, include_numeric] for name in names}
 
 
+def schedule(jobs: Sequence[tuple[str, Callable[[], list[Row]]]]) -> list[int]:
+    """The order in which the pool hands out ``jobs`` (indices): by :data:`RANK`, then
+    largest first (:data:`COST`); a piece named in neither has rank 1 and cost 1."""
+
+    def rank(i: int) -> tuple[int, float]:
+        key = _key(jobs[i][1])
+        return RANK.get(key, 1), -COST.get(key, 1.0)
+
+    return sorted(range(len(jobs)), key=rank)
+
+
 def _run_parallel(jobs: list[tuple[str, Callable[[], list[Row]]]], workers: int):
     """The jobs on a pool of ``workers`` fresh processes (:func:`derivations.pool.context`),
-    largest first; None if the pool cannot start."""
+    in the order of :data:`RANK`, largest first within a rank; None if the pool cannot
+    start."""
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
-    order = sorted(range(len(jobs)), key=lambda i: -COST.get(_key(jobs[i][1]), 1.0))
+    order = schedule(jobs)
     try:
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
                                  mp_context=pool_context()) as pool:

@@ -348,6 +348,21 @@ def test_the_schedule_names_every_piece_of_the_pool():
     assert set(report.COST) == pieces
 
 
+def test_the_pool_compiles_the_probes_loops_first_and_runs_the_probes_last():
+    """With the numeric probes, the pool starts with the fast-engine loops they run (the
+    symbolic pieces beside them) and hands out the two pieces with probes last, so that no
+    probe waits for a compile in the middle of its piece; without them nothing compiles."""
+    jobs = [(name, piece) for name, func in report.SECTIONS
+            for piece in report._pieces(func, True)]  # fmt: skip
+    keys = [report._key(jobs[i][1]) for i in report.schedule(jobs)]
+    n_loops = len(report.probes.LOOPS)
+    assert n_loops == 3 and keys[:n_loops] == ["compiled_loop@gaps"] * n_loops
+    assert sorted(keys[-2:]) == ["checks_rest@gaps", "checks_symbolic_first@gaps"]
+    assert "compiled_loop@gaps" not in keys[n_loops:]
+    gaps_pieces = report._pieces(report.gaps.checks, False)
+    assert "compiled_loop@gaps" not in [report._key(p) for p in gaps_pieces]
+
+
 def test_readings_of_the_text_are_counted_apart(rows):
     assert _row(rows, "Lemma 2, first part").status == READING
     assert _row(rows, "Lemma 2, second part").status == CORRECTED
