@@ -66,7 +66,7 @@ COST: dict[str, float] = {
 _DEFAULT_SECTIONS = SECTIONS
 
 
-#: the ranks of :func:`_run_parallel`'s order: the probes' loops compiled first (the
+#: the ranks of the pool's order (:func:`schedule`): the probes' loops compiled first (the
 #: symbolic pieces run beside them), the pieces with probes last (their loops are ready by
 #: then), the rest between; within a rank, largest first (:data:`COST`)
 RANK: dict[str, int] = {"compiled_loop@gaps": 0, "checks_rest@gaps": 2,
@@ -342,6 +342,7 @@ def write(rows: Sequence[Row], path: str | Path, fmt: str) -> None:
     Path(path).write_text(render(rows), encoding="utf-8")
 
 
-__all__ = ["SECTIONS", "PARTS", "run_all", "run_sections", "cached_sections",
+__all__ = ["SECTIONS", "PARTS", "COST", "RANK", "schedule", "run_all", "run_sections",
+           "cached_sections",
            "default_workers", "has_errors", "summary", "to_text",
            "to_json", "to_markdown", "to_latex", "write"]
