@@ -147,8 +147,11 @@ for sig in loop.march.overloads:
     times["  of which LLVM"] = t["llvm_lock"]
 t = time.perf_counter(); sl.simulate(sc); times["first simulate (fast), after the above"] = (
     time.perf_counter() - t)
-t = time.perf_counter(); sl.simulate(sc.replace(law="gradient"))
-times["first simulate of a second law (gradient): its own configuration"] = (
+t = time.perf_counter(); sl.simulate(sc.replace(law="finite-time"))
+times["first simulate of (31) with (30): the same loop (model.loop_config)"] = (
+    time.perf_counter() - t)
+t = time.perf_counter(); sl.simulate(sc.replace(law="drem"))
+times["first simulate of a second configuration (law drem): its own loop"] = (
     time.perf_counter() - t)
 t = time.perf_counter(); sl.simulate(sc).pe_margin
 times["Result.pe_margin (kernels.excitation.warm_margins), first call"] = (

@@ -19,11 +19,10 @@ REDUCED = {"basis": "reduced", "theta0": (0.0, 0.0, 0.0, 0.0, 5.0), "gamma": (25
 
 
 #: The fast engine's loops that the probes run, as (preset, overrides), one scenario each:
-#: sim-a's (its gradient-type laws share one loop, sim-b's too: ``servolab.model.loop_config``),
-#: the finite-time law's, and the finite-time law's on the reduced basis.
+#: sim-a's (it serves every law and controller of the probes on the paper's basis, sim-b's
+#: runs too: ``servolab.model.loop_config``), and the same on the reduced basis.
 LOOPS: tuple[tuple[str, dict], ...] = (
     ("sim-a", {}),
-    ("sim-a", {"law": "finite-time"}),
     ("sim-a", {**REDUCED, "law": "finite-time"}),
 )
 

@@ -125,7 +125,7 @@ def _estimator_rate(law, projection, gains, signals, theta_hat, out):
 def _control_output(ctrl, basis, y, ref, theta_hat, e_int, settings, psi):
     """:func:`servolab.kernels.loop.control_output` with ``y``, ``ref`` and ``settings``
     as plain tuples of their bundles' fields."""
-    return lp.control_output(ctrl, basis, lp.Measured(*y), rk.Reference(*ref), theta_hat,
+    return lp.control_output(ctrl, ctrl, basis, lp.Measured(*y), rk.Reference(*ref), theta_hat,
                              e_int, lp.ControlSettings(*settings), psi)  # fmt: skip
 
 

@@ -184,7 +184,7 @@ def configured_step(ctrl, law, basis, projected, inp, x, model, work):
     ref = rk.sine_reference(t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF])
     theta_hat = x[i_th:i_ei]
     e1, e2, s, u = lp.control_output(
-        ctrl, basis, lp.Measured(q, qdot), ref, theta_hat, x[i_ei], settings, psi
+        ctrl, ctrl, basis, lp.Measured(q, qdot), ref, theta_hat, x[i_ei], settings, psi
     )
     if math.isnan(u_applied):
         u_applied = x[i_ei + 1 + n_delay - 1] if n_delay > 0 else u

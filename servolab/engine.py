@@ -14,11 +14,12 @@ see :func:`integrate`. Only the output samples are stored.
 
 Speed: the loop is compiled once per :class:`~servolab.model.Config` (law, controller,
 basis, plant friction and the state's size), with these as compile-time constants
-(:func:`compiled`), with two exceptions read from the packed scenario as the loop runs
-(:func:`servolab.model.loop_config`): the projection on or off (a branch per step), and
-which of the four gradient-type laws (25), (27), e-modification, (21) it is (a branch
-per right-hand side), so one compile serves both settings and all four laws. numba then
-drops the branches of the other laws and controllers before it inlines and types them
+(:func:`compiled`), with three exceptions read from the packed scenario as the loop runs
+(:func:`servolab.model.loop_config`): the projection on or off (a branch per step),
+which of the five gradient-type laws (25), (27), e-modification, (21), (31) it is, and
+which of the controllers (10), (30) (a branch each per right-hand side), so one compile
+serves the paper's laws and controllers on a basis. numba then drops the branches of the
+other laws and controllers (DREM, composite, the PID) before it inlines and types them
 (``servolab._jit.PruningCompiler``; ``tests/test_first_use.py`` checks it), so a
 configuration compiles only the code it runs, and the loops over the state have constant
 lengths (``servolab._jit.fixed``), which LLVM unrolls. The RK4 step is written into the
@@ -123,9 +124,9 @@ def _right_hand_side(config: md.Config):
         q_meas = x[0] + pk.held_sample(t_hold, model.noise, epar[md.E_NOISE_DT])
         y = lp.Measured(q_meas, x[1])
         theta_hat = x[i_th:i_ei]
-        e1, e2, s, u = lp.control_output(
-            ctrl, basis, y, ref, theta_hat, x[i_ei], md.control_settings(model), psi
-        )
+        chosen_ctrl = model.ints[md.I_CTRL]  # read only where ctrl is ck.ANY_ADAPTIVE_TYPE
+        e1, e2, s, u = lp.control_output(ctrl, chosen_ctrl, basis, y, ref, theta_hat, x[i_ei],
+                                         md.control_settings(model), psi)  # fmt: skip
         if keep:
             sig[0], sig[1], sig[2], sig[3], sig[4] = ref.xd, q_meas, e1, s, u
             ak.copy_into(sig[5:], psi)
@@ -137,8 +138,8 @@ def _right_hand_side(config: md.Config):
         dx[o] = lp.filter_bank_rates(x[1], psi, x[o], f, epar[md.E_K], epar[md.E_L], rate)
         signals = lk.LawSignals(psi, s, f, dx[o], work.H1)
         projected = model.ints[md.I_PROJECTION] != 0
-        chosen = model.ints[md.I_LAW]  # read only where law is lk.ANY_GRADIENT_TYPE
-        lp.estimator_rate(law, chosen, projected, md.law_gains(model), signals, theta_hat,
+        chosen_law = model.ints[md.I_LAW]  # read only where law is lk.ANY_GRADIENT_TYPE
+        lp.estimator_rate(law, chosen_law, projected, md.law_gains(model), signals, theta_hat,
                           dx[i_th:i_ei])  # fmt: skip
         dx[i_ei] = -e1 if is_pid else 0.0
 
@@ -354,8 +355,8 @@ def _borrowed_model(model):
 def compiled(config: md.Config) -> Loop:
     """The engine's functions for ``config``, made once per process (numba compiles them
     on their first call, or loads them from its disk cache): those of
-    :func:`servolab.model.loop_config`, the same for either projection and for each of the
-    gradient-type laws."""
+    :func:`servolab.model.loop_config`, the same for either projection, for each of the
+    gradient-type laws and for the controllers (10) and (30)."""
     return _compiled(md.loop_config(config))
 
 

@@ -81,9 +81,9 @@ class Config(NamedTuple):
     (:mod:`~servolab.kernels.controllers`), basis (:mod:`~servolab.kernels.regressor`)
     and plant friction (:mod:`~servolab.kernels.friction`), the projection (0/1), the
     number of plant states and of parameters: ``Model.ints`` in the order of ``I_*``.
-    The fast engine reads the projection and a gradient-type law as it runs (one compile
-    for each setting of either: its loops have the :func:`loop_config` of a
-    configuration).
+    The fast engine reads the projection, a gradient-type law and the controller (10) or
+    (30) as it runs (one compile serves them all: its loops have the :func:`loop_config`
+    of a configuration).
     """
 
     law: int
@@ -101,10 +101,14 @@ EITHER_PROJECTION = -1
 
 def loop_config(config: Config) -> Config:
     """The :class:`Config` the fast engine's loop for ``config`` is compiled for: the
-    projection :data:`EITHER_PROJECTION` and a gradient-type law (``GRADIENT_TYPE_LAWS`` of
-    :mod:`servolab.kernels.laws`) ``ANY_GRADIENT_TYPE``, both read as the loop runs."""
+    projection :data:`EITHER_PROJECTION`, a gradient-type law (``GRADIENT_TYPE_LAWS`` of
+    :mod:`servolab.kernels.laws`) ``ANY_GRADIENT_TYPE`` and the controllers (10) and (30)
+    (``ADAPTIVE_TYPE_CONTROLLERS`` of :mod:`servolab.kernels.controllers`)
+    ``ANY_ADAPTIVE_TYPE``, all three read as the loop runs."""
     law = lk.ANY_GRADIENT_TYPE if config.law in lk.GRADIENT_TYPE_LAWS else config.law
-    return config._replace(law=law, projection=EITHER_PROJECTION)
+    ctrl = config.controller
+    ctrl = ck.ANY_ADAPTIVE_TYPE if ctrl in ck.ADAPTIVE_TYPE_CONTROLLERS else ctrl
+    return config._replace(law=law, controller=ctrl, projection=EITHER_PROJECTION)
 
 
 def config_of(model: Model) -> Config:
@@ -112,13 +116,14 @@ def config_of(model: Model) -> Config:
     return Config(*(int(v) for v in model.ints))
 
 
-#: the laws' names, and the name of :data:`~servolab.kernels.laws.ANY_GRADIENT_TYPE`
+#: the laws' and controllers' names, with those of the groups :func:`loop_config` reads
 _LAW_NAMES = {**lk.CODES, "gradient-type": lk.ANY_GRADIENT_TYPE}
+_CONTROLLER_NAMES = {**ck.CODES, "adaptive-type": ck.ANY_ADAPTIVE_TYPE}
 
 
 def _code_names(codes) -> list[str]:
     """The names of ``codes``, the first of (law, controller, basis, friction)."""
-    tables = (_LAW_NAMES, ck.CODES, xk.CODES, frk.CODES)[: len(codes)]
+    tables = (_LAW_NAMES, _CONTROLLER_NAMES, xk.CODES, frk.CODES)[: len(codes)]
     return [next(k for k, v in t.items() if v == c) for t, c in zip(tables, codes, strict=True)]
 
 
@@ -144,6 +149,9 @@ def config_text(config: Config) -> str:
     law, ctrl, basis, friction = _code_names(config[:4])
     if config.law == lk.ANY_GRADIENT_TYPE:
         law = f"{law} ({', '.join(_code_names((c,))[0] for c in lk.GRADIENT_TYPE_LAWS)})"
+    if config.controller == ck.ANY_ADAPTIVE_TYPE:
+        names = [_code_names((0, c))[1] for c in ck.ADAPTIVE_TYPE_CONTROLLERS]
+        ctrl = f"{ctrl} ({', '.join(names)})"
     return f"law {law}, controller {ctrl}, basis {basis}, p = {config.p}"
 
 

@@ -356,7 +356,7 @@ def test_the_pool_compiles_the_probes_loops_first_and_runs_the_probes_last():
             for piece in report._pieces(func, True)]  # fmt: skip
     keys = [report._key(jobs[i][1]) for i in report.schedule(jobs)]
     n_loops = len(report.probes.LOOPS)
-    assert n_loops == 3 and keys[:n_loops] == ["compiled_loop@gaps"] * n_loops
+    assert n_loops == 2 and keys[:n_loops] == ["compiled_loop@gaps"] * n_loops
     assert sorted(keys[-2:]) == ["checks_rest@gaps", "checks_symbolic_first@gaps"]
     assert "compiled_loop@gaps" not in keys[n_loops:]
     gaps_pieces = report._pieces(report.gaps.checks, False)

@@ -1,9 +1,9 @@
 """The first ``simulate`` on an empty cache says that it compiles; later ones do not.
 
 Runs the fast engine in fresh processes with their own (empty) cache folder: the first
-compiles two configurations (the gradient-type laws' loop, which serves the proposed and
-the gradient law, and the finite-time law's; 6-8 s each here) and prints one line on
-stderr for each, the second loads the cache and prints
+compiles two configurations (the gradient-type laws' loop, which serves the proposed, the
+gradient and the finite-time law with their controllers, and DREM's; 6-9 s each here) and
+prints one line on stderr for each, the second loads the cache and prints
 nothing. The sampled-data engine, compiled per configuration too, is run alike (one
 configuration, a few samples).
 """
@@ -22,16 +22,19 @@ sc = sl.scenarios.get("sim-a", t_final=0.01)
 sl.simulate(sc)
 sl.simulate(sc)
 sl.simulate(sc.replace(law="gradient"))  # the proposed law's loop: no second line
-sl.simulate(sc.replace(law="finite-time"))  # a configuration of its own
+sl.simulate(sc.replace(law="finite-time"))  # (31) with (30): the same loop
+sl.simulate(sc.replace(law="drem"))  # a configuration of its own
 loops = {law: engine.compiled(md.config_of(md.pack(sc.replace(law=law))))
-         for law in ("proposed", "gradient", "finite-time")}
-print("shared", loops["proposed"] is loops["gradient"], loops["proposed"] is loops["finite-time"])
-for law in ("proposed", "finite-time"):  # compiled here (not loaded): the typed code is known
+         for law in ("proposed", "gradient", "finite-time", "drem")}
+print("shared", loops["proposed"] is loops["gradient"] is loops["finite-time"],
+      loops["proposed"] is loops["drem"])
+for law in ("proposed", "drem"):  # compiled here (not loaded): the typed code is known
     cres = next(iter(loops[law].march.overloads.values()))
     if hasattr(cres.type_annotation, "typemap"):
         types = " ".join(str(t) for t in cres.type_annotation.typemap.values())
         names = ("drem_law", "composite_law", "finite_time_law", "gradient_law", "sigma_law",
-                 "emod_law", "proposed_law", "_general_gain")
+                 "emod_law", "proposed_law", "_general_gain", "adaptive_control",
+                 "finite_time_control", "pid_control")
         print(law, *(k in types for k in names))
 if os.environ.get("WITH_SAMPLED"):  # the sampled-data engine: one configuration, twice
     exp = sl.scenarios.get("exp-1", t_final=0.05)
@@ -70,18 +73,20 @@ def _run(tmp_path, **set_vars: str) -> tuple[str, str]:
 
 def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     typed, first = _run(tmp_path, WITH_SAMPLED="1")
-    # the four gradient-type laws share one loop, which picks the law as it runs; each
-    # configuration compiles only its own laws: the other laws' branches are gone (DREM
-    # and composite, finite-time or the gradient-type laws); the general-gain branch,
-    # which depends on Gamma's values, stays
+    # the five gradient-type laws and the controllers (10) and (30) share one loop, which
+    # picks them as it runs; each configuration compiles only its own laws and controllers:
+    # the other branches are gone (DREM and composite, or the gradient-type laws; the PID);
+    # the general-gain branch, which depends on Gamma's values, stays in the first
     out = typed.split("\n")
     assert out[0] == "shared True False", typed
-    assert out[1] == "proposed False False False True True True True True", typed
-    assert out[2] == "finite-time False False True False False False False True", typed
+    assert out[1] == "proposed " + " ".join(map(str, [False] * 2 + [True] * 8 + [False])), typed
+    # (DREM's law is called, not inlined: the general gain is its code's, not the loop's)
+    assert out[2] == "drem " + " ".join(map(str, [True] + [False] * 7 + [True] * 2 + [False]))
     lines = [s for s in first.splitlines() if MESSAGE in s]
     assert len(lines) == 2, first
-    assert "law gradient-type (gradient, sigma, emod, proposed)," in lines[0], lines
-    assert "law finite-time, controller finite-time" in lines[1], lines
+    assert ("law gradient-type (gradient, sigma, emod, proposed, finite-time), "
+            "controller adaptive-type (adaptive, finite-time)," in lines[0]), lines  # fmt: skip
+    assert "law drem, controller adaptive-type" in lines[1], lines
     from servolab import _jit
 
     low, high = _jit.COMPILE_SECONDS["fast"]  # the range over the machines met, not one time

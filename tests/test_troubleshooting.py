@@ -170,12 +170,13 @@ def test_one_fast_loop_serves_the_projection_on_and_off():
     assert low[0] == on.theta_min and low[1] < on.theta_min - 1.0, low
 
 
-def test_one_fast_loop_serves_the_four_gradient_type_laws():
-    """docs/troubleshooting.md: the four gradient-type laws share one compiled loop, which
-    picks the law as it runs, and each run follows its own law: over the same 50 ms of
-    sim-a the four estimates end apart, by 0.17 to 6.9 (each law's agreement with the
-    blocks engine or the independent reference is tests/test_engines.py's and
-    tests/test_reference.py's). The finite-time law keeps a loop of its own."""
+def test_one_fast_loop_serves_the_gradient_type_laws_and_both_controllers():
+    """docs/troubleshooting.md: the five gradient-type laws and the controllers (10) and
+    (30) share one compiled loop, which picks them as it runs, and each run follows its own
+    law and controller: over the same 50 ms of sim-a the final estimates or the inputs u
+    differ, by 0.22 or more (each law's agreement with the blocks engine or the independent
+    reference is tests/test_engines.py's and tests/test_reference.py's). DREM keeps a loop
+    of its own."""
     import numpy as np
 
     import servolab as sl
@@ -184,14 +185,19 @@ def test_one_fast_loop_serves_the_four_gradient_type_laws():
     from servolab.kernels import laws as lk
 
     base = sl.scenarios.get("sim-a", t_final=0.05)
+    from servolab.kernels import controllers as ck
+
     names = [n for n, c in lk.CODES.items() if c in lk.GRADIENT_TYPE_LAWS]
-    assert sorted(names) == ["emod", "gradient", "proposed", "sigma"]
-    loops = {n: engine.compiled(md.config_of(md.pack(base.replace(law=n))))
-             for n in [*names, "finite-time"]}  # fmt: skip
-    assert all(loops[n] is loops["proposed"] for n in names)
-    assert loops["proposed"].config.law == lk.ANY_GRADIENT_TYPE
-    assert loops["finite-time"] is not loops["proposed"]
-    ends = [sl.simulate(base.replace(law=n)).theta_hat[-1] for n in names]
+    assert sorted(names) == ["emod", "finite-time", "gradient", "proposed", "sigma"]
+    # each law with its own controller, and the finite-time law with (10) too
+    runs = [base.replace(law=n) for n in names]
+    runs.append(base.replace(law="finite-time", controller="adaptive"))
+    loops = [engine.compiled(md.config_of(md.pack(sc))) for sc in runs]
+    assert all(loop is loops[0] for loop in loops)
+    assert loops[0].config.law == lk.ANY_GRADIENT_TYPE
+    assert loops[0].config.controller == ck.ANY_ADAPTIVE_TYPE
+    assert engine.compiled(md.config_of(md.pack(base.replace(law="drem")))) is not loops[0]
+    ends = [np.concatenate([r.theta_hat[-1], r.u]) for r in map(sl.simulate, runs)]
     gaps = [np.max(np.abs(a - b)) for i, a in enumerate(ends) for b in ends[i + 1 :]]
     assert min(gaps) > 0.05, gaps
 

@@ -13,6 +13,13 @@ ADAPTIVE = 0
 FINITE_TIME = 1
 PID = 2
 CODES = {"adaptive": ADAPTIVE, "finite-time": FINITE_TIME, "pid": PID}
+#: The controllers that use Theta_hat, (10) and (30): the fast engine compiles one loop for
+#: both and picks the controller as it runs (:data:`ANY_ADAPTIVE_TYPE`).
+ADAPTIVE_TYPE_CONTROLLERS = (ADAPTIVE, FINITE_TIME)
+#: ``ctrl`` of :func:`servolab.kernels.loop.control_output` that stands for either of
+#: :data:`ADAPTIVE_TYPE_CONTROLLERS`: the one of the argument ``chosen``, read as the code
+#: runs (not a controller of its own: not in ``CODES``).
+ANY_ADAPTIVE_TYPE = -1
 
 
 class Gains(NamedTuple):

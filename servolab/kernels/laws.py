@@ -30,9 +30,9 @@ CODES = {
     "finite-time": FINITE_TIME,
 }
 #: The gradient-type laws, Theta_hat' = Gamma (Psi s - leakage): (25), (27), the
-#: e-modification and (21). Their kernels are small and alike, so the fast engine compiles
-#: one loop for the four and picks the law as it runs (:data:`ANY_GRADIENT_TYPE`).
-GRADIENT_TYPE_LAWS = (GRADIENT, SIGMA, EMOD, PROPOSED)
+#: e-modification, (21) and (31). Their kernels are small and alike, so the fast engine
+#: compiles one loop for the five and picks the law as it runs (:data:`ANY_GRADIENT_TYPE`).
+GRADIENT_TYPE_LAWS = (GRADIENT, SIGMA, EMOD, PROPOSED, FINITE_TIME)
 #: ``law`` of :func:`adaptation_rate` that stands for any of :data:`GRADIENT_TYPE_LAWS`: the
 #: one of the argument ``chosen``, read as the code runs (not a law of its own: not in
 #: ``CODES``).
@@ -231,15 +231,17 @@ def gradient_type_rate(
     """Dispatch to the gradient-type law with code ``law`` (one of
     :data:`GRADIENT_TYPE_LAWS`); writes into ``out``."""
     gamma, kappa, target = gains.gamma, gains.kappa, gains.target
-    psi, s = sig.psi, sig.s
+    psi, s, H1 = sig.psi, sig.s, sig.H1
     if law == GRADIENT:
         gradient_law(gamma, psi, s, out)
     elif law == SIGMA:
         sigma_law(gamma, psi, s, kappa, theta_hat, target, out)
     elif law == EMOD:
         emod_law(gamma, psi, s, kappa, theta_hat, target, out)
+    elif law == PROPOSED:
+        proposed_law(gamma, psi, s, kappa, H1, out)
     else:
-        proposed_law(gamma, psi, s, kappa, sig.H1, out)
+        finite_time_law(gamma, psi, s, kappa, sig.filters.P1, H1, gains.delta, out)
 
 
 @kernel
@@ -261,8 +263,8 @@ def adaptation_rate(
     ``yf`` = (x2 - x2f)/k = x2f' of (13), ``P1``, ``Q1`` (14) and ``H1`` (15), so that a
     new law needs no change to any engine.
     """
-    gamma, kappa, delta = gains.gamma, gains.kappa, gains.delta
-    psi, s, f, yf, H1 = sig.psi, sig.s, sig.filters, sig.yf, sig.H1
+    gamma, kappa = gains.gamma, gains.kappa
+    psi, s, f, yf = sig.psi, sig.s, sig.filters, sig.yf
     if law == ANY_GRADIENT_TYPE:
         gradient_type_rate(chosen, gains, sig, theta_hat, out)
     elif law == DREM:
@@ -271,8 +273,6 @@ def adaptation_rate(
         drem_law(gamma, psi, f, theta_hat, DREM_DELTA, True, out)
     elif law == COMPOSITE:
         composite_law(gamma, psi, s, kappa, theta_hat, f.psif, yf, out)
-    elif law == FINITE_TIME:
-        finite_time_law(gamma, psi, s, kappa, f.P1, H1, delta, out)
     else:
         gradient_type_rate(law, gains, sig, theta_hat, out)
 

@@ -20,7 +20,7 @@ from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
 from servolab.kernels import regressor as xk
-from servolab.kernels.controllers import ADAPTIVE, PID  # bare: see control_output
+from servolab.kernels.controllers import ADAPTIVE, ANY_ADAPTIVE_TYPE, PID  # bare: see below
 from servolab.kernels.filters import Filters
 from servolab.kernels.laws import LawGains, LawSignals
 from servolab.kernels.reference import Reference
@@ -50,6 +50,7 @@ class ControlSettings(NamedTuple):
 @kernel
 def control_output(
     ctrl: int,
+    chosen: int,
     basis: int,
     y: Measured,
     ref: Reference,
@@ -62,9 +63,11 @@ def control_output(
 
     ``y`` holds the measured signals, ``ref`` the reference at this time; ``theta_hat``
     and ``e_int`` are the controller's states. Fills ``psi`` with the regressor (12) of
-    ``basis`` at the applied input and returns ``(e1, e2, s, u)``. The controller codes
-    are compared as bare names (``PID``, not ``ck.PID``): where ``ctrl`` is a
-    compile-time constant (the fast engine, :mod:`servolab.engine`) numba then drops the
+    ``basis`` at the applied input and returns ``(e1, e2, s, u)``. ``ctrl`` is the
+    controller's code, or :data:`~servolab.kernels.controllers.ANY_ADAPTIVE_TYPE`: then
+    ``chosen`` picks (10) or (30) as the code runs; otherwise ``chosen`` is not read. The
+    controller codes are compared as bare names (``PID``, not ``ck.PID``): where ``ctrl``
+    is a compile-time constant (the engines, :mod:`servolab.engine`) numba then drops the
     other controllers' branches before it compiles them.
     """
     q, qdot = y.q, y.qdot
@@ -75,7 +78,7 @@ def control_output(
     else:
         xk.regressor(q, qdot, 0.0, basis, beta, centers, widths, psi)
         gains = ck.Gains(cpar[C_K1], cpar[C_LAMBDA], cpar[C_K2], cpar[C_WIDTH], cpar[C_FLOOR])
-        if ctrl == ADAPTIVE:
+        if ctrl == ADAPTIVE or (ctrl == ANY_ADAPTIVE_TYPE and chosen == ADAPTIVE):
             u = ck.adaptive_control(s, e2, ref.xd_ddot, psi, theta_hat, gains, 0.0)
         else:
             u = ck.finite_time_control(s, e2, ref.xd_ddot, psi, theta_hat, gains)
