@@ -125,8 +125,9 @@ def _estimator_rate(law, projection, gains, signals, theta_hat, out):
 def _control_output(ctrl, basis, y, ref, theta_hat, e_int, settings, psi):
     """:func:`servolab.kernels.loop.control_output` with ``y``, ``ref`` and ``settings``
     as plain tuples of their bundles' fields."""
-    return lp.control_output(ctrl, ctrl, basis, lp.Measured(*y), rk.Reference(*ref), theta_hat,
-                             e_int, lp.ControlSettings(*settings), psi)  # fmt: skip
+    states = lp.ControllerStates(theta_hat, e_int)
+    return lp.control_output(ctrl, ctrl, basis, lp.Measured(*y), rk.Reference(*ref), states,
+                             lp.ControlSettings(*settings), psi)  # fmt: skip
 
 
 # -- reference ------------------------------------------------------------------------

@@ -183,8 +183,9 @@ def configured_step(ctrl, law, basis, projected, inp, x, model, work):
     n_delay = x.shape[0] - i_ei - 1
     ref = rk.sine_reference(t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF])
     theta_hat = x[i_th:i_ei]
+    states = lp.ControllerStates(theta_hat, x[i_ei])
     e1, e2, s, u = lp.control_output(
-        ctrl, ctrl, basis, lp.Measured(q, qdot), ref, theta_hat, x[i_ei], settings, psi
+        ctrl, ctrl, basis, lp.Measured(q, qdot), ref, states, settings, psi
     )
     if math.isnan(u_applied):
         u_applied = x[i_ei + 1 + n_delay - 1] if n_delay > 0 else u

@@ -125,7 +125,8 @@ def _right_hand_side(config: md.Config):
         y = lp.Measured(q_meas, x[1])
         theta_hat = x[i_th:i_ei]
         chosen_ctrl = model.ints[md.I_CTRL]  # read only where ctrl is ck.ANY_ADAPTIVE_TYPE
-        e1, e2, s, u = lp.control_output(ctrl, chosen_ctrl, basis, y, ref, theta_hat, x[i_ei],
+        states = lp.ControllerStates(theta_hat, x[i_ei])
+        e1, e2, s, u = lp.control_output(ctrl, chosen_ctrl, basis, y, ref, states,
                                          md.control_settings(model), psi)  # fmt: skip
         if keep:
             sig[0], sig[1], sig[2], sig[3], sig[4] = ref.xd, q_meas, e1, s, u

@@ -36,6 +36,14 @@ class Measured(NamedTuple):
     qdot: float
 
 
+class ControllerStates(NamedTuple):
+    """The controller's states: the estimate ``theta_hat`` (p,) and the PID's integral
+    ``e_int`` of -e1."""
+
+    theta_hat: np.ndarray
+    e_int: float
+
+
 class ControlSettings(NamedTuple):
     """The control output's constants, as one argument: the gains ``cpar`` (``C_*``)
     and the regressor's ``beta``, RBF ``centers`` and ``widths``
@@ -54,15 +62,14 @@ def control_output(
     basis: int,
     y: Measured,
     ref: Reference,
-    theta_hat: np.ndarray,
-    e_int: float,
+    states: ControllerStates,
     settings: ControlSettings,
     psi: np.ndarray,
 ):
     """Control error (5), then (10), (30) or the PID, then the voltage limit.
 
-    ``y`` holds the measured signals, ``ref`` the reference at this time; ``theta_hat``
-    and ``e_int`` are the controller's states. Fills ``psi`` with the regressor (12) of
+    ``y`` holds the measured signals, ``ref`` the reference at this time, ``states`` the
+    controller's (theta_hat and the PID's integral). Fills ``psi`` with the regressor (12) of
     ``basis`` at the applied input and returns ``(e1, e2, s, u)``. ``ctrl`` is the
     controller's code, or :data:`~servolab.kernels.controllers.ANY_ADAPTIVE_TYPE`: then
     ``chosen`` picks (10) or (30) as the code runs; otherwise ``chosen`` is not read. The
@@ -71,6 +78,7 @@ def control_output(
     other controllers' branches before it compiles them.
     """
     q, qdot = y.q, y.qdot
+    theta_hat, e_int = states.theta_hat, states.e_int
     cpar, beta, centers, widths = settings.cpar, settings.beta, settings.centers, settings.widths
     e1, e2, s = fk.control_error(q, qdot, ref.xd, ref.xd_dot, cpar[C_LAMBDA])
     if ctrl == PID:
