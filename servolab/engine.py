@@ -16,17 +16,18 @@ Speed: the loop is compiled once per :class:`~servolab.model.Config` (law, contr
 basis, plant friction and the state's size), with these as compile-time constants
 (:func:`compiled`), with three exceptions read from the packed scenario as the loop runs
 (:func:`servolab.model.loop_config`): the projection on or off (a branch per step),
-which of the five gradient-type laws (25), (27), e-modification, (21), (31) it is, and
-which of the controllers (10), (30) (a branch each per right-hand side), so one compile
-serves the paper's laws and controllers on a basis. numba then drops the branches of the
-other laws and controllers (DREM, composite, the PID) before it inlines and types them
-(``servolab._jit.PruningCompiler``; ``tests/test_first_use.py`` checks it), so a
-configuration compiles only the code it runs, and the loops over the state have constant
-lengths (``servolab._jit.fixed``), which LLVM unrolls. The RK4 step is written into the
-loop and the right-hand side is inlined into it once (the samples' signals are those of
-the first stage of a step, not a second evaluation), and the loop runs on borrowed views
-of its arrays (``servolab._jit.borrow``: no reference counting).
-``benchmarks/engines.py`` times it against a C program of the same loop.
+which of the five gradient-type laws (25), (27), e-modification, (21), (31) it is, and,
+with such a law, which of the controllers (10), (30) (a branch each per right-hand
+side), so one compile serves the paper's laws and controllers on a basis. numba then
+drops the branches of the other laws and controllers (DREM, composite, the PID) before
+it inlines and types them (``servolab._jit.PruningCompiler``;
+``tests/test_first_use.py`` checks it), so a configuration compiles only the code it
+runs, and the loops over the state have constant lengths (``servolab._jit.fixed``),
+which LLVM unrolls. The RK4 step is written into the loop and the right-hand side is
+inlined into it once (the samples' signals are those of the first stage of a step, not a
+second evaluation), and the loop runs on borrowed views of its arrays
+(``servolab._jit.borrow``: no reference counting). ``benchmarks/engines.py`` times it
+against a C program of the same loop.
 """
 
 from __future__ import annotations

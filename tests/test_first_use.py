@@ -80,13 +80,14 @@ def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     out = typed.split("\n")
     assert out[0] == "shared True False", typed
     assert out[1] == "proposed " + " ".join(map(str, [False] * 2 + [True] * 8 + [False])), typed
-    # (DREM's law is called, not inlined: the general gain is its code's, not the loop's)
-    assert out[2] == "drem " + " ".join(map(str, [True] + [False] * 7 + [True] * 2 + [False]))
+    # (DREM's law is called, not inlined: the general gain is its code's, not the loop's;
+    # its loop has its own controller only)
+    assert out[2] == "drem " + " ".join(map(str, [True] + [False] * 7 + [True] + [False] * 2))
     lines = [s for s in first.splitlines() if MESSAGE in s]
     assert len(lines) == 2, first
     assert ("law gradient-type (gradient, sigma, emod, proposed, finite-time), "
             "controller adaptive-type (adaptive, finite-time)," in lines[0]), lines  # fmt: skip
-    assert "law drem, controller adaptive-type" in lines[1], lines
+    assert "law drem, controller adaptive," in lines[1], lines
     from servolab import _jit
 
     low, high = _jit.COMPILE_SECONDS["fast"]  # the range over the machines met, not one time
