@@ -124,10 +124,14 @@ _LAW_NAMES = {**lk.CODES, "gradient-type": lk.ANY_GRADIENT_TYPE}
 _CONTROLLER_NAMES = {**ck.CODES, "adaptive-type": ck.ANY_ADAPTIVE_TYPE}
 
 
+def _name(table: dict[str, int], code: int) -> str:
+    return next(k for k, v in table.items() if v == code)
+
+
 def _code_names(codes) -> list[str]:
     """The names of ``codes``, the first of (law, controller, basis, friction)."""
     tables = (_LAW_NAMES, _CONTROLLER_NAMES, xk.CODES, frk.CODES)[: len(codes)]
-    return [next(k for k, v in t.items() if v == c) for t, c in zip(tables, codes, strict=True)]
+    return [_name(t, c) for t, c in zip(tables, codes, strict=True)]
 
 
 def _identifier(words) -> str:
@@ -151,10 +155,9 @@ def config_text(config: Config) -> str:
     """``config`` in words, e.g. ``law proposed, controller adaptive, basis linear, p = 6``."""
     law, ctrl, basis, friction = _code_names(config[:4])
     if config.law == lk.ANY_GRADIENT_TYPE:
-        law = f"{law} ({', '.join(_code_names((c,))[0] for c in lk.GRADIENT_TYPE_LAWS)})"
+        law = f"{law} ({', '.join(_name(lk.CODES, c) for c in lk.GRADIENT_TYPE_LAWS)})"
     if config.controller == ck.ANY_ADAPTIVE_TYPE:
-        names = [_code_names((0, c))[1] for c in ck.ADAPTIVE_TYPE_CONTROLLERS]
-        ctrl = f"{ctrl} ({', '.join(names)})"
+        ctrl = f"{ctrl} ({', '.join(_name(ck.CODES, c) for c in ck.ADAPTIVE_TYPE_CONTROLLERS)})"
     return f"law {law}, controller {ctrl}, basis {basis}, p = {config.p}"
 
 
