@@ -333,23 +333,28 @@ def test_after_a_stall_the_next_tick_waits_for_the_answer_then_the_gate():
 def test_a_select_that_wakes_late_counts_as_a_stall(monkeypatch):
     import select
 
+    from servolab.hardware import emulator as em
     from servolab.hardware.emulator import CATCH_UP_SLACK
 
     emu = _paced_emulator()
     _tick_at(emu, 0.0)
     real = select.select
-    oversleep = {"s": 0.0}
+    # the emulator's clock, moved by the select below only: a loaded machine that wakes
+    # a real sleep late cannot make the prompt wake-up look like a stall
+    clock = {"now": 1000.0}
+    oversleep = {"s": 0.1 * CATCH_UP_SLACK * T}  # late, but within the slack
 
     def descheduled(r, w, x, timeout):
-        time.sleep(timeout + oversleep["s"])
+        clock["now"] += timeout + oversleep["s"]
         return real(r, w, x, 0)
 
+    monkeypatch.setattr(em.time, "perf_counter", lambda: clock["now"])
     monkeypatch.setattr(select, "select", descheduled)
-    next_tick = time.perf_counter() + 0.2 * T
+    next_tick = clock["now"] + 0.2 * T
     emu._select([], next_tick)  # woke in time
-    assert not emu._stalled
+    assert not emu._stalled and emu._stalled_for == 0.0
     oversleep["s"] = 2 * CATCH_UP_SLACK * T
-    emu._select([], time.perf_counter() + 0.2 * T)
+    emu._select([], clock["now"] + 0.2 * T)
     assert emu._stalled  # so the next tick waits for the answer, even if on time
     assert not emu._tick_due(next_tick, next_tick)
 
