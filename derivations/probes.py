@@ -28,14 +28,16 @@ LOOPS: tuple[tuple[str, dict], ...] = (
 
 
 def compile_loop(index: int) -> None:
-    """Compile (or load from numba's cache) the loop of ``LOOPS[index]``, with a run of 1 ms.
+    """Compile (or load from numba's cache) the loop of ``LOOPS[index]``, with a run of a
+    few samples (``servolab.provenance.short``, as ``reproduce`` warms up).
 
     ``derivations.report`` runs these first, side by side with the symbolic checks, so
     that no probe waits in the middle of its check for a compile in another process."""
     import servolab as sl
+    from servolab import provenance
 
     name, overrides = LOOPS[index]
-    sl.simulate(sl.scenarios.get(name, **overrides, t_final=1e-3), engine="fast")
+    sl.simulate(provenance.short(sl.scenarios.get(name, **overrides)), engine="fast")
 
 
 @functools.lru_cache(maxsize=32)
