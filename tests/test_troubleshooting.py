@@ -1,7 +1,8 @@
 """Every statement of docs/troubleshooting.md: the numba cache (where it lives, that a second
 process loads it, clearing and moving it, each sampled configuration calling the shared
 kernels, processes side by side naming a kernel alike, one fast loop for the projection on
-and off), running without a display, the emulator's ports.
+and off and for the gradient-type laws and their controllers), running without a display,
+the emulator's ports.
 
 The cache tests run a small kernel (``friction.stribeck``) in fresh processes with their own
 home and cache folders, so they neither use nor disturb the user's cache.
@@ -182,11 +183,10 @@ def test_one_fast_loop_serves_the_gradient_type_laws_and_both_controllers():
     import servolab as sl
     from servolab import engine
     from servolab import model as md
+    from servolab.kernels import controllers as ck
     from servolab.kernels import laws as lk
 
     base = sl.scenarios.get("sim-a", t_final=0.05)
-    from servolab.kernels import controllers as ck
-
     names = [n for n, c in lk.CODES.items() if c in lk.GRADIENT_TYPE_LAWS]
     assert sorted(names) == ["emod", "finite-time", "gradient", "proposed", "sigma"]
     # each law with its own controller, and the finite-time law with (10) too
