@@ -90,11 +90,19 @@ __all__ = [
 F = TypeVar("F", bound=Callable)
 
 
+#: numba's options for every function servolab compiles: no C-callable wrapper (``cfunc``
+#: style, what a compiled function passed as a first-class function value is called
+#: through; servolab passes none), an LLVM module more per compiled function otherwise.
+#: Without it the sampled-data engine's first use compiles about 1 s longer and a fast
+#: engine loop about 0.3 s (``benchmarks/engines.py``, section 2).
+OPTIONS = {"nogil": True, "no_cfunc_wrapper": True}
+
+
 def _pipeline() -> dict:
-    """The compiler option of every kernel and engine function: :class:`PruningCompiler`
-    (:mod:`~servolab._jit.pruning`), or numba's own where numba lacks its hooks
-    (:data:`MISSING_HOOKS`)."""
-    return {} if PruningCompiler is None else {"pipeline_class": PruningCompiler}
+    """The compiler options of every kernel and engine function: :data:`OPTIONS` and
+    :class:`PruningCompiler` (:mod:`~servolab._jit.pruning`), or numba's own where numba
+    lacks its hooks (:data:`MISSING_HOOKS`)."""
+    return OPTIONS if PruningCompiler is None else {**OPTIONS, "pipeline_class": PruningCompiler}
 
 
 def kernel(fn: F) -> F:
@@ -111,7 +119,7 @@ def kernel(fn: F) -> F:
     :class:`PruningCompiler` (which decides on inlining without translating every callee)
     where numba has its hooks.
     """
-    dispatcher = numba.njit(cache=True, nogil=True, inline=_into_the_engine, **_pipeline())(fn)
+    dispatcher = numba.njit(cache=True, inline=_into_the_engine, **_pipeline())(fn)
     if SharedCodeCache is not None and not numba.config.DISABLE_JIT:
         dispatcher._cache = SharedCodeCache(fn)
     return dispatcher
@@ -122,7 +130,7 @@ def engine_function(fn: F) -> F:
 
     For helpers of the fast engine that are the same for every configuration.
     """
-    return numba.njit(cache=True, nogil=True)(fn)
+    return numba.njit(cache=True, **OPTIONS)(fn)
 
 
 def inlined_engine_function(fn: F) -> F:
@@ -133,7 +141,7 @@ def inlined_engine_function(fn: F) -> F:
     right-hand side takes about twenty of them four times a step. They are closures of
     one configuration (:mod:`servolab.engine`), never compiled on their own.
     """
-    return numba.njit(nogil=True, inline="always")(fn)
+    return numba.njit(inline="always", **OPTIONS)(fn)
 
 
 def specialised_function(fn: F, name: str) -> F:
@@ -145,7 +153,7 @@ def specialised_function(fn: F, name: str) -> F:
     compile it once between them.
     """
     fn.__qualname__ = f"{fn.__qualname__.split('.<locals>')[0]}.{name}"
-    dispatcher = numba.njit(nogil=True, **_pipeline())(fn)
+    dispatcher = numba.njit(**_pipeline())(fn)
     dispatcher.servolab_name = name
     if _KeyedCache is not None:
         dispatcher._cache = _KeyedCache(fn, name)
