@@ -18,7 +18,8 @@ basis, plant friction and the state's size), with these as compile-time constant
 (:func:`servolab.model.loop_config`): the projection on or off (a branch per step),
 which of the five gradient-type laws (25), (27), e-modification, (21), (31) it is, and,
 with such a law, which of the controllers (10), (30) (a branch each per right-hand
-side), so one compile serves the paper's laws and controllers on a basis. numba then
+side), so one compile serves the paper's laws and controllers on a basis (or, with
+``loop="own"``, a loop of one law and controller: :func:`compiled`). numba then
 drops the branches of the other laws and controllers (DREM, composite, the PID) before
 it inlines and types them (``servolab._jit.PruningCompiler``;
 ``tests/test_first_use.py`` checks it), so a configuration compiles only the code it
@@ -48,6 +49,7 @@ from servolab._jit import (
     specialised_function,
     square,
 )
+from servolab.errors import ScenarioError
 from servolab.kernels import arrays as ak
 from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk
@@ -354,12 +356,22 @@ def _borrowed_model(model):
     )  # fmt: skip
 
 
-def compiled(config: md.Config) -> Loop:
+#: The fast engine's choices of loop (``simulate(..., loop=...)``): ``"shared"`` by the
+#: gradient-type laws and the controllers (10), (30) on a basis, or the configuration's
+#: ``"own"`` (:func:`servolab.model.loop_config`).
+LOOPS = ("shared", "own")
+
+
+def compiled(config: md.Config, loop: str = "shared") -> Loop:
     """The engine's functions for ``config``, made once per process (numba compiles them
     on their first call, or loads them from its disk cache): those of
-    :func:`servolab.model.loop_config`, the same for either projection, for each of the
-    gradient-type laws and for the controllers (10) and (30)."""
-    return _compiled(md.loop_config(config))
+    :func:`servolab.model.loop_config`, the same for either projection and, with ``loop``
+    ``"shared"``, for each of the gradient-type laws and for the controllers (10) and
+    (30); with ``"own"``, for ``config``'s law and controller only (about two thirds of
+    the compile; the results are the same to the bit)."""
+    if loop not in LOOPS:
+        raise ScenarioError(f"loop={loop!r} is not known; choose one of {list(LOOPS)}")
+    return _compiled(md.loop_config(config, shared=loop == "shared"))
 
 
 @made_once
@@ -372,7 +384,9 @@ def work_arrays(n: int, p: int) -> Work:
     return Work(np.empty(p), np.empty(p), np.empty((4, n)), np.empty(n), np.empty(5 + p))
 
 
-def integrate(x0: np.ndarray, t_final: float, settings: md.FastSettings, model: md.Model):
+def integrate(
+    x0: np.ndarray, t_final: float, settings: md.FastSettings, model: md.Model, loop: str = "shared"
+):
     """RK4 of the closed loop on a fixed grid, storing every ``settings.every``-th step.
 
     Each step of the grid (``settings.h``) is one RK4 step unless it is redone as
@@ -399,6 +413,8 @@ def integrate(x0: np.ndarray, t_final: float, settings: md.FastSettings, model: 
         The run's settings (:func:`servolab.model.fast_settings`).
     model : Model
         The packed scenario (:func:`servolab.model.pack`).
+    loop : {"shared", "own"}
+        The compiled loop that runs it (:func:`compiled`).
 
     Returns
     -------
@@ -420,7 +436,7 @@ def integrate(x0: np.ndarray, t_final: float, settings: md.FastSettings, model: 
     bufs = np.empty((4, n))
     bufs[0] = x0
     args = (n_steps, settings, model, Stores(X, S, PSI), work_arrays(n, p), bufs)
-    j, status, t_end, i_bad, v_bad, n_redone = first_call(compiled(config).march, *args)
+    j, status, t_end, i_bad, v_bad, n_redone = first_call(compiled(config, loop).march, *args)
     if status:
         return X[:j], S[:j], PSI[:j], status, t_end, i_bad, v_bad, n_redone
     return X, S, PSI, 0, t_final, -1, 0.0, n_redone

@@ -99,15 +99,16 @@ class Config(NamedTuple):
 EITHER_PROJECTION = -1
 
 
-def loop_config(config: Config) -> Config:
+def loop_config(config: Config, shared: bool = True) -> Config:
     """The :class:`Config` the fast engine's loop for ``config`` is compiled for: the
     projection :data:`EITHER_PROJECTION`, a gradient-type law (``GRADIENT_TYPE_LAWS`` of
     :mod:`servolab.kernels.laws`) ``ANY_GRADIENT_TYPE`` and, with such a law, the
     controllers (10) and (30) (``ADAPTIVE_TYPE_CONTROLLERS`` of
     :mod:`servolab.kernels.controllers`) ``ANY_ADAPTIVE_TYPE``, all three read as the loop
     runs. The other laws (DREM, composite) keep their controller: their loops are compiled
-    for one."""
-    if config.law not in lk.GRADIENT_TYPE_LAWS:  # DREM, composite: a loop of their own
+    for one. With ``shared=False`` only the projection is read as the loop runs: a loop
+    of ``config``'s own law and controller (``simulate(..., loop="own")``)."""
+    if not shared or config.law not in lk.GRADIENT_TYPE_LAWS:  # a loop of their own
         return config._replace(projection=EITHER_PROJECTION)
     ctrl = config.controller
     ctrl = ck.ANY_ADAPTIVE_TYPE if ctrl in ck.ADAPTIVE_TYPE_CONTROLLERS else ctrl

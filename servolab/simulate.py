@@ -45,6 +45,13 @@ def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
         ``"sampled"``: the digital controller at its period driving the continuous
         plant through a ZOH, as on the rig (:func:`servolab.sampled.simulate_sampled`,
         which takes the ``options``: ``period``, ``substeps``, ``velocity``, ...).
+    **options
+        Of the engine (above). The fast engine's: ``loop``, ``"shared"`` (default: one
+        compiled loop serves the five gradient-type laws and the controllers (10), (30)
+        on the scenario's basis) or ``"own"`` (a loop of the scenario's law and
+        controller alone: about two thirds of the first compile, but the other laws
+        compile again; for a process that runs one law). Their results are the same to
+        the bit (:func:`servolab.engine.compiled`).
 
     Raises
     ------
@@ -67,13 +74,15 @@ def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
             raise SimulationDiverged(exc.time, exc.signal, exc.value, hint) from None
 
     progress = options.pop("progress", True) if engine == "blocks" else True
+    loop = options.pop("loop", "shared") if engine == "fast" else "shared"
     if options:
-        allowed = "progress" if engine == "blocks" else "none"
+        allowed = "progress" if engine == "blocks" else "loop"
         raise ScenarioError(
-            f"options {sorted(options)} are for engine='sampled'; engine={engine!r} takes {allowed}"
+            f"engine={engine!r} does not take options {sorted(options)}; it takes {allowed!r} "
+            "(period, substeps, velocity, ... are options of engine='sampled')"
         )
     if engine == "fast":
-        return _simulate_fast(scenario)
+        return _simulate_fast(scenario, loop)
     return _simulate_blocks(scenario, bool(progress))
 
 
@@ -82,14 +91,14 @@ def _raise_diverged(sc: Scenario, time: float, index: int, value: float, reason:
     raise SimulationDiverged(time, name, value, reason)
 
 
-def _simulate_fast(sc: Scenario) -> Result:
+def _simulate_fast(sc: Scenario, loop: str = "shared") -> Result:
     from servolab import engine as fast
 
     model = md.pack(sc)
-    loop = fast.compiled(md.config_of(model))
-    announce_first_use("fast", [loop.march], md.config_text(loop.config))
+    compiled = fast.compiled(md.config_of(model), loop)  # checks loop
+    announce_first_use("fast", [compiled.march], md.config_text(compiled.config))
     X, S, PSI, status, t_bad, i_bad, v_bad, n_redone = fast.integrate(
-        md.initial_state(sc), sc.t_final, md.fast_settings(sc), model
+        md.initial_state(sc), sc.t_final, md.fast_settings(sc), model, loop
     )
     if status:
         _raise_diverged(sc, t_bad, i_bad, v_bad, divergence_reason(status, sc.divergence_bound))

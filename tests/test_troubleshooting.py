@@ -1,8 +1,8 @@
 """Every statement of docs/troubleshooting.md: the numba cache (where it lives, that a second
 process loads it, clearing and moving it, each sampled configuration calling the shared
 kernels, processes side by side naming a kernel alike, one fast loop for the projection on
-and off and for the gradient-type laws and their controllers), running without a display,
-the emulator's ports.
+and off and for the gradient-type laws and their controllers, a loop of its own with the
+same numbers), running without a display, the emulator's ports.
 
 The cache tests run a small kernel (``friction.stribeck``) in fresh processes with their own
 home and cache folders, so they neither use nor disturb the user's cache.
@@ -200,6 +200,37 @@ def test_one_fast_loop_serves_the_gradient_type_laws_and_both_controllers():
     ends = [np.concatenate([r.theta_hat[-1], r.u]) for r in map(sl.simulate, runs)]
     gaps = [np.max(np.abs(a - b)) for i, a in enumerate(ends) for b in ends[i + 1 :]]
     assert min(gaps) > 0.05, gaps
+
+
+def test_a_loop_of_its_own_gives_the_shared_loops_numbers_to_the_bit():
+    """docs/troubleshooting.md: ``simulate(sc, loop="own")`` runs the scenario on a loop of
+    its law and controller alone (the derivations' reduced-basis probe's: (31) with (30)),
+    with the shared loop's numbers to the bit; another value, or ``loop`` for another
+    engine, is refused in one line before anything compiles."""
+    import numpy as np
+    import pytest
+
+    import servolab as sl
+    from derivations import probes
+    from servolab import engine
+    from servolab import model as md
+    from servolab.errors import ScenarioError
+    from servolab.kernels import laws as lk
+
+    sc = sl.scenarios.get("sim-a", **probes.REDUCED, law="finite-time", t_final=0.2)
+    config = md.config_of(md.pack(sc))
+    shared, own = (engine.compiled(config, loop) for loop in ("shared", "own"))
+    assert shared.config.law == lk.ANY_GRADIENT_TYPE
+    assert own.config == config._replace(projection=md.EITHER_PROJECTION)
+    runs = [sl.simulate(sc, loop=loop) for loop in ("shared", "own")]
+    for name in ("theta_hat", "P1", "H1", "psi", "s", "u", "qdot"):
+        a, b = (getattr(r, name) for r in runs)
+        assert a.shape == b.shape and np.array_equal(a, b), name
+    assert np.ptp(runs[0].u) > 1.0  # a run that moves: the comparison is not of zeros
+    with pytest.raises(ScenarioError, match=r"^loop='both' is not known; choose one of"):
+        sl.simulate(sc, loop="both")
+    with pytest.raises(ScenarioError, match=r"^engine='blocks' does not take options \['loop'\]"):
+        sl.simulate(sc, engine="blocks", loop="own")
 
 
 #: the machine-code name of a shared kernel, after compiling ``sys.argv[1]`` other functions
