@@ -18,13 +18,35 @@ EPS_N_SIM_A = 0.07 / 0.1
 REDUCED = {"basis": "reduced", "theta0": (0.0, 0.0, 0.0, 0.0, 5.0), "gamma": (25, 5, 5, 5, 5)}
 
 
-#: The fast engine's loops that the probes run, as (preset, overrides), one scenario each:
-#: sim-a's (it serves every law and controller of the probes on the paper's basis, sim-b's
-#: runs too: ``servolab.model.loop_config``), and the same on the reduced basis.
-LOOPS: tuple[tuple[str, dict], ...] = (
-    ("sim-a", {}),
-    ("sim-a", {**REDUCED, "law": "finite-time"}),
+#: The loop of the reduced-basis probes, which run one law, (31) with (30)
+#: (:func:`resolved`): the one shared by the laws on that basis where it is compiled or in
+#: numba's cache already (the book's notebooks 04 and 05 compile it), else a loop of its
+#: own (``simulate(..., loop="own")``), which compiles in about two thirds of the time.
+#: The numbers are the same to the bit on either.
+READY = "ready"
+
+#: The fast engine's loops that the probes run, as (preset, overrides, loop), one scenario
+#: each: sim-a's shared loop (it serves every law and controller of the probes on the
+#: paper's basis, sim-b's runs too: ``servolab.model.loop_config``), and the reduced
+#: basis's loop of (31) with (30) (:data:`READY`).
+LOOPS: tuple[tuple[str, dict, str], ...] = (
+    ("sim-a", {}, "shared"),
+    ("sim-a", {**REDUCED, "law": "finite-time"}, READY),
 )
+
+
+def resolved(loop: str, scenario) -> str:
+    """The fast engine's ``loop`` for a run of ``scenario``: ``loop`` itself, or for
+    :data:`READY` ``"shared"`` where that loop is in this process or numba's disk cache
+    and ``"own"`` where it is not."""
+    if loop != READY:
+        return loop
+    from servolab import engine
+    from servolab import model as md
+    from servolab._jit import in_disk_cache
+
+    shared = engine.compiled(md.config_of(md.pack(scenario)), "shared")
+    return "shared" if in_disk_cache(shared.march) else "own"
 
 
 def compile_loop(index: int) -> None:
@@ -36,16 +58,47 @@ def compile_loop(index: int) -> None:
     import servolab as sl
     from servolab import provenance
 
-    name, overrides = LOOPS[index]
-    sl.simulate(provenance.short(sl.scenarios.get(name, **overrides)), engine="fast")
+    name, overrides, loop = LOOPS[index]
+    sc = provenance.short(sl.scenarios.get(name, **overrides))
+    sl.simulate(sc, engine="fast", loop=resolved(loop, sc))
+
+
+def _compiled_config(scenario, loop: str):
+    """The configuration of the fast-engine loop that runs ``scenario`` on ``loop``."""
+    from servolab import model as md
+
+    return md.loop_config(md.config_of(md.pack(scenario)), shared=loop == "shared")
+
+
+@functools.cache
+def _loops_compiled() -> frozenset:
+    """The configurations of every loop :data:`LOOPS` may compile."""
+    import servolab as sl
+
+    return frozenset(_compiled_config(sl.scenarios.get(name, **overrides), choice)
+                     for name, overrides, loop in LOOPS
+                     for choice in (("shared", "own") if loop == READY else (loop,)))  # fmt: skip
 
 
 @functools.lru_cache(maxsize=32)
-def run(name: str, **overrides):
-    """One cached fast-engine run of preset ``name``."""
+def run(name: str, loop: str = "shared", **overrides):
+    """One cached fast-engine run of preset ``name`` on the fast engine's ``loop``
+    (``"shared"``, ``"own"`` or :data:`READY`).
+
+    Raises
+    ------
+    ValueError
+        If the run needs a loop that is not one of :data:`LOOPS` (which the pool compiles
+        first): it would compile in the middle of its probe.
+    """
     import servolab as sl
 
-    return sl.simulate(sl.scenarios.get(name, **overrides), engine="fast")
+    sc = sl.scenarios.get(name, **overrides)
+    loop = resolved(loop, sc)
+    if _compiled_config(sc, loop) not in _loops_compiled():
+        raise ValueError(f"probe run {name} {overrides} on loop {loop!r}: its loop is not one "
+                         "of derivations.probes.LOOPS; add it there")  # fmt: skip
+    return sl.simulate(sc, engine="fast", loop=loop)
 
 
 def paper_runs() -> dict[str, dict[str, float]]:
@@ -117,7 +170,7 @@ def gain_thresholds(t0: float = 0.5, **overrides) -> dict[str, float]:
     with eps_f = (x2 - x2f)/k - Theta'Psi_f (17), P1' = -l P1 + Psi_f Psi_f' (14).
     """
     settings = {**REDUCED, "law": "finite-time", "t_final": 5.0, **overrides}
-    r = run("sim-a", **settings)
+    r = run("sim-a", READY, **settings)
     sc = r.scenario
     th = r.theta_true[0]
     Delta = r.H1 + np.einsum("nij,nj->ni", r.P1, th - r.theta_hat)
@@ -155,7 +208,7 @@ def p1_singularity_probe() -> dict[str, float]:
     r = run("sim-a")
     lam = np.array([np.linalg.eigvalsh(P) for P in r.P1[1:]])
     out = {"max_ratio_sim_a": float(np.max(lam[:, 0] / lam[:, -1]))}
-    red = run("sim-a", **REDUCED, law="finite-time", t_final=5.0)
+    red = run("sim-a", READY, **REDUCED, law="finite-time", t_final=5.0)
     for t in (0.01, 0.1, 0.5, 1.0):
         out[f"lambda_min_reduced_t={t:g}"] = float(np.linalg.eigvalsh(red.P1[red.at(t)])[0])
     return out
@@ -205,4 +258,6 @@ __all__ = [
     "null_direction_probe",
     "EPS_N_SIM_A",
     "REDUCED",
+    "READY",
+    "resolved",
 ]
