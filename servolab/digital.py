@@ -219,9 +219,8 @@ def configured_step(ctrl, law, basis, projected, inp, x, model, work):
     return u
 
 
-@kernel
 def work_arrays(p: int):
-    """Work arrays of :func:`controller_step` for ``p`` parameters (compiled code too).
+    """Work arrays of :func:`controller_step` for ``p`` parameters.
 
     ``(psi, H1, dpsif, dP1, dQ1, dth, sig)``: the regressor, the leakage, the rates of
     the filter bank's Psi_f, P1 and Q1, of Theta_hat, and the sample's ``STEP_SIGNALS``,

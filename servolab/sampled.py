@@ -69,13 +69,14 @@ def _finite_within(x, bound):
 class SampledLoop(NamedTuple):
     """The sampled-data loop compiled for one configuration (:func:`compiled`).
 
-    ``run(xp0, xc0, n_samples, settings, model)`` is the loop (``_build``): plant and
-    controller states at t = 0 (:mod:`servolab.model`), the number of samples, the
-    loop's :class:`~servolab.model.SampledSettings` and the packed scenario
-    (:func:`servolab.model.pack`). It returns ``(XP, XC, S, PSI, status, k_bad)``:
-    plant states at t_k (n, n_plant), controller states at t_k before the update
-    (n, n_c), ``LOOP_SIGNALS`` (n, 6), regressors (n, p); ``status`` 0 (ok),
-    1 (non-finite), 2 (beyond ``bound``) at sample ``k_bad``.
+    ``run(n_samples, settings, model, bufs)`` is the loop (``_build``): the number of
+    samples, the loop's :class:`~servolab.model.SampledSettings`, the packed scenario
+    (:func:`servolab.model.pack`) and the run's :class:`Buffers` (:func:`buffers`: the
+    stores, and the plant and controller states from t = 0, :mod:`servolab.model`). It
+    fills ``XP`` (plant states at t_k), ``XC`` (controller states at t_k before the
+    update), ``S`` (``LOOP_SIGNALS``) and ``PSI`` (regressors) and returns ``(samples
+    stored, status, k_bad)``: ``status`` 0 (ok), 1 (non-finite), 2 (beyond ``bound``)
+    at sample ``k_bad``.
     """
 
     config: md.Config
@@ -87,31 +88,23 @@ def _build(config: md.Config) -> SampledLoop:
     law, ctrl, basis, friction, projection, _, _ = config
     projected = projection != 0
 
-    def run(xp0, xc0, n_samples, settings, model):
+    def run(n_samples, settings, model, bufs):
         """Sampled-data closed loop: continuous plant, ZOH, encoder, delay, voltage limit.
 
         At each sample t_k: the encoder reads the plant (plus held noise), the speed
         source gives q_dot (``settings.velocity``, see ``VELOCITY``), the controller
         computes u[k] (:func:`servolab.digital.configured_step`, this configuration's
         codes constant), the plant integrates over [t_k, t_{k+1}) with u[k - delay] held
-        (limited to ``u_limit``) and the differentiator takes the sample.
+        (limited to ``u_limit``) and the differentiator takes the sample. ``bufs`` is
+        the run's :class:`Buffers` (:func:`buffers`). Returns ``(samples stored, status,
+        k_bad)``.
         """
-        ints, epar = model.ints, model.epar
+        epar = model.epar
         T, delay = settings.T, settings.delay
-        p = ints[md.I_P]
-        n_plant = xp0.shape[0]
-        XP = np.empty((n_samples, n_plant))
-        XC = np.empty((n_samples, xc0.shape[0]))
-        S = np.empty((n_samples, 6))
-        PSI = np.empty((n_samples, p))
-        xp = xp0.copy()
-        xc = xc0.copy()
-        work = digital.work_arrays(p)
+        XP, XC, S, PSI = bufs.XP, bufs.XC, bufs.S, bufs.PSI
+        xp, xc, work, stages = bufs.xp, bufs.xc, bufs.work, bufs.stages
+        z, rate, pipe = bufs.z, bufs.rate, bufs.pipe
         psi, sig = work[0], work[-1]
-        stages = rk4.Stages(np.empty((4, n_plant)), np.empty(n_plant))
-        z = np.empty(dk.N_STATES)
-        rate = np.empty(dk.N_STATES)
-        pipe = np.zeros(delay + 1)  # pipe[j] = u[k - j]
         q_prev = 0.0
         for step in range(n_samples):
             t = step * T
@@ -141,13 +134,47 @@ def _build(config: md.Config) -> SampledLoop:
             if status == 0 and _finite_within(xc, math.inf) != 0:
                 status = 1
             if status != 0:
-                m = step + 1
-                return XP[:m], XC[:m], S[:m], PSI[:m], status, step
-        return XP, XC, S, PSI, 0, -1
+                return step + 1, status, step
+        return n_samples, 0, -1
 
     return SampledLoop(
         config=config, run=specialised_function(run, f"sampled_{md.config_name(config)}")
     )
+
+
+class Buffers(NamedTuple):
+    """The arrays of a sampled run (:func:`buffers`), made here rather than in the
+    compiled loop (each allocation there is a function numba compiles): the stores of
+    the plant states ``XP`` (n, n_plant), controller states ``XC`` (n, n_c), signals
+    ``S`` (n, 6) and regressors ``PSI`` (n, p); the plant and controller states ``xp``,
+    ``xc`` (from their values at t = 0); the controller's ``work``
+    (:func:`servolab.digital.work_arrays`), the plant step's ``stages``, the
+    differentiator's state ``z`` and ``rate``, the delay line ``pipe`` (delay + 1)."""
+
+    XP: np.ndarray
+    XC: np.ndarray
+    S: np.ndarray
+    PSI: np.ndarray
+    xp: np.ndarray
+    xc: np.ndarray
+    work: tuple
+    stages: rk4.Stages
+    z: np.ndarray
+    rate: np.ndarray
+    pipe: np.ndarray
+
+
+def buffers(xp0: np.ndarray, xc0: np.ndarray, n_samples: int, p: int, delay: int) -> Buffers:
+    """The :class:`Buffers` of a run of ``n_samples`` from plant and controller states
+    ``xp0``, ``xc0`` with ``p`` parameters and a delay of ``delay`` samples."""
+    n_plant = xp0.shape[0]
+    return Buffers(
+        XP=np.empty((n_samples, n_plant)), XC=np.empty((n_samples, xc0.shape[0])),
+        S=np.empty((n_samples, len(LOOP_SIGNALS))), PSI=np.empty((n_samples, p)),
+        xp=xp0.copy(), xc=xc0.copy(), work=digital.work_arrays(p),
+        stages=rk4.Stages(np.empty((4, n_plant)), np.empty(n_plant)),
+        z=np.empty(dk.N_STATES), rate=np.empty(dk.N_STATES), pipe=np.zeros(delay + 1),
+    )  # fmt: skip
 
 
 @made_once
@@ -246,8 +273,10 @@ def simulate_sampled(
     model = md.pack(sc)
     loop = compiled(md.config_of(model))
     announce_first_use("sampled", [loop.run], md.config_text(loop.config))
-    args = (md.initial_plant_state(sc), md.initial_controller_state(sc), n, settings, model)
-    XP, XC, S, PSI, status, k_bad = first_call(loop.run, *args)
+    bufs = buffers(md.initial_plant_state(sc), md.initial_controller_state(sc), n, sc.n_params,
+                   settings.delay)  # fmt: skip
+    m, status, k_bad = first_call(loop.run, n, settings, model, bufs)
+    XP, XC, S, PSI = bufs.XP[:m], bufs.XC[:m], bufs.S[:m], bufs.PSI[:m]
     if status:
         bad = np.flatnonzero(~np.isfinite(XP[-1]) | (np.abs(XP[-1]) > sc.divergence_bound))
         signal = md.PLANT_STATES[int(bad[0])] if bad.size else "controller state"
