@@ -108,7 +108,7 @@ class Stores(NamedTuple):
 def _right_hand_side(config: md.Config):
     """The closed loop's right-hand side for ``config``, inlined into its callers."""
     law, ctrl, basis, friction, _, n_plant, p = config
-    o, i_pf, i_p1, i_q1, i_th, i_ei = md.offsets(n_plant, p)
+    o, i_pf, i_p1, i_q1, i_th, i_ei = md.layout_offsets(n_plant, p)
     is_pid = ctrl == ck.PID
 
     @inlined_engine_function
@@ -156,7 +156,7 @@ def _step(config: md.Config, closed_loop_rate):
     Returns ``(rk4_step, step_error)``, both inlined into their callers.
     """
     n_plant, p = config.n_plant, config.p
-    i_th = md.offsets(n_plant, p)[4]
+    i_th = md.layout_offsets(n_plant, p)[4]
 
     @inlined_engine_function
     def step_error(x, h, k):
@@ -190,7 +190,7 @@ def _step(config: md.Config, closed_loop_rate):
 def _march(config: md.Config, closed_loop_rate, step_error):
     """The loop of :func:`integrate` for ``config`` (a closure :func:`compiled` compiles)."""
     n_plant, p = config.n_plant, config.p
-    i_th, i_ei = md.offsets(n_plant, p)[4:]
+    i_th, i_ei = md.layout_offsets(n_plant, p)[4:]
     n = i_ei + 1
     k_th = i_th + p - 1  # theta_hat[-1], the projected estimate
     n_sig = len(SIGNALS) + p  # the signals and the regressor of a sample

@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from servolab._jit import kernel
+from servolab._jit import kernel, plain
 from servolab.kernels import controllers as ck
 from servolab.kernels import friction as frk
 from servolab.kernels import laws as lk
@@ -239,14 +239,20 @@ def offsets(n_plant: int, p: int):
     return o, o + 1, o + 1 + p, o + 1 + p + p * p, o + 1 + 2 * p + p * p, o + 1 + 3 * p + p * p
 
 
+def layout_offsets(n_plant: int, p: int) -> tuple[int, ...]:
+    """:func:`offsets` as plain Python (``servolab._jit.plain``), for Python callers: the
+    engines build their loops with these as constants."""
+    return plain(offsets)(n_plant, p)
+
+
 def state_size(n_plant: int, p: int) -> int:
     """Length of the closed-loop state."""
-    return offsets(n_plant, p)[-1] + 1
+    return layout_offsets(n_plant, p)[-1] + 1
 
 
 def state_layout(n_plant: int, p: int) -> dict[str, slice]:
     """Slices of the named groups (``GROUPS``) in the closed-loop state vector."""
-    bounds = (0, *offsets(n_plant, p), state_size(n_plant, p))
+    bounds = (0, *layout_offsets(n_plant, p), state_size(n_plant, p))
     return {g: slice(bounds[i], bounds[i + 1]) for i, g in enumerate(GROUPS)}
 
 
@@ -262,7 +268,7 @@ def state_names(n_plant: int, p: int) -> list[str]:
 @kernel
 def theta_offset(n_plant: int, p: int) -> int:
     """Index of Theta_hat[0] in the closed-loop state (the layout of :func:`state_layout`)."""
-    return offsets(n_plant, p)[4]
+    return layout_offsets(n_plant, p)[4]
 
 
 def block_order(sc: Scenario) -> np.ndarray:

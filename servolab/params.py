@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from servolab._jit import plain
 from servolab.errors import ScenarioError
 from servolab.kernels import controllers, friction, laws, regressor
 from servolab.kernels import plant as plant_k
@@ -429,7 +430,8 @@ class Scenario:
     @property
     def n_params(self) -> int:
         """Length p of Theta for this basis."""
-        return int(regressor.n_params(regressor.CODES[self.basis], len(self.rbf_centers)))
+        count = plain(regressor.n_params)  # a Python call of the kernel would compile it
+        return int(count(regressor.CODES[self.basis], len(self.rbf_centers)))
 
     @property
     def param_names(self) -> list[str]:

@@ -48,7 +48,7 @@ def _ctrl_update(t, x, u, params):
 
 def _ctrl_output(t, x, u, params):
     cmd, _, sig = _ctrl_eval(t, x, u, params)
-    i_th, i_ei = md.offsets(0, int(block_model(params).ints[md.I_P]))[4:]
+    i_th, i_ei = md.layout_offsets(0, int(block_model(params).ints[md.I_P]))[4:]
     return np.concatenate([[cmd, sig[3], sig[0]], x[i_th:i_ei]])
 
 

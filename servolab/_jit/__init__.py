@@ -82,6 +82,7 @@ __all__ = [
     "kernel",
     "made_once",
     "missing_hooks",
+    "plain",
     "source_hash",
     "specialised_function",
     "square",
@@ -158,6 +159,13 @@ def specialised_function(fn: F, name: str) -> F:
     if _KeyedCache is not None:
         dispatcher._cache = _KeyedCache(fn, name)
     return dispatcher
+
+
+def plain(fn: F) -> F:
+    """The Python function a kernel was made from: for a Python caller of a small kernel
+    whose compiled code it does not need (a layout, a size), which would otherwise be
+    compiled once more, for Python's argument types, at its first call."""
+    return getattr(fn, "py_func", fn)
 
 
 def made_once(build: F) -> F:
