@@ -268,7 +268,7 @@ def state_names(n_plant: int, p: int) -> list[str]:
 @kernel
 def theta_offset(n_plant: int, p: int) -> int:
     """Index of Theta_hat[0] in the closed-loop state (the layout of :func:`state_layout`)."""
-    return layout_offsets(n_plant, p)[4]
+    return offsets(n_plant, p)[4]
 
 
 def block_order(sc: Scenario) -> np.ndarray:
