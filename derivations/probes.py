@@ -35,18 +35,24 @@ LOOPS: tuple[tuple[str, dict, str], ...] = (
 )
 
 
+def _loop_of(scenario, loop: str):
+    """The fast engine's loop (``servolab.engine.compiled``, made, not compiled) that runs
+    ``scenario`` on ``loop``."""
+    from servolab import engine
+    from servolab import model as md
+
+    return engine.compiled(md.config_of(md.pack(scenario)), loop)
+
+
 def resolved(loop: str, scenario) -> str:
     """The fast engine's ``loop`` for a run of ``scenario``: ``loop`` itself, or for
     :data:`READY` ``"shared"`` where that loop is in this process or numba's disk cache
     and ``"own"`` where it is not."""
     if loop != READY:
         return loop
-    from servolab import engine
-    from servolab import model as md
     from servolab._jit import in_disk_cache
 
-    shared = engine.compiled(md.config_of(md.pack(scenario)), "shared")
-    return "shared" if in_disk_cache(shared.march) else "own"
+    return "shared" if in_disk_cache(_loop_of(scenario, "shared").march) else "own"
 
 
 def compile_loop(index: int) -> None:
@@ -63,19 +69,12 @@ def compile_loop(index: int) -> None:
     sl.simulate(sc, engine="fast", loop=resolved(loop, sc))
 
 
-def _compiled_config(scenario, loop: str):
-    """The configuration of the fast-engine loop that runs ``scenario`` on ``loop``."""
-    from servolab import model as md
-
-    return md.loop_config(md.config_of(md.pack(scenario)), shared=loop == "shared")
-
-
 @functools.cache
 def _loops_compiled() -> frozenset:
     """The configurations of every loop :data:`LOOPS` may compile."""
     import servolab as sl
 
-    return frozenset(_compiled_config(sl.scenarios.get(name, **overrides), choice)
+    return frozenset(_loop_of(sl.scenarios.get(name, **overrides), choice).config
                      for name, overrides, loop in LOOPS
                      for choice in (("shared", "own") if loop == READY else (loop,)))  # fmt: skip
 
@@ -95,7 +94,7 @@ def run(name: str, loop: str = "shared", **overrides):
 
     sc = sl.scenarios.get(name, **overrides)
     loop = resolved(loop, sc)
-    if _compiled_config(sc, loop) not in _loops_compiled():
+    if _loop_of(sc, loop).config not in _loops_compiled():
         raise ValueError(f"probe run {name} {overrides} on loop {loop!r}: its loop is not one "
                          "of derivations.probes.LOOPS; add it there")  # fmt: skip
     return sl.simulate(sc, engine="fast", loop=loop)
