@@ -94,8 +94,9 @@ F = TypeVar("F", bound=Callable)
 #: numba's options for every function servolab compiles: no C-callable wrapper (``cfunc``
 #: style, what a compiled function passed as a first-class function value is called
 #: through; servolab passes none), an LLVM module more per compiled function otherwise.
-#: Without it the sampled-data engine's first use compiles about 1 s longer and a fast
-#: engine loop about 0.3 s (``benchmarks/engines.py``, section 2).
+#: Without it the sampled-data engine's first use compiled 0.3-2.7 s longer and a fast
+#: engine loop 0.2-0.6 s longer, in alternating fresh processes on an empty cache (the
+#: first uses that section 2 of ``benchmarks/engines.py`` times).
 OPTIONS = {"nogil": True, "no_cfunc_wrapper": True}
 
 
