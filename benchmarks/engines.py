@@ -18,7 +18,8 @@ Measured:
    step / 4).
 2. Compile time on first use (fresh numba cache): the first process (import, compile of
    sim-a's configuration and its 15 s run), each compiled function (the fast engine's loop
-   is one per configuration: ``servolab.engine.compiled``), and the start of a second
+   is one per configuration: ``servolab.engine.compiled``; one law's own loop,
+   ``loop="own"``, beside the shared one), and the start of a second
    process with the cache (import + first 15 s run); the sampled-data engine's first
    use and the first compile of a second configuration of it (also one per
    configuration: ``servolab.sampled.compiled``); the median time of one
@@ -152,6 +153,9 @@ times["first simulate of (31) with (30): the same loop (model.loop_config)"] = (
     time.perf_counter() - t)
 t = time.perf_counter(); sl.simulate(sc.replace(law="drem"))
 times["first simulate of a second configuration (law drem): its own loop"] = (
+    time.perf_counter() - t)
+t = time.perf_counter(); sl.simulate(sc.replace(law="finite-time"), loop="own")
+times["first simulate of (31) with (30) on a loop of its own (loop='own')"] = (
     time.perf_counter() - t)
 t = time.perf_counter(); sl.simulate(sc).pe_margin
 times["Result.pe_margin (kernels.excitation.warm_margins), first call"] = (
