@@ -53,6 +53,13 @@ if os.environ.get("WITH_SAMPLED"):  # the sampled-data engine: one configuration
     if hasattr(cres.type_annotation, "typemap"):
         types = " ".join(str(t) for t in cres.type_annotation.typemap.values())
         print("digital", *(k in types for k in ("pid_control", "adaptive_control", "sigma_law")))
+    import importlib
+    from servolab._jit import linking
+    from servolab._jit.calls import has_python_wrapper
+    cres = next(iter(run.overloads.values()))  # the sampled loop and the kernels it calls
+    called = [getattr(importlib.import_module(module), name).overloads[tuple(args)]
+              for module, name, args in getattr(cres.library, linking.DEPENDENCIES, ())]
+    print("wrappers", has_python_wrapper(cres), len(called), sum(map(has_python_wrapper, called)))
 print("ran")
 """
 
@@ -99,6 +106,10 @@ def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     assert out[3] == "sampled True True False False False", typed
     # the lab's discrete controller (exp-1 with its PID): only the PID's code is compiled
     assert out[4] == "digital True False False", typed
+    # the loop, called from Python, has numba's Python wrapper; the 20-odd kernels it calls
+    # have none (servolab._jit.calls): nothing but compiled code calls them there
+    flag, n_called, n_wrapped = out[5].split()[1:]
+    assert flag == "True" and int(n_called) >= 20 and n_wrapped == "0", typed
     (line,) = [s for s in first.splitlines() if SAMPLED in s]
     assert "law proposed, controller adaptive, basis reduced" in line and "once" in line
     second = _run(tmp_path, WITH_SAMPLED="1")[1]

@@ -57,7 +57,8 @@ with warnings.catch_warnings(record=True) as caught:
     print(_jit.PruningCompiler is None, digital.exp_euler_gain(0.0, 0.01))
     plain = numba.core.compiler.Compiler
     print(digital.exp_euler_gain._compiler.pipeline_class is plain,
-          type(digital.exp_euler_gain._cache) is numba.core.caching.FunctionCache)
+          type(digital.exp_euler_gain._cache) is numba.core.caching.FunctionCache,
+          type(digital.exp_euler_gain) is numba.core.registry.CPUDispatcher)
     scale = 3.0
     def probe(x):
         return digital.exp_euler_gain(0.0, x) * scale
@@ -81,7 +82,7 @@ def test_numba_without_its_private_hooks_compiles_plainly_with_one_warning(tmp_p
     lines = proc.stdout.splitlines()
     assert lines[0].startswith("1 True numba "), lines
     assert "numba.core.untyped_passes.InlineInlinables" in lines[0], lines
-    assert lines[1:] == ["True 0.01", "True True", "1.5 True", "True", "1"], lines
+    assert lines[1:] == ["True 0.01", "True True True", "1.5 True", "True", "1"], lines
 
 
 def test_this_numba_has_every_hook():
@@ -253,3 +254,31 @@ def test_an_entry_numba_wrote_itself_is_compiled_again_not_misread():
     (a CompileResult's ten fields, no list of callees): it is a miss, not an error."""
     impl = _jit.SharedCodeCache._impl_class(_twice)
     assert impl.rebuild(None, tuple(range(10))) is None
+
+
+def _thrice(x):
+    return 3.0 * x
+
+
+def test_a_kernel_has_no_python_wrapper_and_a_python_call_runs_its_twin():
+    """servolab._jit.calls: compiled callers call a kernel's machine code, which has no
+    Python wrapper; a call from Python compiles and runs the kernel's twin, which has it,
+    and gives the same number."""
+    from servolab._jit.calls import has_python_wrapper
+
+    k = _jit.kernel(_thrice)
+
+    def caller(x):
+        return k(x) + 1.0
+
+    f = _jit.specialised_function(caller, f"twin_probe_{os.getpid()}")
+    assert f(2.0) == 7.0
+    (cres,) = k.overloads.values()  # compiled for the caller
+    assert not has_python_wrapper(cres)
+    assert has_python_wrapper(next(iter(f.overloads.values())))  # (the check can say yes)
+    assert k(2.0) == 6.0  # from Python
+    twin = _jit.python_twin(k)
+    assert twin is not k and twin.py_func.__code__ is _thrice.__code__
+    (tres,) = twin.overloads.values()
+    assert has_python_wrapper(tres) and len(k.overloads) == 1
+    assert _jit.python_twin(k) is twin and twin.py_func.__qualname__ == "_thrice.python"

@@ -29,9 +29,10 @@ PAGE = ROOT / "docs" / "troubleshooting.md"
 #: compile (or load) one kernel; report numba's cache folder and this kernel's cache hits
 KERNEL_RUN = """
 import json, numba, servolab
+from servolab._jit import python_twin
 from servolab.kernels import friction
 friction.stribeck(0.1, 0.07, 0.1, 0.05, 0.08, 0.0)
-stats = friction.stribeck.stats
+stats = python_twin(friction.stribeck).stats  # a call from Python runs the kernel's twin
 print(json.dumps({"dir": numba.config.CACHE_DIR,
                   "hits": sum(stats.cache_hits.values()),
                   "misses": sum(stats.cache_misses.values())}))
@@ -239,7 +240,8 @@ import json, sys, numba, numpy as np, servolab
 from servolab.kernels import laws
 for _ in range(int(sys.argv[1])):  # another history of compiles: numba's counter moves on
     numba.njit(lambda x: x)(1.0)
-laws._gain(np.ones((2, 2)), np.ones(2), np.empty(2))
+args = (np.ones((2, 2)), np.ones(2), np.empty(2))
+laws._gain.compile(tuple(numba.typeof(a) for a in args))  # as a compiled caller compiles it
 print(json.dumps([c.fndesc.mangled_name for c in laws._gain.overloads.values()]))
 """
 

@@ -10,8 +10,10 @@ Its parts, by job: :mod:`~servolab._jit.cache` (the disk cache keyed by the sour
 the first-use notice), :mod:`~servolab._jit.views` (borrowed views for the fast
 engine's loop), :mod:`~servolab._jit.inlining` (which kernel is inlined where),
 :mod:`~servolab._jit.pruning` (the compiler that prunes dead branches before it
-inlines) and :mod:`~servolab._jit.linking` (a kernel's machine code called by the
-functions that do not inline it, not compiled again into each). Their public names are
+inlines), :mod:`~servolab._jit.linking` (a kernel's machine code called by the
+functions that do not inline it, not compiled again into each) and
+:mod:`~servolab._jit.calls` (a kernel compiled without the wrapper Python calls go
+through; a twin with it for calls from Python). Their public names are
 importable from here, with the decorators and :func:`first_call` (a configuration
 compiled once by processes that share the cache).
 """
@@ -41,6 +43,7 @@ from servolab._jit.cache import (
     in_disk_cache,
     source_hash,
 )
+from servolab._jit.calls import NO_WRAPPER, Kernel, python_twin
 from servolab._jit.inlining import (
     BUNDLERS,
     CALLED_NOT_INLINED,
@@ -71,9 +74,11 @@ __all__ = [
     "NOTICE_VARIABLE",
     "PRIVATE_HOOKS",
     "CompilerHooksMissing",
+    "Kernel",
     "PruningCompiler",
     "announce_first_use",
     "borrow",
+    "compiled_kernel",
     "engine_function",
     "first_call",
     "fixed",
@@ -83,6 +88,7 @@ __all__ = [
     "made_once",
     "missing_hooks",
     "plain",
+    "python_twin",
     "source_hash",
     "specialised_function",
     "square",
@@ -119,10 +125,24 @@ def kernel(fn: F) -> F:
     compile is not lengthened by it; from servolab's own compiled functions, a call of the
     kernel's machine code, compiled once (:mod:`~servolab._jit.linking`). Compiled by
     :class:`PruningCompiler` (which decides on inlining without translating every callee)
-    where numba has its hooks.
+    where numba has its hooks, and then without the wrapper that Python calls go through:
+    a call from Python runs the kernel's :func:`python_twin` (:mod:`~servolab._jit.calls`).
     """
-    dispatcher = numba.njit(cache=True, inline=_into_the_engine, **_pipeline())(fn)
-    if SharedCodeCache is not None and not numba.config.DISABLE_JIT:
+    if numba.config.DISABLE_JIT:
+        return fn
+    if Kernel is None:  # numba without servolab's hooks: numba's own dispatcher
+        return compiled_kernel(fn)
+    dispatcher = compiled_kernel(fn, NO_WRAPPER)
+    dispatcher.__class__ = Kernel
+    return dispatcher
+
+
+def compiled_kernel(fn: F, options: dict | None = None) -> F:
+    """``fn`` compiled as a kernel is (:func:`kernel`), with numba's ``options`` beside
+    :data:`OPTIONS`, cached on disk; called from Python as any numba dispatcher."""
+    options = {"inline": _into_the_engine, **(options or {}), **_pipeline()}
+    dispatcher = numba.njit(cache=True, **options)(fn)
+    if SharedCodeCache is not None:
         dispatcher._cache = SharedCodeCache(fn)
     return dispatcher
 

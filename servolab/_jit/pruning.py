@@ -64,6 +64,7 @@ PRIVATE_HOOKS = (
     ("numba.core.typed_passes", "NativeLowering"),
     ("numba.core.sigutils", "normalize_signature"),
     ("llvmlite.binding", "parse_bitcode"),
+    ("numba.core.registry", "CPUDispatcher"),
 )
 
 
