@@ -282,3 +282,12 @@ def test_a_kernel_has_no_python_wrapper_and_a_python_call_runs_its_twin():
     (tres,) = twin.overloads.values()
     assert has_python_wrapper(tres) and len(k.overloads) == 1
     assert _jit.python_twin(k) is twin and twin.py_func.__qualname__ == "_thrice.python"
+    # a kernel of the paper's with float arithmetic and powers: the same bits both ways
+    from servolab.kernels import friction
+
+    def stribeck_of(v):
+        return friction.stribeck(v, 0.07, 0.1, 0.05, 0.08, 0.3)
+
+    g = _jit.specialised_function(stribeck_of, f"twin_stribeck_{os.getpid()}")
+    for v in (-0.37, 1e-3, 0.05, 2.9):
+        assert g(v) == stribeck_of(v) and g(v) != 0.0, v
