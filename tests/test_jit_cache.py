@@ -291,3 +291,34 @@ def test_a_kernel_has_no_python_wrapper_and_a_python_call_runs_its_twin():
     g = _jit.specialised_function(stribeck_of, f"twin_stribeck_{os.getpid()}")
     for v in (-0.37, 1e-3, 0.05, 2.9):
         assert g(v) == stribeck_of(v) and g(v) != 0.0, v
+
+
+def test_compiles_run_with_the_collector_paused_and_restore_it(monkeypatch):
+    """servolab._jit.collector_paused: the cyclic garbage collector is off while a
+    configuration compiles (first_call), on again after, off still where it was off, and
+    on only when the last of two overlapping pauses ends."""
+    import gc
+
+    def probe(x):
+        return 2.0 * x - 1.0
+
+    f = _jit.specialised_function(probe, f"collector_probe_{os.getpid()}")
+    real, seen = f.compile, []
+    monkeypatch.setattr(f, "compile", lambda sig: (seen.append(gc.isenabled()), real(sig))[1])
+    assert gc.isenabled()
+    assert _jit.first_call(f, 2.0) == 3.0
+    assert seen == [False] and gc.isenabled()
+    gc.disable()
+    try:
+        with _jit.collector_paused():
+            assert not gc.isenabled()
+        assert not gc.isenabled()  # it was off: left off
+    finally:
+        gc.enable()
+    outer = _jit.collector_paused()
+    outer.__enter__()
+    with _jit.collector_paused():
+        pass
+    assert not gc.isenabled()  # the outer pause is still on
+    outer.__exit__(None, None, None)
+    assert gc.isenabled()

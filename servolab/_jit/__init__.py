@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import gc
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -78,6 +79,7 @@ __all__ = [
     "PruningCompiler",
     "announce_first_use",
     "borrow",
+    "collector_paused",
     "compiled_kernel",
     "engine_function",
     "first_call",
@@ -220,9 +222,41 @@ def first_call(dispatcher, *args):
     """
     if not (numba.config.DISABLE_JIT or dispatcher.signatures):
         signature = tuple(dispatcher.typeof_pyval(a) for a in args)
-        with _held(Path(numba.config.CACHE_DIR) / f"{dispatcher.servolab_name}.lock"):
+        lock = Path(numba.config.CACHE_DIR) / f"{dispatcher.servolab_name}.lock"
+        with _held(lock), collector_paused():
             dispatcher.compile(signature)
     return dispatcher(*args)
+
+
+_pauses = 0
+_pauses_lock = threading.Lock()
+_collector_was_on = False
+
+
+@contextlib.contextmanager
+def collector_paused():
+    """Python's cyclic garbage collector off while inside (as it was before, after the
+    last of the threads inside leaves).
+
+    A compile makes millions of short-lived objects; each full collection then walks
+    every object the process holds (numba's, the compiled functions' typed IR), which
+    took 0.5-0.7 s of the sampled-data engine's 6-8 s first use, more after other
+    compiles. The cyclic garbage of the compile (about 30 MB there) is freed by the
+    next collection after it.
+    """
+    global _pauses, _collector_was_on
+    with _pauses_lock:
+        if _pauses == 0:
+            _collector_was_on = gc.isenabled()
+            gc.disable()
+        _pauses += 1
+    try:
+        yield
+    finally:
+        with _pauses_lock:
+            _pauses -= 1
+            if _pauses == 0 and _collector_was_on:
+                gc.enable()
 
 
 @contextlib.contextmanager
