@@ -294,9 +294,9 @@ def test_a_kernel_has_no_python_wrapper_and_a_python_call_runs_its_twin():
 
 
 def test_compiles_run_with_the_collector_paused_and_restore_it(monkeypatch):
-    """servolab._jit.collector_paused: the cyclic garbage collector is off while a
-    configuration compiles (first_call), on again after, off still where it was off, and
-    on only when the last of two overlapping pauses ends."""
+    """servolab._jit.collector: the cyclic garbage collector is off while a configuration
+    compiles (first_call) and while numba compiles anything, on again after, off still
+    where it was off, and on only when the last of two overlapping pauses ends."""
     import gc
 
     def probe(x):
@@ -308,6 +308,12 @@ def test_compiles_run_with_the_collector_paused_and_restore_it(monkeypatch):
     assert gc.isenabled()
     assert _jit.first_call(f, 2.0) == 3.0
     assert seen == [False] and gc.isenabled()
+    g = numba.njit(lambda x: x - 1.0)  # any compile (numba's "numba:compile" event)
+    real_compile, inside = g._compiler.compile, []
+    monkeypatch.setattr(
+        g._compiler, "compile", lambda *a: (inside.append(gc.isenabled()), real_compile(*a))[1]
+    )
+    assert g(2.0) == 1.0 and inside == [False] and gc.isenabled()
     gc.disable()
     try:
         with _jit.collector_paused():

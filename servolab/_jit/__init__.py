@@ -11,9 +11,10 @@ the first-use notice), :mod:`~servolab._jit.views` (borrowed views for the fast
 engine's loop), :mod:`~servolab._jit.inlining` (which kernel is inlined where),
 :mod:`~servolab._jit.pruning` (the compiler that prunes dead branches before it
 inlines), :mod:`~servolab._jit.linking` (a kernel's machine code called by the
-functions that do not inline it, not compiled again into each) and
+functions that do not inline it, not compiled again into each),
 :mod:`~servolab._jit.calls` (a kernel compiled without the wrapper Python calls go
-through; a twin with it for calls from Python). Their public names are
+through; a twin with it for calls from Python) and :mod:`~servolab._jit.collector`
+(Python's garbage collector paused while numba compiles). Their public names are
 importable from here, with the decorators and :func:`first_call` (a configuration
 compiled once by processes that share the cache).
 """
@@ -22,7 +23,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import gc
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -45,6 +45,7 @@ from servolab._jit.cache import (
     source_hash,
 )
 from servolab._jit.calls import NO_WRAPPER, Kernel, python_twin
+from servolab._jit.collector import collector_paused
 from servolab._jit.inlining import (
     BUNDLERS,
     CALLED_NOT_INLINED,
@@ -218,7 +219,8 @@ def first_call(dispatcher, *args):
     each compile it; with the lock, the first compiles and saves it, the others wait and
     then load it. No lock is taken when this process has it compiled already or numba
     is disabled, and none where it cannot be (no ``fcntl``, a folder that cannot be
-    written): it is compiled without.
+    written): it is compiled without. The first call runs with Python's garbage
+    collector paused (:mod:`~servolab._jit.collector`).
     """
     if not (numba.config.DISABLE_JIT or dispatcher.signatures):
         signature = tuple(dispatcher.typeof_pyval(a) for a in args)
@@ -226,37 +228,6 @@ def first_call(dispatcher, *args):
         with _held(lock), collector_paused():
             dispatcher.compile(signature)
     return dispatcher(*args)
-
-
-_pauses = 0
-_pauses_lock = threading.Lock()
-_collector_was_on = False
-
-
-@contextlib.contextmanager
-def collector_paused():
-    """Python's cyclic garbage collector off while inside (as it was before, after the
-    last of the threads inside leaves).
-
-    A compile makes millions of short-lived objects; each full collection then walks
-    every object the process holds (numba's, the compiled functions' typed IR), which
-    took 0.5-0.7 s of the sampled-data engine's 6-8 s first use, more after other
-    compiles. The cyclic garbage of the compile (about 30 MB there) is freed by the
-    next collection after it.
-    """
-    global _pauses, _collector_was_on
-    with _pauses_lock:
-        if _pauses == 0:
-            _collector_was_on = gc.isenabled()
-            gc.disable()
-        _pauses += 1
-    try:
-        yield
-    finally:
-        with _pauses_lock:
-            _pauses -= 1
-            if _pauses == 0 and _collector_was_on:
-                gc.enable()
 
 
 @contextlib.contextmanager
