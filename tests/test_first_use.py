@@ -112,6 +112,8 @@ def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     assert flag == "True" and int(n_called) >= 20 and n_wrapped == "0", typed
     (line,) = [s for s in first.splitlines() if SAMPLED in s]
     assert "law proposed, controller adaptive, basis reduced" in line and "once" in line
+    low, high = _jit.COMPILE_SECONDS["sampled"]
+    assert f"({low}-{high} s " in line, line
     second = _run(tmp_path, WITH_SAMPLED="1")[1]
     assert MESSAGE not in second and SAMPLED not in second, second
 

@@ -45,12 +45,12 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 #: First-compile time [s] of a configuration of each engine, as a range over the machines
 #: met (the first-use message quotes it): 5.5-8.8 s (fast: 8.4-8.8 s for sim-a's loop,
 #: which serves the paper's five laws and two adaptive controllers, 5.5-5.7 s for a loop of
-#: one law, ``loop="own"``) and 6.2-7.1 s (sampled, exp-1) on a 2-core machine whose C
-#: reference loop takes 0.043-0.047 s (``benchmarks/engines.py``, ``benchmarks/budget.py``),
-#: scaled up to one where it takes 0.13 s, the slowest met. The sampled-data engine's first
-#: configuration also compiles the kernels all of them share (later ones take 2.2-3 s
-#: there).
-COMPILE_SECONDS = {"fast": (5, 25), "sampled": (6, 25)}
+#: one law, ``loop="own"``) and 5.1-6.4 s (sampled, exp-1, as a process's first compile)
+#: on a 2-core machine whose C reference loop takes 0.043-0.047 s (``benchmarks/engines.py``,
+#: ``benchmarks/budget.py``), scaled up to one where it takes 0.13 s, the slowest met. The
+#: sampled-data engine's first configuration also compiles the kernels all of them share
+#: (later ones take 2.2 s there).
+COMPILE_SECONDS = {"fast": (5, 25), "sampled": (5, 25)}
 _announced: set[tuple[str, str]] = set()
 #: The environment variable that silences the first-use line when it is ``0``.
 NOTICE_VARIABLE = "SERVOLAB_COMPILE_NOTICE"

@@ -55,8 +55,9 @@ Kernel = None if MISSING_HOOKS else _define_kernel_class()
 def python_twin(kernel):
     """The dispatcher that runs ``kernel`` when Python calls it: the kernel's function
     compiled with the same options and the ``cpython`` wrapper, cached on disk apart (its
-    qualified name ends in :data:`TWIN_SUFFIX`), made once. A plain numba dispatcher
-    (numba without servolab's hooks, ``NUMBA_DISABLE_JIT``) is its own twin."""
+    qualified name ends in :data:`TWIN_SUFFIX`), made once. Anything else is its own twin:
+    numba's own dispatcher (numba without servolab's hooks), the plain function
+    (``NUMBA_DISABLE_JIT``)."""
     if Kernel is None or not isinstance(kernel, Kernel):
         return kernel
     with _lock:
