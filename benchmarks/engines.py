@@ -22,7 +22,8 @@ Measured:
    ``loop="own"``, beside the shared one), and the start of a second
    process with the cache (import + first 15 s run); the sampled-data engine's first
    use and the first compile of a second configuration of it (also one per
-   configuration: ``servolab.sampled.compiled``); the median time of one
+   configuration: ``servolab.sampled.compiled``), and its first use as the first compile
+   of a fresh process (numba's start-up included); the median time of one
    ``DiscreteController.step`` (the 100 Hz controller).
 3. A 200-run Monte Carlo of sim-b (noise seeds 0..199) through ``sweep`` on the local cores.
 4. Memory: peak Python allocation of a run against the bytes its Result returns, for two
@@ -194,16 +195,32 @@ def step_median_us(n: int = 20000) -> float:
     return float(np.median(times) * 1e6)
 
 
-def startup(cache_dir: str) -> float:
-    code = (
-        "import time; t0 = time.perf_counter(); import servolab as sl; "
-        "sl.simulate(sl.scenarios.get('sim-a')); print(time.perf_counter() - t0)"
-    )
+def _fresh_process(code: str, cache_dir: str) -> float:
+    """The number the last line of ``code``, run in a fresh process on ``cache_dir``, prints."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
     out = subprocess.run(
         [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
     )
     return float(out.stdout.strip().splitlines()[-1])
+
+
+def startup(cache_dir: str) -> float:
+    """Import servolab and run sim-a (15 s) in a fresh process [s]."""
+    code = (
+        "import time; t0 = time.perf_counter(); import servolab as sl; "
+        "sl.simulate(sl.scenarios.get('sim-a')); print(time.perf_counter() - t0)"
+    )
+    return _fresh_process(code, cache_dir)
+
+
+def sampled_first_use(cache_dir: str) -> float:
+    """The sampled-data engine's first simulate (exp-1, 0.05 s) as the first compile of a
+    fresh process (numba's own start-up included; the import is not) [s]."""
+    code = (
+        "import time, servolab as sl; exp = sl.scenarios.get('exp-1', t_final=0.05); "
+        "t0 = time.perf_counter(); sl.simulate(exp, 'sampled'); print(time.perf_counter() - t0)"
+    )
+    return _fresh_process(code, cache_dir)
 
 
 def result_bytes(res) -> int:
@@ -265,6 +282,8 @@ def main() -> None:
         second = startup(cache)
     with tempfile.TemporaryDirectory() as cache:
         per_function = compile_times(cache)
+    with tempfile.TemporaryDirectory() as cache:
+        sampled_first = sampled_first_use(cache)
     print(
         f"   first process, empty numba cache: {first:.1f} s (import + compile + sim-a; "
         "target: the compile <= 10 s)"
@@ -273,6 +292,10 @@ def main() -> None:
     print("   first call of each compiled function on an empty cache (callees first):")
     for name, secs in per_function.items():
         print(f"     {name:66s} {secs:6.2f} s")
+    print(
+        f"   sampled engine, first simulate as a fresh process's first compile: "
+        f"{sampled_first:.2f} s (target <= 5 s)"
+    )
     print(f"   DiscreteController.step: median {step_median_us():.1f} us (target: near 3 us)\n")
 
     print(f"3. Monte Carlo: {args.runs} runs of sim-b (seeds 0..{args.runs - 1}) via sweep")
