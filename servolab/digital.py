@@ -51,7 +51,7 @@ from typing import NamedTuple
 import numpy as np
 
 from servolab import model as md
-from servolab._jit import first_call, kernel, made_once, specialised_function
+from servolab._jit import first_call, kernel, made_once, specialised_function, square
 from servolab.kernels import differentiator as dk
 from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
@@ -192,7 +192,7 @@ def configured_step(ctrl, law, basis, projected, inp, x, model, work):
     # the regressor (12) at the input the plant sees over this sample
     xk.regressor(q, qdot, u_applied, basis, model.beta, model.centers, model.widths, psi)
     k, l = epar[md.E_K], epar[md.E_L]  # noqa: E741 - the paper's symbols
-    f = fk.Filters(x[i_pf:i_p1], x[i_p1:i_q1].reshape((p, p)), x[i_q1:i_th])
+    f = fk.Filters(x[i_pf:i_p1], square(x[i_p1:i_q1], p), x[i_q1:i_th])
     dx2f = lp.filter_bank_rates(qdot, psi, x[i_x2f], f, k, l, rate)
     signals = lk.LawSignals(psi, s, f, dx2f, H1)
     lp.estimator_rate(law, law, projected, md.law_gains(model), signals, theta_hat, dth)

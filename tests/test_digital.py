@@ -141,6 +141,39 @@ def test_step_function_reproduces_the_sampled_loop():
     assert own.last()["u"] == pytest.approx(u_own[-1])
 
 
+#: DiscreteController.step run as plain Python (numba disabled): the commands of a few
+#: samples, printed as JSON.
+PLAIN_STEPS = """
+import json, math
+import servolab as sl
+from servolab import digital
+ctl = digital.DiscreteController(sl.scenarios.get("exp-1"))
+print(json.dumps([ctl.step(0.01 * k, 0.2 * math.sin(k / 7), 0.3 * math.cos(k / 7))
+                  for k in range(40)] + ctl.P1.ravel().tolist()))
+"""
+
+
+def test_step_runs_as_plain_python_with_numba_disabled():
+    """``NUMBA_DISABLE_JIT=1`` (the debugging mode ``servolab._jit`` documents) runs the
+    same step as plain Python, its views of P1 NumPy's (``_jit.views``): the commands and
+    P1 of the compiled step, to rounding."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    proc = subprocess.run([sys.executable, "-c", PLAIN_STEPS], env=env, capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    plain = json.loads(proc.stdout.splitlines()[-1])
+    ctl = digital.DiscreteController(sl.scenarios.get("exp-1"))
+    steps = [ctl.step(0.01 * k, 0.2 * math.sin(k / 7), 0.3 * math.cos(k / 7)) for k in range(40)]
+    compiled = steps + ctl.P1.ravel().tolist()
+    assert np.ptp(steps) > 0.1  # the commands move
+    np.testing.assert_allclose(plain, compiled, rtol=1e-12, atol=1e-12)
+
+
 def test_delay_line_shifts_the_applied_command():
     sc = sl.scenarios.get("exp-1", delay_samples=2)
     res = simulate_sampled(sc, t_final=0.5)

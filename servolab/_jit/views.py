@@ -2,7 +2,9 @@
 
 numba counts references to an array's memory atomically at every view, tuple unpacking
 and call boundary. The fast engine's loop runs on the views made here (:func:`borrow`,
-:func:`fixed`, :func:`square`), which share the data of arrays its caller holds.
+:func:`fixed`, :func:`square`), which share the data of arrays its caller holds; the
+discrete controller's step takes P1 from its state with :func:`square`. With numba
+disabled (``NUMBA_DISABLE_JIT=1``) they are NumPy's own views.
 """
 
 from __future__ import annotations
@@ -104,19 +106,38 @@ def fixed(typingctx, arr, n):
 def square(typingctx, vec, p):
     """A borrowed (p, p) C view of the first p*p entries of the 1-D C array ``vec``.
 
-    For P1 and its rate in the closed-loop state (row major): ``vec.reshape((p, p))``
-    without numba's run-time reshape call. ``p`` must be a compile-time constant; the
-    caller guarantees ``vec`` has p*p entries and keeps it alive.
+    For P1 and its rate in a state vector (row major): ``vec.reshape((p, p))`` without
+    numba's reshape, whose implementation is compiled into every function that reshapes
+    (a quarter of a second of the sampled-data engine's first compile). A compile-time
+    constant ``p`` gives a view of constant shape (see :func:`fixed`), a run-time integer
+    one of run-time shape. The caller guarantees ``vec`` has at least p*p entries and
+    keeps it alive.
     """
     if not (isinstance(vec, types.Array) and vec.ndim == 1 and vec.layout == "C"):
         return None
-    if _literal(p) < 0:
+    if not isinstance(p, types.Integer):
         return None
     size = _literal(p)
     ret = types.Array(vec.dtype, 2, "C")
 
     def codegen(context, builder, signature, args):
         src = context.make_array(vec)(context, builder, value=args[0])
-        return _borrowed_c_view(context, builder, src, ret, [size, size])
+        if size >= 0:
+            dim = size
+        else:
+            dim = context.cast(builder, args[1], p, types.intp)
+        return _borrowed_c_view(context, builder, src, ret, [dim, dim])
 
     return ret(vec, p), codegen
+
+
+if numba.config.DISABLE_JIT:  # plain Python (NUMBA_DISABLE_JIT=1): views as NumPy makes them
+
+    def borrow(arr):  # noqa: D103 - the compiled one's docstring says it
+        return arr
+
+    def fixed(arr, n):  # noqa: D103
+        return arr[:n] if arr.ndim == 1 else arr[:, :n]
+
+    def square(vec, p):  # noqa: D103
+        return vec[: p * p].reshape((p, p))
