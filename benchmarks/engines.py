@@ -195,9 +195,10 @@ def step_median_us(n: int = 20000) -> float:
     return float(np.median(times) * 1e6)
 
 
-def _fresh_process(code: str, cache_dir: str) -> float:
-    """The number the last line of ``code``, run in a fresh process on ``cache_dir``, prints."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+def _fresh_process(code: str, cache_dir: str, **set_vars: str) -> float:
+    """The number the last line of ``code``, run in a fresh process on ``cache_dir`` (with
+    the environment variables ``set_vars``), prints."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, **set_vars)
     out = subprocess.run(
         [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
     )
@@ -213,14 +214,16 @@ def startup(cache_dir: str) -> float:
     return _fresh_process(code, cache_dir)
 
 
-def sampled_first_use(cache_dir: str) -> float:
+def sampled_first_use(cache_dir: str, helper: bool = True) -> float:
     """The sampled-data engine's first simulate (exp-1, 0.05 s) as the first compile of a
-    fresh process (numba's own start-up included; the import is not) [s]."""
+    fresh process (numba's own start-up included; the import is not) [s]; without the
+    helper process that compiles the controller's kernels meanwhile (``servolab._jit.ahead``)
+    where ``helper`` is false."""
     code = (
         "import time, servolab as sl; exp = sl.scenarios.get('exp-1', t_final=0.05); "
         "t0 = time.perf_counter(); sl.simulate(exp, 'sampled'); print(time.perf_counter() - t0)"
     )
-    return _fresh_process(code, cache_dir)
+    return _fresh_process(code, cache_dir, **({} if helper else {"SERVOLAB_COMPILE_HELPER": "0"}))
 
 
 def result_bytes(res) -> int:
@@ -284,6 +287,8 @@ def main() -> None:
         per_function = compile_times(cache)
     with tempfile.TemporaryDirectory() as cache:
         sampled_first = sampled_first_use(cache)
+    with tempfile.TemporaryDirectory() as cache:
+        sampled_alone = sampled_first_use(cache, helper=False)
     print(
         f"   first process, empty numba cache: {first:.1f} s (import + compile + sim-a; "
         "target: the compile <= 10 s)"
@@ -294,7 +299,8 @@ def main() -> None:
         print(f"     {name:66s} {secs:6.2f} s")
     print(
         f"   sampled engine, first simulate as a fresh process's first compile: "
-        f"{sampled_first:.2f} s (target <= 5 s)"
+        f"{sampled_first:.2f} s (target <= 5 s); {sampled_alone:.2f} s without the helper "
+        f"process (SERVOLAB_COMPILE_HELPER=0): {sampled_alone / sampled_first:.2f}x"
     )
     print(f"   DiscreteController.step: median {step_median_us():.1f} us (target: near 3 us)\n")
 

@@ -5,7 +5,8 @@ plant, zero-order hold, quantised encoder, the command delay, the voltage limit,
 from Levant's differentiator and the controller of :mod:`servolab.digital` at its period.
 The plant between samples is :func:`servolab.kernels.plant.zoh_step`; one sample of the
 controller is :func:`servolab.digital.controller_step`. Layouts and packing come from
-:mod:`servolab.model`.
+:mod:`servolab.model`. A configuration is compiled on its first use; on an empty cache a
+helper process compiles the controller's kernels meanwhile (:func:`_compile_ahead`).
 """
 
 from __future__ import annotations
@@ -13,13 +14,16 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from servolab import digital
 from servolab import model as md
 from servolab._jit import (
+    ahead,
     announce_first_use,
     first_call,
+    in_disk_cache,
     kernel,
     made_once,
     specialised_function,
@@ -177,6 +181,26 @@ def buffers(xp0: np.ndarray, xc0: np.ndarray, n_samples: int, p: int, delay: int
     )  # fmt: skip
 
 
+def _compile_ahead(
+    sc: Scenario, settings: md.SampledSettings, model: md.Model, bufs: Buffers, config: md.Config
+) -> None:
+    """Before the loop's first compile: a helper process compiles the controller's step and
+    its kernels (:func:`servolab.digital.compile_controller`, what the loop calls in its
+    middle) while this process compiles the plant's step (:func:`pk.zoh_step`, what it
+    calls last, for the types of the loop's call), so that the two compile different
+    kernels at the same time (:mod:`servolab._jit.ahead`). Nothing where no helper starts
+    (its controller step in the cache already, one core, ``SERVOLAB_COMPILE_HELPER=0``)."""
+    if in_disk_cache(digital.compiled_step(config)):
+        return
+    if ahead.compile_ahead("servolab.digital:compile_controller", sc) is None:
+        return
+    plant_step = (bufs.xp, 0.0, settings.T, settings.n_sub, model.pp0, config.friction,
+                  model.fp0, bufs.stages)  # fmt: skip
+    types = [numba.typeof(v) for v in plant_step]
+    types[5] = numba.types.literal(config.friction)  # a constant of the loop
+    pk.zoh_step.compile(tuple(types))
+
+
 @made_once
 def compiled(config: md.Config) -> SampledLoop:
     """The sampled-data loop for ``config``, made once per process (numba compiles it on
@@ -275,6 +299,8 @@ def simulate_sampled(
     announce_first_use("sampled", [loop.run], md.config_text(loop.config))
     bufs = buffers(md.initial_plant_state(sc), md.initial_controller_state(sc), n, sc.n_params,
                    settings.delay)  # fmt: skip
+    if not (loop.run.signatures or in_disk_cache(loop.run)):
+        _compile_ahead(sc, settings, model, bufs, loop.config)
     m, status, k_bad = first_call(loop.run, n, settings, model, bufs)
     XP, XC, S, PSI = bufs.XP[:m], bufs.XC[:m], bufs.S[:m], bufs.PSI[:m]
     if status:

@@ -10,9 +10,12 @@ configuration, a few samples).
 
 from __future__ import annotations
 
+import hashlib
 import os
 import subprocess
 import sys
+
+import servolab as sl
 
 RUN = """
 import os
@@ -37,8 +40,10 @@ for law in ("proposed", "drem"):  # compiled here (not loaded): the typed code i
                  "finite_time_control", "pid_control")
         print(law, *(k in types for k in names))
 if os.environ.get("WITH_SAMPLED"):  # the sampled-data engine: one configuration, twice
+    from servolab._jit import ahead
+    ahead._cores = lambda: 2  # a helper compiles the controller's kernels, as on 2 cores
     exp = sl.scenarios.get("exp-1", t_final=0.05)
-    sl.simulate(exp, "sampled")
+    first_sampled = sl.simulate(exp, "sampled")
     sl.simulate(exp, "sampled")
     run = sampled.compiled(md.config_of(md.pack(exp))).run
     cres = next(iter(run.overloads.values()))
@@ -60,6 +65,15 @@ if os.environ.get("WITH_SAMPLED"):  # the sampled-data engine: one configuration
     called = [getattr(importlib.import_module(module), name).overloads[tuple(args)]
               for module, name, args in getattr(cres.library, linking.DEPENDENCIES, ())]
     print("wrappers", has_python_wrapper(cres), len(called), sum(map(has_python_wrapper, called)))
+    import hashlib
+    from servolab import digital
+    from servolab._jit import in_disk_cache
+    from servolab.kernels import plant
+    codes = [p.wait(timeout=300) for p in ahead.helpers()]
+    arrays = (first_sampled.u, first_sampled.theta_hat, first_sampled.q)
+    digest = hashlib.sha256(b"".join(a.tobytes() for a in arrays)).hexdigest()
+    step = digital.compiled_step(md.config_of(md.pack(exp)))
+    print("helper", *codes, len(plant.zoh_step.signatures), in_disk_cache(step), digest)
 print("ran")
 """
 
@@ -114,6 +128,16 @@ def test_compile_message_once_per_configuration_and_never_after(tmp_path):
     assert "law proposed, controller adaptive, basis reduced" in line and "once" in line
     low, high = _jit.COMPILE_SECONDS["sampled"]
     assert f"({low}-{high} s " in line, line
+    # a helper process compiled the controller's step and kernels meanwhile, and exited 0
+    # (servolab._jit.ahead); this process compiled the plant's step before the loop for
+    # the loop's own types (one signature: else the loop compiled it again); the numbers
+    # are this process's own (compiled with or without a helper, as the suite met it)
+    helper = out[6].split()
+    exp = sl.scenarios.get("exp-1", t_final=0.05)
+    here = sl.simulate(exp, "sampled")
+    arrays = (here.u, here.theta_hat, here.q)
+    digest = hashlib.sha256(b"".join(a.tobytes() for a in arrays)).hexdigest()
+    assert helper == ["helper", "0", "1", "True", digest], typed
     second = _run(tmp_path, WITH_SAMPLED="1")[1]
     assert MESSAGE not in second and SAMPLED not in second, second
 

@@ -145,6 +145,56 @@ def test_processes_that_meet_a_configuration_together_compile_it_once(tmp_path):
     assert results == [["2.0", "0", "1"], ["2.0", "1", "0"]], results
 
 
+SHARED_KERNEL = """
+import sys, time
+from pathlib import Path
+import numba
+from servolab import _jit
+
+@_jit.kernel
+def halved(x):
+    return 0.5 * x
+
+real = halved._cache.load_overload
+
+def slow(signature, context):
+    time.sleep(1.0)  # the other process reaches the kernel meanwhile
+    return real(signature, context)
+
+halved._cache.load_overload = slow
+folder = Path(sys.argv[1])
+(folder / sys.argv[2]).touch()
+deadline = time.monotonic() + 60
+while len(list(folder.glob("ready-*"))) < 2 and time.monotonic() < deadline:
+    time.sleep(0.01)
+halved.compile((numba.float64,))
+print(sum(halved._cache_misses.values()), sum(halved._cache_hits.values()))
+"""
+
+
+def test_processes_that_meet_a_kernel_together_compile_it_once(tmp_path):
+    """A kernel (``_jit.calls.Kernel``) is compiled under its lock in the cache folder, as a
+    configuration's function is: of two processes that meet it together one compiles it,
+    the other waits and loads it (what lets a helper process compile kernels for another,
+    ``_jit.ahead``). Without the lock both compile (two cache misses)."""
+    env = _own_cache(tmp_path)
+    script = tmp_path / "shared_kernel.py"  # a file: numba caches functions of files only
+    script.write_text(SHARED_KERNEL)
+    procs = [
+        subprocess.Popen(
+            [sys.executable, str(script), str(tmp_path), f"ready-{i}"],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )  # fmt: skip
+        for i in range(2)
+    ]
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [err[-2000:] for _, err in outs]
+    assert sorted(out.split() for out, _ in outs) == [["0", "1"], ["1", "0"]], outs
+
+
 #: A kernel and a configuration's function that calls it (servolab._jit.linking): run with
 #: the same cache three times; the third time with the kernel's cache entry deleted and
 #: another function compiled first, so the kernel is compiled again under a new symbol.

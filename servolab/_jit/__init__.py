@@ -13,25 +13,20 @@ engine's loop), :mod:`~servolab._jit.inlining` (which kernel is inlined where),
 inlines), :mod:`~servolab._jit.linking` (a kernel's machine code called by the
 functions that do not inline it, not compiled again into each),
 :mod:`~servolab._jit.calls` (a kernel compiled without the wrapper Python calls go
-through; a twin with it for calls from Python) and :mod:`~servolab._jit.collector`
-(Python's garbage collector paused while numba compiles). Their public names are
-importable from here, with the decorators and :func:`first_call` (a configuration
-compiled once by processes that share the cache).
+through; a twin with it for calls from Python), :mod:`~servolab._jit.collector`
+(Python's garbage collector paused while numba compiles), :mod:`~servolab._jit.locks`
+(what processes sharing the cache compile once between them: each configuration, each
+kernel) and :mod:`~servolab._jit.ahead` (a helper process that compiles part of a first
+use meanwhile). Their public names are importable from here, with the decorators and
+:func:`first_call` (a configuration compiled once by processes that share the cache).
 """
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import threading
 from collections.abc import Callable
-from pathlib import Path
 from typing import TypeVar
-
-try:
-    import fcntl
-except ImportError:  # not on Windows: compiles there take no lock
-    fcntl = None
 
 import numba
 
@@ -55,6 +50,7 @@ from servolab._jit.inlining import (
     INLINE_KERNELS_INTO,
     _into_the_engine,
 )
+from servolab._jit.locks import held, lock_path
 from servolab._jit.pruning import (
     MISSING_HOOKS,
     PRIVATE_HOOKS,
@@ -224,24 +220,6 @@ def first_call(dispatcher, *args):
     """
     if not (numba.config.DISABLE_JIT or dispatcher.signatures):
         signature = tuple(dispatcher.typeof_pyval(a) for a in args)
-        lock = Path(numba.config.CACHE_DIR) / f"{dispatcher.servolab_name}.lock"
-        with _held(lock), collector_paused():
+        with held(lock_path(dispatcher.servolab_name)), collector_paused():
             dispatcher.compile(signature)
     return dispatcher(*args)
-
-
-@contextlib.contextmanager
-def _held(path: Path):
-    """An exclusive lock on the file ``path`` while inside (released when it is closed),
-    or none where it cannot be taken."""
-    try:
-        if fcntl is None:
-            raise OSError("no fcntl")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle = open(path, "a")
-    except OSError:
-        yield
-        return
-    with handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        yield

@@ -17,6 +17,7 @@ from __future__ import annotations
 import threading
 import types
 
+from servolab._jit.locks import held, lock_path
 from servolab._jit.pruning import MISSING_HOOKS
 
 #: numba's option that leaves a compiled function's ``cpython`` wrapper out.
@@ -32,6 +33,8 @@ _lock = threading.Lock()
 
 def _define_kernel_class():
     """Define :class:`Kernel` (numba has ``CPUDispatcher``: see ``PRIVATE_HOOKS``)."""
+    from numba.core import sigutils
+    from numba.core.compiler_lock import global_compiler_lock
     from numba.core.registry import CPUDispatcher
 
     class Kernel(CPUDispatcher):
@@ -39,11 +42,23 @@ def _define_kernel_class():
         Python goes to its :func:`python_twin`. A compiled function that calls it types it,
         compiles it and calls its machine code as it would any numba dispatcher's, so
         ``signatures``, ``overloads`` and ``stats`` are those of the compiled callers' uses;
-        the Python calls' are the twin's."""
+        the Python calls' are the twin's. Each signature is compiled under a lock that
+        processes sharing the cache share (:meth:`compile`)."""
 
         def __call__(self, *args, **kwargs):
             twin = self.__dict__.get(TWIN) or python_twin(self)
             return twin(*args, **kwargs)
+
+        def compile(self, sig):
+            """numba's ``compile``; a signature not compiled here yet is compiled (or loaded
+            from the disk cache) holding the kernel's lock (:mod:`~servolab._jit.locks`), so
+            that processes sharing the cache compile it once between them."""
+            args, _ = sigutils.normalize_signature(sig)
+            if tuple(args) in self.overloads:
+                return super().compile(sig)
+            fn = self.py_func
+            with global_compiler_lock, held(lock_path(f"{fn.__module__}.{fn.__qualname__}")):
+                return super().compile(sig)
 
     Kernel.__qualname__ = "Kernel"  # found by pickle as servolab._jit.calls.Kernel
     return Kernel

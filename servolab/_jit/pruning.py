@@ -65,6 +65,7 @@ PRIVATE_HOOKS = (
     ("numba.core.sigutils", "normalize_signature"),
     ("llvmlite.binding", "parse_bitcode"),
     ("numba.core.registry", "CPUDispatcher"),
+    ("numba.core.compiler_lock", "global_compiler_lock"),
 )
 
 
