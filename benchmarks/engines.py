@@ -23,7 +23,9 @@ Measured:
    process with the cache (import + first 15 s run); the sampled-data engine's first
    use and the first compile of a second configuration of it (also one per
    configuration: ``servolab.sampled.compiled``), and its first use as the first compile
-   of a fresh process (numba's start-up included); the median time of one
+   of a fresh process (numba's start-up included), with and without the helper process
+   that compiles the controller's kernels meanwhile (``servolab._jit.ahead``,
+   ``SERVOLAB_COMPILE_HELPER=0``); the median time of one
    ``DiscreteController.step`` (the 100 Hz controller).
 3. A 200-run Monte Carlo of sim-b (noise seeds 0..199) through ``sweep`` on the local cores.
 4. Memory: peak Python allocation of a run against the bytes its Result returns, for two

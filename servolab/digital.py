@@ -223,7 +223,7 @@ def compile_controller(scenario: Scenario) -> None:
     """Compile (or load from the disk cache) the controller step of ``scenario``'s
     configuration and the kernels it calls, as :meth:`DiscreteController.warm_up` does:
     the part of the sampled-data engine's first compile that a helper process does
-    (:mod:`servolab._jit.ahead`)."""
+    (``servolab._jit.ahead``)."""
     DiscreteController(scenario).warm_up()
 
 

@@ -6,7 +6,7 @@ from Levant's differentiator and the controller of :mod:`servolab.digital` at it
 The plant between samples is :func:`servolab.kernels.plant.zoh_step`; one sample of the
 controller is :func:`servolab.digital.controller_step`. Layouts and packing come from
 :mod:`servolab.model`. A configuration is compiled on its first use; on an empty cache a
-helper process compiles the controller's kernels meanwhile (:func:`_compile_ahead`).
+helper process compiles the controller's kernels meanwhile (``servolab._jit.ahead``).
 """
 
 from __future__ import annotations
@@ -188,7 +188,7 @@ def _compile_ahead(
     its kernels (:func:`servolab.digital.compile_controller`, what the loop calls in its
     middle) while this process compiles the plant's step (:func:`pk.zoh_step`, what it
     calls last, for the types of the loop's call), so that the two compile different
-    kernels at the same time (:mod:`servolab._jit.ahead`). Nothing where no helper starts
+    kernels at the same time (``servolab._jit.ahead``). Nothing where no helper starts
     (its controller step in the cache already, one core, ``SERVOLAB_COMPILE_HELPER=0``)."""
     if in_disk_cache(digital.compiled_step(config)):
         return

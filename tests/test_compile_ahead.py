@@ -35,6 +35,7 @@ def test_a_helper_runs_its_target_one_at_a_time_and_none_when_switched_off(own_c
     assert (own_cache / "made").is_dir() and not (own_cache / "second").exists()
     failing = ahead.compile_ahead("os:mkdir", str(own_cache / "no" / "such" / "folder"))
     assert failing is not None and failing.wait(timeout=60) == 1  # silently: output discarded
+    assert ahead.compile_ahead("os:mkdir", lambda: 0) is None  # arguments that do not pickle
     monkeypatch.setenv(ahead.HELPER_VARIABLE, "0")
     assert ahead.compile_ahead("os:mkdir", str(own_cache / "off")) is None
     monkeypatch.delenv(ahead.HELPER_VARIABLE)

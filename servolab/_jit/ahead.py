@@ -69,7 +69,11 @@ def compile_ahead(target: str, *args) -> subprocess.Popen | None:
     keeps holding it until it exits). Its output is discarded: a helper that fails costs
     this process nothing but the compile it would have done anyway.
     """
-    if not helper_wanted():
+    if not (helper_wanted() and sys.executable):
+        return None
+    try:
+        payload = pickle.dumps((target, args))
+    except Exception:  # an argument that does not pickle: no helper, nothing else changes
         return None
     path = lock_path(HELPER_LOCK)
     try:
@@ -95,7 +99,7 @@ def compile_ahead(target: str, *args) -> subprocess.Popen | None:
         except OSError:
             return None
     try:
-        proc.stdin.write(pickle.dumps((target, args)))
+        proc.stdin.write(payload)
         proc.stdin.close()
     except OSError:  # it died at once; nothing lost
         pass

@@ -45,12 +45,13 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 #: First-compile time [s] of a configuration of each engine, as a range over the machines
 #: met (the first-use message quotes it): 5.5-8.8 s (fast: 8.4-8.8 s for sim-a's loop,
 #: which serves the paper's five laws and two adaptive controllers, 5.5-5.7 s for a loop of
-#: one law, ``loop="own"``) and 5.1-6.4 s (sampled, exp-1, as a process's first compile)
+#: one law, ``loop="own"``) and 3.6-4.0 s (sampled, exp-1, as a process's first compile,
+#: with the helper process of :mod:`~servolab._jit.ahead`; 4.7 s without, as on one core)
 #: on a 2-core machine whose C reference loop takes 0.043-0.047 s (``benchmarks/engines.py``,
 #: ``benchmarks/budget.py``), scaled up to one where it takes 0.13 s, the slowest met. The
 #: sampled-data engine's first configuration also compiles the kernels all of them share
-#: (later ones take 2.2 s there).
-COMPILE_SECONDS = {"fast": (5, 25), "sampled": (5, 25)}
+#: (later ones take 1.9-2.2 s there).
+COMPILE_SECONDS = {"fast": (5, 25), "sampled": (4, 15)}
 _announced: set[tuple[str, str]] = set()
 #: The environment variable that silences the first-use line when it is ``0``.
 NOTICE_VARIABLE = "SERVOLAB_COMPILE_NOTICE"
