@@ -126,9 +126,16 @@ print(f(0.5), sum(f._cache_misses.values()), sum(f._cache_hits.values()))
 def test_processes_that_meet_a_configuration_together_compile_it_once(tmp_path):
     """Two processes sharing a cache: the first compiles (and saves) under the lock, the
     second waits and loads it. Without the lock both compile (two cache misses)."""
+    results = _side_by_side(tmp_path, SHARED_FIRST_CALL)
+    assert results == [["2.0", "0", "1"], ["2.0", "1", "0"]], results
+
+
+def _side_by_side(tmp_path, code: str) -> list[list[str]]:
+    """Run ``code`` in two processes started together on one cache (their own, under
+    ``tmp_path``); the words each printed, sorted."""
     env = _own_cache(tmp_path)
-    script = tmp_path / "shared.py"  # a file: numba caches functions of files only
-    script.write_text(SHARED_FIRST_CALL)
+    script = tmp_path / "side_by_side.py"  # a file: numba caches functions of files only
+    script.write_text(code)
     procs = [
         subprocess.Popen(
             [sys.executable, str(script), str(tmp_path), f"ready-{i}"],
@@ -141,8 +148,7 @@ def test_processes_that_meet_a_configuration_together_compile_it_once(tmp_path):
     ]
     outs = [p.communicate(timeout=120) for p in procs]
     assert all(p.returncode == 0 for p in procs), [err[-2000:] for _, err in outs]
-    results = sorted(out.split() for out, _ in outs)
-    assert results == [["2.0", "0", "1"], ["2.0", "1", "0"]], results
+    return sorted(out.split() for out, _ in outs)
 
 
 SHARED_KERNEL = """
@@ -177,22 +183,8 @@ def test_processes_that_meet_a_kernel_together_compile_it_once(tmp_path):
     configuration's function is: of two processes that meet it together one compiles it,
     the other waits and loads it (what lets a helper process compile kernels for another,
     ``_jit.ahead``). Without the lock both compile (two cache misses)."""
-    env = _own_cache(tmp_path)
-    script = tmp_path / "shared_kernel.py"  # a file: numba caches functions of files only
-    script.write_text(SHARED_KERNEL)
-    procs = [
-        subprocess.Popen(
-            [sys.executable, str(script), str(tmp_path), f"ready-{i}"],
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )  # fmt: skip
-        for i in range(2)
-    ]
-    outs = [p.communicate(timeout=120) for p in procs]
-    assert all(p.returncode == 0 for p in procs), [err[-2000:] for _, err in outs]
-    assert sorted(out.split() for out, _ in outs) == [["0", "1"], ["1", "0"]], outs
+    results = _side_by_side(tmp_path, SHARED_KERNEL)
+    assert results == [["0", "1"], ["1", "0"]], results
 
 
 #: A kernel and a configuration's function that calls it (servolab._jit.linking): run with
