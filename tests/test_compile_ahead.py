@@ -1,6 +1,7 @@
-"""A helper process compiles ahead (``servolab._jit.ahead``): it runs its target, one at a
-time per cache folder, none when switched off, and never outlives the process that started
-it. (The sampled-data engine's first use with a helper: ``tests/test_first_use.py``.)"""
+"""A helper process compiles ahead (``servolab._jit.ahead``, docs/troubleshooting.md): it
+runs its target, one at a time per cache folder, none on one core or when switched off, and
+never outlives the process that started it. (The sampled-data engine's first use with a
+helper, the same numbers to the bit: ``tests/test_first_use.py``.)"""
 
 from __future__ import annotations
 
