@@ -299,7 +299,7 @@ def simulate_sampled(
     announce_first_use("sampled", [loop.run], md.config_text(loop.config))
     bufs = buffers(md.initial_plant_state(sc), md.initial_controller_state(sc), n, sc.n_params,
                    settings.delay)  # fmt: skip
-    if not (loop.run.signatures or in_disk_cache(loop.run)):
+    if not (numba.config.DISABLE_JIT or loop.run.signatures or in_disk_cache(loop.run)):
         _compile_ahead(sc, settings, model, bufs, loop.config)
     m, status, k_bad = first_call(loop.run, n, settings, model, bufs)
     XP, XC, S, PSI = bufs.XP[:m], bufs.XC[:m], bufs.S[:m], bufs.PSI[:m]

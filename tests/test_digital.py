@@ -150,13 +150,15 @@ from servolab import digital
 ctl = digital.DiscreteController(sl.scenarios.get("exp-1"))
 print(json.dumps([ctl.step(0.01 * k, 0.2 * math.sin(k / 7), 0.3 * math.cos(k / 7))
                   for k in range(40)] + ctl.P1.ravel().tolist()))
+print(json.dumps(sl.simulate(sl.scenarios.get("exp-1", t_final=0.2), "sampled").u.tolist()))
 """
 
 
 def test_step_runs_as_plain_python_with_numba_disabled():
     """``NUMBA_DISABLE_JIT=1`` (the debugging mode ``servolab._jit`` documents) runs the
     same step as plain Python, its views of P1 NumPy's (``_jit.views``): the commands and
-    P1 of the compiled step, to rounding."""
+    P1 of the compiled step, to rounding; and the sampled-data engine, whose commands are
+    the compiled engine's (no helper process, nothing compiled ahead)."""
     import json
     import os
     import subprocess
@@ -166,12 +168,15 @@ def test_step_runs_as_plain_python_with_numba_disabled():
     proc = subprocess.run([sys.executable, "-c", PLAIN_STEPS], env=env, capture_output=True,
                           text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
-    plain = json.loads(proc.stdout.splitlines()[-1])
+    plain, plain_loop = (json.loads(line) for line in proc.stdout.splitlines()[-2:])
     ctl = digital.DiscreteController(sl.scenarios.get("exp-1"))
     steps = [ctl.step(0.01 * k, 0.2 * math.sin(k / 7), 0.3 * math.cos(k / 7)) for k in range(40)]
     compiled = steps + ctl.P1.ravel().tolist()
     assert np.ptp(steps) > 0.1  # the commands move
     np.testing.assert_allclose(plain, compiled, rtol=1e-12, atol=1e-12)
+    loop = simulate_sampled(sl.scenarios.get("exp-1", t_final=0.2)).u
+    assert np.ptp(loop) > 0.1 and len(plain_loop) == len(loop) == 21
+    np.testing.assert_allclose(plain_loop, loop, rtol=1e-12, atol=1e-12)
 
 
 def test_delay_line_shifts_the_applied_command():
