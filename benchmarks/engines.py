@@ -53,6 +53,7 @@ import control as ct
 import numpy as np
 
 import servolab as sl
+from servolab._jit import ahead
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 C_SOURCE = os.path.join(HERE, "c_reference", "loop.c")
@@ -225,7 +226,7 @@ def sampled_first_use(cache_dir: str, helper: bool = True) -> float:
         "import time, servolab as sl; exp = sl.scenarios.get('exp-1', t_final=0.05); "
         "t0 = time.perf_counter(); sl.simulate(exp, 'sampled'); print(time.perf_counter() - t0)"
     )
-    return _fresh_process(code, cache_dir, **({} if helper else {"SERVOLAB_COMPILE_HELPER": "0"}))
+    return _fresh_process(code, cache_dir, **({} if helper else {ahead.HELPER_VARIABLE: "0"}))
 
 
 def result_bytes(res) -> int:

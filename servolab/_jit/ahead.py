@@ -27,7 +27,8 @@ import threading
 
 import numba
 
-from servolab._jit.locks import fcntl, lock_path
+from servolab._jit.cache import NOTICE_VARIABLE
+from servolab._jit.locks import fcntl, lock_file, lock_path
 from servolab._jit.pruning import MISSING_HOOKS
 
 #: The environment variable that stops helpers from being started when it is ``0``.
@@ -75,11 +76,8 @@ def compile_ahead(target: str, *args) -> subprocess.Popen | None:
         payload = pickle.dumps((target, args))
     except Exception:  # an argument that does not pickle: no helper, nothing else changes
         return None
-    path = lock_path(HELPER_LOCK)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle = open(path, "a")
-    except OSError:
+    handle = lock_file(lock_path(HELPER_LOCK))
+    if handle is None:
         return None
     with handle:
         try:  # the helper inherits the locked file and holds it until it exits
@@ -88,7 +86,7 @@ def compile_ahead(target: str, *args) -> subprocess.Popen | None:
             return None  # another helper is at work on this cache folder
         env = dict(os.environ, NUMBA_CACHE_DIR=numba.config.CACHE_DIR)
         env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-        env["SERVOLAB_COMPILE_NOTICE"] = "0"
+        env[NOTICE_VARIABLE] = "0"
         env[HELPER_VARIABLE] = "0"  # a helper starts none itself
         try:
             proc = subprocess.Popen(

@@ -16,6 +16,7 @@ import os
 import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import IO
 
 try:
     import fcntl
@@ -35,6 +36,18 @@ def lock_path(name: str) -> Path:
     return Path(numba.config.CACHE_DIR) / f"{name}.lock"
 
 
+def lock_file(path: Path) -> IO | None:
+    """The lock file ``path`` opened (its folder made), to ``flock``; None where locks cannot
+    be taken (no ``fcntl``, a folder that cannot be written)."""
+    if fcntl is None:
+        return None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return open(path, "a")
+    except OSError:
+        return None
+
+
 @contextlib.contextmanager
 def held(path: Path) -> Iterator[None]:
     """An exclusive lock on the file ``path`` while inside (released when it is closed, or
@@ -42,13 +55,8 @@ def held(path: Path) -> Iterator[None]:
     key = os.fspath(path)
     with _guard:
         mine = key in _HELD
-    if mine or fcntl is None:
-        yield
-        return
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle = open(path, "a")
-    except OSError:
+    handle = None if mine else lock_file(path)
+    if handle is None:
         yield
         return
     with handle:
@@ -62,4 +70,4 @@ def held(path: Path) -> Iterator[None]:
                 _HELD.discard(key)
 
 
-__all__ = ["held", "lock_path"]
+__all__ = ["held", "lock_file", "lock_path"]
