@@ -29,7 +29,7 @@ import importlib
 #: starts its process pool before SymPy is imported: :mod:`derivations.pool`)
 _FROM = {"Row": "core", "STATUSES": "core", "VERIFIED": "core", "CORRECTED": "core",
          "FALSIFIED": "core", "UNVERIFIABLE": "core", "GAP": "core", "READING": "core",
-         "ERROR": "core", "run_all": "report"}
+         "EXAMPLE": "core", "ERROR": "core", "run_all": "report"}
 
 
 def __getattr__(name: str) -> object:

@@ -29,6 +29,7 @@ __all__ = [
     "UNVERIFIABLE",
     "GAP",
     "READING",
+    "EXAMPLE",
     "ERROR",
     "STATUSES",
     "Row",
@@ -62,7 +63,10 @@ GAP = "gap"
 #: could come out otherwise, so it is counted apart from the verdicts in the summaries
 READING = "reading"
 ERROR = "error"
-STATUSES = (VERIFIED, CORRECTED, FALSIFIED, UNVERIFIABLE, GAP, READING, ERROR)
+#: a row that checks one input (a regressor, an instance): it is not a counterexample, which
+#: proves nothing general ("verified" is kept for statements proved for every input)
+EXAMPLE = "example"
+STATUSES = (VERIFIED, CORRECTED, FALSIFIED, UNVERIFIABLE, GAP, EXAMPLE, READING, ERROR)
 
 #: time and a dummy integration variable
 t = sp.Symbol("t", real=True)

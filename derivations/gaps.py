@@ -21,8 +21,10 @@ from . import filtered_regression as fr
 from . import theorem2 as t2
 from .core import (
     CORRECTED,
+    EXAMPLE,
     FALSIFIED,
     GAP,
+    UNVERIFIABLE,
     VERIFIED,
     Row,
     fn,
@@ -110,12 +112,12 @@ def check_circular(Psi: sp.Matrix | None = None, numeric: bool = True) -> list[R
     pole = is_zero(sp.limit(1 / d.control.subs(d.thh, sp.Symbol("_th")), sp.Symbol("_th"), 0))
     claim = (
         "Lemma 1: 'the regressor Psi and the NN error eps are all bounded', so ||Delta|| < "
-        "eps_Nf; Theorem 1 then concludes 'u bounded' (Theorem 2 likewise)"
+        "eps_Nf; Theorem 2 then concludes 'u bounded' (for Theorem 1: row 'Thm 1: Psi bounded')"
     )
     if not bad or not depends:
         return [
             Row(
-                "Lemma 1, Thm 1-2: Psi bounded",
+                "Lemma 1, Thm 2: Psi bounded",
                 claim,
                 VERIFIED,
                 "every entry of Psi is bounded a priori (limits finite in x2 and u): no "
@@ -124,7 +126,11 @@ def check_circular(Psi: sp.Matrix | None = None, numeric: bool = True) -> list[R
         ]
     names = ", ".join(f"Psi_{i + 1} = {sp.sstr(Psi[i])}" for i in bad)
     note = (
-        f"circular: {names} are unbounded in x2 or u (limits), and eps_Nf = ||Psi_f||_inf "
+        "closed for Theorem 1 (row 'Thm 1: Psi bounded': the Gram bound makes gamma' free of "
+        "sup||Psi||); Theorem 2 stays circular: its gain conditions k2 > eps_N + ||Delta'P1^-1 "
+        "Psi|| and kappa > ||P1^-1 Gamma^-1 Delta*|| contain Psi (which holds u of (30)) and "
+        "Psi_f (rows 'Thm 2, gain conditions', 'Thm 2, Delta* closed form'). As printed: "
+        f"{names} are unbounded in x2 or u (limits), and eps_Nf = ||Psi_f||_inf "
         "eps_N/l (row 'Lemma 1 bound') grows with sup||Psi||, so the bound on Delta, hence gamma"
         " of (24) and the set Omega, assume the boundedness of u that Theorem 1 concludes from "
         "them; and u = bracket/theta^ of (10) has a pole at theta^ = 0"
@@ -136,7 +142,7 @@ def check_circular(Psi: sp.Matrix | None = None, numeric: bool = True) -> list[R
     )
     p = _probe(numeric, _circular_probes)
     if p is None:
-        return [Row("Lemma 1, Thm 1-2: Psi bounded", claim, GAP, note + _SKIPPED)]
+        return [Row("Lemma 1, Thm 2: Psi bounded", claim, GAP, note + _SKIPPED)]
     runs, pole_p, proj = p["runs"], p["pole"], p["projection"]
     worst = ", ".join(f"{k} {_g(v['max_u'])}" for k, v in runs.items())
     gap_psi = max(v["max_psi"] - v["max_u"] for v in runs.values())
@@ -155,7 +161,7 @@ def check_circular(Psi: sp.Matrix | None = None, numeric: bool = True) -> list[R
         f"{_g(proj['max_u_q0=1'])}, {_g(proj['max_u_q0=2'])} V (20 ms, step 1e-5 s, sampled "
         "every 10 us): bounded, by |bracket|/theta_min"
     )
-    return [Row("Lemma 1, Thm 1-2: Psi bounded", claim, GAP, note)]
+    return [Row("Lemma 1, Thm 2: Psi bounded", claim, GAP, note)]
 
 
 def _circular_probes() -> dict:
@@ -311,9 +317,10 @@ def check_semiglobal(phi1: sp.Matrix | None = None) -> list[Row]:
             "|eps| <= eps_N, holds only on Omega. The proofs "
             "never show that x(t) stays in Omega: that needs the sublevel set {V <= V(0) + "
             "gamma/mu~} "
-            "(which bounds s, hence e1, e2, x) to map into Omega, while gamma grows with "
-            "eps_N(Omega) "
-            "and with sup||Psi|| (row 'Lemma 1, Thm 1-2: Psi bounded'); and 'semiglobal' is not "
+            "(which bounds s, hence e1, e2, x) to map into Omega, while gamma' = eps_N^2/(2k1) + "
+            "kappa eps_N^2/(2l) grows with eps_N(Omega) only (row 'Thm 1, Psi-free bound "
+            "(Gram)'; no sup||Psi||), and Lemma 2's window T0 and sigma1 must be uniform over the "
+            "set of initial states, which nothing shows; and 'semiglobal' is not "
             "defined (which gains or NN size are chosen after the set of initial states). servolab "
             "cannot close this in general; for section V's basis the question does not arise (row "
             "'(7)-(8), NN compact set (V)')",
@@ -345,7 +352,7 @@ def check_gain_conditions(Psi_u: Callable | None = None, numeric: bool = True) -
                 claim,
                 CORRECTED,
                 "the thresholds do not depend on k2 through Psi; they are finite under the "
-                "hypotheses sup||Psi|| < oo (row 'Lemma 1, Thm 1-2: Psi bounded') and "
+                "hypotheses sup||Psi|| < oo (row 'Lemma 1, Thm 2: Psi bounded') and "
                 "lambda_min(P1) >= sigma1 (PE)",
             )
         ]
@@ -357,7 +364,11 @@ def check_gain_conditions(Psi_u: Callable | None = None, numeric: bool = True) -
         f"d/dk2 = {short(slope)} (a = P1^-1 Delta; linear in k2: {linear}); k2 > eps_N + "
         "|A + b k2| holds for every large k2 only if |b| < 1 (for |b| > 1 it fails for all large"
         " k2), i.e. 'large gains' need sup_t |(P1^-1 Delta)_p|/|theta^| < 1, a hypothesis the "
-        "paper does not state; and A, b, Delta*, P1^-1 are functions of the "
+        "paper does not state (the Gram bound ||P1^-1 Delta|| <= eps_N/sqrt(l sigma1), row 'Thm"
+        " 1, Psi-free bound (Gram)', gives it when eps_N/sqrt(l sigma1) < theta_min); with "
+        "Delta* = -P1^-1 Psi_f (Psi_f'P1^-1 Delta + eps_f) (row 'Thm 2, Delta* closed form') the"
+        " kappa threshold scales as 1/sigma1^2, which explains the sup kappa* below; and A, b, "
+        "Delta*, P1^-1 are functions of the "
         "trajectory the gains produce (u, hence Psi_f, P1, Delta), so 'set large gains' "
         "presumes bounds uniform in the gains, which the paper does not show and servolab "
         "cannot. In section V the thresholds do not exist: P1 is singular at every t (row 'V "
@@ -540,13 +551,14 @@ def _regularisation_probe() -> dict:
 
 def bibo_run(
     psi: Callable[[float], float],
-    t_end: float,
+    t_end: float | tuple[float, ...],
     kappa_gamma: float = 1.0,
     gamma: float = 1.0,
     ell: float = 1.0,
     k: float = 1e-3,
-) -> float:
-    """Scalar (13), (14), (29) with s = 1, Delta = 0 and regressor ``psi(t)``: Theta~(t_end).
+) -> float | list[float]:
+    """Scalar (13), (14), (29) with s = 1, Delta = 0 and regressor ``psi(t)``: Theta~(t_end)
+    (a list for a tuple of times, from one run).
 
     Theta~' = -kappa Gamma P1 Theta~ - Gamma Psi s, P1' = -l P1 + Psi_f^2, k Psi_f' + Psi_f = Psi.
     """
@@ -557,54 +569,78 @@ def bibo_run(
 
     from scipy.integrate import solve_ivp  # here: scipy.integrate costs 0.7 s to import
 
-    sol = solve_ivp(rhs, (0.0, t_end), [0.0, 0.0, 0.0], method="LSODA", rtol=1e-9, atol=1e-12)
-    return float(sol.y[2, -1])
+    times = t_end if isinstance(t_end, tuple) else (t_end,)
+    sol = solve_ivp(rhs, (0.0, max(times)), [0.0, 0.0, 0.0], method="LSODA", rtol=1e-9,
+                    atol=1e-12, t_eval=sorted(times))
+    out = [float(v) for v in sol.y[2]]
+    return out if isinstance(t_end, tuple) else out[0]
 
 
-def check_bibo(psi: Callable[[float], float] | None = None) -> list[Row]:
-    """(29): 'Theta~ is BIBO' with P1 only PSD (not PE): a counterexample."""
-    psi = (lambda tt: (1.0 + tt) ** -0.5) if psi is None else psi
+def bibo_certificate(psi: sp.Expr, kappa_gamma: sp.Expr = 1, gamma: sp.Expr = 1,
+                     ell: sp.Expr = 1) -> tuple[sp.Expr | None, str]:
+    """A certified lower bound on |Theta~(t)| of :func:`bibo_run`'s system, or None.
+
+    With Theta~(0) = 0, Theta~(t) = -int_0^t e^{-kappa Gamma (A(t) - A(r))} Gamma Psi(r) dr,
+    A' = P1. If Psi >= 0 and int_0^oo Psi^2 < oo, then 0 <= A(t) - A(r) <= int_0^oo P1 =
+    (1/l) int_0^oo Psi_f^2 <= (1/l) int_0^oo Psi^2 (P1(0) = 0; the filter 1/(ks+1) has
+    L2 gain 1), so |Theta~(t)| >= Gamma e^{-kappa Gamma int Psi^2/l} int_0^t Psi: unbounded
+    when int_0^oo Psi = oo. Returns (bound as a function of t or None, reason)."""
+    x = sp.Symbol("t", positive=True)
+    psi = psi.subs(t, x)
+    negative = sp.solveset(psi < 0, x, sp.Interval(0, sp.oo))
+    if negative != sp.S.EmptySet:
+        return None, f"Psi < 0 on {negative}: the sign argument does not apply"
+    i2 = sp.integrate(psi**2, (x, 0, sp.oo))
+    if not i2.is_finite:
+        return None, f"int_0^oo Psi^2 = {sp.sstr(i2)}: the excitation is not integrable"
+    i1 = sp.integrate(psi, (x, 0, sp.oo))
+    if i1 != sp.oo:
+        return None, f"int_0^oo Psi = {sp.sstr(i1)} is finite: no growth forced"
+    r_ = sp.Symbol("r", positive=True)
+    bound = gamma * sp.exp(-kappa_gamma * i2 / ell) * sp.integrate(psi.subs(x, r_), (r_, 0, x))
+    return sp.simplify(bound), (f"Psi >= 0, int_0^oo Psi^2 = {sp.sstr(i2)}, int_0^oo Psi = oo")
+
+
+def check_bibo(psi: sp.Expr | None = None) -> list[Row]:
+    """(29): 'Theta~ is BIBO' with P1 only PSD (not PE): a certified counterexample.
+
+    ``psi`` (an expression in ``t``, default ``1/(1 + t)``) is the regressor. Unboundedness is
+    certified (:func:`bibo_certificate`), never read from growth per decade: a run that grows
+    without a certificate is ``unverifiable``, one that does not is an ``example``."""
+    psi = 1 / (1 + t) if psi is None else sp.sympify(psi)
     times = (1e2, 1e3, 1e4)
-    vals = [abs(bibo_run(psi, T)) for T in times]
-    ratios = [vals[i + 1] / vals[i] for i in range(2)]
-    # asymptotics: P1 ~ 1/(l t) for Psi^2 = 1/(1+t); x' = -(a/t) x - g t^(-1/2) has x = c sqrt(t)
-    a, g, tt = sp.symbols("a g t", positive=True)
-    c = sp.Symbol("c", real=True)
-    csol = sp.solve(sp.diff(c * sp.sqrt(tt), tt) + a / tt * c * sp.sqrt(tt) + g / sp.sqrt(tt), c)
+    f = sp.lambdify(t, psi, "math")
+    vals = [abs(v) for v in bibo_run(lambda x: float(f(x)), times)]
+    run = (f"LSODA (p = 1, s = 1, Delta = 0, kappa Gamma = Gamma = l = 1, k = 1e-3): |Theta~| = "
+           f"{', '.join(_g(v) for v in vals)} at t = 1e2, 1e3, 1e4")
     claim = (
         "III-C: (29) has 'a similar forgetting factor kappa Gamma P1 Theta~ as the "
         "sigma-modification (28) ... such that the error Theta~ is also BIBO' (bounded s, "
         "Delta => bounded Theta~), stated with no excitation hypothesis on P1"
     )
-    growth = all(r > 2.0 for r in ratios)
-    if not growth:
-        return [
-            Row(
-                "(29) BIBO, P1 only PSD",
-                claim,
-                VERIFIED,
-                f"with this regressor |Theta~| at t = {times}: {[_g(v) for v in vals]} "
-                f"(ratios {[_g(r) for r in ratios]}): bounded",
-            )
-        ]
-    return [
-        Row(
-            "(29) BIBO, P1 only PSD",
-            claim,
-            FALSIFIED,
-            f"counterexample (p = 1, s = 1, Delta = 0, kappa Gamma = Gamma = l = 1, k = 1e-3): "
-            "Psi(t) "
-            f"= (1 + t)^(-1/2) is bounded, P1 > 0 for t > 0 but lambda_min(P1) -> 0 (not PE); "
-            "LSODA "
-            f"gives |Theta~| = {', '.join(_g(v) for v in vals)} at t = 1e2, 1e3, 1e4 (ratio "
-            f"{_g(ratios[0])}, {_g(ratios[1])} per decade, sqrt(10) = 3.16): unbounded. "
-            "Asymptotics: "
-            f"P1 ~ 1/(l t), and x' = -(a/t)x - g t^(-1/2) has the solution x = c sqrt(t), c = "
-            f"{sp.sstr(csol[0]) if csol else '?'} (SymPy), for every gain a = kappa Gamma/l > 0. "
-            "BIBO holds when lambda_min(P1) >= sigma1 > 0 (exponential stability, Theorem 1's "
+    bound, why = bibo_certificate(psi)
+    if bound is not None:
+        x = sp.Symbol("t", positive=True)
+        lows = [float(bound.subs(x, T)) for T in times]
+        consistent = all(lo <= v * (1 + 1e-6) for lo, v in zip(lows, vals, strict=True))
+        return [Row(
+            "(29) BIBO, P1 only PSD", claim, FALSIFIED,
+            f"certified counterexample: Psi(t) = {sp.sstr(psi)} is bounded, P1(t) > 0 for t > 0 "
+            f"but not PE; {why}, so |Theta~(t)| >= {sp.sstr(bound)} -> oo (A(t) - A(r) <= "
+            "int_0^oo P1 <= (1/l) int_0^oo Psi^2: P1(0) = 0, the filter's L2 gain is 1; "
+            f"SymPy integrals). {run}, above the bound {', '.join(_g(v) for v in lows)}: "
+            f"{consistent}. Log growth: a growth-per-decade test calls this bounded. BIBO "
+            "holds when lambda_min(P1) >= sigma1 > 0 (exponential stability, Theorem 1's "
             "setting); in section V P1 has an exact null direction instead (next row)",
-        )
-    ]
+        )]
+    ratios = [vals[i + 1] / vals[i] for i in range(2)]
+    if all(q > 2.0 for q in ratios):
+        return [Row("(29) BIBO, P1 only PSD", claim, UNVERIFIABLE,
+                    f"Psi = {sp.sstr(psi)}: {run} (ratios {[_g(q) for q in ratios]} per decade) "
+                    f"grows, but no certificate ({why}): a finite run proves neither")]
+    return [Row("(29) BIBO, P1 only PSD", claim, EXAMPLE,
+                f"Psi = {sp.sstr(psi)}: {run}: this input is not a counterexample (no "
+                f"certificate of growth: {why}); it proves no boundedness")]
 
 
 def check_null_direction(identical: bool = True, numeric: bool = True) -> list[Row]:

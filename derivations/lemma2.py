@@ -16,8 +16,8 @@ import sympy as sp
 from . import filtered_regression as fr
 from .core import (
     CORRECTED,
+    EXAMPLE,
     FALSIFIED,
-    READING,
     UNVERIFIABLE,
     VERIFIED,
     Row,
@@ -275,9 +275,12 @@ def check_second_part(psi: sp.Expr | None = None) -> list[Row]:
             "(19)-(20) give the window bound sigma_dagger); positive definiteness at each t "
             "is not enough",
         )]
-    return [Row("Lemma 2, second part", claim, VERIFIED if positive else FALSIFIED,
+    unbounded = sp.limit(psi**2, tt, sp.oo) == sp.oo
+    return [Row("Lemma 2, second part", claim, EXAMPLE if positive else FALSIFIED,
                 f"with Psi = {sp.sstr(psi)}: {numbers}; window excitation int_t^(t+T) Psi^2 = "
-                f"{sp.sstr(window)} -> {sp.sstr(limit)}")]
+                f"{sp.sstr(window)} -> {sp.sstr(limit)}: this input is not a counterexample "
+                "(one input: nothing general follows)"
+                + ("; Psi is unbounded, outside the lemma's setting" if unbounded else ""))]
 
 
 def check_filter_pe(defs: fr.FilterDefs | None = None) -> list[Row]:
@@ -302,18 +305,59 @@ def check_filter_pe(defs: fr.FilterDefs | None = None) -> list[Row]:
                 f"v'Psi = k y' + y: {ok1}; square identity: {ok2}")]
 
 
-def check_first_part() -> list[Row]:
-    """Lemma 2's first part (from [24]): what can and cannot be checked here."""
-    tt = sp.Symbol("t", positive=True)
-    kernel_min = sp.exp(-l_ * (tt - tau)).subs(tau, tt - T_)
-    st, _ = judge_equal(sp.simplify(kernel_min), sp.exp(-l_ * T_))
-    return [Row(
-        "Lemma 2, first part", "Psi PE implies lambda_min(P1) > sigma1 > 0 (proved in [24])",
-        READING,
-        "checked: if Psi_f is PE (int_{t-T}^t Psi_f Psi_f' >= alpha I) then P1(t) >= e^{-lT} "
-        f"alpha I for t >= T (kernel minimum on the window = e^(-lT): {st}); not checked: "
-        "Psi PE => Psi_f PE (cited, needs bounded Psi and its derivative); and only for t >= T",
-    )]
+def first_part_probe(psi: Callable[[float], float], times: tuple[float, ...] = (10.0, 20.0, 30.0),
+                     ell: float = 1.0, k: float = 0.1) -> list[float]:
+    """Scalar (13)-(14) driven by ``psi`` with filter constant ``k``: P1 at ``times`` (LSODA)."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(x: float, y: list[float]) -> list[float]:
+        return [(psi(x) - y[0]) / k, -ell * y[1] + y[0] ** 2]
+
+    sol = solve_ivp(rhs, (0.0, max(times)), [0.0, 0.0], method="LSODA", rtol=1e-8, atol=1e-12,
+                    t_eval=sorted(times))
+    return [float(v) for v in sol.y[1]]
+
+
+def check_first_part(psi: sp.Expr | None = None) -> list[Row]:
+    """Lemma 2's first part: 'Psi PE implies lambda_min(P1) > sigma1 > 0', computed.
+
+    The filter step needs sup|Psi'|: e = Psi - Psi_f obeys k e' + e = k Psi' (identity from
+    (13)), so |e| <= k sup|Psi'| and, by Minkowski over a window of length T, int (v'Psi_f)^2
+    >= (sqrt(alpha) - k sup|Psi'| sqrt(T))^2. Without that bound the first part fails:
+    ``psi`` (default cos(t^2)) is PE (window limit computed) while the filtered P1 decays."""
+    x = sp.Symbol("t", positive=True)
+    psi = sp.cos(x**2) if psi is None else psi.subs(t, x)
+    d = fr.default_defs(1)
+    e_def = d.Psi[0] - d.Psif[0]
+    ok_e = is_zero(d.k * ddt(e_def, d.rules()) + e_def - d.k * sp.diff(d.Psi[0], t)) is True
+    window = sp.integrate((psi**2).subs(x, tau), (tau, x, x + T_))
+    w_lim = sp.limit(window, x, sp.oo)
+    dpsi = sp.limit(sp.Abs(sp.diff(psi, x)), x, sp.oo)
+    sup_dot_inf = dpsi == sp.oo or not dpsi.is_finite
+    f = sp.lambdify(x, psi, "math")
+    times = (10.0, 20.0, 30.0)
+    P1 = first_part_probe(lambda y: float(f(y)), times)
+    decays = P1[0] > P1[1] > P1[2] and P1[2] < 0.05
+    claim = "Psi PE implies lambda_min(P1) > sigma1 > 0 (Lemma 2, first part, 'proved in [24]')"
+    kernel_min = sp.simplify(sp.exp(-l_ * (x - tau)).subs(tau, x - T_))
+    kernel = judge_equal(kernel_min, sp.exp(-l_ * T_))[0]
+    numbers = (f"P1 = {', '.join(f'{v:.3g}' for v in P1)} at t = 10, 20, 30 (LSODA, k = 0.1, l = "
+               "1; ~ 1/(2(1 + 4k^2 t^2)) for cos t^2)")
+    common = (f"computed: k e' + e = k Psi' for e = Psi - Psi_f (identity from (13): {ok_e}), so "
+              "|e| <= k sup|Psi'| and over a window of length T int (v'Psi_f)^2 >= (sqrt(alpha) - "
+              "k sup|Psi'| sqrt(T))^2 (Minkowski); the kernel's minimum on the window is "
+              f"e^(-lT) ({kernel}), so P1(t) >= e^(-lT)(sqrt(alpha) - k sup|Psi'| sqrt(T))^2 I for"
+              " t >= T")
+    if ok_e and w_lim.is_positive and sup_dot_inf and decays:
+        return [Row("Lemma 2, first part", claim, CORRECTED,
+                    f"{common}: holds under the added hypothesis k sup|Psi'| < sqrt(alpha/T). "
+                    f"Without a bound on Psi' it fails: Psi = {sp.sstr(psi)} is PE (int_t^(t+T) "
+                    f"Psi^2 -> {sp.sstr(w_lim)}, SymPy limit), |Psi'| unbounded, and {numbers}:"
+                    " the filter removes the excitation, P1 -> 0. The u of (30) jumps (sgn), so "
+                    "the hypothesis matters")]
+    return [Row("Lemma 2, first part", claim, EXAMPLE if ok_e else FALSIFIED,
+                f"{common}; Psi = {sp.sstr(psi)}: window -> {sp.sstr(w_lim)}, lim |Psi'| = "
+                f"{sp.sstr(dpsi)}, {numbers}: this input is no counterexample")]
 
 
 def section5_regressor() -> sp.Matrix:

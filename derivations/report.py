@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from . import (
+    certificates,
     crosscheck,
     error_dynamics,
     filtered_regression,
@@ -19,6 +20,7 @@ from . import (
     lemma1,
     lemma2,
     probes,
+    scope,
     steps,
     theorem1,
     theorem2,
@@ -39,6 +41,9 @@ SECTIONS: tuple[tuple[str, Callable[[], list[Row]]], ...] = (
     ("proof gaps: boundedness, compact set, gains, solutions, BIBO, V(0)", gaps.checks),
     ("steps without a row before: Barbalat, x2(0), projection, [0, T), mu~1, III-C, (5), La",
      steps.checks),
+    ("certificates: LMI (24), Psi-free Gram bound, SMT (36), intervals for kappa",
+     certificates.checks),
+    ("scope: finite time, closed-loop PE, Remark 3's online test", scope.checks),
 )
 
 
@@ -49,6 +54,7 @@ PARTS: dict[Callable[[], list[Row]], tuple[Callable[[], list[Row]], ...]] = {
                       theorem1.check_eq24_line2, theorem1.check_omega, theorem1.check_ideal),
     theorem2.checks: (theorem2.check_eq33, theorem2.check_eq35, theorem2.check_eq36,
                       theorem2.check_settling),
+    certificates.checks: (certificates.check_lmi_24, certificates.checks_exact),
 }
 #: rough CPU seconds of each piece on a quiet machine, measured with a warm numba cache
 #: (largest first is handed out first; a piece not named costs 1); a compiled_loop piece
@@ -61,7 +67,8 @@ COST: dict[str, float] = {
     "check_eq35@theorem2": 1.8, "checks@steps": 1.6, "checks@crosscheck": 1.5,
     "checks@laws": 1.3, "checks@filtered_regression": 1.0, "check_eq33@theorem2": 0.8,
     "check_eq23@theorem1": 0.7, "check_settling@theorem2": 0.4, "check_omega@theorem1": 0.3,
-    "check_ideal@theorem1": 0.1,
+    "check_ideal@theorem1": 0.1, "check_lmi_24@certificates": 2.0,
+    "checks_exact@certificates": 0.8, "checks@scope": 1.0,
 }
 _DEFAULT_SECTIONS = SECTIONS
 

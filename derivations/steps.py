@@ -101,7 +101,7 @@ def check_barbalat(slack: sp.Expr = sp.S.Zero, sdot: sp.Expr | None = None) -> l
              "bounded gives s and P1^-1 H1 = -Theta~ + P1^-1 Delta (so Theta~, with P1^-1 Delta "
              "bounded), but Psi holds u = [.]/theta^ of (30) (written in the states, s' divides "
              "by theta^: see the mutation), bounded only by the hypothesis of row 'Lemma 1, "
-             "Thm 1-2: Psi bounded'. Corrected proof: add 's' bounded (from (32) and bounded "
+             "Thm 2: Psi bounded'. Corrected proof: add 's' bounded (from (32) and bounded "
              "Psi)' before 'lim s = 0'")
     return [Row("Thm 2, Barbalat step", claim, CORRECTED, note)]
 
@@ -234,8 +234,10 @@ def check_projection(gamma: str = "diagonal", theta_inside: bool = True) -> list
                         "Theta~'Gamma^-1 (Proj - Gamma tau) >= 0 with the paper's Theta~ = "
                         "Theta - Theta^ (<= 0 in the convention Theta^ - Theta). Needs two "
                         "hypotheses the paper does not state: the true theta >= theta_min (the "
-                        "set contains Theta) and Gamma diagonal (for a full symmetric Gamma the "
-                        "componentwise projection raises V', see the mutation); Lemma 1 does not"
+                        "set contains Theta) and Gamma diagonal for this componentwise clamp (for "
+                        "a full symmetric Gamma it raises V', see the mutation; the Gamma-metric "
+                        "projection needs no diagonal Gamma: row '(21) Gamma-metric "
+                        "projection'); Lemma 1 does not"
                         " depend on the law, so H1 = -P1 Theta~ + Delta still holds"))
     else:
         rows.append(Row("(21) with projection, Thm 1", claim21, FALSIFIED,
@@ -262,6 +264,42 @@ def check_projection(gamma: str = "diagonal", theta_inside: bool = True) -> list
     return rows
 
 
+def check_gamma_projection(metric: str = "gamma") -> list[Row]:
+    """Finding 6: the projection in the Gamma metric, Proj(Gamma tau) = Gamma tau - Gamma e_p
+    (Gamma tau)_p/Gamma_pp where it acts, keeps (23)-(24) for any symmetric positive
+    definite Gamma (full 2x2, by its Cholesky factor). ``metric="clamp"``: the componentwise
+    clamp of :func:`check_projection` with the same full Gamma (a mutation)."""
+    n = 2
+    l11, l22 = sp.symbols("L11 L22", **_POS)
+    L = sp.Matrix([[l11, 0], [sp.Symbol("L21", real=True), l22]])
+    G = L * L.T
+    tau, Tt = svec("tau", n), svec("Tt", n)
+    b, c = sp.symbols("b c", **_POS)
+    ep = sp.zeros(n, 1)
+    ep[n - 1] = 1
+    gt = (G * tau)[n - 1]
+    if metric == "gamma":
+        proj_minus = -G * ep * gt / G[n - 1, n - 1]
+    else:
+        proj_minus = -ep * gt
+    act = {tau[n - 1]: sp.solve(sp.Eq(gt, -c), tau[n - 1])[0], Tt[n - 1]: b}
+    change = sp.factor((-Tt.T * inverse(G) * proj_minus)[0, 0].xreplace(act))
+    claim = ("the projection of (21) for a non-diagonal Gamma: in the Gamma metric (Proj(Gamma "
+             "tau) = Gamma tau - Gamma e_p (Gamma tau)_p/Gamma_pp where theta^_p <= theta_min "
+             "and (Gamma tau)_p < 0), does V' of (22) stay below (23)?")
+    if change.is_nonpositive:
+        return [Row("(21) Gamma-metric projection", claim, VERIFIED,
+                    f"where it acts V' changes by {sp.sstr(change)} <= 0 (Theta~_p = b >= 0, "
+                    "(Gamma tau)_p = -c < 0, Gamma = LL' any symmetric positive definite 2x2, "
+                    "Gamma_22 = L21^2 + L22^2): the diagonal Gamma of rows '(21) with projection,"
+                    " Thm 1' and '(31) with projection, Thm 2' is needed only for the "
+                    "componentwise clamp; the projected rate still keeps theta^_p' = 0 on the "
+                    "bound")]
+    pt = _sign_search(change, act)
+    return [Row("(21) Gamma-metric projection", claim, FALSIFIED,
+                f"with the {metric} projection V' changes by {sp.sstr(change)}, positive at {pt}")]
+
+
 # ---------------------------------------------------------------------------------------
 # Theorem 1 before the excitation window
 # ---------------------------------------------------------------------------------------
@@ -270,20 +308,19 @@ def check_projection(gamma: str = "diagonal", theta_inside: bool = True) -> list
 def check_before_window(defs: t1.Thm1Defs | None = None) -> list[Row]:
     """On [0, T) lambda_min(P1) >= sigma1 is not available; does V stay finite there?"""
     d = t1.default_defs(1) if defs is None else defs
-    eN, eNf, lam, W0, T = sp.symbols("eps_N eps_Nf lambda_maxG W0 T", **_POS)
+    eN, ell, W0, T = sp.symbols("eps_N l W0 T", **_POS)
+    E = sp.Symbol("E", real=True)  # int_0^t e^{-l(t-r)} eps_f^2 dr
     Tt = d.Theta_t
-    c0 = eN**2 / (4 * d.k1) + d.kappa * eNf**2 / 2
-    c1 = d.kappa * lam
-    nrm = (Tt.T * Tt)[0, 0]
+    # the Psi-free bound (row 'Thm 1, Psi-free bound (Gram)'): M = [[P1, -Delta], [-Delta', E]]
+    M = sp.BlockMatrix([[d.P1, -d.Delta], [-d.Delta.T, sp.Matrix([[E]])]]).as_explicit()
+    w = sp.Matrix([*Tt, sp.Rational(1, 2)])
+    c0 = eN**2 / (4 * d.k1) + d.kappa * eN**2 / (4 * ell)
+    c1 = sp.S.Zero
     terms = [
         Term.square(d.k1, d.s - d.eps / (2 * d.k1), "s - eps/(2k1)"),
         Term((eN**2 - d.eps**2) / (4 * d.k1), "|eps| <= eps_N"),
-        Term(d.kappa * (Tt.T * d.P1 * Tt)[0, 0], "P1 >= 0 (by (16), for every t)"),
-        Term.square(d.kappa / 2, Tt - d.Delta, "Theta~ - Delta"),
-        Term(d.kappa * (eNf**2 - (d.Delta.T * d.Delta)[0, 0]) / 2, "||Delta|| <= eps_Nf"),
-        Term(d.kappa * lam / 2 * (Tt.T * inverse(d.Gamma) * Tt)[0, 0] - d.kappa * nrm / 2,
-             "lambda_max(Gamma) Gamma^-1 >= I"),
-        Term.square(d.kappa * lam / 2, d.s, "s"),
+        Term(d.kappa * (w.T * M * w)[0, 0], "M >= 0 (a Gram matrix, every t)"),
+        Term(d.kappa * (eN**2 / ell - E) / 4, "E <= eps_N^2/l"),
     ]
     ok, parts = certificate_residual(c0 + c1 * d.V - t1.vdot(d), terms)
     claim = ("Theorem 1 on [0, T), before Lemma 2's window (lambda_min(P1) >= sigma1 only for "
@@ -298,11 +335,11 @@ def check_before_window(defs: t1.Thm1Defs | None = None) -> list[Row]:
     return [Row(
         "Thm 1 on [0, T)", claim, VERIFIED if finite else GAP,
         f"c0 + c1 V - V' = {parts} (identity proved, n = {d.n}) with c0 = {sp.sstr(c0)}, c1 = "
-        f"{sp.sstr(c1)}: V' <= c0 + c1 V needs only P1 >= 0 (true for every t, no excitation), "
-        f"|eps| <= eps_N and ||Delta|| <= eps_Nf; comparison: V(t) <= {sp.sstr(W)}, finite at "
-        f"every T ({finite}): no finite escape on [0, T), and (24) takes over at T from V(T). "
-        "Inherits the bounds' hypothesis (bounded Psi, which holds u = [.]/theta^: row 'Lemma 1,"
-        " Thm 1-2: Psi bounded', whose probe shows u's pole without the projection)"
+        f"{sp.sstr(c1)}: V' <= c0 + c1 V needs only the Gram matrix M = [[P1, -Delta], "
+        "[-Delta', E]] >= 0 (every t, no excitation) and |eps| <= eps_N, |eps_f| <= eps_N (row "
+        f"'Thm 1, Psi-free bound (Gram)'); comparison: V(t) <= {sp.sstr(W)}, finite at every T "
+        f"({finite}): no finite escape on [0, T), and (24) takes over at T from V(T). No bound "
+        "on Psi is assumed (the proviso of the earlier certificate, ||Delta|| <= eps_Nf, is gone)"
     )]
 
 
@@ -376,8 +413,9 @@ def check_sigma_bibo(Gamma: sp.Matrix | None = None) -> list[Row]:
         "symmetric positive definite Gamma (Cholesky factor; Routh-Hurwitz, n = 2): "
         "exponentially stable, so BIBO"
         + ("; but the input is -Gamma Psi s + kappa Gamma Theta (dTheta~'/dPsi != 0): bounded s "
-           "and Theta give bounded Theta~ only with Psi bounded too (Psi holds u: row 'Lemma 1, "
-           "Thm 1-2: Psi bounded')" if needs_psi else "")
+           "and Theta give bounded Theta~ only with Psi bounded too (Psi holds u: bounded under "
+           "Theorem 1's hypotheses, row 'Thm 1: Psi bounded'; circular in Theorem 2, row 'Lemma 1,"
+           " Thm 2: Psi bounded')" if needs_psi else "")
     )]
 
 
@@ -408,9 +446,11 @@ def check_ultimate_29(law: str = "proposed") -> list[Row]:
         f"with s = 0 and frozen P1 = P, Delta = D: Theta~ -> {sp.sstr(limit)} (dsolve, "
         "scalar): free of Theta and Theta~(0), as claimed, but divided by P1: the bound is set "
         "by Delta and the excitation level. For the vector (29) with s = 0, W = Theta~'Gamma^-1 "
-        "Theta~/2 has W' = -kappa Theta~'P1 Theta~ + kappa Theta~'Delta < 0 for ||Theta~|| > "
-        "eps_Nf/sigma1, so ultimately ||Theta~|| <= sqrt(lambda_max(Gamma)/lambda_min(Gamma)) "
-        "eps_Nf/sigma1 -- only where lambda_min(P1) >= sigma1 > 0 (row '(29) BIBO, P1 only "
+        "Theta~/2 has W' = -kappa Theta~'P1 Theta~ + kappa Theta~'Delta <= -kappa q + kappa "
+        "sqrt(q) eps_N/sqrt(l) < 0 for q = Theta~'P1 Theta~ > eps_N^2/l (Gram bound |Theta~'"
+        "Delta|^2 <= q eps_N^2/l, row 'Thm 1, Psi-free bound (Gram)'), so ultimately "
+        "||Theta~|| <= sqrt(lambda_max(Gamma)/lambda_min(Gamma)) eps_N/sqrt(l sigma1), free of "
+        "sup||Psi|| -- only where lambda_min(P1) >= sigma1 > 0 (row '(29) BIBO, P1 only "
         "PSD': without it no bound at all); with s != 0 the input -Gamma Psi s adds "
         "sup||Psi s||/(kappa sigma1)-type terms"
     )]
@@ -492,6 +532,7 @@ def checks() -> list[Row]:
         check_barbalat()
         + check_x20_carried()
         + check_projection()
+        + check_gamma_projection()
         + check_before_window()
         + check_uniform_rate()
         + check_sigma_bibo()

@@ -18,7 +18,7 @@ from derivations import gaps, report, theorem2
 from derivations.core import CORRECTED, FALSIFIED, GAP, STATUSES, VERIFIED
 
 EXPECTED = {
-    "Lemma 1, Thm 1-2: Psi bounded": GAP,
+    "Lemma 1, Thm 2: Psi bounded": GAP,
     "(7)-(8), NN compact set (V)": VERIFIED,
     "Thm 1-2, semiglobal": GAP,
     "Thm 2, gain conditions": GAP,
@@ -47,9 +47,9 @@ def test_the_report_runs_the_gap_rows():
     assert any("gaps" in name for name in names)
 
 
-@flips("Lemma 1, Thm 1-2: Psi bounded")
+@flips("Lemma 1, Thm 2: Psi bounded")
 def test_circular_boundedness_names_u_and_closes_for_a_bounded_regressor(rows):
-    row = next(r for r in rows if r.equation == "Lemma 1, Thm 1-2: Psi bounded")
+    row = next(r for r in rows if r.equation == "Lemma 1, Thm 2: Psi bounded")
     assert "Psi_6 = u" in row.note and "small-gain" in row.note
     x2 = ed.default_defs(1, 1).x2
     bounded = sp.Matrix([-1, -sp.tanh(1000 * x2)])
