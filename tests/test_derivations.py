@@ -18,6 +18,7 @@ from derivations import __main__ as cli
 from derivations.core import (
     CORRECTED,
     ERROR,
+    EXAMPLE,
     FALSIFIED,
     READING,
     VERIFIED,
@@ -386,13 +387,20 @@ def test_the_reduced_basis_probes_take_the_shared_loop_when_ready_and_else_their
 
 
 def test_readings_of_the_text_are_counted_apart(rows):
-    assert _row(rows, "Lemma 2, first part").status == READING
+    assert _row(rows, "Lemma 2, first part").status == CORRECTED  # computed since issue 42
     assert _row(rows, "Lemma 2, second part").status == CORRECTED
+    assert not any(r.status == READING for r in rows)
     line = report.summary(rows)
-    n_read = sum(r.status == READING for r in rows)
-    assert line.endswith(f"; readings of the text (not verdicts) {n_read}")
-    assert "reading " not in line.split(";")[0]
+    assert "readings" not in line and "reading " not in line
     assert report.summary([Row("(1)", "c", VERIFIED, "n")]) == "rows: verified 1"
+    mixed = [
+        Row("(1)", "c", VERIFIED, "n"),
+        Row("(2)", "c", READING, "n"),
+        Row("(3)", "c", EXAMPLE, "n"),
+    ]
+    assert report.summary(mixed) == (
+        "rows: example 1, verified 1; readings of the text (not verdicts) 1"
+    )
 
 
 def test_a_shared_folder_computes_each_section_once_per_state_of_the_sources(tmp_path, monkeypatch):
@@ -420,12 +428,12 @@ def test_a_shared_folder_computes_each_section_once_per_state_of_the_sources(tmp
 # every row has a mutation test (the audit)
 # ---------------------------------------------------------------------------------------
 
-MODULES = ("mutations", "gaps", "crosscheck")
+MODULES = ("mutations", "gaps", "crosscheck", "certificates")
 
 
 def _declared_flips() -> dict[str, list[str]]:
-    """Row -> the tests of test_derivations_{mutations,gaps,crosscheck}.py that declare, by
-    ``@flips(row)`` (``verdict_flips``), that they move its verdict."""
+    """Row -> the tests of test_derivations_{mutations,gaps,crosscheck,certificates}.py that
+    declare, by ``@flips(row)`` (``verdict_flips``), that they move its verdict."""
     import importlib
 
     declared: dict[str, list[str]] = {}
@@ -454,7 +462,7 @@ def test_every_row_has_a_mutation_test(rows, monkeypatch):
     missing = names - readings - set(declared)
     assert not missing, f"rows no mutation test moves: {sorted(missing)}"
     # a row turned into a reading escapes this audit: that is a decision, made here
-    assert readings == {"Lemma 2, first part"}, readings
+    assert readings == set(), readings  # Lemma 2's first part is computed since issue 42
 
 
 def test_flips_fails_a_test_that_does_not_move_its_row():

@@ -15,7 +15,16 @@ from verdict_flips import flips
 from derivations import error_dynamics as ed
 from derivations import filtered_regression as fr
 from derivations import gaps, report, theorem2
-from derivations.core import CORRECTED, FALSIFIED, GAP, STATUSES, VERIFIED
+from derivations.core import (
+    CORRECTED,
+    EXAMPLE,
+    FALSIFIED,
+    GAP,
+    STATUSES,
+    UNVERIFIABLE,
+    VERIFIED,
+    t,
+)
 
 EXPECTED = {
     "Lemma 1, Thm 2: Psi bounded": GAP,
@@ -51,6 +60,7 @@ def test_the_report_runs_the_gap_rows():
 def test_circular_boundedness_names_u_and_closes_for_a_bounded_regressor(rows):
     row = next(r for r in rows if r.equation == "Lemma 1, Thm 2: Psi bounded")
     assert "Psi_6 = u" in row.note and "small-gain" in row.note
+    assert "closed for Theorem 1" in row.note and "Theorem 2 stays circular" in row.note
     x2 = ed.default_defs(1, 1).x2
     bounded = sp.Matrix([-1, -sp.tanh(1000 * x2)])
     assert gaps.check_circular(bounded, numeric=False)[0].status == VERIFIED
@@ -99,10 +109,19 @@ def test_filippov_argument_fails_if_the_switch_acts_where_it_does_not_vanish():
 
 
 @flips("(29) BIBO, P1 only PSD")
-def test_bibo_counterexample_grows_like_sqrt_t_and_a_pe_regressor_does_not(rows):
-    vals = [abs(gaps.bibo_run(lambda t: (1 + t) ** -0.5, T)) for T in (1e3, 1e4)]
-    assert 2.8 < vals[1] / vals[0] < 3.5  # sqrt(10) = 3.16
-    assert gaps.check_bibo(lambda t: 1.0)[0].status == VERIFIED
+def test_bibo_counterexample_is_certified_not_read_from_growth_per_decade(rows):
+    """Psi = 1/(1+t) grows like log t (less than 2x per decade: the old test said 'verified');
+    the certificate |Theta~| >= e^-1 log(1+t) makes it a counterexample, below the run's
+    values; a regressor without a certificate is an example or unverifiable, never verified."""
+    row = next(r for r in rows if r.equation == "(29) BIBO, P1 only PSD")
+    assert row.status == FALSIFIED and "exp(-1)*log(t + 1)" in row.note
+    vals = gaps.bibo_run(lambda t: 1 / (1 + t), (1e2, 1e3, 1e4))
+    assert all(
+        np.exp(-1) * np.log1p(T) <= abs(v) for T, v in zip((1e2, 1e3, 1e4), vals, strict=True)
+    )
+    assert max(abs(vals[i + 1] / vals[i]) for i in range(2)) < 2  # the old heuristic's 'bounded'
+    assert gaps.check_bibo(sp.Integer(1) + 0 * t)[0].status == EXAMPLE
+    assert gaps.check_bibo((1 + t) ** sp.Rational(-1, 2))[0].status == UNVERIFIABLE
 
 
 @flips("(29) in section V, null direction")

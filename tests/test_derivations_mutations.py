@@ -7,13 +7,14 @@ dimensions keep them fast; the unmutated verdict is asserted alongside as a cont
 
 from __future__ import annotations
 
+import pytest
 import sympy as sp
 from verdict_flips import flips
 
 from derivations import error_dynamics as ed
 from derivations import filtered_regression as fr
-from derivations import laws, lemma1, lemma2, steps, theorem1, theorem2
-from derivations.core import CORRECTED, FALSIFIED, GAP, VERIFIED, t
+from derivations import laws, lemma1, lemma2, report, steps, theorem1, theorem2
+from derivations.core import CORRECTED, EXAMPLE, FALSIFIED, GAP, VERIFIED, t
 
 OK = (VERIFIED, CORRECTED)
 #: random samples of a control run (the paper's definitions, expected to hold): fewer than a
@@ -315,10 +316,35 @@ def test_sim_regressor_with_distinct_columns_is_not_flagged():
 
 
 @flips("Lemma 2, second part")
-def test_lemma2_second_part_is_corrected_and_holds_for_a_pe_regressor():
+def test_lemma2_second_part_is_corrected_and_one_input_is_only_an_example():
     row = lemma2.check_second_part()[0]
     assert row.status == CORRECTED and "log((T + t + 1)/(t + 1))" in row.note
-    assert lemma2.check_second_part(sp.Integer(1) + 0 * t)[0].status == VERIFIED
+    assert lemma2.check_second_part(sp.Integer(1) + 0 * t)[0].status == EXAMPLE
+    unbounded = lemma2.check_second_part(sp.sqrt(1 + t))[0]  # 'verified' before: one input
+    assert unbounded.status == EXAMPLE and "unbounded" in unbounded.note
+
+
+@pytest.fixture(scope="module")
+def lemma2_rows():
+    """Lemma 2's rows from the report's run that the test session shares."""
+    (name,) = [n for n, func in report.SECTIONS if func is lemma2.checks]
+    return list(report.cached_sections(False, only=[name])[name])
+
+
+@flips("Lemma 2, first part")
+def test_lemma2_first_part_needs_a_bound_on_the_regressors_derivative(lemma2_rows):
+    # cos(t^2): PE, |Psi'| unbounded, filtered P1 -> 0 (the report's row: its SymPy window
+    # integral is Fresnel's, 2 s)
+    row = next(r for r in lemma2_rows if r.equation == "Lemma 2, first part")
+    assert row.status == CORRECTED and "T/2" in row.note and "k sup|Psi'|" in row.note
+    assert lemma2.check_first_part(sp.cos(t))[0].status == EXAMPLE
+
+
+@flips("(21) Gamma-metric projection")
+def test_gamma_metric_projection_needs_no_diagonal_gain():
+    row = steps.check_gamma_projection()[0]
+    assert row.status == VERIFIED and "-b*c/(L21**2 + L22**2)" in row.note
+    assert steps.check_gamma_projection("clamp")[0].status == FALSIFIED
 
 
 @flips("text after (19)")

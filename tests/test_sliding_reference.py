@@ -10,12 +10,16 @@ which runs k2 = 0.5 to see the loop leave the surface where the sliding conditio
 
 Theorem 2's bound. T_d = 2 sqrt(V(0))/mu~1 with V of (34) and mu~1 of (36) is not finite
 for sim-a: P1(0) = 0 leaves V(0) undefined, and the regressor's first and fifth columns are
-both -x2, so lambda_min(P1) = 0 at every t (sigma1 = 0, mu~1 <= 0). What every reading of
-it gives: V(0) >= s(0)^2/2 (the H1 term is >= 0 wherever it exists) and
-mu~1 <= (k2 - eps_N) sqrt(2) (the other terms only lower it), so
+both -x2, so lambda_min(P1) = 0 at every t (sigma1 = 0, mu~1 <= 0). What the printed
+reading (the argument started at t = 0) gives: V(0) >= s(0)^2/2 (the H1 term is >= 0 wherever
+it exists) and mu~1 <= (k2 - eps_N) sqrt(2) (the other terms only lower it), so
 T_d >= |s(0)|/(k2 - eps_N), with eps_N = sup|eps| = Tc/J (eps = (Tc/J)(tanh(b3 x2) - sgn x2)
-comes arbitrarily close to Tc/J at each reversal, and the run reverses). The test checks the
-measured reaching time against that smallest possible T_d: 0.174 s against 14.6 s.
+comes arbitrarily close to Tc/J at each reversal, and the run reverses): 0.174 s against
+14.6 s. That is not so for every reading: under the corrected one (row 'Thm 2, V(0) and
+T_d': T = t0 + 2 sqrt(V(t0))/mu~1, started where P1 is invertible) the same bound is
+t0 + |s(t0)|/(k2 - eps_N), 0.122 s for t0 = 0.1 s, below the reaching time: the reference
+does not test that reading. And T is where V = 0, which needs H1 = 0 as well: the
+reference stops at 0.35 s, before H1 slides, so it measures the reaching of s = 0 only.
 """
 
 from __future__ import annotations
@@ -64,7 +68,7 @@ def test_sliding_reference_imports_nothing_of_servolab():
     assert "reference_sim" in names and not [m for m in names if m.startswith("servolab")]
 
 
-def test_reaching_time_is_within_theorem_2_bound():
+def test_reaching_time_is_within_the_printed_reading_of_theorem_2_bound():
     ref = reference()
     c, s0 = rs.SIM_A, abs(ref.s[0])  # s(0) = Lambda e1(0) + e2(0)
     eps_n = c.plant.Tc / c.plant.J
@@ -77,6 +81,10 @@ def test_reaching_time_is_within_theorem_2_bound():
     P1 = ref.x[-1, rs.IP1].reshape(rs.P, rs.P)
     eig = np.linalg.eigvalsh(P1)
     assert eig[0] <= 1e-12 * eig[-1] and np.allclose(P1[:, 0], P1[:, 4], rtol=0, atol=1e-14)
+    # the corrected reading, started at t0 = 0.1 s: its lower bound is below the reaching time
+    t0 = 0.1
+    late = t0 + abs(np.interp(t0, ref.t, ref.s)) / (c.k2 - eps_n)
+    assert late == pytest.approx(0.122, abs=2e-3) and late < ref.t_reach
 
 
 def test_on_the_surface_s_stays_zero_while_the_sliding_condition_holds():
@@ -144,3 +152,18 @@ def test_estimates_converge_to_the_sliding_reference_as_the_layer_shrinks():
     assert diff[W / 10][1] <= 0.2 * diff[W][1], diff
     default = np.max(np.abs(_at(engine(), "theta_hat") - ref.theta_hat), axis=0)
     assert np.any(default > tol), (default, tol)  # servolab's delta = 0.05 matters
+
+
+def test_after_the_reaching_e1_decays_exponentially_not_in_finite_time():
+    """Finite time covers s (and H1), not e1: on s = 0, e1' = -Lambda e1, so e1 = e1(t_r)
+    e^(-Lambda (t - t_r)), -3.4e-5 at the reaching and -5.2e-9 at 0.35 s (row 'Thm 2,
+    finite-time scope')."""
+    ref, c = reference(), rs.SIM_A
+    prm = rs.numbers(c, rs.Mode(c.plant, sign=1.0, noise=0.0, clamped=False))
+    e1 = np.array([q - rs.desired(prm, tk)[0] for q, tk in zip(ref.q, ref.t, strict=True)])
+    after = ref.t > ref.t_reach
+    at_reach = e1[after][0] * math.exp(c.Lambda * (ref.t[after][0] - ref.t_reach))
+    expected = at_reach * np.exp(-c.Lambda * (ref.t[after] - ref.t_reach))
+    assert np.allclose(e1[after], expected, rtol=1e-6, atol=0)
+    assert at_reach == pytest.approx(-3.4e-5, rel=0.02)
+    assert e1[-1] == pytest.approx(-5.2e-9, rel=0.01)
