@@ -311,16 +311,44 @@ def to_json(rows: Sequence[Row]) -> str:
     return json.dumps([r.as_dict() for r in rows], indent=2, ensure_ascii=False)
 
 
+#: characters that Markdown (MyST, CommonMark) would read as markup: each gets a backslash
+#: (``*`` and ``_`` in a claim such as ``Delta* ... P1_``... would turn into italics)
+_MD_SPECIAL = set("\\`*_{}[]<>#+!|~$^")
+
+
 def _md(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
+    return "".join("\\" + c if c in _MD_SPECIAL else c for c in text.replace("\n", " "))
 
 
 def to_markdown(rows: Sequence[Row]) -> str:
-    """Markdown table."""
+    """Markdown table (every Markdown special character escaped: the text reads literally)."""
     out = ["| equation | claim | status | correction / evidence |", "|---|---|---|---|"]
     out += [f"| {_md(r.equation)} | {_md(r.claim)} | **{r.status}** | {_md(r.note)} |"
             for r in rows]
     return "\n".join(out) + "\n"
+
+
+#: relative column widths of :func:`to_html` (equation, claim, status, evidence)
+HTML_WIDTHS = (12, 29, 8, 51)
+
+
+def to_html(rows: Sequence[Row]) -> str:
+    """An HTML table whose columns wrap inside the page width (fixed layout, long tokens
+    broken anywhere), text HTML-escaped: the book's report and errata pages."""
+    import html
+
+    cell = "vertical-align:top;overflow-wrap:anywhere;padding:2px 6px"
+    cols = "".join(f'<col style="width:{w}%">' for w in HTML_WIDTHS)
+    head = "".join(f'<th style="{cell}">{h}</th>'
+                   for h in ("equation", "claim", "status", "correction / evidence"))
+    body = "".join(
+        "<tr>" + "".join(f'<td style="{cell}">{x}</td>' for x in (
+            html.escape(r.equation), html.escape(r.claim), f"<b>{html.escape(r.status)}</b>",
+            html.escape(r.note))) + "</tr>"
+        for r in rows)
+    return (f'<table class="derivations-table" style="table-layout:fixed;width:100%;'
+            f'font-size:0.85em;border-collapse:collapse"><colgroup>{cols}</colgroup>'
+            f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
 
 
 _LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
@@ -345,11 +373,12 @@ def to_latex(rows: Sequence[Row]) -> str:
 
 def write(rows: Sequence[Row], path: str | Path, fmt: str) -> None:
     """Write ``rows`` to ``path`` as ``fmt`` in {json, markdown, latex, text}."""
-    render = {"json": to_json, "markdown": to_markdown, "latex": to_latex, "text": to_text}[fmt]
+    render = {"json": to_json, "markdown": to_markdown, "latex": to_latex, "text": to_text,
+              "html": to_html}[fmt]
     Path(path).write_text(render(rows), encoding="utf-8")
 
 
 __all__ = ["SECTIONS", "PARTS", "COST", "RANK", "schedule", "run_all", "run_sections",
            "cached_sections",
            "default_workers", "has_errors", "summary", "to_text",
-           "to_json", "to_markdown", "to_latex", "write"]
+           "to_json", "to_markdown", "to_html", "to_latex", "write"]

@@ -482,3 +482,16 @@ def test_flips_fails_a_test_that_does_not_move_its_row():
     handed = build(CORRECTED)
     flips("(x)")(lambda rows: build(VERIFIED))(handed)
     assert Row.__init__ is unpatched  # restored, also after a failure
+
+
+def test_markdown_and_html_tables_keep_a_claims_stars_and_underscores_literal():
+    """The report page showed 'Delta* ... P1_f*' in italics (the * and _ read as emphasis):
+    the Markdown table escapes them, and the book's HTML table escapes HTML and wraps."""
+    from markdown_it import MarkdownIt
+
+    row = Row("(33)", "Delta* = -P1^-1 P1' P1^-1 Delta, k_1 * s_2 <x>", VERIFIED, "a_b*c_d")
+    html = MarkdownIt("commonmark").enable("table").render(report.to_markdown([row]))
+    assert "<em>" not in html and "Delta* = -P1^-1" in html and "k_1 * s_2" in html
+    table = report.to_html([row])
+    assert "&lt;x&gt;" in table and "a_b*c_d" in table and "table-layout:fixed" in table
+    assert "overflow-wrap:anywhere" in table
