@@ -489,9 +489,10 @@ def test_markdown_and_html_tables_keep_a_claims_stars_and_underscores_literal():
     the Markdown table escapes them, and the book's HTML table escapes HTML and wraps."""
     from markdown_it import MarkdownIt
 
-    row = Row("(33)", "Delta* = -P1^-1 P1' P1^-1 Delta, k_1 * s_2 <x>", VERIFIED, "a_b*c_d")
+    row = Row("(33)", "Delta* = -P1^-1 P1' P1^-1 Delta, k1*s*x2 <x>", VERIFIED, "a_b*c_d")
     html = MarkdownIt("commonmark").enable("table").render(report.to_markdown([row]))
-    assert "<em>" not in html and "Delta* = -P1^-1" in html and "k_1 * s_2" in html
+    assert "<em>" not in html and "Delta* = -P1^-1" in html and "k1*s*x2" in html
+    assert "&lt;x&gt;" in html
     table = report.to_html([row])
     assert "&lt;x&gt;" in table and "a_b*c_d" in table and "table-layout:fixed" in table
     assert "overflow-wrap:anywhere" in table
