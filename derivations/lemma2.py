@@ -330,7 +330,13 @@ def check_first_part(psi: sp.Expr | None = None) -> list[Row]:
     d = fr.default_defs(1)
     e_def = d.Psi[0] - d.Psif[0]
     ok_e = is_zero(d.k * ddt(e_def, d.rules()) + e_def - d.k * sp.diff(d.Psi[0], t)) is True
-    window = sp.integrate((psi**2).subs(x, tau), (tau, x, x + T_))
+    # an antiderivative by the heuristic integrators (the Meijer-G and Risch ones cost 2-6 s
+    # for cos(t^2)'s Fresnel integral); the definite integral where they find none
+    anti = sp.integrate((psi**2).subs(x, tau), tau, meijerg=False, risch=False)
+    if anti.has(sp.Integral):
+        window = sp.integrate((psi**2).subs(x, tau), (tau, x, x + T_))
+    else:
+        window = anti.subs(tau, x + T_) - anti.subs(tau, x)
     w_lim = sp.limit(window, x, sp.oo)
     dpsi = sp.limit(sp.Abs(sp.diff(psi, x)), x, sp.oo)
     sup_dot_inf = dpsi == sp.oo or not dpsi.is_finite
@@ -339,7 +345,7 @@ def check_first_part(psi: sp.Expr | None = None) -> list[Row]:
     P1 = first_part_probe(lambda y: float(f(y)), times)
     decays = P1[0] > P1[1] > P1[2] and P1[2] < 0.05
     claim = "Psi PE implies lambda_min(P1) > sigma1 > 0 (Lemma 2, first part, 'proved in [24]')"
-    kernel_min = sp.simplify(sp.exp(-l_ * (x - tau)).subs(tau, x - T_))
+    kernel_min = sp.exp(-l_ * (x - tau)).subs(tau, x - T_)  # evaluates to e^(-lT) itself
     kernel = judge_equal(kernel_min, sp.exp(-l_ * T_))[0]
     numbers = (f"P1 = {', '.join(f'{v:.3g}' for v in P1)} at t = 10, 20, 30 (LSODA, k = 0.1, l = "
                "1; ~ 1/(2(1 + 4k^2 t^2)) for cos t^2)")

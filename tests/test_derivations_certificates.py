@@ -44,7 +44,8 @@ def test_exact_ldl_decides_semidefiniteness_exactly():
 @flips("(24) S-procedure LMI")
 def test_lmi_certificate_of_24_and_its_mutation():
     row = cert.check_lmi_24(instances=ONE)[0]
-    assert row.status == VERIFIED and "tau = (1/2, 10, 5)" in row.note and "pivots" in row.note
+    assert row.status == VERIFIED and "tau = (1/2, 10, 5)" in row.note
+    assert "D = (1/2, 0, 5, 5, 0, 0, 0)" in row.note  # docs/derivations.md quotes it
     bad = cert.check_lmi_24(_weaker_24, instances=ONE)[0]
     assert bad.status == FALSIFIED and "infeasible" in bad.note and "V' = " in bad.note
 
@@ -99,7 +100,7 @@ def test_delta_star_closed_form_and_a_sign_flip():
 @flips("Thm 2, kappa condition (arb)")
 def test_kappa_condition_proved_above_the_closed_form_sup_and_refuted_below():
     row = cert.check_kappa_arb()[0]
-    assert row.status == VERIFIED and "boxes" in row.note
+    assert row.status == VERIFIED and "each of 44 boxes" in row.note
     bad = cert.check_kappa_arb(kappa_factor=0.95)[0]
     assert bad.status == FALSIFIED and "(1, 7/10, 1, 1/10)" in bad.note
     assert abs(cert.kappa_closed_form_sup() - 291.3594) < 1e-3  # 1/sigma1^2 scaling

@@ -115,6 +115,7 @@ def test_bibo_counterexample_is_certified_not_read_from_growth_per_decade(rows):
     values; a regressor without a certificate is an example or unverifiable, never verified."""
     row = next(r for r in rows if r.equation == "(29) BIBO, P1 only PSD")
     assert row.status == FALSIFIED and "exp(-1)*log(t + 1)" in row.note
+    assert "3.67, 5.92, 8.22 at t = 1e2, 1e3, 1e4" in row.note
     vals = gaps.bibo_run(lambda t: 1 / (1 + t), (1e2, 1e3, 1e4))
     assert all(
         np.exp(-1) * np.log1p(T) <= abs(v) for T, v in zip((1e2, 1e3, 1e4), vals, strict=True)

@@ -337,6 +337,7 @@ def test_lemma2_first_part_needs_a_bound_on_the_regressors_derivative(lemma2_row
     # integral is Fresnel's, 2 s)
     row = next(r for r in lemma2_rows if r.equation == "Lemma 2, first part")
     assert row.status == CORRECTED and "T/2" in row.note and "k sup|Psi'|" in row.note
+    assert "P1 = 0.122, 0.0325, 0.0145 at t = 10, 20, 30" in row.note
     assert lemma2.check_first_part(sp.cos(t))[0].status == EXAMPLE
 
 
