@@ -533,6 +533,16 @@ def check_delta_star_form(n: int = 2, sign: int = 1) -> list[Row]:
 
 def check_kappa_arb(kappa_factor: float = 1.05, box: dict = BOX_KAPPA,
                     max_boxes: int = 20000) -> list[Row]:
+    """:func:`kappa_arb_rows` with a failure of python-flint turned into ``unverifiable``."""
+    try:
+        return kappa_arb_rows(kappa_factor, box, max_boxes)
+    except Exception as exc:  # noqa: BLE001 - a solver failure is a reason
+        return [Row("Thm 2, kappa condition (arb)", "kappa > ||P1^-1 Gamma^-1 Delta*|| over a "
+                    "compact set", UNVERIFIABLE,
+                    f"python-flint failed: {type(exc).__name__}: {exc}")]
+
+
+def kappa_arb_rows(kappa_factor: float, box: dict, max_boxes: int) -> list[Row]:
     """kappa > ||P1^-1 Gamma^-1 Delta*|| over the compact set ``box`` (n = 1), proved by
     branch and bound in python-flint ``arb`` (every box's enclosure rigorous), for
     ``kappa = kappa_factor * sup`` (the closed-form sup); below the sup a point is found where

@@ -65,6 +65,25 @@ def test_a_missing_solver_gives_an_unverifiable_row_with_the_reason(monkeypatch,
     assert "servolab[proofs]" in row.note
 
 
+def _raise(*args, **kwargs):
+    raise RuntimeError("solver crashed")
+
+
+@pytest.mark.parametrize(
+    "module, attr, check, reason",
+    [
+        ("cvxpy", "Problem.solve", lambda: cert.check_lmi_24(instances=ONE), "Clarabel failed"),
+        ("z3", "Solver.check", cert.check_eq36_smt, "z3 failed"),
+        ("flint", "arb.union", cert.check_kappa_arb, "python-flint failed"),
+    ],
+)
+def test_a_failing_solver_gives_an_unverifiable_row(monkeypatch, module, attr, check, reason):
+    owner, name = attr.split(".")
+    monkeypatch.setattr(getattr(__import__(module), owner), name, _raise)
+    (row,) = check()
+    assert row.status == UNVERIFIABLE and reason in row.note and "solver crashed" in row.note
+
+
 @flips("Thm 1, Psi-free bound (Gram)")
 def test_psi_free_bound_certificate_and_a_smaller_constant_refuted():
     row = cert.check_psi_free_bound()[0]
