@@ -329,7 +329,7 @@ def to_markdown(rows: Sequence[Row]) -> str:
 
 
 #: relative column widths of :func:`to_html` (equation, claim, status, evidence)
-HTML_WIDTHS = (12, 29, 8, 51)
+HTML_WIDTHS = (11, 28, 12, 49)
 
 
 def to_html(rows: Sequence[Row]) -> str:
@@ -338,13 +338,15 @@ def to_html(rows: Sequence[Row]) -> str:
     import html
 
     cell = "vertical-align:top;overflow-wrap:anywhere;padding:2px 6px"
+    word = "vertical-align:top;white-space:nowrap;padding:2px 6px"  # a status is one word
+    styles = (cell, cell, word, cell)
     cols = "".join(f'<col style="width:{w}%">' for w in HTML_WIDTHS)
-    head = "".join(f'<th style="{cell}">{h}</th>'
-                   for h in ("equation", "claim", "status", "correction / evidence"))
+    head = "".join(f'<th style="{st}">{h}</th>' for st, h in zip(
+        styles, ("equation", "claim", "status", "correction / evidence"), strict=True))
     body = "".join(
-        "<tr>" + "".join(f'<td style="{cell}">{x}</td>' for x in (
+        "<tr>" + "".join(f'<td style="{st}">{x}</td>' for st, x in zip(styles, (
             html.escape(r.equation), html.escape(r.claim), f"<b>{html.escape(r.status)}</b>",
-            html.escape(r.note))) + "</tr>"
+            html.escape(r.note)), strict=True)) + "</tr>"
         for r in rows)
     return (f'<table class="derivations-table" style="table-layout:fixed;width:100%;'
             f'font-size:0.85em;border-collapse:collapse"><colgroup>{cols}</colgroup>'

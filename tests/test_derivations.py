@@ -495,4 +495,4 @@ def test_markdown_and_html_tables_keep_a_claims_stars_and_underscores_literal():
     assert "&lt;x&gt;" in html
     table = report.to_html([row])
     assert "&lt;x&gt;" in table and "a_b*c_d" in table and "table-layout:fixed" in table
-    assert "overflow-wrap:anywhere" in table
+    assert "overflow-wrap:anywhere" in table and "white-space:nowrap" in table
