@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from . import (
+    certificates,
     crosscheck,
     error_dynamics,
     filtered_regression,
@@ -19,6 +20,7 @@ from . import (
     lemma1,
     lemma2,
     probes,
+    scope,
     steps,
     theorem1,
     theorem2,
@@ -39,6 +41,9 @@ SECTIONS: tuple[tuple[str, Callable[[], list[Row]]], ...] = (
     ("proof gaps: boundedness, compact set, gains, solutions, BIBO, V(0)", gaps.checks),
     ("steps without a row before: Barbalat, x2(0), projection, [0, T), mu~1, III-C, (5), La",
      steps.checks),
+    ("certificates: LMI (24), Psi-free Gram bound, SMT (36), intervals for kappa",
+     certificates.checks),
+    ("scope: finite time, closed-loop PE, Remark 3's online test", scope.checks),
 )
 
 
@@ -49,6 +54,7 @@ PARTS: dict[Callable[[], list[Row]], tuple[Callable[[], list[Row]], ...]] = {
                       theorem1.check_eq24_line2, theorem1.check_omega, theorem1.check_ideal),
     theorem2.checks: (theorem2.check_eq33, theorem2.check_eq35, theorem2.check_eq36,
                       theorem2.check_settling),
+    certificates.checks: (certificates.check_lmi_24, certificates.checks_exact),
 }
 #: rough CPU seconds of each piece on a quiet machine, measured with a warm numba cache
 #: (largest first is handed out first; a piece not named costs 1); a compiled_loop piece
@@ -61,7 +67,8 @@ COST: dict[str, float] = {
     "check_eq35@theorem2": 1.8, "checks@steps": 1.6, "checks@crosscheck": 1.5,
     "checks@laws": 1.3, "checks@filtered_regression": 1.0, "check_eq33@theorem2": 0.8,
     "check_eq23@theorem1": 0.7, "check_settling@theorem2": 0.4, "check_omega@theorem1": 0.3,
-    "check_ideal@theorem1": 0.1,
+    "check_ideal@theorem1": 0.1, "check_lmi_24@certificates": 2.0,
+    "checks_exact@certificates": 0.8, "checks@scope": 1.0,
 }
 _DEFAULT_SECTIONS = SECTIONS
 
@@ -304,16 +311,46 @@ def to_json(rows: Sequence[Row]) -> str:
     return json.dumps([r.as_dict() for r in rows], indent=2, ensure_ascii=False)
 
 
+#: characters that Markdown (MyST, CommonMark) would read as markup: each gets a backslash
+#: (``*`` and ``_`` in a claim such as ``Delta* ... P1_``... would turn into italics)
+_MD_SPECIAL = set("\\`*_{}[]<>#+!|~$^")
+
+
 def _md(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
+    return "".join("\\" + c if c in _MD_SPECIAL else c for c in text.replace("\n", " "))
 
 
 def to_markdown(rows: Sequence[Row]) -> str:
-    """Markdown table."""
+    """Markdown table (every Markdown special character escaped: the text reads literally)."""
     out = ["| equation | claim | status | correction / evidence |", "|---|---|---|---|"]
     out += [f"| {_md(r.equation)} | {_md(r.claim)} | **{r.status}** | {_md(r.note)} |"
             for r in rows]
     return "\n".join(out) + "\n"
+
+
+#: relative column widths of :func:`to_html` (equation, claim, status, evidence)
+HTML_WIDTHS = (11, 28, 12, 49)
+
+
+def to_html(rows: Sequence[Row]) -> str:
+    """An HTML table whose columns wrap inside the page width (fixed layout, long tokens
+    broken anywhere), text HTML-escaped: the book's report and errata pages."""
+    import html
+
+    cell = "vertical-align:top;overflow-wrap:anywhere;padding:2px 6px"
+    word = "vertical-align:top;white-space:nowrap;padding:2px 6px"  # a status is one word
+    styles = (cell, cell, word, cell)
+    cols = "".join(f'<col style="width:{w}%">' for w in HTML_WIDTHS)
+    head = "".join(f'<th style="{st}">{h}</th>' for st, h in zip(
+        styles, ("equation", "claim", "status", "correction / evidence"), strict=True))
+    body = "".join(
+        "<tr>" + "".join(f'<td style="{st}">{x}</td>' for st, x in zip(styles, (
+            html.escape(r.equation), html.escape(r.claim), f"<b>{html.escape(r.status)}</b>",
+            html.escape(r.note)), strict=True)) + "</tr>"
+        for r in rows)
+    return (f'<table class="derivations-table" style="table-layout:fixed;width:100%;'
+            f'font-size:0.85em;border-collapse:collapse"><colgroup>{cols}</colgroup>'
+            f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
 
 
 _LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
@@ -338,11 +375,12 @@ def to_latex(rows: Sequence[Row]) -> str:
 
 def write(rows: Sequence[Row], path: str | Path, fmt: str) -> None:
     """Write ``rows`` to ``path`` as ``fmt`` in {json, markdown, latex, text}."""
-    render = {"json": to_json, "markdown": to_markdown, "latex": to_latex, "text": to_text}[fmt]
+    render = {"json": to_json, "markdown": to_markdown, "latex": to_latex, "text": to_text,
+              "html": to_html}[fmt]
     Path(path).write_text(render(rows), encoding="utf-8")
 
 
 __all__ = ["SECTIONS", "PARTS", "COST", "RANK", "schedule", "run_all", "run_sections",
            "cached_sections",
            "default_workers", "has_errors", "summary", "to_text",
-           "to_json", "to_markdown", "to_latex", "write"]
+           "to_json", "to_markdown", "to_html", "to_latex", "write"]
