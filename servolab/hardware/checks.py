@@ -55,14 +55,59 @@ def link_timeout(value) -> float:
     return x
 
 
-def watchdog_ms(value) -> int:
+def watchdog_ms(value, allow_long: bool = True) -> int:
     """An ARM's watchdog time [ms]: an integer in 20..10000 (the device may ask more:
-    at least two of its periods)."""
+    at least two of its periods); with ``allow_long`` False at most
+    :data:`WATCHDOG_CAP_MS` (see :func:`watchdog_cap`)."""
     lo, hi = pr.WATCHDOG_MIN_MS, pr.WATCHDOG_MAX_MS
     x = _number("watchdog_ms", value)
     if not (math.isfinite(x) and x == int(x) and lo <= x <= hi):
         raise ValueError(f"watchdog_ms={value!r}: an integer number of ms in {lo}..{hi}")
+    if not allow_long:
+        watchdog_cap(int(x), None)
     return int(x)
+
+
+#: The longest watchdog ``servolab run`` arms with unless told (``--allow-long-watchdog``)
+#: [ms]: after a host crash (``kill -9``, a frozen machine) the device keeps driving the
+#: motor at its last command for the whole watchdog time.
+WATCHDOG_CAP_MS = 1000
+#: The risk, named where the cap is refused and in ``--help``.
+WATCHDOG_RISK = (
+    "after a host crash the device drives the motor at its last command for the whole watchdog time"
+)
+
+
+def watchdog_cap(watchdog: int, period_us: int | None, what: str = "watchdog_ms") -> int:
+    """Refuse (``ValueError``) a watchdog time over the cap: :data:`WATCHDOG_CAP_MS`, or
+    the device's smallest (two periods) where that is longer."""
+    cap = (
+        WATCHDOG_CAP_MS
+        if period_us is None
+        else max(WATCHDOG_CAP_MS, pr.watchdog_range(period_us)[0])
+    )
+    if watchdog > cap:
+        raise ValueError(
+            f"{what}={watchdog}: at most {cap} ms unless --allow-long-watchdog "
+            f"(allow_long_watchdog=True): {WATCHDOG_RISK}"
+        )
+    return watchdog
+
+
+def baud(value) -> int:
+    """A serial baud rate: an integer in 300..4000000 (the firmware's SL_BAUD)."""
+    x = _number("baud", value)
+    if not (math.isfinite(x) and x == int(x) and 300 <= x <= 4_000_000):
+        raise ValueError(f"baud={value!r}: an integer in 300..4000000, e.g. 1000000 or 115200")
+    return int(x)
+
+
+def boot_wait(value) -> float:
+    """Seconds to wait for a board that resets on open: a finite number in 0..60."""
+    x = _number("boot_wait", value)
+    if not (math.isfinite(x) and 0.0 <= x <= 60.0):
+        raise ValueError(f"boot_wait={value!r}: seconds in 0..60")
+    return x
 
 
 def rate_hz(value) -> float:

@@ -13,20 +13,41 @@ import math
 import select
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import serial
 
 from servolab import digital
 from servolab.hardware import protocol as pr
-from servolab.hardware.errors import DeviceError, LinkLost, WatchdogTripped
+from servolab.hardware.errors import (
+    DeviceError,
+    DeviceRestarted,
+    LinkLost,
+    PortBusy,
+    WatchdogTripped,
+)
 from servolab.hardware.gaps import fill_gap
 from servolab.kernels import controllers
 
 #: Default link timeout in sampling periods ("a few periods"; see ``docs/lab.md``).
 LINK_TIMEOUT_PERIODS = 20
-#: Baud rate for real serial ports (ignored by sockets and ptys).
+#: Baud rate for real serial ports (ignored by sockets and ptys); the firmware's SL_BAUD.
 DEFAULT_BAUDRATE = 1_000_000
+#: Boot wait of a board that resets when its port is opened [s] (an Arduino Mega: DTR
+#: resets it and its bootloader is silent for 1-2 s, longer while bytes arrive).
+SERIAL_BOOT_WAIT_S = 3.0
+#: HELLO is resent this often while no INFO came [s] (``docs/protocol.md`` section 7.1).
+HELLO_RETRY_S = 0.25
+
+
+def default_boot_wait(url: str) -> float:
+    """The boot wait of the device at ``url`` [s]: :data:`SERIAL_BOOT_WAIT_S` for a serial
+    port (a path such as ``/dev/ttyACM0``: the board may reset on open), 0 for a pty
+    (``/dev/pts/N``: the emulators) and every ``scheme://`` URL (TCP devices do not)."""
+    if "://" in url or url.startswith("/dev/pts/"):
+        return 0.0
+    return SERIAL_BOOT_WAIT_S
 
 
 def _no_delay(port) -> None:
@@ -129,7 +150,12 @@ class Rig:
         Raise :class:`LinkLost` when no telemetry arrived for this long [s]; default
         ``LINK_TIMEOUT_PERIODS`` device periods.
     hello_timeout : float
-        How long to wait for the device's INFO on connect [s].
+        How long to wait for the device's INFO on connect [s], after the boot wait.
+    boot_wait : float, optional
+        For a board that resets when the port is opened: listen without sending for up
+        to this long [s], until its first valid frame shows the firmware runs (bytes
+        sent to a bootloader keep it waiting), then HELLO. Default
+        :func:`default_boot_wait` (3 s for a serial port, 0 for ptys and sockets).
     diff_gain : float
         L of the speed differentiator [rad/s^2].
     port : object, optional
@@ -152,6 +178,7 @@ class Rig:
         baudrate: int = DEFAULT_BAUDRATE,
         link_timeout: float | None = None,
         hello_timeout: float = 2.0,
+        boot_wait: float | None = None,
         diff_gain: float = digital.DEFAULT_DIFF_GAIN,
         port=None,
     ):
@@ -159,6 +186,11 @@ class Rig:
         self._given_port = port
         self.baudrate = baudrate
         self.hello_timeout = float(hello_timeout)
+        self.boot_wait = default_boot_wait(url) if boot_wait is None else float(boot_wait)
+        #: Called (no argument) after every wait for telemetry that brought none, at
+        #: least once a period: the runner's signal check (it raises to stop the read).
+        self.interrupt: Callable[[], None] | None = None
+        self.rx_bytes = 0  # bytes received since the port was opened
         self.diff_gain = float(diff_gain)
         self._link_timeout = link_timeout
         self._port: serial.SerialBase | None = None
@@ -181,9 +213,12 @@ class Rig:
         self._last_q = 0.0
         self._last_time_us: int | None = None
         self._t_us = 0  # device time since the first sample, unwrapped [us]
-        self._last_rx = time.perf_counter()
+        self._last_rx = time.perf_counter()  # when the last NEW sample was accepted
         self._last_sample: Sample | None = None
         self._diff: digital.Differentiator | None = None
+        self._older = 0  # samples in a row older than the last one (a restart: 2)
+        self._handshake_seen = False  # a sample of this session showed HANDSHAKE
+        self.duplicates = 0  # samples dropped as a duplicate or older
 
     # -- connection ---------------------------------------------------------------
     def open(self) -> Rig:
@@ -191,11 +226,18 @@ class Rig:
         if self._port is not None:
             return self
         self.warm_up()
+        # a device path is locked (flock) against a second servolab on the same port
+        lock = {} if "://" in self.url else {"exclusive": True}
         try:
             port = self._given_port or serial.serial_for_url(
-                self.url, baudrate=self.baudrate, timeout=0, write_timeout=0.5
+                self.url, baudrate=self.baudrate, timeout=0, write_timeout=0.5, **lock
             )
         except (serial.SerialException, OSError, ValueError) as exc:
+            if lock and "exclusively lock" in str(exc):
+                raise PortBusy(
+                    f"{self.url} is in use: another process (another servolab run?) holds "
+                    "its lock; stop it first"
+                ) from exc
             raise DeviceError(f"cannot open {self.url!r}: {exc}") from exc
         self._port = port
         _no_delay(port)
@@ -232,22 +274,26 @@ class Rig:
         self._reset_counters()
         self._queue.clear()
         self.info = None
-        deadline = time.perf_counter() + self.hello_timeout
-        next_hello = 0.0
+        self._handshake_loop()
+
+    def _handshake_loop(self) -> None:
+        """Boot wait (quiet until the first valid frame), then HELLO every
+        :data:`HELLO_RETRY_S` until an INFO or the hello timeout."""
+        start = time.perf_counter()
+        frames0, bytes0 = self.reader.frames, self.rx_bytes
+        quiet_until = start + self.boot_wait  # a bootloader: send nothing yet
+        deadline = quiet_until + self.hello_timeout
+        next_hello = quiet_until
         hellos = 0
         while True:
             now = time.perf_counter()
-            if now >= next_hello:
+            if now >= next_hello and now < deadline:
                 # a leading 0x00 ends any partial frame the device may hold
                 self._send(b"\x00" + pr.Hello().frame())
                 hellos += 1
-                next_hello = now + 0.25
+                next_hello = now + HELLO_RETRY_S
             if now >= deadline:
-                raise DeviceError(
-                    f"no INFO answer from {self.url!r} within {self.hello_timeout:g} s: is it a "
-                    f"servolab turntable (protocol version {pr.PROTOCOL_VERSION}), powered and "
-                    "not in use by another host?"
-                )
+                raise DeviceError(self._no_info(hellos, self.rx_bytes - bytes0))
             try:
                 msgs = self._receive(min(deadline, next_hello) - time.perf_counter())
             except LinkLost as exc:
@@ -255,8 +301,11 @@ class Rig:
                     f"{self.url!r} closed the connection during the handshake (is another "
                     f"host connected to it?): {exc}"
                 ) from exc
+            if hellos == 0 and self.reader.frames > frames0:  # the firmware runs: HELLO now
+                next_hello = time.perf_counter()
+                deadline = next_hello + self.hello_timeout
             for i, msg in enumerate(msgs):
-                if isinstance(msg, pr.Info):
+                if isinstance(msg, pr.Info) and hellos > 0:
                     self._accept_info(msg)
                     rest = msgs[i + 1 :]
                     # the answers to the other HELLOs may follow (section 7.1): up to
@@ -264,6 +313,30 @@ class Rig:
                     self._extra_infos = hellos - 1 - sum(isinstance(m, pr.Info) for m in rest)
                     self._queue = [(m, self._last_rx) for m in rest if _is_tm(m)]
                     return
+
+    def _no_info(self, hellos: int, got: int) -> str:
+        """The one line of a handshake that got no INFO, with what was heard."""
+        waited = self.boot_wait + self.hello_timeout
+        what = (
+            f"no INFO answer from {self.url!r} within {waited:g} s ({hellos} HELLO sent"
+            + (f" after a boot wait of {self.boot_wait:g} s" if self.boot_wait else "")
+            + ")"
+        )
+        if got and not self.reader.frames:
+            return (
+                f"{what}: {got} bytes arrived but none parsed as a frame; wrong baud rate? "
+                f"(this host: {self.baudrate} baud, --baud; the firmware's SL_BAUD)"
+            )
+        if self.reader.frames:
+            return (
+                f"{what}, although it sends frames: is it a servolab turntable of protocol "
+                f"version {pr.PROTOCOL_VERSION}, still booting (--boot-wait), or deaf?"
+            )
+        return (
+            f"{what}: nothing arrived; is it a servolab turntable (protocol version "
+            f"{pr.PROTOCOL_VERSION}), powered, not in use by another host, and booted? "
+            "(a board that resets on open: --boot-wait SECONDS)"
+        )
 
     def _accept_info(self, msg: pr.Info) -> None:
         if msg.version != pr.PROTOCOL_VERSION:
@@ -391,18 +464,34 @@ class Rig:
             ) from exc
         if not data:
             return []
+        self.rx_bytes += len(data)
         return self.reader.feed(data)
 
     def _sample(self, m: pr.Telemetry, received: float) -> Sample | None:
-        """The sample of a TELEMETRY, unwrapped; None for a duplicate or an older one."""
+        """The sample of a TELEMETRY, unwrapped; None for a duplicate or an older one.
+
+        Raises :class:`DeviceRestarted` (section 10) for a sample without ``HANDSHAKE``
+        after this session's samples had it, or the second sample in a row older than
+        the last one (the link is in order: only a device whose ``seq`` started again
+        sends those).
+        """
+        if self._handshake_seen and not m.flags & pr.FLAG_HANDSHAKE:
+            raise self._restarted(m, "its sample has no HANDSHAKE flag")
         if self._last_seq is None:
             seq = m.seq
         else:
             step = pr.seq_diff(m.seq, self._last_seq)
             if step <= 0:  # a duplicate or older than the last one: not a new sample
+                self.duplicates += 1
+                self._older = self._older + 1 if step < 0 else 0
+                if self._older >= 2:
+                    raise self._restarted(m, f"seq went back from {self._last_seq} to {m.seq}")
                 return None
             seq = self._seq_full + step
             self.missed += step - 1
+        self._older = 0
+        if m.flags & pr.FLAG_HANDSHAKE:
+            self._handshake_seen = True
         if self._last_time_us is not None:
             self._t_us += (m.time_us - self._last_time_us) % pr.SEQ_MOD
         self._last_seq, self._seq_full, self._last_time_us = m.seq, seq, m.time_us
@@ -430,17 +519,27 @@ class Rig:
             device_errors={"cobs": m.bad_cobs, "crc": m.bad_crc, "type": m.bad_type},
         )
 
-    def _wait_for_telemetry(self, drain: bool) -> None:
+    def _restarted(self, m: pr.Telemetry, why: str) -> DeviceRestarted:
+        self._armed = False
+        return DeviceRestarted(
+            f"device restarted: {why} (sample seq {m.seq}, flags 0x{m.flags:02X}); the "
+            f"device at {self.url} is disarmed at 0 V (power, brown-out or reset: check "
+            "the supply and the wiring before running again)"
+        )
+
+    def _wait_for_telemetry(self, drain: bool, since: float) -> None:
         """Fill the queue with at least one TELEMETRY (all that is waiting if ``drain``).
 
-        The link timeout runs from the last telemetry or from this call, whichever is
-        later: a host that was busy between two reads (a collection, a notebook cell)
-        does not blame the link for its own absence.
+        The link timeout runs from ``since``: the last NEW sample or the caller's start,
+        whichever is later (a host that was busy between two reads does not blame the
+        link for its own absence; duplicates and older samples do not keep it alive).
+        Each wait is at most a period; after one that brought nothing,
+        :attr:`interrupt` is called.
         """
-        since = max(self._last_rx, time.perf_counter())
         while True:
             left = since + self.link_timeout - time.perf_counter()
-            msgs = self._receive(max(0.0, left), drain=drain)  # what is waiting counts, even late
+            # what is waiting counts, even late; a wait is at most a period
+            msgs = self._receive(max(0.0, min(left, self.period)), drain=drain)
             now = time.perf_counter()
             for msg in msgs:
                 if isinstance(msg, pr.Telemetry):
@@ -450,21 +549,27 @@ class Rig:
                         self._extra_infos -= 1  # the answer to a retried HELLO
                         continue
                     self._armed = False
-                    raise DeviceError(
-                        f"unsolicited INFO from {self.url}: the device restarted its session "
-                        "(another HELLO reached it, or it was reset) and is disarmed"
+                    raise DeviceRestarted(
+                        f"device restarted: unsolicited INFO from {self.url} (it was reset, "
+                        "or another HELLO reached it); it is disarmed at 0 V"
                     )
             if self._queue:
-                self._last_rx = now
                 return
+            if self.interrupt is not None:
+                self.interrupt()
             if left <= 0:
-                gap = now - self._last_rx
-                self._armed = False
-                raise LinkLost(
-                    f"link lost: no telemetry from {self.url} for {gap * 1e3:.0f} ms (the "
-                    f"device sends a sample every {self.period * 1e3:g} ms; link timeout "
-                    f"{self.link_timeout * 1e3:.0f} ms)"
-                )
+                raise self._link_lost(now)
+
+    def _link_lost(self, now: float) -> LinkLost:
+        gap = now - self._last_rx
+        self._armed = False
+        old = f"; {self.duplicates} duplicate or older samples dropped" if self.duplicates else ""
+        return LinkLost(
+            f"link lost: no {'new ' if old else ''}telemetry from {self.url} for "
+            f"{gap * 1e3:.0f} ms (the "
+            f"device sends a sample every {self.period * 1e3:g} ms; link timeout "
+            f"{self.link_timeout * 1e3:.0f} ms{old})"
+        )
 
     def read_all(self) -> list[Sample]:
         """Every new sample waiting, in order (blocks until there is one).
@@ -485,18 +590,27 @@ class Rig:
         """
         self._need_info()
         samples: list[Sample] = []
+        since = max(self._last_rx, time.perf_counter())
         try:
             while not samples:
                 if not self._queue:
-                    self._wait_for_telemetry(drain=True)
-                queued, self._queue = self._queue, []
-                samples = [s for s in (self._sample(m, rx) for m, rx in queued) if s]
-        except DeviceError as exc:  # an unsolicited INFO: the samples received before it
-            queued, self._queue = self._queue, []
-            samples = [s for s in (self._sample(m, rx) for m, rx in queued) if s]
+                    try:
+                        self._wait_for_telemetry(drain=True, since=since)
+                    except DeviceError:  # an unsolicited INFO: the samples before it
+                        self._take_queue(samples)
+                        raise
+                self._take_queue(samples)
+                if not samples:  # only duplicates or older samples came: not a live link
+                    now = time.perf_counter()
+                    if now > since + self.link_timeout:
+                        raise self._link_lost(now)
+                    if self.interrupt is not None:
+                        self.interrupt()
+        except DeviceError as exc:  # a restart: the samples received before it
             self.samples += len(samples)
             exc.samples = samples
             raise
+        self._last_rx = time.perf_counter()
         self.samples += len(samples)
         try:
             self._check(samples[-1])
@@ -504,6 +618,14 @@ class Rig:
             exc.samples = samples  # the batch that showed it, for the caller's log
             raise
         return samples
+
+    def _take_queue(self, samples: list[Sample]) -> None:
+        """Move the queued TELEMETRY into ``samples`` (the new ones, in order)."""
+        while self._queue:
+            m, rx = self._queue.pop(0)
+            s = self._sample(m, rx)
+            if s is not None:
+                samples.append(s)
 
     def read(self, latest: bool = True) -> Sample:
         """The next telemetry sample (blocks until it arrives).
@@ -529,12 +651,16 @@ class Rig:
             samples = self.read_all()
             self.skipped += len(samples) - 1
             return samples[-1]
+        since = max(self._last_rx, time.perf_counter())
         while True:
             if not self._queue:
-                self._wait_for_telemetry(drain=False)
+                self._wait_for_telemetry(drain=False, since=since)
             m, rx = self._queue.pop(0)
             s = self._sample(m, rx)
+            if s is None and time.perf_counter() > since + self.link_timeout:
+                raise self._link_lost(time.perf_counter())
             if s is not None:
+                self._last_rx = time.perf_counter()
                 self.samples += 1
                 self._check(s)
                 return s
@@ -551,7 +677,9 @@ class Rig:
             )
         if self._armed and not s.armed and self._arm_acked:
             self._armed = False
-            raise DeviceError(f"the device at {self.url} is no longer armed (was it reset?)")
+            raise DeviceError(
+                f"the device at {self.url} is no longer armed (another host disarmed it?)"
+            )
         if s.armed:
             self._arm_acked = True
 
@@ -654,5 +782,6 @@ class Rig:
             "samples": self.samples,
             "missed": self.missed,
             "skipped": self.skipped,
+            "dropped_old": self.duplicates,
             **{f"bad_{k}": v for k, v in self.reader.errors.items()},
         }

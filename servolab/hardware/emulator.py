@@ -53,6 +53,17 @@ CATCH_UP_GATE = 0.5
 LOOP_WORK = 1e-3
 #: Lost time above this is a stall of the emulator, not counted by the watchdog [s].
 STALL_NOTED = 1e-3
+#: The default watchdog time [ms] at rates where two periods are shorter.
+DEFAULT_WATCHDOG_MS = 50
+#: A modelled bootloader (``boot_s``) stays silent this long after the last byte it
+#: received [s] (an stk500v2 bootloader waits longer while bytes arrive).
+BOOT_BYTE_WAIT_S = 0.5
+
+
+def default_watchdog_ms(period_us: int) -> int:
+    """The default watchdog of a device of this period [ms]: 50, or two periods rounded
+    up where that is longer (30 Hz: 67 ms; ``docs/protocol.md`` section 13)."""
+    return max(DEFAULT_WATCHDOG_MS, pr.watchdog_range(period_us)[0])
 
 
 def _alive(sock: socket.socket) -> bool:
@@ -80,8 +91,9 @@ class Firmware:
         Encoder counts per revolution.
     u_limit : float
         Output voltage limit [V]; commands are clamped to it.
-    watchdog_ms : int
-        Default watchdog time [ms] (HELLO restores it; an ARM may set another).
+    watchdog_ms : int, optional
+        Default watchdog time [ms] (HELLO restores it; an ARM may set another); default
+        :func:`default_watchdog_ms` of the period.
     name : str
         Reported in INFO (at most 16 ASCII bytes).
     seq_start : int
@@ -93,7 +105,7 @@ class Firmware:
         period: float = 0.01,
         counts_per_rev: int = 10000,
         u_limit: float = 10.0,
-        watchdog_ms: int = 50,
+        watchdog_ms: int | None = None,
         name: str = DEVICE_NAME,
         seq_start: int = 0,
     ):
@@ -101,6 +113,8 @@ class Firmware:
             raise ValueError(f"period={period!r} s must be in 0.001..1 (1..1000 Hz)")
         self.period = float(period)
         self.period_us = int(round(self.period * 1e6))
+        if watchdog_ms is None:
+            watchdog_ms = default_watchdog_ms(self.period_us)
         lo, hi = pr.watchdog_range(self.period_us)
         if not (isinstance(watchdog_ms, int) and lo <= watchdog_ms <= hi):
             raise ValueError(
@@ -321,8 +335,8 @@ class Emulator:
         The plant (default ``"exp-1"``).
     rate_hz : float
         Sampling rate of the device [Hz].
-    watchdog_ms : int
-        Watchdog time [ms].
+    watchdog_ms : int, optional
+        Default watchdog time [ms] (default: 50, or two periods rounded up if longer).
     substeps : int
         RK4 sub-steps of the plant per sample.
     faults : Faults, optional
@@ -332,6 +346,11 @@ class Emulator:
     seq_start : int
         ``seq`` of the first sample of each power-on (each TCP connection); near 2^32
         to try a host on the wrap.
+    boot_s : float
+        A board that resets when its port is opened (an Arduino Mega's DTR): after each
+        TCP connection (over a pty: after the start) the device is a silent bootloader
+        for ``boot_s`` seconds, and for :data:`BOOT_BYTE_WAIT_S` after any byte it
+        receives meanwhile (which it drops); then the firmware powers on.
 
     Notes
     -----
@@ -352,11 +371,12 @@ class Emulator:
         self,
         scenario: str | Scenario = "exp-1",
         rate_hz: float = 100.0,
-        watchdog_ms: int = 50,
+        watchdog_ms: int | None = None,
         substeps: int = 10,
         faults: Faults | None = None,
         record: bool = False,
         seq_start: int = 0,
+        boot_s: float = 0.0,
     ):
         sc = scenarios.get(scenario) if isinstance(scenario, str) else scenario
         rate_hz = checks.rate_hz(rate_hz)
@@ -375,6 +395,12 @@ class Emulator:
         self.sent: deque[pr.Telemetry] = deque(maxlen=100_000)  # telemetry as meant
         self.lateness: deque[float] = deque(maxlen=100_000)  # tick run time - schedule [s]
         self.injected = {"corrupt": 0, "truncate": 0, "garbage": 0}
+        if not (isinstance(boot_s, (int, float)) and 0.0 <= boot_s <= 60.0):
+            raise ValueError(f"boot_s={boot_s!r}: seconds in 0..60")
+        self.boot_s = float(boot_s)
+        self._booting_until = -math.inf  # perf_counter time the modelled bootloader ends
+        self._restart = threading.Event()
+        self.restarts = 0
         self.sessions = 0
         #: How the last host left the device (``armed``, ``tripped``, ``output_mv`` when
         #: its connection closed): a safe stop leaves it disarmed, untripped, at 0 mV.
@@ -452,6 +478,27 @@ class Emulator:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout)
+
+    def restart(self) -> None:
+        """Restart the device mid-session, as a brown-out would (tests): at its next
+        tick the firmware powers on again (disarmed, no handshake, ``seq`` back at
+        ``seq_start``, counters zero), the connection stays up."""
+        self._restart.set()
+
+    def _power_cycle_if_asked(self) -> None:
+        if self._restart.is_set():
+            self._restart.clear()
+            self.firmware.power_on()
+            self.restarts += 1
+
+    def _booting(self, now: float, received: bool) -> bool:
+        """Whether the modelled bootloader is still running at ``now`` (perf_counter);
+        ``received``: bytes came, which it drops and which keep it waiting."""
+        if now >= self._booting_until:
+            return False
+        if received:
+            self._booting_until = max(self._booting_until, now + BOOT_BYTE_WAIT_S)
+        return True
 
     def __enter__(self) -> Emulator:
         return self.start()
@@ -633,6 +680,8 @@ class Emulator:
                     data = b""
                 if not data:  # the host went away: safe state, wait for the next one
                     client = self._drop(client)
+                elif self._booting(time.perf_counter(), True):
+                    pass  # a bootloader: the bytes are lost
                 elif not self.faults.deaf:
                     for reply in self.firmware.receive(data, self._watchdog_clock(t0)):
                         client = self._send(client, reply)
@@ -652,10 +701,16 @@ class Emulator:
                     self.sessions += 1
                     t0 = next_tick = time.perf_counter()
                     self._stalled_for = 0.0
+                    if self.boot_s:  # the board resets on open: bootloader first
+                        self._booting_until = t0 + self.boot_s
                 elif conn is not None:  # one host at a time
                     self.rejected += 1
                     conn.close()
+            if self._booting(time.perf_counter(), False):
+                t0 = next_tick = self._booting_until  # the firmware starts after it
+                continue
             if self._tick_due(next_tick, time.perf_counter()):
+                self._power_cycle_if_asked()
                 next_tick = self._schedule(next_tick)
                 self.lateness.append(time.perf_counter() - next_tick)
                 frame = self._tick(next_tick - t0)
@@ -693,6 +748,8 @@ class Emulator:
         master = self._master
         self.sessions = 1
         t0 = next_tick = time.perf_counter()
+        if self.boot_s:  # powered on with the pty: the bootloader first
+            self._booting_until = t0 + self.boot_s
         while not self._stop.is_set():
             readable = self._select([master], next_tick)
             if readable:
@@ -702,10 +759,16 @@ class Emulator:
                     if exc.errno not in (errno.EAGAIN, errno.EIO):
                         raise
                     data = b""
+                if data and self._booting(time.perf_counter(), True):
+                    data = b""  # a bootloader: the bytes are lost
                 if data and not self.faults.deaf:
                     for reply in self.firmware.receive(data, self._watchdog_clock(t0)):
                         self._write_pty(reply)
+            if self._booting(time.perf_counter(), False):
+                t0 = next_tick = self._booting_until  # the firmware starts after it
+                continue
             if self._tick_due(next_tick, time.perf_counter()):
+                self._power_cycle_if_asked()
                 next_tick = self._schedule(next_tick)
                 self.lateness.append(time.perf_counter() - next_tick)
                 frame = self._tick(next_tick - t0)

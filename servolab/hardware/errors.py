@@ -30,6 +30,17 @@ class DeviceError(HardwareError):
     """The device could not be opened, did not answer HELLO, or speaks another version."""
 
 
+class DeviceRestarted(DeviceError):
+    """The device restarted during the session (a brown-out, a reset, its own watchdog):
+    a TELEMETRY without ``HANDSHAKE``, two samples in a row older than the last one, or
+    an INFO nobody asked for (``docs/protocol.md`` section 10). It is disarmed at 0 V.
+    """
+
+
+class PortBusy(DeviceError):
+    """The serial port is locked by another process (another ``servolab run``)."""
+
+
 class LinkLost(HardwareError):
     """No telemetry for longer than the link timeout, or the device closed the link."""
 

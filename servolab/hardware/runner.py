@@ -316,6 +316,9 @@ def run(
     guard: bool = True,
     allow_simulation_scenario: bool = False,
     stop: SignalStop | None = None,
+    allow_long_watchdog: bool = False,
+    baudrate: int | None = None,
+    boot_wait: float | None = None,
 ) -> LoopStats:
     """Run ``scenario`` with ``law`` on the rig at ``device`` for ``duration`` seconds.
 
@@ -345,7 +348,9 @@ def run(
     progress : bool
         A line on stderr every second.
     watchdog_ms : int, optional
-        Watchdog time to arm the device with, 20..10000 ms (default: the device's).
+        Watchdog time to arm the device with, 20..10000 ms (default: the device's); at
+        most ``checks.WATCHDOG_CAP_MS`` (also the device's default) unless
+        ``allow_long_watchdog``.
     link_timeout : float, optional
         Seconds without telemetry before :class:`LinkLost` (URL devices only); at least
         ``checks.MIN_LINK_TIMEOUT_S`` and two of the device's periods.
@@ -359,7 +364,14 @@ def run(
         Run a scenario that is not a lab scenario.
     stop : SignalStop, optional
         Signal handlers in force (``servolab run``): a signal in the armed loop stops it
-        at the next sample.
+        at the next sample, or within a period when no new sample comes.
+    allow_long_watchdog : bool
+        Arm with a watchdog over the cap (``checks.WATCHDOG_RISK``).
+    baudrate : int, optional
+        Of a serial port (URL devices only; default the driver's 1 000 000).
+    boot_wait : float, optional
+        Seconds to wait for a board that resets on open (URL devices only; default
+        ``driver.default_boot_wait``).
 
     Returns
     -------
@@ -377,7 +389,10 @@ def run(
     sc = resolve_scenario(scenario, law)
     check_lab_scenario(sc, allow_simulation_scenario)
     duration = checks.duration(sc.t_final if duration is None else duration)
-    watchdog_ms = None if watchdog_ms is None else checks.watchdog_ms(watchdog_ms)
+    if watchdog_ms is not None:
+        watchdog_ms = checks.watchdog_ms(watchdog_ms, allow_long=allow_long_watchdog)
+    baudrate = None if baudrate is None else checks.baud(baudrate)
+    boot_wait = None if boot_wait is None else checks.boot_wait(boot_wait)
     link_timeout = None if link_timeout is None else checks.link_timeout(link_timeout)
     log = checks.log_path(log)
     own = isinstance(device, str)
@@ -389,7 +404,12 @@ def run(
     compile0 = time.perf_counter()
     ctl = digital.DiscreteController(sc)
     ctl.warm_up()  # compile (or load) before connecting: nothing waits on the JIT
-    rig = Rig(device, link_timeout=link_timeout, diff_gain=diff_gain) if own else device
+    link = {"baudrate": baudrate} if baudrate is not None else {}
+    rig = (
+        Rig(device, link_timeout=link_timeout, diff_gain=diff_gain, boot_wait=boot_wait, **link)
+        if own
+        else device
+    )
     rig.warm_up()  # ... nor on the driver's kernels
     gc.collect()  # ... nor on a full collection (no_gc_pauses keeps them out after it)
     law_name = "pid" if sc.controller_name == "pid" else sc.law
@@ -397,7 +417,7 @@ def run(
         scenario=sc.name, law=law_name, device=rig.url, log=None if log is None else str(log)
     )
     stats.compile_time = time.perf_counter() - compile0
-    out = RunLog(log, sc.param_names) if log is not None else None
+    out: RunLog | None = None  # opened once connected: a failed connect keeps an old log
     base: dict[str, int] = {}
     wall0: float | None = None
     loop = None
@@ -412,6 +432,11 @@ def run(
                 f"link_timeout={link_timeout:g} s is shorter than two periods of this "
                 f"device ({rig.period * 1e3:g} ms); give at least {2 * rig.period:g} s"
             )
+        if watchdog_ms is None and not allow_long_watchdog:
+            checks.watchdog_cap(rig.watchdog_ms, rig.info.period_us, "device default watchdog")
+        out = RunLog(log, sc.param_names) if log is not None else None
+        if stop is not None:
+            rig.interrupt = stop.check  # a signal is seen within a period, link or not
         with no_gc_pauses(), stop.deferred() if stop is not None else contextlib.nullcontext():
             first = rig.arm(watchdog_ms)  # the newest armed sample: nothing stale
             wall0 = time.perf_counter()  # the run's wall time: from the armed start
@@ -425,6 +450,7 @@ def run(
         exc.stats = stats
         raise
     finally:
+        rig.interrupt = None
         safe_stop(rig, own)
         if out is not None:
             out.close()
@@ -452,13 +478,14 @@ class _Loop:
         self.rig, self.ctl, self.first, self.stats, self.out = rig, ctl, first, stats, out
         self.progress, self.stop = progress, stop
         self.t0_us, self.q_zero = first.t_us, first.q
-        self.end = duration + 0.5 * rig.period
+        self.end = duration - 0.5 * rig.period  # the sample at the duration is the last
         self.prev: tuple | None = None  # (seq, t, q, qdot, u_applied) of the last stepped
         self.next_progress = 1.0
         self.guard: Guard | None = None
 
     def run(self) -> None:
-        """Until the duration (returns) or a fault (raises, the batch in hand logged)."""
+        """Until the duration (returns, nothing read after the last sample stepped) or a
+        fault (raises, the batch in hand logged)."""
         batch = [self.first]
         while True:
             if not self.take(batch, answer=True):
@@ -482,12 +509,13 @@ class _Loop:
             ) from exc
 
     def take(self, batch: list[Sample], answer: bool) -> bool:
-        """Step, answer (the newest, if ``answer``) and log ``batch``; False at the end."""
+        """Step, answer (the newest, if ``answer``) and log every sample of ``batch``;
+        False when it reached the duration."""
         rig, ctl, stats = self.rig, self.ctl, self.stats
+        more = True
         for i, smp in enumerate(batch):
             t, q = (smp.t_us - self.t0_us) * 1e-6, smp.q - self.q_zero  # exact device time
-            if t > self.end:
-                return False
+            more = more and t < self.end
             prev = self.prev
             newest = answer and i == len(batch) - 1  # an older one is stale: never answered
             failure: HardwareError | None = None
@@ -500,11 +528,16 @@ class _Loop:
                 e1 = q - sig["q_ref"]
                 if self.guard is not None and answer:
                     self.guard.check(t, e1, smp.qdot, ctl.theta_hat, u, smp.saturated)
+                if not math.isfinite(u):  # no guard: still never sent, the run ends
+                    raise _NonFinite(
+                        f"the controller returned a non-finite command u = {u!r} V at "
+                        f"t = {t:.3f} s (not sent; the runaway guard is off)"
+                    )
             except (ControllerFailed, RunawayTripped) as exc:
                 failure, newest = exc, False
                 sig = (
                     {"q_ref": None, "e2": None, "s": None}
-                    if isinstance(exc, ControllerFailed)
+                    if isinstance(exc, ControllerFailed) and not isinstance(exc, _NonFinite)
                     else sig
                 )
                 e1 = None if sig["q_ref"] is None else q - sig["q_ref"]
@@ -530,7 +563,11 @@ class _Loop:
                     flush=True,
                 )
                 self.next_progress += 1.0
-        return True
+        return more
+
+
+class _NonFinite(ControllerFailed):
+    """The controller returned a NaN or infinite command (``servolab run`` exit 7)."""
 
 
 def read_log(path: str | Path):
