@@ -7,8 +7,10 @@ Exit codes of ``run`` (:data:`EXIT_CODES`; every one after the safe stop: 0 V, D
 every received sample logged, the statistics printed when the device was armed):
 0 done, 2 bad argument (one line, before anything is armed), 3 link lost, 4 watchdog
 tripped, 5 other device error (cannot open, no handshake, version, period, ARM
-rejected, unsolicited INFO, disarmed by someone else), 6 runaway guard, 7 the
-controller raised, 128 + N stopped by signal N (129 SIGHUP, 130 SIGINT, 143 SIGTERM).
+rejected, disarmed by someone else), 6 runaway guard, 7 the controller raised or
+returned a non-finite command, 8 the device restarted (no HANDSHAKE, seq went back,
+unsolicited INFO), 9 the serial port is locked by another process, 128 + N stopped by
+signal N (129 SIGHUP, 130 SIGINT, 143 SIGTERM).
 """
 
 from __future__ import annotations
@@ -26,8 +28,10 @@ from servolab.errors import ScenarioError
 from servolab.hardware import checks
 from servolab.hardware.errors import (
     ControllerFailed,
+    DeviceRestarted,
     HardwareError,
     LinkLost,
+    PortBusy,
     RunawayTripped,
     RunStopped,
     WatchdogTripped,
@@ -44,6 +48,8 @@ EXIT_WATCHDOG = 4
 EXIT_DEVICE = 5
 EXIT_RUNAWAY = 6
 EXIT_CONTROLLER = 7
+EXIT_RESTARTED = 8
+EXIT_PORT_BUSY = 9
 EXIT_INTERRUPTED = 128 + signal.SIGINT
 EXIT_SIGNAL_BASE = 128
 
@@ -56,6 +62,8 @@ EXIT_CODES = {
     EXIT_DEVICE: "device error",
     EXIT_RUNAWAY: "runaway guard",
     EXIT_CONTROLLER: "controller raised",
+    EXIT_RESTARTED: "device restarted",
+    EXIT_PORT_BUSY: "port in use",
     **{EXIT_SIGNAL_BASE + int(s): f"stopped by {s.name}" for s in STOP_SIGNALS},
 }
 
@@ -71,6 +79,8 @@ def exit_code(exc: BaseException) -> int:
         (WatchdogTripped, EXIT_WATCHDOG),
         (RunawayTripped, EXIT_RUNAWAY),
         (ControllerFailed, EXIT_CONTROLLER),
+        (DeviceRestarted, EXIT_RESTARTED),
+        (PortBusy, EXIT_PORT_BUSY),
     ):
         if isinstance(exc, kind):
             return code
@@ -97,12 +107,14 @@ def cmd_emulate(args: argparse.Namespace) -> int:
             rate_hz=args.rate_hz,
             watchdog_ms=args.watchdog_ms,
             seq_start=args.seq_start,
+            boot_s=args.boot_s,
         )
     except ValueError as exc:  # e.g. a watchdog shorter than two periods of this rate
         print(f"servolab emulate: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     what = (
-        f"{emu.scenario.name} plant, {args.rate_hz:g} Hz, watchdog {args.watchdog_ms} ms, "
+        f"{emu.scenario.name} plant, {args.rate_hz:g} Hz, "
+        f"watchdog {emu.firmware.default_watchdog_ms} ms, "
         f"{emu.plant.counts_per_rev} counts/rev"
     )
     # SIGINT, SIGTERM and SIGHUP stop it, however it was started (a background start
@@ -185,6 +197,9 @@ def _run(args: argparse.Namespace, stop: SignalStop) -> int:
             guard=not args.no_guard,
             allow_simulation_scenario=True,  # checked above
             stop=stop,
+            allow_long_watchdog=args.allow_long_watchdog,
+            baudrate=args.baud,
+            boot_wait=args.boot_wait,
         )
     except ValueError as exc:  # e.g. a link timeout shorter than two device periods
         print(f"servolab run: error: {exc}", file=sys.stderr)
@@ -271,7 +286,8 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     from servolab.hardware import monitor
 
     return monitor.main_loop(args.log, png=args.png, pid=args.pid, interval=args.interval,
-                             window=args.window, until_eof=args.until_eof)  # fmt: skip
+                             window=args.window, until_eof=args.until_eof,
+                             idle=args.idle)  # fmt: skip
 
 
 def _limit(name: str):
@@ -334,8 +350,8 @@ def register(subparsers) -> None:
     p.add_argument(
         "--watchdog-ms",
         type=_arg(checks.watchdog_ms),
-        default=50,
-        help="default watchdog time [ms], 20..10000 and at least two periods (default 50)",
+        help="default watchdog time [ms], 20..10000 and at least two periods (default 50, "
+        "or two periods rounded up where longer: 67 at 30 Hz)",
     )
     p.add_argument(
         "--rate-hz", type=_arg(checks.rate_hz), default=100.0, help="sampling rate, 1..1000 Hz"
@@ -349,6 +365,14 @@ def register(subparsers) -> None:
     p.add_argument(
         "--scenario", type=_arg(checks.scenario), default="exp-1", help="plant preset (exp-1)"
     )
+    p.add_argument(
+        "--boot-s",
+        type=_arg(checks.boot_wait),
+        default=0.0,
+        metavar="S",
+        help="model a board that resets on open: silent for S seconds after each connection "
+        "(a pty: after the start), longer while bytes arrive (default 0)",
+    )
     p.set_defaults(func=cmd_emulate)
 
     p = subparsers.add_parser(
@@ -357,8 +381,9 @@ def register(subparsers) -> None:
         description="The discrete controller of scenario NAME in real time, paced by the "
         "device's telemetry; every sample is logged. Every exit goes through the safe "
         "stop (0 V, DISARM, log complete). Exit codes: 0 done, 2 bad argument, 3 link "
-        "lost, 4 watchdog tripped, 5 device error, 6 runaway guard, 7 controller raised, "
-        "129 SIGHUP, 130 SIGINT, 143 SIGTERM.",
+        "lost, 4 watchdog tripped, 5 device error, 6 runaway guard, 7 controller raised "
+        "or returned a non-finite command, 8 device restarted, 9 port in use (locked by "
+        "another process), 129 SIGHUP, 130 SIGINT, 143 SIGTERM.",
     )
     _one_line_errors(p)
     p.add_argument("name", type=_arg(checks.scenario), help="scenario, e.g. exp-1")
@@ -379,7 +404,27 @@ def register(subparsers) -> None:
     p.add_argument(
         "--watchdog-ms",
         type=_arg(checks.watchdog_ms),
-        help="arm the device with this watchdog, 20..10000 ms (default: the device's)",
+        help=f"arm the device with this watchdog, 20..{checks.WATCHDOG_CAP_MS} ms (default: "
+        f"the device's; up to 10000 with --allow-long-watchdog)",
+    )
+    p.add_argument(
+        "--allow-long-watchdog",
+        action="store_true",
+        help=f"allow a watchdog over {checks.WATCHDOG_CAP_MS} ms (also the device's "
+        f"default); the risk: {checks.WATCHDOG_RISK}",
+    )
+    p.add_argument(
+        "--baud",
+        type=_arg(checks.baud),
+        help="baud rate of a serial port (default 1000000, the firmware's SL_BAUD)",
+    )
+    p.add_argument(
+        "--boot-wait",
+        type=_arg(checks.boot_wait),
+        metavar="S",
+        help="seconds to wait, sending nothing, for a board that resets when its port is "
+        "opened (an Arduino's DTR) until its first frame (default 3 for a serial port, 0 "
+        "for a pty or socket://)",
     )
     p.add_argument(
         "--link-timeout",
@@ -426,19 +471,30 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "monitor",
         help="live view of a run log (q, q_ref, e1, u) while servolab run writes it",
-        description="Draw a run log as it grows: a window, or --png FILE refreshed every "
-        "second. Reads the log only; the run never waits for it.",
+        description="Draw a run log as it grows, in its own process: a window, or --png "
+        "FILE replaced atomically at each redraw (every --interval seconds plus the drawing "
+        "time, 0.1-1 s on a loaded machine). Reads the log only; the run never waits for "
+        "it. It stops when --pid ends, when stdin closes (--until-eof), or, with neither, "
+        "when the log has not grown for --idle seconds. A folder, a file that is not a "
+        "run log, a dead --pid or a log that never appears: one line, exit 2.",
     )
     _one_line_errors(p)
     p.add_argument("log", help="the CSV log of servolab run --log")
     p.add_argument("--png", help="write the figure to this PNG file instead of a window")
-    p.add_argument("--pid", type=int, help="stop reading when this process has ended")
+    p.add_argument("--pid", type=int, help="stop reading when this process (the run) has ended")
     p.add_argument("--until-eof", action="store_true", help="stop reading when stdin is closed")
     p.add_argument(
         "--interval", type=float, default=1.0, help="seconds between redraws (default 1)"
     )
     p.add_argument(
         "--window", type=float, default=10.0, help="seconds of the log shown (default 10)"
+    )
+    p.add_argument(
+        "--idle",
+        type=float,
+        default=10.0,
+        help="without --pid or --until-eof: stop when the log has not grown for this long "
+        "(default 10 s)",
     )
     p.set_defaults(func=cmd_monitor)
 

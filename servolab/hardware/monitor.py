@@ -25,6 +25,17 @@ import numpy as np
 
 #: The signals drawn, by log column.
 PLOTTED = ("q", "q_ref", "e1", "u", "u_applied")
+#: The first columns of a run log (``servolab.hardware.runner.LOG_COLUMNS``).
+LOG_START = ("t", "seq")
+#: Without ``--pid`` (or ``--until-eof``) the monitor stops when the log has not grown
+#: for this long [s] (and gives up on a log that does not appear within it).
+DEFAULT_IDLE_S = 10.0
+#: Exit status of a bad input (a folder, not a run log, a missing log, a dead ``--pid``).
+EXIT_USAGE = 2
+
+
+class LogError(ValueError):
+    """The file is not a servolab run log (one line saying why)."""
 
 
 class LogTail:
@@ -52,19 +63,34 @@ class LogTail:
                 data = fh.read()
         except FileNotFoundError:
             return {}
+        except IsADirectoryError:
+            raise LogError(f"log {str(self.path)!r} is a directory; give the CSV file") from None
         self._offset += len(data)
         data = self._partial + data
         lines = data.split(b"\n")
         self._partial = lines.pop()  # after the last newline: not complete yet
-        if self.columns is None and lines:
-            self.columns = lines.pop(0).decode("ascii").split(",")
+        if self.columns is None and (lines or len(self._partial) > 4096):
+            head = lines.pop(0) if lines else self._partial
+            try:
+                columns = head.decode("ascii").split(",")
+            except UnicodeDecodeError:
+                columns = []
+            if tuple(columns[: len(LOG_START)]) != LOG_START:
+                raise LogError(
+                    f"{str(self.path)!r} is not a servolab run log (its first line does not "
+                    f"start with {','.join(LOG_START)}: give the CSV of servolab run --log)"
+                )
+            self.columns = columns
         if not lines or self.columns is None:
             return {}
-        cells = [line.decode("ascii").split(",") for line in lines]
+        try:
+            cells = [line.decode("ascii").split(",") for line in lines]
+            out = {}
+            for j, name in enumerate(self.columns):
+                out[name] = np.array([float(c[j]) if c[j] else math.nan for c in cells])
+        except (UnicodeDecodeError, ValueError, IndexError) as exc:
+            raise LogError(f"{str(self.path)!r}: a row is not a run log's row ({exc})") from None
         self.rows += len(cells)
-        out = {}
-        for j, name in enumerate(self.columns):
-            out[name] = np.array([float(c[j]) if c[j] else math.nan for c in cells])
         return out
 
 
@@ -156,6 +182,41 @@ def _stdin_closed() -> bool:
         return True
 
 
+def save_png(fig, png: str | Path) -> None:
+    """Write the figure to ``png`` atomically: a temporary file in the same folder, then
+    ``os.replace`` (a reader never sees a half-written or empty file)."""
+    png = Path(png)
+    tmp = png.with_name(f".{png.stem}.{os.getpid()}.tmp.png")
+    try:
+        fig.savefig(tmp)
+        os.replace(tmp, png)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def check_inputs(log: str | Path, png: str | None, pid: int | None) -> str | None:
+    """The one-line reason the monitor cannot start (None: it can)."""
+    path = Path(log)
+    if path.is_dir():
+        return f"log {str(log)!r} is a directory; give the CSV file of servolab run --log"
+    if path.exists():
+        try:
+            LogTail(path).poll()
+        except LogError as exc:
+            return str(exc)
+        except OSError as exc:
+            return f"cannot read {str(log)!r}: {exc.strerror}"
+    if png is not None:
+        where = Path(png).parent if str(Path(png).parent) else Path(".")
+        if not str(png).endswith(".png") or Path(png).is_dir():
+            return f"--png {png!r}: a .png file"
+        if not where.is_dir():
+            return f"--png {png!r}: folder {str(where)!r} does not exist"
+    if pid is not None and not _alive(pid):
+        return f"--pid {pid}: no such process (is the run still going?)"
+    return None
+
+
 def main_loop(
     log: str | Path,
     png: str | None = None,
@@ -163,10 +224,17 @@ def main_loop(
     interval: float = 1.0,
     window: float = 10.0,
     until_eof: bool = False,
+    idle: float = DEFAULT_IDLE_S,
 ) -> int:
-    """``servolab monitor``: redraw every ``interval`` s until ``pid`` ends, or stdin is
-    closed (``until_eof``), or Ctrl-C, SIGTERM; a window stays open after that until
-    closed. Returns the exit status."""
+    """``servolab monitor``: redraw every ``interval`` s (plus the drawing time) until
+    ``pid`` ends, or stdin is closed (``until_eof``), or (with neither) the log has not
+    grown for ``idle`` s, or Ctrl-C, SIGTERM; a window stays open after that until
+    closed. A bad input (:func:`check_inputs`, a log that never appears, a file that is
+    not a run log) is one line on stderr and exit 2. Returns the exit status."""
+    problem = check_inputs(log, png, pid)
+    if problem is not None:
+        print(f"servolab monitor: error: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     if png is not None:
         import matplotlib
 
@@ -176,16 +244,41 @@ def main_loop(
     done = []
     signal.signal(signal.SIGTERM, lambda *a: done.append(True))
     tail, view = LogTail(log), LivePlot(window=window)
+    watched = pid is not None or until_eof  # else: the log's growth says when to stop
+    grew = time.monotonic()
+    size = -1
+    code = 0
     try:
         while True:
-            view.add(tail.poll())
+            if view.add(tail.poll()):
+                grew = time.monotonic()
             view.draw()
             if png is not None:
-                view.fig.savefig(png)
-            if done or not _alive(pid) or (until_eof and _stdin_closed()):
+                save_png(view.fig, png)
+            over = done or not _alive(pid) or (until_eof and _stdin_closed())
+            if not watched and time.monotonic() - grew > idle:
+                over = True
+                if tail.columns is None:  # it never became a log
+                    print(
+                        f"servolab monitor: error: no run log at {str(log)!r} within "
+                        f"{idle:g} s (give --pid of the run, or start the run first)",
+                        file=sys.stderr,
+                    )
+                    code = EXIT_USAGE
+            if over:
                 view.add(tail.poll())  # the last rows
                 view.draw()
+                if tail.columns is None and code == 0 and pid is not None:
+                    print(
+                        f"servolab monitor: error: no run log at {str(log)!r}, and process "
+                        f"{pid} has ended",
+                        file=sys.stderr,
+                    )
+                    code = EXIT_USAGE
                 break
+            new_size = Path(log).stat().st_size if Path(log).exists() else -1
+            if new_size != size:
+                size, grew = new_size, time.monotonic()
             if png is None:
                 plt.pause(interval)
             else:
@@ -194,10 +287,15 @@ def main_loop(
                     if until_eof and _stdin_closed():
                         break
                     time.sleep(0.02)
+    except LogError as exc:
+        print(f"servolab monitor: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt:
         pass
+    if code:
+        return code
     if png is not None:
-        view.fig.savefig(png)
+        save_png(view.fig, png)
     else:
         plt.show()
     return 0
@@ -215,8 +313,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--interval", type=float, default=1.0)
     p.add_argument("--window", type=float, default=10.0)
     p.add_argument("--until-eof", action="store_true")
+    p.add_argument("--idle", type=float, default=DEFAULT_IDLE_S)
     a = p.parse_args(argv)
-    return main_loop(a.log, a.png, a.pid, a.interval, a.window, a.until_eof)
+    return main_loop(a.log, a.png, a.pid, a.interval, a.window, a.until_eof, a.idle)
 
 
 if __name__ == "__main__":
