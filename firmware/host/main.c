@@ -99,7 +99,8 @@ static void usage(FILE *f)
     fprintf(f,
             "usage: servolab-device (--listen HOST:PORT | --pty | --plant-steps) [options]\n"
             "  --rate-hz F          sampling rate, 1..1000 (default 100)\n"
-            "  --watchdog-ms N      default watchdog time, 20..10000, >= 2 periods (default 50)\n"
+            "  --watchdog-ms N      default watchdog time, 20..10000, >= 2 periods (default 50,\n"
+            "                       or two periods rounded up where longer: 67 at 30 Hz)\n"
             "  --seq-start N        first seq of each session (default 0; tests of the wrap)\n"
             "  --name S             INFO name (default servolab-c)\n"
             "  --plant J,KE,KT,Ra,La,Tl,Td,ripple_amplitude,ripple_periods\n"
@@ -224,7 +225,7 @@ int main(int argc, char **argv)
     sl_config cfg = {0, 10000, 10000, 50, "servolab-c"};
     plant pl;
     const char *listen_spec = NULL;
-    int use_pty = 0, steps = 0, i;
+    int use_pty = 0, steps = 0, i, watchdog_given = 0;
     double rate_hz = 100.0, u_limit = 10.0;
     uint32_t seq_start = 0;
     link_t lk = {-1, 0, 0, NULL, 1};
@@ -261,6 +262,7 @@ int main(int argc, char **argv)
             if (!parse_long(v, SL_WATCHDOG_MIN_MS, SL_WATCHDOG_MAX_MS, &n))
                 return bad(a, v, "an integer in 20..10000 (and at least two periods)");
             cfg.watchdog_ms = (uint16_t)n;
+            watchdog_given = 1;
             i++;
         } else if (!strcmp(a, "--seq-start")) {
             if (!parse_u32(v, &seq_start))
@@ -331,6 +333,8 @@ int main(int argc, char **argv)
     cfg.period_us = (uint32_t)llround(1e6 / rate_hz);
     cfg.counts_per_rev = pl.counts_per_rev;
     cfg.u_limit_mv = (uint16_t)llround(u_limit * 1000.0);
+    if (!watchdog_given && cfg.watchdog_ms < sl_min_watchdog_ms(cfg.period_us))
+        cfg.watchdog_ms = (uint16_t)sl_min_watchdog_ms(cfg.period_us); /* 30 Hz: 67 ms */
     if (cfg.watchdog_ms < sl_min_watchdog_ms(cfg.period_us)) {
         char w[16], allowed[96];
         snprintf(w, sizeof w, "%u", (unsigned)cfg.watchdog_ms);

@@ -30,6 +30,8 @@ LOG_START = ("t", "seq")
 #: Without ``--pid`` (or ``--until-eof``) the monitor stops when the log has not grown
 #: for this long [s] (and gives up on a log that does not appear within it).
 DEFAULT_IDLE_S = 10.0
+#: The monitor runs at this niceness (below the run).
+MONITOR_NICE = 10
 #: Exit status of a bad input (a folder, not a run log, a missing log, a dead ``--pid``).
 EXIT_USAGE = 2
 
@@ -182,6 +184,25 @@ def _stdin_closed() -> bool:
         return True
 
 
+def yield_cpu() -> None:
+    """Put this process on the last CPU at the largest niceness, so that drawing at any
+    rate does not take the CPU from the run. On our 2-vCPU virtual machine a busy loop
+    sharing the run's CPUs made 10 of 201 commands of a 100 Hz run late even at
+    ``SCHED_IDLE`` (0 without it), and ``SCHED_IDLE`` starved the drawing on a loaded
+    machine; on another CPU than the run's: 0. Pin the run away from it (``taskset -c
+    0 servolab run ...``, ``docs/lab.md``)."""
+    cpus = os.cpu_count() or 1
+    try:
+        if cpus >= 2:
+            os.sched_setaffinity(0, {cpus - 1})
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.nice(MONITOR_NICE)
+    except OSError:
+        pass
+
+
 def save_png(fig, png: str | Path) -> None:
     """Write the figure to ``png`` atomically: a temporary file in the same folder, then
     ``os.replace`` (a reader never sees a half-written or empty file)."""
@@ -201,6 +222,14 @@ def check_inputs(log: str | Path, png: str | None, pid: int | None) -> str | Non
         return f"log {str(log)!r} is a directory; give the CSV file of servolab run --log"
     if path.exists():
         try:
+            with open(path, "rb") as fh:
+                head = fh.read(len(",".join(LOG_START)) + 1)
+            start = (",".join(LOG_START) + ",").encode()
+            if head and not (head.startswith(start) or start.startswith(head)):
+                raise LogError(
+                    f"{str(log)!r} is not a servolab run log (its first line does not start "
+                    f"with {','.join(LOG_START)}: give the CSV of servolab run --log)"
+                )
             LogTail(path).poll()
         except LogError as exc:
             return str(exc)
@@ -235,6 +264,7 @@ def main_loop(
     if problem is not None:
         print(f"servolab monitor: error: {problem}", file=sys.stderr)
         return EXIT_USAGE
+    yield_cpu()
     if png is not None:
         import matplotlib
 
