@@ -437,7 +437,7 @@ def test_register_adds_emulate_and_run():
 
 def test_run_exit_codes(monkeypatch, capsys):
     from servolab.hardware import runner
-    from servolab.hardware.errors import DeviceError
+    from servolab.hardware.errors import DeviceError, DeviceRestarted, PortBusy
 
     assert (
         commands.main(["run", "exp-1", "--device", "/dev/nonexistent-servolab", "--quiet"])
@@ -453,6 +453,8 @@ def test_run_exit_codes(monkeypatch, capsys):
         (DeviceError("cannot open: test"), commands.EXIT_DEVICE),
         (RunawayTripped("e1", "runaway guard: test"), 6),
         (ControllerFailed("the controller raised: test"), 7),
+        (DeviceRestarted("device restarted: test"), 8),
+        (PortBusy("/dev/x is in use: test"), 9),
         (RunStopped(signal.SIGTERM, "stopped by SIGTERM"), 143),
         (RunStopped(signal.SIGHUP, "stopped by SIGHUP"), 129),
         (KeyboardInterrupt(), 130),
