@@ -304,6 +304,40 @@ def test_hello_resets_the_counters(link):
     assert (t.bad_cobs, t.bad_crc, t.bad_type) == (0, 0, 0)
 
 
+def _counters(link) -> pr.Counters:
+    """STATUS, then the COUNTERS answer (the TELEMETRY around it stays queued)."""
+    link.send(pr.Status().frame())
+    deadline = time.monotonic() + 2.0
+    while True:
+        found = [m for m in link.queue if isinstance(m, pr.Counters)]
+        if found:
+            link.queue = [m for m in link.queue if not isinstance(m, pr.Counters)]
+            return found[-1]
+        assert time.monotonic() < deadline, "no COUNTERS answer to STATUS"
+        link.pump()
+
+
+def test_status_reports_the_counters_since_the_hello(link):
+    """STATUS (0x05; issue 41, optional in version 2) is answered at once by COUNTERS:
+    the device's error counts since the HELLO. A trip is counted (the firmware kept its
+    counts of lost encoder steps, dropped bytes and tick overruns but never reported
+    them); STATUS changes nothing else; a HELLO starts the counts again."""
+    link.hello()
+    c = _counters(link)
+    assert (c.encoder_errors, c.rx_dropped, c.watchdog_trips) == (0, 0, 0), c
+    link.arm(100)  # and no command: a trip 100 ms on
+    t = link.next()
+    while not t.flags & TRIPPED:
+        t = link.next()
+    c = _counters(link)
+    assert c.watchdog_trips == 1 and c.encoder_errors == 0 and c.rx_dropped == 0, c
+    for _ in range(3):
+        t = link.next()
+    assert t.flags == HANDSHAKE | TRIPPED and t.bad_type == 0  # nothing else changed
+    link.hello()
+    assert _counters(link).watchdog_trips == 0
+
+
 def _answered_then_silent(link, watchdog_ms: int, mv: int, *, answers: int, most: int):
     """Arm with ``watchdog_ms``, answer ``answers`` samples with ``mv`` [mV], then stay
     silent until the device trips: ``(k, seen)``, the last answered sample and every

@@ -485,3 +485,29 @@ def test_monitor_without_pid_does_not_wait_forever(tmp_path):
     )
     assert drawn.returncode == 0, drawn.stderr
     assert _png_complete(png.read_bytes())
+
+
+# -- item 13: the device's error counters in the run's statistics ---------------------
+def test_the_run_prints_the_device_counters(tmp_path):
+    """After the safe stop ``servolab run`` asks STATUS and prints COUNTERS (lost encoder
+    steps, dropped bytes, tick overruns, trips); a device without STATUS (optional in
+    version 2): "not reported", the run unaffected."""
+    with hardware.setup(connected=False, speedup=math.inf) as rig:
+        real = rig.read_all
+
+        def losing_steps():  # in the session (a HELLO starts the counts): 7 lost steps
+            rig.emulator.firmware.counts["encoder_errors"] = 7
+            return real()
+
+        rig.read_all = losing_steps
+        stats = run("exp-1", "pid", rig, 0.2)
+    assert stats.device_counters == {
+        "encoder_errors": 7, "rx_dropped": 0, "tx_dropped": 0, "tick_overruns": 0,
+        "watchdog_trips": 0,
+    }  # fmt: skip
+    assert "lost encoder steps 7" in stats.report()
+    assert stats.summary()["device_counters"]["encoder_errors"] == 7
+    dev = _FakeDevice(good=100)
+    with Rig(dev.url, port=dev) as rig:
+        stats = run("exp-1", "pid", rig, 0.2)
+    assert stats.device_counters is None and "not reported" in stats.report()

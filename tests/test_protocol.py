@@ -95,7 +95,10 @@ def test_message_round_trip(msg):
 
 def test_message_sizes_are_the_documented_ones():
     sizes = {cls.__name__: struct.calcsize(cls.FORMAT) for cls in pr.ALL_MESSAGES.values()}
-    assert sizes == {"Hello": 1, "Arm": 2, "Command": 6, "Disarm": 0, "Info": 29, "Telemetry": 25}
+    assert sizes == {
+        "Hello": 1, "Arm": 2, "Command": 6, "Disarm": 0, "Status": 0,
+        "Info": 29, "Telemetry": 25, "Counters": 10,
+    }  # fmt: skip
     assert len(pr.Telemetry().frame()) == 30  # what docs/protocol.md quotes for the UART
 
 
@@ -106,7 +109,7 @@ def test_documented_conformance_vectors():
         DOC.read_text(),
         flags=re.MULTILINE,
     )
-    assert len(rows) == 10
+    assert len(rows) == 12
     seen = set()
     for payload_hex, crc_hex, wire_hex in rows:
         payload, wire = bytes.fromhex(payload_hex), bytes.fromhex(wire_hex)

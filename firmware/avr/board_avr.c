@@ -160,6 +160,17 @@ void board_uart_write(const uint8_t *bytes, uint8_t n)
     UCSR0B |= _BV(UDRIE0);
 }
 
+void board_counters(uint16_t out[SL_BOARD_COUNTERS])
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        out[SL_ENCODER_ERRORS] = enc_errors;
+        out[SL_RX_DROPPED] = rx_dropped;
+        out[SL_TX_DROPPED] = tx_dropped;
+        out[SL_TICK_OVERRUNS] = ticks_overrun;
+    }
+}
+
 void board_idle(void)
 {
     cli();

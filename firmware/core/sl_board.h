@@ -35,6 +35,10 @@ uint8_t board_uart_read(uint8_t *byte);
 /* Queue bytes for sending (non-blocking; a full buffer drops bytes, as a UART would). */
 void board_uart_write(const uint8_t *bytes, uint8_t n);
 
+/* Its error counts since power-on (wrapping u16), in the order SL_ENCODER_ERRORS,
+ * SL_RX_DROPPED, SL_TX_DROPPED, SL_TICK_OVERRUNS: reported by COUNTERS. */
+void board_counters(uint16_t out[SL_BOARD_COUNTERS]);
+
 /* Nothing to do: sleep until the next interrupt (or return at once). */
 void board_idle(void);
 

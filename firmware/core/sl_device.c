@@ -44,6 +44,30 @@ static void send_payload(sl_device *d, const uint8_t *payload, uint8_t n)
     d->board.write(d->board.ctx, wire, len);
 }
 
+static void board_counts(const sl_device *d, uint16_t out[SL_BOARD_COUNTERS])
+{
+    uint8_t i;
+    for (i = 0; i < SL_BOARD_COUNTERS; i++)
+        out[i] = 0;
+    if (d->board.counters)
+        d->board.counters(d->board.ctx, out);
+}
+
+/* COUNTERS: the board's counts and the watchdog trips since the last HELLO (since
+ * power-on before any), each a u16 that wraps. */
+static void send_counters(sl_device *d)
+{
+    uint8_t p[1 + SL_COUNTERS_BODY];
+    uint16_t now[SL_BOARD_COUNTERS];
+    uint8_t i;
+    board_counts(d, now);
+    p[0] = SL_COUNTERS;
+    for (i = 0; i < SL_BOARD_COUNTERS; i++)
+        sl_put_be16(p + 1 + 2 * i, (uint16_t)(now[i] - d->counter_base[i]));
+    sl_put_be16(p + 1 + 2 * SL_BOARD_COUNTERS, d->session_trips);
+    send_payload(d, p, sizeof p);
+}
+
 static void set_output(sl_device *d, int16_t mv)
 {
     d->output_mv = mv;
@@ -73,6 +97,8 @@ void sl_power_on(sl_device *d, uint32_t seq_start)
     d->watchdog_ms = d->cfg.watchdog_ms;
     d->bad_cobs = d->bad_crc = d->bad_type = 0;
     d->last_feed_us = 0;
+    board_counts(d, d->counter_base);
+    d->session_trips = 0;
     zero(d);
 }
 
@@ -145,6 +171,8 @@ static void on_payload(sl_device *d, const uint8_t *p, uint8_t m, uint32_t now_u
         d->arm_rejected = 0;
         d->watchdog_ms = d->cfg.watchdog_ms;
         d->bad_cobs = d->bad_crc = d->bad_type = 0;
+        board_counts(d, d->counter_base);
+        d->session_trips = 0;
         d->handshake = (p[1] == SL_PROTOCOL_VERSION);
         send_info(d);
         if (d->board.on_hello)
@@ -164,6 +192,11 @@ static void on_payload(sl_device *d, const uint8_t *p, uint8_t m, uint32_t now_u
             d->pending = 1; /* the latest one wins */
             d->last_feed_us = now_us;
         }
+        return;
+    case SL_STATUS: /* COUNTERS at once; changes nothing else */
+        if (m != 1)
+            break;
+        send_counters(d);
         return;
     case SL_DISARM: /* not a fault: WATCHDOG_TRIPPED stays as it is */
         if (m != 1)
@@ -228,6 +261,7 @@ void sl_tick(sl_device *d, uint32_t now_us, int32_t count)
         zero(d);
         d->tripped = 1;
         d->trips++;
+        d->session_trips++;
     }
     /* 2. apply the latest command that arrived since the previous tick */
     if (d->armed && d->pending) {

@@ -17,8 +17,10 @@
 #define SL_ARM 0x02
 #define SL_COMMAND 0x03
 #define SL_DISARM 0x04
+#define SL_STATUS 0x05 /* since issue 41, optional in version 2: asks for COUNTERS */
 #define SL_INFO 0x81
 #define SL_TELEMETRY 0x82
+#define SL_COUNTERS 0x83 /* the answer to STATUS */
 
 /* TELEMETRY flags */
 #define SL_FLAG_ARMED 0x01
@@ -34,6 +36,14 @@
 
 #define SL_INFO_BODY 29
 #define SL_TELEMETRY_BODY 25
+#define SL_COUNTERS_BODY 10
+
+/* The board's error counts (free running from power-on, wrapping), in COUNTERS order. */
+#define SL_ENCODER_ERRORS 0 /* impossible quadrature transitions: lost steps */
+#define SL_RX_DROPPED 1     /* received bytes lost to a full buffer */
+#define SL_TX_DROPPED 2     /* bytes to send lost to a full buffer */
+#define SL_TICK_OVERRUNS 3  /* ticks that came before the previous one was handled */
+#define SL_BOARD_COUNTERS 4
 
 typedef struct {
     uint32_t period_us;      /* sampling period T */
@@ -43,13 +53,15 @@ typedef struct {
     char name[16];           /* INFO name, ASCII, NUL padded */
 } sl_config;
 
-/* The board's side: set the output stage [mV], queue bytes for the UART, and
- * (optional, may be NULL) a hook called on every HELLO (the host build homes its plant). */
+/* The board's side: set the output stage [mV], queue bytes for the UART, (optional, may
+ * be NULL) a hook called on every HELLO (the host build homes its plant), and (optional)
+ * its error counts (SL_BOARD_COUNTERS of them, from power-on) for COUNTERS. */
 typedef struct {
     void (*set_output_mv)(void *ctx, int16_t mv);
     void (*write)(void *ctx, const uint8_t *bytes, uint8_t n);
     void (*on_hello)(void *ctx);
     void *ctx;
+    void (*counters)(void *ctx, uint16_t out[SL_BOARD_COUNTERS]);
 } sl_board;
 
 typedef struct {
@@ -71,6 +83,9 @@ typedef struct {
     uint32_t last_feed_us; /* when the watchdog was last fed (valid COMMAND or ARM) */
     /* counters of dropped frames (wrap at 65536) */
     uint16_t bad_cobs, bad_crc, bad_type;
+    /* COUNTERS: the board's counts at the last HELLO, and the trips since it */
+    uint16_t counter_base[SL_BOARD_COUNTERS];
+    uint16_t session_trips;
     /* statistics (not on the wire) */
     uint32_t frames, trips;
 } sl_device;

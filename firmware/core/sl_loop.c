@@ -16,9 +16,15 @@ static void write_bytes(void *ctx, const uint8_t *bytes, uint8_t n)
     board_uart_write(bytes, n);
 }
 
+static void counters(void *ctx, uint16_t out[SL_BOARD_COUNTERS])
+{
+    (void)ctx;
+    board_counters(out);
+}
+
 int main(void)
 {
-    const sl_board board = {set_output, write_bytes, 0, 0};
+    const sl_board board = {set_output, write_bytes, 0, 0, counters};
     board_init();
     sl_init(&device, &board_config, &board, board_seq_start());
     for (;;) {

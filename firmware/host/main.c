@@ -44,10 +44,20 @@ typedef struct {
     int16_t mv;
     unsigned long dropped; /* bytes lost to a full buffer */
     plant *plant;
-    int hold; /* the table is held at home until the device is armed */
+    int hold;               /* the table is held at home until the device is armed */
+    unsigned long overruns; /* ticks more than LATE_SLACK_NS late (clock held) */
 } link_t;
 
 static void set_output(void *ctx, int16_t mv) { ((link_t *)ctx)->mv = mv; }
+
+/* COUNTERS: no encoder and no receive buffer to overflow here; bytes dropped by a full
+ * send buffer, and ticks run late (this process was not running when they were due). */
+static void counters(void *ctx, uint16_t out[SL_BOARD_COUNTERS])
+{
+    const link_t *l = ctx;
+    out[SL_TX_DROPPED] = (uint16_t)l->dropped;
+    out[SL_TICK_OVERRUNS] = (uint16_t)l->overruns;
+}
 
 /* As the emulator: every HELLO homes the table, and it is held there (a brake, as it
  * were) until the device is armed, so that the load torque does not make it creep by an
@@ -228,8 +238,8 @@ int main(int argc, char **argv)
     int use_pty = 0, steps = 0, i, watchdog_given = 0;
     double rate_hz = 100.0, u_limit = 10.0;
     uint32_t seq_start = 0;
-    link_t lk = {-1, 0, 0, NULL, 1};
-    sl_board board = {set_output, write_bytes, home, &lk};
+    link_t lk = {-1, 0, 0, NULL, 1, 0};
+    sl_board board = {set_output, write_bytes, home, &lk, counters};
     sl_device dev;
     char url[300];
     int lfd = -1, client = -1, master = -1, slave = -1;
@@ -401,6 +411,7 @@ int main(int argc, char **argv)
             lost += behind;
             next_tick = now;
             late++;
+            lk.overruns++;
             if (behind / 1e6 > worst_late_ms)
                 worst_late_ms = behind / 1e6;
         }

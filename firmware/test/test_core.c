@@ -33,7 +33,16 @@ typedef struct {
     int outputs; /* set_output_mv calls */
     uint8_t out[4096];
     size_t n;
+    uint16_t counts[SL_BOARD_COUNTERS]; /* the board's error counts (COUNTERS) */
 } fake_board;
+
+static void fb_counters(void *ctx, uint16_t out[SL_BOARD_COUNTERS])
+{
+    const fake_board *b = ctx;
+    int i;
+    for (i = 0; i < SL_BOARD_COUNTERS; i++)
+        out[i] = b->counts[i];
+}
 
 static void fb_set(void *ctx, int16_t mv)
 {
@@ -58,7 +67,7 @@ static fake_board fb;
 
 static void setup(void)
 {
-    sl_board board = {fb_set, fb_write, NULL, &fb};
+    sl_board board = {fb_set, fb_write, NULL, &fb, fb_counters};
     memset(&fb, 0, sizeof fb);
     sl_init(&dev, &EMU, &board, 0);
     fb.n = 0;
@@ -316,7 +325,7 @@ static void check_smallest_watchdog(uint32_t period_us, uint16_t config_ms, uint
                                     uint32_t arm_at)
 {
     sl_config c = EMU;
-    sl_board board = {fb_set, fb_write, NULL, &fb};
+    sl_board board = {fb_set, fb_write, NULL, &fb, fb_counters};
     c.period_us = period_us;
     if (config_ms)
         c.watchdog_ms = config_ms;
@@ -740,6 +749,41 @@ static void test_seq(void)
     CHECK_EQ(tick(110000, 0).seq, 0xFFFFFFF0u);
 }
 
+/* STATUS -> COUNTERS: the board's counts and the trips since the last HELLO, wrapping;
+ * a STATUS changes nothing else, and one of the wrong length is a type error. */
+static void test_counters(void)
+{
+    uint8_t p[64];
+    const uint8_t status[1] = {SL_STATUS}, long_status[2] = {SL_STATUS, 0};
+    setup();
+    fb.counts[SL_ENCODER_ERRORS] = 65530u; /* before the HELLO: not this session's */
+    hello(SL_PROTOCOL_VERSION, 0);
+    fb.counts[SL_ENCODER_ERRORS] = 3; /* wrapped: 65530 -> 3 is 9 lost steps */
+    fb.counts[SL_RX_DROPPED] = 4;
+    fb.counts[SL_TX_DROPPED] = 5;
+    fb.counts[SL_TICK_OVERRUNS] = 6;
+    arm(50, 0);
+    tick(10000, 0);
+    tick(70000, 0); /* no command for 70 ms: a trip */
+    CHECK(dev.tripped);
+    fb.n = 0;
+    send(status, 1, 71000);
+    CHECK_EQ(last_payload(SL_COUNTERS, p), 1 + SL_COUNTERS_BODY);
+    CHECK_EQ(sl_be16(p + 1), 9);
+    CHECK_EQ(sl_be16(p + 3), 4);
+    CHECK_EQ(sl_be16(p + 5), 5);
+    CHECK_EQ(sl_be16(p + 7), 6);
+    CHECK_EQ(sl_be16(p + 9), 1);
+    CHECK(dev.tripped && !dev.armed && dev.bad_type == 0);
+    send(long_status, 2, 72000);
+    CHECK_EQ(dev.bad_type, 1);
+    hello(SL_PROTOCOL_VERSION, 80000); /* a session's counts start at its HELLO */
+    fb.n = 0;
+    send(status, 1, 81000);
+    CHECK_EQ(last_payload(SL_COUNTERS, p), 1 + SL_COUNTERS_BODY);
+    CHECK_EQ(sl_be16(p + 1) + sl_be16(p + 3) + sl_be16(p + 5) + sl_be16(p + 7) + sl_be16(p + 9), 0);
+}
+
 int main(void)
 {
     test_crc_and_cobs();
@@ -750,6 +794,7 @@ int main(void)
     test_watchdog();
     test_corruption_classes();
     test_seq();
+    test_counters();
     printf("%s: %d checks, %d failed\n", failures ? "FAIL" : "ok", checks, failures);
     return failures ? 1 : 0;
 }

@@ -191,6 +191,7 @@ class Rig:
         #: least once a period: the runner's signal check (it raises to stop the read).
         self.interrupt: Callable[[], None] | None = None
         self.rx_bytes = 0  # bytes received since the port was opened
+        self.last_counters: dict[str, int] | None = None  # the last COUNTERS received
         self.diff_gain = float(diff_gain)
         self._link_timeout = link_timeout
         self._port: serial.SerialBase | None = None
@@ -544,6 +545,8 @@ class Rig:
             for msg in msgs:
                 if isinstance(msg, pr.Telemetry):
                     self._queue.append((msg, now))
+                elif isinstance(msg, pr.Counters):  # a late answer to STATUS
+                    self.last_counters = msg.as_dict()
                 elif isinstance(msg, pr.Info):  # only HELLO is answered by INFO
                     if self._extra_infos > 0 and not self._arm_acked:
                         self._extra_infos -= 1  # the answer to a retried HELLO
@@ -775,6 +778,29 @@ class Rig:
             except Exception:  # noqa: BLE001 - the link may be gone; closing is what matters
                 pass
         self.close()
+
+    def device_counters(self, timeout: float | None = None) -> dict[str, int] | None:
+        """The device's error counts since the HELLO (STATUS -> COUNTERS): lost encoder
+        steps, received and sent bytes dropped, tick overruns, watchdog trips; None if
+        no answer came within ``timeout`` (default max(50 ms, 5 periods)): a device
+        without STATUS (it is optional in version 2), or a lost link. Never raises.
+        Telemetry read meanwhile is kept for :meth:`read`."""
+        if self._port is None or self.info is None:
+            return None
+        wait = max(0.05, 5 * self.period) if timeout is None else float(timeout)
+        deadline = time.perf_counter() + wait
+        try:
+            self._send(pr.Status().frame())
+            while time.perf_counter() < deadline:
+                for msg in self._receive(min(deadline - time.perf_counter(), self.period)):
+                    if isinstance(msg, pr.Counters):
+                        self.last_counters = msg.as_dict()
+                        return self.last_counters
+                    if isinstance(msg, pr.Telemetry):
+                        self._queue.append((msg, time.perf_counter()))
+        except (LinkLost, OSError, serial.SerialException):
+            return None
+        return None
 
     def counters(self) -> dict[str, int]:
         """Host-side link counters: samples, missed, skipped, bad frames by kind."""

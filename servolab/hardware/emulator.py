@@ -144,6 +144,14 @@ class Firmware:
         self._zero()
         self.last_command = -math.inf
         self.trip_time: float | None = None
+        self._reset_counts()
+
+    def _reset_counts(self) -> None:
+        """COUNTERS since this power-on or HELLO (the emulator adds its own: bytes it
+        could not send, ticks it ran more than a period late)."""
+        self.counts = dict.fromkeys(
+            ("encoder_errors", "rx_dropped", "tx_dropped", "tick_overruns", "watchdog_trips"), 0
+        )
 
     @property
     def output(self) -> float:
@@ -176,6 +184,7 @@ class Firmware:
 
     def _hello(self, msg: pr.Hello) -> bytes:
         self._zero()
+        self._reset_counts()
         self.tripped = self.arm_rejected = False
         self.watchdog_ms = self.default_watchdog_ms
         self.handshake = msg.version == pr.PROTOCOL_VERSION
@@ -217,6 +226,10 @@ class Firmware:
                     self.last_command = now
             elif isinstance(msg, pr.Disarm):
                 self._zero()  # a trip stays visible
+            elif isinstance(msg, pr.Status):
+                replies.append(
+                    pr.Counters(**{k: v & 0xFFFF for k, v in self.counts.items()}).frame()
+                )
         return replies
 
     def flags(self) -> int:
@@ -241,6 +254,7 @@ class Firmware:
             self._zero()
             self.tripped = True
             self.trip_time = now
+            self.counts["watchdog_trips"] += 1
         if self.armed and self.pending is not None:
             seq, mv = self.pending
             self.pending = None
@@ -643,6 +657,7 @@ class Emulator:
             self._stalled = True
         if lost > self.period:
             self.stalls += 1
+            self.firmware.counts["tick_overruns"] += 1
         return readable
 
     def _wait(self, next_tick: float, now: float) -> float:
@@ -737,7 +752,7 @@ class Emulator:
         try:
             client.send(data)  # a full buffer drops the frame, as a UART would
         except BlockingIOError:
-            pass
+            self.firmware.counts["tx_dropped"] += len(data)
         except OSError:
             client.close()
             self._end_session()

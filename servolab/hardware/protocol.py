@@ -210,6 +210,15 @@ class Disarm(Message):
 
 
 @dataclass(frozen=True)
+class Status(Message):
+    """Host -> device 0x05: ask for COUNTERS (issue 41; optional in version 2: a device
+    without it counts a type error and sends nothing)."""
+
+    TYPE: ClassVar[int] = 0x05
+    FORMAT: ClassVar[str] = ">"
+
+
+@dataclass(frozen=True)
 class Info(Message):
     """Device -> host 0x81: the answer to HELLO; the device's version and configuration."""
 
@@ -245,8 +254,27 @@ class Telemetry(Message):
     bad_type: int = 0
 
 
-HOST_TO_DEVICE = {m.TYPE: m for m in (Hello, Arm, Command, Disarm)}
-DEVICE_TO_HOST = {m.TYPE: m for m in (Info, Telemetry)}
+@dataclass(frozen=True)
+class Counters(Message):
+    """Device -> host 0x83: the answer to STATUS, the device's error counts since the
+    last HELLO (u16, wrapping): encoder steps lost, received and sent bytes dropped by a
+    full buffer, ticks that came before the previous one was handled, watchdog trips."""
+
+    TYPE: ClassVar[int] = 0x83
+    FORMAT: ClassVar[str] = ">HHHHH"
+    encoder_errors: int = 0
+    rx_dropped: int = 0
+    tx_dropped: int = 0
+    tick_overruns: int = 0
+    watchdog_trips: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        """The counts by name."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+HOST_TO_DEVICE = {m.TYPE: m for m in (Hello, Arm, Command, Disarm, Status)}
+DEVICE_TO_HOST = {m.TYPE: m for m in (Info, Telemetry, Counters)}
 ALL_MESSAGES = HOST_TO_DEVICE | DEVICE_TO_HOST
 assert max(1 + struct.calcsize(m.FORMAT) for m in ALL_MESSAGES.values()) <= MAX_PAYLOAD
 

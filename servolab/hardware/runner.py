@@ -57,6 +57,14 @@ LOG_COLUMNS = (
     "flags",
     "answered",
 )
+#: How the report names the device's counters (``protocol.Counters``).
+COUNTER_NAMES = {
+    "encoder_errors": "lost encoder steps",
+    "rx_dropped": "UART bytes dropped in",
+    "tx_dropped": "out",
+    "tick_overruns": "tick overruns",
+    "watchdog_trips": "watchdog trips",
+}
 #: Log columns that hold integers (written and read as integers; ``cmd_seq`` is empty
 #: when no command was applied, ``u`` and ``latency_ms`` when the sample was not answered).
 INT_COLUMNS = ("seq", "time_us", "cmd_seq", "late", "flags", "answered")
@@ -84,6 +92,7 @@ class LoopStats:
     latencies: list[float] = field(default_factory=list, repr=False)
     host_bad_frames: dict[str, int] = field(default_factory=dict)
     device_bad_frames: dict[str, int] = field(default_factory=dict)
+    device_counters: dict[str, int] | None = None
     rms_e1_last_3s: float = math.nan
     theta_hat_final: list[float] = field(default_factory=list)
     error: str | None = None
@@ -160,6 +169,7 @@ class LoopStats:
             "worst_latency_ms": self.worst_latency * 1e3,
             "host_bad_frames": self.host_bad_frames,
             "device_bad_frames": self.device_bad_frames,
+            "device_counters": self.device_counters,
             "rms_e1_last_3s": self.rms_e1_last_3s,
             "theta_hat_final": self.theta_hat_final,
             "error": self.error,
@@ -183,6 +193,14 @@ class LoopStats:
             f"worst {self.worst_latency * 1e3:.3f} ms",
             f"  bad frames: received by host {fmt(self.host_bad_frames)}; "
             f"by device {fmt(self.device_bad_frames)}",
+            "  device counters (since the HELLO): "
+            + (
+                "not reported (the device does not answer STATUS)"
+                if self.device_counters is None
+                else ", ".join(
+                    f"{COUNTER_NAMES.get(k, k)} {v}" for k, v in self.device_counters.items()
+                )
+            ),
             f"  RMS e1 over the last 3 s (measured position): {self.rms_e1_last_3s:.3e} rad",
         ]
         if self.log:
@@ -236,8 +254,16 @@ class RunLog:
         self._fh.close()
 
 
-def safe_stop(rig: Rig, own: bool) -> None:
-    """Zero command and DISARM; close the link if this run opened it. Never raises."""
+def safe_stop(rig: Rig, own: bool, stats: LoopStats | None = None) -> None:
+    """Zero command and DISARM; then (``stats``) the device's counters into it; close the
+    link if this run opened it. Never raises."""
+    if stats is not None and rig.is_open and rig.info is not None:
+        try:
+            rig.write(0.0)
+            rig.disarm()
+        except HardwareError:
+            pass
+        stats.device_counters = rig.device_counters()
     if own:
         rig.stop()
     elif rig.is_open:
@@ -451,7 +477,7 @@ def run(
         raise
     finally:
         rig.interrupt = None
-        safe_stop(rig, own)
+        safe_stop(rig, own, stats if wall0 is not None else None)
         if out is not None:
             out.close()
         end = time.perf_counter()
