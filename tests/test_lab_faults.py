@@ -170,7 +170,8 @@ def test_a_signal_takes_effect_within_a_period_whatever_the_link_does(tmp_path):
     sent = []
 
     def interrupt():
-        while dev.armed_samples < dev.good:
+        t0 = time.perf_counter()
+        while dev.armed_samples < dev.good and time.perf_counter() - t0 < 5.0:
             time.sleep(0.005)
         time.sleep(0.1)  # duplicates only, by now
         sent.append(time.perf_counter())
