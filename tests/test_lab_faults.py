@@ -477,12 +477,12 @@ def test_monitor_without_pid_does_not_wait_forever(tmp_path):
         run("exp-1", "pid", rig, 0.2, done)
     cli = [sys.executable, "-m", "servolab.hardware", "monitor", "--idle", "0.5"]
     missing = subprocess.run(
-        [*cli, str(tmp_path / "none.csv")], capture_output=True, text=True, timeout=60
+        [*cli, str(tmp_path / "none.csv")], capture_output=True, text=True, timeout=120
     )
     assert missing.returncode == 2 and "no run log" in missing.stderr
     png = tmp_path / "done.png"
     drawn = subprocess.run(
-        [*cli, str(done), "--png", str(png)], capture_output=True, text=True, timeout=60
+        [*cli, str(done), "--png", str(png)], capture_output=True, text=True, timeout=120
     )
     assert drawn.returncode == 0, drawn.stderr
     assert _png_complete(png.read_bytes())

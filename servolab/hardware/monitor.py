@@ -31,7 +31,7 @@ LOG_START = ("t", "seq")
 #: for this long [s] (and gives up on a log that does not appear within it).
 DEFAULT_IDLE_S = 10.0
 #: The monitor runs at this niceness (below the run).
-MONITOR_NICE = 10
+MONITOR_NICE = 5
 #: Exit status of a bad input (a folder, not a run log, a missing log, a dead ``--pid``).
 EXIT_USAGE = 2
 
