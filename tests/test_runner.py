@@ -661,12 +661,12 @@ def test_the_live_view_reads_only_complete_rows(tmp_path):
     path = tmp_path / "growing.csv"
     tail = LogTail(path)
     assert tail.poll() == {}  # no file yet
-    path.write_text("t,q,u\n0.00,0.1,\n0.01,0.2,1.5\n0.0")
+    path.write_text("t,seq,q,u\n0.00,0,0.1,\n0.01,1,0.2,1.5\n0.0")
     rows = tail.poll()
     np.testing.assert_array_equal(rows["q"], [0.1, 0.2])
     assert np.isnan(rows["u"][0]) and rows["u"][1] == 1.5  # empty cell: not answered
     with open(path, "a") as fh:
-        fh.write("2,0.3,2.5\n")
+        fh.write("2,2,0.3,2.5\n")
     rows = tail.poll()
     assert list(rows["t"]) == [0.02] and tail.rows == 3
     view = LivePlot(window=10.0)
