@@ -204,10 +204,15 @@ def test_a_board_that_resets_on_open_is_waited_for(tmp_path):
         with pytest.raises(DeviceError, match="no INFO answer .*--boot-wait"):
             Rig(emu.url, hello_timeout=1.0).open()
         t0 = time.perf_counter()
-        stats = run("exp-1", "pid", emu.url, 0.3, tmp_path / "boot.csv", boot_wait=3.0)
-        took = time.perf_counter() - t0
-    assert stats.samples == 31 and stats.error is None
-    assert 1.8 <= took < 1.8 + 1.5 + MARGIN  # the boot, then at once (not the whole 3 s)
+        with Rig(emu.url, boot_wait=5.0) as rig:
+            took = time.perf_counter() - t0
+            stats = run("exp-1", "pid", rig, 0.3, tmp_path / "boot.csv")
+        code = commands.main(
+            ["run", "exp-1", "--device", emu.url, "--duration", "0.2", "--boot-wait", "5",
+             "--quiet"]
+        )  # fmt: skip
+    assert stats.samples == 31 and stats.error is None and code == 0
+    assert 1.8 <= took < 5.0  # the boot, then at once: not the whole boot wait
 
 
 # -- item 3 and 9: the live view beside a 100 Hz run ----------------------------------
