@@ -42,6 +42,11 @@ RUN_CASES = [
     (["--watchdog-ms", "70000"], "watchdog_ms='70000'", "20..10000"),
     (["--watchdog-ms", "0"], "watchdog_ms='0'", "20..10000"),
     (["--watchdog-ms", "2.5"], "watchdog_ms='2.5'", "20..10000"),
+    # issue 41: over the cap unless --allow-long-watchdog, the risk named
+    (["--watchdog-ms", "5000"], "watchdog_ms=5000", "--allow-long-watchdog"),
+    (["--watchdog-ms", "1001"], "last command for the whole watchdog time", "at most 1000"),
+    (["--baud", "12"], "baud='12'", "300..4000000"),
+    (["--boot-wait", "-1"], "boot_wait='-1'", "0..60"),
     (["--log", "/nonexistent/dir/x.csv"], "/nonexistent/dir", "does not exist"),
     (["--log", "/tmp"], "'/tmp' is a directory", "file name"),
     (["--law", "nosuch"], "law='nosuch'", "pid"),

@@ -351,6 +351,18 @@ def test_a_non_finite_command_without_the_guard_is_exit_7_with_statistics(
     assert np.isfinite(frame["q_ref"].iloc[-1])  # the failing sample, logged whole
 
 
+# -- item 5: the watchdog cap ---------------------------------------------------------
+def test_a_device_default_watchdog_over_the_cap_needs_the_flag(tmp_path):
+    """A device whose default watchdog is 5 s (``kill -9`` of the host left -88 mV on the
+    motor for 9.97 s with 10 s) is refused before arming unless allowed."""
+    with Emulator(watchdog_ms=5000) as emu:
+        with pytest.raises(ValueError, match="device default watchdog=5000: at most 1000 ms"):
+            run("exp-1", "pid", emu.url, 0.2)
+        assert emu.firmware.arms == 0
+        stats = run("exp-1", "pid", emu.url, 0.2, allow_long_watchdog=True)
+    assert stats.samples == 21 and emu.firmware.arms == 1
+
+
 # -- item 6: one run per serial port --------------------------------------------------
 def test_a_second_run_on_the_same_port_is_refused(tmp_path, capsys):
     from servolab.hardware.errors import PortBusy
