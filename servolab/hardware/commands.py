@@ -244,7 +244,7 @@ def _monitor_argv(args: argparse.Namespace) -> list[str]:
     if not _has_display():
         raise ValueError(
             "--plot opens a window and no display is set (DISPLAY, WAYLAND_DISPLAY); "
-            "give --plot FILE.png for a picture refreshed every second"
+            "give --plot FILE.png for a picture redrawn about every second or two"
         )
     return argv
 
@@ -464,7 +464,8 @@ def register(subparsers) -> None:
         const="",
         metavar="PNG",
         help="live view of q, q_ref, e1, u from the log (needs --log), in its own process: "
-        "a window, or a PNG file refreshed every second",
+        "a window, or a PNG file replaced atomically at each redraw (every second plus the "
+        "drawing time: 1-3 s behind the run on a loaded machine)",
     )
     p.set_defaults(func=cmd_run)
 
