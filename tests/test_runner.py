@@ -437,7 +437,7 @@ def test_register_adds_emulate_and_run():
 
 def test_run_exit_codes(monkeypatch, capsys):
     from servolab.hardware import runner
-    from servolab.hardware.errors import DeviceError
+    from servolab.hardware.errors import DeviceError, DeviceRestarted, PortBusy
 
     assert (
         commands.main(["run", "exp-1", "--device", "/dev/nonexistent-servolab", "--quiet"])
@@ -453,6 +453,8 @@ def test_run_exit_codes(monkeypatch, capsys):
         (DeviceError("cannot open: test"), commands.EXIT_DEVICE),
         (RunawayTripped("e1", "runaway guard: test"), 6),
         (ControllerFailed("the controller raised: test"), 7),
+        (DeviceRestarted("device restarted: test"), 8),
+        (PortBusy("/dev/x is in use: test"), 9),
         (RunStopped(signal.SIGTERM, "stopped by SIGTERM"), 143),
         (RunStopped(signal.SIGHUP, "stopped by SIGHUP"), 129),
         (KeyboardInterrupt(), 130),
@@ -659,12 +661,12 @@ def test_the_live_view_reads_only_complete_rows(tmp_path):
     path = tmp_path / "growing.csv"
     tail = LogTail(path)
     assert tail.poll() == {}  # no file yet
-    path.write_text("t,q,u\n0.00,0.1,\n0.01,0.2,1.5\n0.0")
+    path.write_text("t,seq,q,u\n0.00,0,0.1,\n0.01,1,0.2,1.5\n0.0")
     rows = tail.poll()
     np.testing.assert_array_equal(rows["q"], [0.1, 0.2])
     assert np.isnan(rows["u"][0]) and rows["u"][1] == 1.5  # empty cell: not answered
     with open(path, "a") as fh:
-        fh.write("2,0.3,2.5\n")
+        fh.write("2,2,0.3,2.5\n")
     rows = tail.poll()
     assert list(rows["t"]) == [0.02] and tail.rows == 3
     view = LivePlot(window=10.0)

@@ -44,10 +44,20 @@ typedef struct {
     int16_t mv;
     unsigned long dropped; /* bytes lost to a full buffer */
     plant *plant;
-    int hold; /* the table is held at home until the device is armed */
+    int hold;               /* the table is held at home until the device is armed */
+    unsigned long overruns; /* ticks more than LATE_SLACK_NS late (clock held) */
 } link_t;
 
 static void set_output(void *ctx, int16_t mv) { ((link_t *)ctx)->mv = mv; }
+
+/* COUNTERS: no encoder and no receive buffer to overflow here; bytes dropped by a full
+ * send buffer, and ticks run late (this process was not running when they were due). */
+static void counters(void *ctx, uint16_t out[SL_BOARD_COUNTERS])
+{
+    const link_t *l = ctx;
+    out[SL_TX_DROPPED] = (uint16_t)l->dropped;
+    out[SL_TICK_OVERRUNS] = (uint16_t)l->overruns;
+}
 
 /* As the emulator: every HELLO homes the table, and it is held there (a brake, as it
  * were) until the device is armed, so that the load torque does not make it creep by an
@@ -99,7 +109,8 @@ static void usage(FILE *f)
     fprintf(f,
             "usage: servolab-device (--listen HOST:PORT | --pty | --plant-steps) [options]\n"
             "  --rate-hz F          sampling rate, 1..1000 (default 100)\n"
-            "  --watchdog-ms N      default watchdog time, 20..10000, >= 2 periods (default 50)\n"
+            "  --watchdog-ms N      default watchdog time, 20..10000, >= 2 periods (default 50,\n"
+            "                       or two periods rounded up where longer: 67 at 30 Hz)\n"
             "  --seq-start N        first seq of each session (default 0; tests of the wrap)\n"
             "  --name S             INFO name (default servolab-c)\n"
             "  --plant J,KE,KT,Ra,La,Tl,Td,ripple_amplitude,ripple_periods\n"
@@ -224,11 +235,11 @@ int main(int argc, char **argv)
     sl_config cfg = {0, 10000, 10000, 50, "servolab-c"};
     plant pl;
     const char *listen_spec = NULL;
-    int use_pty = 0, steps = 0, i;
+    int use_pty = 0, steps = 0, i, watchdog_given = 0;
     double rate_hz = 100.0, u_limit = 10.0;
     uint32_t seq_start = 0;
-    link_t lk = {-1, 0, 0, NULL, 1};
-    sl_board board = {set_output, write_bytes, home, &lk};
+    link_t lk = {-1, 0, 0, NULL, 1, 0};
+    sl_board board = {set_output, write_bytes, home, &lk, counters};
     sl_device dev;
     char url[300];
     int lfd = -1, client = -1, master = -1, slave = -1;
@@ -261,6 +272,7 @@ int main(int argc, char **argv)
             if (!parse_long(v, SL_WATCHDOG_MIN_MS, SL_WATCHDOG_MAX_MS, &n))
                 return bad(a, v, "an integer in 20..10000 (and at least two periods)");
             cfg.watchdog_ms = (uint16_t)n;
+            watchdog_given = 1;
             i++;
         } else if (!strcmp(a, "--seq-start")) {
             if (!parse_u32(v, &seq_start))
@@ -331,6 +343,8 @@ int main(int argc, char **argv)
     cfg.period_us = (uint32_t)llround(1e6 / rate_hz);
     cfg.counts_per_rev = pl.counts_per_rev;
     cfg.u_limit_mv = (uint16_t)llround(u_limit * 1000.0);
+    if (!watchdog_given && cfg.watchdog_ms < sl_min_watchdog_ms(cfg.period_us))
+        cfg.watchdog_ms = (uint16_t)sl_min_watchdog_ms(cfg.period_us); /* 30 Hz: 67 ms */
     if (cfg.watchdog_ms < sl_min_watchdog_ms(cfg.period_us)) {
         char w[16], allowed[96];
         snprintf(w, sizeof w, "%u", (unsigned)cfg.watchdog_ms);
@@ -397,6 +411,7 @@ int main(int argc, char **argv)
             lost += behind;
             next_tick = now;
             late++;
+            lk.overruns++;
             if (behind / 1e6 > worst_late_ms)
                 worst_late_ms = behind / 1e6;
         }

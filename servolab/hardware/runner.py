@@ -57,6 +57,14 @@ LOG_COLUMNS = (
     "flags",
     "answered",
 )
+#: How the report names the device's counters (``protocol.Counters``).
+COUNTER_NAMES = {
+    "encoder_errors": "lost encoder steps",
+    "rx_dropped": "UART bytes dropped in",
+    "tx_dropped": "out",
+    "tick_overruns": "tick overruns",
+    "watchdog_trips": "watchdog trips",
+}
 #: Log columns that hold integers (written and read as integers; ``cmd_seq`` is empty
 #: when no command was applied, ``u`` and ``latency_ms`` when the sample was not answered).
 INT_COLUMNS = ("seq", "time_us", "cmd_seq", "late", "flags", "answered")
@@ -84,6 +92,7 @@ class LoopStats:
     latencies: list[float] = field(default_factory=list, repr=False)
     host_bad_frames: dict[str, int] = field(default_factory=dict)
     device_bad_frames: dict[str, int] = field(default_factory=dict)
+    device_counters: dict[str, int] | None = None
     rms_e1_last_3s: float = math.nan
     theta_hat_final: list[float] = field(default_factory=list)
     error: str | None = None
@@ -160,6 +169,7 @@ class LoopStats:
             "worst_latency_ms": self.worst_latency * 1e3,
             "host_bad_frames": self.host_bad_frames,
             "device_bad_frames": self.device_bad_frames,
+            "device_counters": self.device_counters,
             "rms_e1_last_3s": self.rms_e1_last_3s,
             "theta_hat_final": self.theta_hat_final,
             "error": self.error,
@@ -183,6 +193,14 @@ class LoopStats:
             f"worst {self.worst_latency * 1e3:.3f} ms",
             f"  bad frames: received by host {fmt(self.host_bad_frames)}; "
             f"by device {fmt(self.device_bad_frames)}",
+            "  device counters (since the HELLO): "
+            + (
+                "not reported (the device does not answer STATUS)"
+                if self.device_counters is None
+                else ", ".join(
+                    f"{COUNTER_NAMES.get(k, k)} {v}" for k, v in self.device_counters.items()
+                )
+            ),
             f"  RMS e1 over the last 3 s (measured position): {self.rms_e1_last_3s:.3e} rad",
         ]
         if self.log:
@@ -236,8 +254,16 @@ class RunLog:
         self._fh.close()
 
 
-def safe_stop(rig: Rig, own: bool) -> None:
-    """Zero command and DISARM; close the link if this run opened it. Never raises."""
+def safe_stop(rig: Rig, own: bool, stats: LoopStats | None = None) -> None:
+    """Zero command and DISARM; then (``stats``) the device's counters into it; close the
+    link if this run opened it. Never raises."""
+    if stats is not None and rig.is_open and rig.info is not None:
+        try:
+            rig.write(0.0)
+            rig.disarm()
+        except HardwareError:
+            pass
+        stats.device_counters = rig.device_counters()
     if own:
         rig.stop()
     elif rig.is_open:
@@ -316,6 +342,9 @@ def run(
     guard: bool = True,
     allow_simulation_scenario: bool = False,
     stop: SignalStop | None = None,
+    allow_long_watchdog: bool = False,
+    baudrate: int | None = None,
+    boot_wait: float | None = None,
 ) -> LoopStats:
     """Run ``scenario`` with ``law`` on the rig at ``device`` for ``duration`` seconds.
 
@@ -345,7 +374,9 @@ def run(
     progress : bool
         A line on stderr every second.
     watchdog_ms : int, optional
-        Watchdog time to arm the device with, 20..10000 ms (default: the device's).
+        Watchdog time to arm the device with, 20..10000 ms (default: the device's); at
+        most ``checks.WATCHDOG_CAP_MS`` (also the device's default) unless
+        ``allow_long_watchdog``.
     link_timeout : float, optional
         Seconds without telemetry before :class:`LinkLost` (URL devices only); at least
         ``checks.MIN_LINK_TIMEOUT_S`` and two of the device's periods.
@@ -359,7 +390,14 @@ def run(
         Run a scenario that is not a lab scenario.
     stop : SignalStop, optional
         Signal handlers in force (``servolab run``): a signal in the armed loop stops it
-        at the next sample.
+        at the next sample, or within a period when no new sample comes.
+    allow_long_watchdog : bool
+        Arm with a watchdog over the cap (``checks.WATCHDOG_RISK``).
+    baudrate : int, optional
+        Of a serial port (URL devices only; default the driver's 1 000 000).
+    boot_wait : float, optional
+        Seconds to wait for a board that resets on open (URL devices only; default
+        ``driver.default_boot_wait``).
 
     Returns
     -------
@@ -377,7 +415,10 @@ def run(
     sc = resolve_scenario(scenario, law)
     check_lab_scenario(sc, allow_simulation_scenario)
     duration = checks.duration(sc.t_final if duration is None else duration)
-    watchdog_ms = None if watchdog_ms is None else checks.watchdog_ms(watchdog_ms)
+    if watchdog_ms is not None:
+        watchdog_ms = checks.watchdog_ms(watchdog_ms, allow_long=allow_long_watchdog)
+    baudrate = None if baudrate is None else checks.baud(baudrate)
+    boot_wait = None if boot_wait is None else checks.boot_wait(boot_wait)
     link_timeout = None if link_timeout is None else checks.link_timeout(link_timeout)
     log = checks.log_path(log)
     own = isinstance(device, str)
@@ -389,7 +430,12 @@ def run(
     compile0 = time.perf_counter()
     ctl = digital.DiscreteController(sc)
     ctl.warm_up()  # compile (or load) before connecting: nothing waits on the JIT
-    rig = Rig(device, link_timeout=link_timeout, diff_gain=diff_gain) if own else device
+    link = {"baudrate": baudrate} if baudrate is not None else {}
+    rig = (
+        Rig(device, link_timeout=link_timeout, diff_gain=diff_gain, boot_wait=boot_wait, **link)
+        if own
+        else device
+    )
     rig.warm_up()  # ... nor on the driver's kernels
     gc.collect()  # ... nor on a full collection (no_gc_pauses keeps them out after it)
     law_name = "pid" if sc.controller_name == "pid" else sc.law
@@ -397,7 +443,7 @@ def run(
         scenario=sc.name, law=law_name, device=rig.url, log=None if log is None else str(log)
     )
     stats.compile_time = time.perf_counter() - compile0
-    out = RunLog(log, sc.param_names) if log is not None else None
+    out: RunLog | None = None  # opened once connected: a failed connect keeps an old log
     base: dict[str, int] = {}
     wall0: float | None = None
     loop = None
@@ -412,6 +458,11 @@ def run(
                 f"link_timeout={link_timeout:g} s is shorter than two periods of this "
                 f"device ({rig.period * 1e3:g} ms); give at least {2 * rig.period:g} s"
             )
+        if watchdog_ms is None and not allow_long_watchdog:
+            checks.watchdog_cap(rig.watchdog_ms, rig.info.period_us, "device default watchdog")
+        out = RunLog(log, sc.param_names) if log is not None else None
+        if stop is not None:
+            rig.interrupt = stop.check  # a signal is seen within a period, link or not
         with no_gc_pauses(), stop.deferred() if stop is not None else contextlib.nullcontext():
             first = rig.arm(watchdog_ms)  # the newest armed sample: nothing stale
             wall0 = time.perf_counter()  # the run's wall time: from the armed start
@@ -425,7 +476,8 @@ def run(
         exc.stats = stats
         raise
     finally:
-        safe_stop(rig, own)
+        rig.interrupt = None
+        safe_stop(rig, own, stats if wall0 is not None else None)
         if out is not None:
             out.close()
         end = time.perf_counter()
@@ -452,13 +504,14 @@ class _Loop:
         self.rig, self.ctl, self.first, self.stats, self.out = rig, ctl, first, stats, out
         self.progress, self.stop = progress, stop
         self.t0_us, self.q_zero = first.t_us, first.q
-        self.end = duration + 0.5 * rig.period
+        self.end = duration - 0.5 * rig.period  # the sample at the duration is the last
         self.prev: tuple | None = None  # (seq, t, q, qdot, u_applied) of the last stepped
         self.next_progress = 1.0
         self.guard: Guard | None = None
 
     def run(self) -> None:
-        """Until the duration (returns) or a fault (raises, the batch in hand logged)."""
+        """Until the duration (returns, nothing read after the last sample stepped) or a
+        fault (raises, the batch in hand logged)."""
         batch = [self.first]
         while True:
             if not self.take(batch, answer=True):
@@ -482,12 +535,13 @@ class _Loop:
             ) from exc
 
     def take(self, batch: list[Sample], answer: bool) -> bool:
-        """Step, answer (the newest, if ``answer``) and log ``batch``; False at the end."""
+        """Step, answer (the newest, if ``answer``) and log every sample of ``batch``;
+        False when it reached the duration."""
         rig, ctl, stats = self.rig, self.ctl, self.stats
+        more = True
         for i, smp in enumerate(batch):
             t, q = (smp.t_us - self.t0_us) * 1e-6, smp.q - self.q_zero  # exact device time
-            if t > self.end:
-                return False
+            more = more and t < self.end
             prev = self.prev
             newest = answer and i == len(batch) - 1  # an older one is stale: never answered
             failure: HardwareError | None = None
@@ -500,11 +554,16 @@ class _Loop:
                 e1 = q - sig["q_ref"]
                 if self.guard is not None and answer:
                     self.guard.check(t, e1, smp.qdot, ctl.theta_hat, u, smp.saturated)
+                if not math.isfinite(u):  # no guard: still never sent, the run ends
+                    raise _NonFinite(
+                        f"the controller returned a non-finite command u = {u!r} V at "
+                        f"t = {t:.3f} s (not sent; the runaway guard is off)"
+                    )
             except (ControllerFailed, RunawayTripped) as exc:
                 failure, newest = exc, False
                 sig = (
                     {"q_ref": None, "e2": None, "s": None}
-                    if isinstance(exc, ControllerFailed)
+                    if isinstance(exc, ControllerFailed) and not isinstance(exc, _NonFinite)
                     else sig
                 )
                 e1 = None if sig["q_ref"] is None else q - sig["q_ref"]
@@ -530,7 +589,11 @@ class _Loop:
                     flush=True,
                 )
                 self.next_progress += 1.0
-        return True
+        return more
+
+
+class _NonFinite(ControllerFailed):
+    """The controller returned a NaN or infinite command (``servolab run`` exit 7)."""
 
 
 def read_log(path: str | Path):
