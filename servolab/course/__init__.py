@@ -1,12 +1,18 @@
-"""The course: exercises with checks and solutions, and the student edition.
+"""The course: exercises with practice checks, hidden graded tests, release and grading.
 
 In a notebook::
 
     from servolab import course
-    course.check("02.3", answer_02_3)   # right, or what is wrong and a hint
+    course.check("02.3", answer_02_3)   # practice: right, not yet, or what is malformed
     course.progress("02")               # the last verdict of each exercise of notebook 2
 
-``python -m servolab.course student OUT`` writes the student edition (no solutions).
+The teacher's commands (nbgrader, the ``course`` extra)::
+
+    python -m servolab.course release OUT [--source DIR] [--force]
+    python -m servolab.course grade SUBMISSIONS --csv FILE [--source DIR]
+
+The practice checks hold no answer in clear (:mod:`servolab.course.bank`); what is graded is
+decided by the hidden tests of the instructor's notebooks (:mod:`servolab.course.grading`).
 """
 
 from servolab.course.core import (
@@ -20,7 +26,7 @@ from servolab.course.core import (
     progress,
     verdict,
 )
-from servolab.course.edition import student_edition
+from servolab.course.grading import grade, release
 from servolab.course.lab import Track, track
 
 __all__ = [
@@ -32,8 +38,9 @@ __all__ = [
     "check",
     "exercises",
     "get",
+    "grade",
     "progress",
-    "student_edition",
+    "release",
     "track",
     "verdict",
 ]
