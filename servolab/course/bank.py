@@ -1,8 +1,14 @@
-"""The exercises of the eight notebooks and their checkers.
+"""The exercises of the eight notebooks and their practice checks.
 
-Each checker compares the answer with what servolab (or the physics of the exercise) says,
-with a tolerance that comes from the physics; a function answer is called on inputs that the
-notebook does not show. The hints name the likely mistake, never the expected value.
+A practice check never holds the answer in clear: a number, a letter, a count or a SymPy
+expression is compared with a salted digest of its value (:data:`KEYS`, made by
+:func:`servolab.course.core.make_key` from the instructor's values, which stay in the
+instructor's notebooks and the tests); a function is called on inputs the notebook does not
+show and checked for properties that any right answer has (``plausible``), or against
+servolab's own implementation of the paper where the exercise is to use it. No check says
+whether a number is too large or too small, and the hints name a likely mistake, never the
+formula. What is graded is decided by the hidden tests of the instructor's notebooks
+(:mod:`servolab.course.grading`).
 """
 
 from __future__ import annotations
@@ -15,16 +21,50 @@ import numpy as np
 from servolab.course.core import (
     as_float,
     call,
-    choice,
     close,
     exercise,
-    number,
+    keyed,
+    plausible,
     right,
     same_arrays,
     wrong,
 )
 
-_RNG_SEED = 20200913  # hidden inputs: fixed, so a verdict is reproducible
+_RNG_SEED = 20200913  # practice inputs: fixed, so a verdict is reproducible
+
+#: the salted digests of the keyed answers (see :func:`servolab.course.core.keyed`)
+KEYS = {
+    "01.1": "e99fd2a103b2a26603e09e43",
+    "01.2": "0c632b8cf5d69702248d7c9f",
+    "02.1": "50b98796735b7a72b1cd5263",
+    "02.3": "c3ea86d46eb1b3b633ba59c4",
+    "03.1": "029cf66bffc48049a8f9eca7",
+    "03.2": "d8de1f0ae431a1abb340482f",
+    "04.1": "ee5b800a0200e55fba08d7e6",
+    "04.3": "479166df6cb2af6334050804",
+    "05.3": "4334b3ddb31a349d42a359c1",
+    "06.3": "572db6f452301b9379d3e8d4",
+    "07.1": "e891f3538d07841444d5b4fc",
+    "07.2": "f63cd978a9c7bc586397ac96",
+    "07.3": "9b5c1bc1949fcfb30ee6892e",
+}
+
+#: the hints of the keyed exercises: the likely mistake, never the value
+_BREAK_AWAY = "at the break-away the motor torque just balances every constant torque."
+_HEAVIER = "read the 63 % point of a step response long enough to settle; theta is K1/J."
+_SPLIT = "both weights multiply the same signal: compare their rates in (21)."
+_KAPPA_ZERO = "run the same scenario twice, changing only law= and kappa= (same t_final, gains)."
+_LOAD = "which entries of Theta involve the load torque, and which J?"
+_FORGETTING = "average over the last seconds only, after the jump's transient (t >= 10 s)."
+_PRINTED = "compare how the two constants use lambda_max(Gamma^-1)."
+_SWITCH = "only the switching term of (30) jumps: by how much does sgn(s) change?"
+_COUNTING = "count every state the filters integrate, and the free directions at rest."
+_COMPARISON = "substitute Y = sqrt(W) and solve for the time Y reaches 0."
+#: the bound of 08.2 [rad]: the hand-written PD of section 2 tracks exp-2's reference with
+#: about 1.5e-2 rad RMS; with the feedforward of the nominal model about 5e-4 rad
+FEEDFORWARD_RMS = 3e-3
+#: the emulated rig's voltage limit [V]
+_U_LIMIT = 10.0
 
 
 def _rng() -> np.random.Generator:
@@ -37,13 +77,33 @@ def _pair(answer: object, what: str) -> tuple[float, float]:
     return as_float(answer[0], "the first number"), as_float(answer[1], "the second number")
 
 
-def _sim_a():
-    from servolab import scenarios
+def _letter(answer: object, letters: str) -> str:
+    if not isinstance(answer, str) or answer.strip().lower() not in letters:
+        raise TypeError(f"the answer should be one of the letters {list(letters)}")
+    return answer.strip().lower()
 
-    return scenarios.get("sim-a")
+
+def _sympy_value(expr, values: dict[str, float]) -> float:
+    import sympy as sp
+
+    expr = sp.sympify(expr)
+    subs = {s: values[s.name] for s in expr.free_symbols if s.name in values}
+    unknown = sorted(s.name for s in expr.free_symbols if s.name not in values)
+    if unknown:
+        raise ValueError(f"the expression has symbols {unknown}; use {sorted(values)}")
+    return float(expr.subs(subs).evalf())
 
 
-# ------------------------------------------------------------------------------ notebook 1
+@functools.cache
+def _stable_at(k: float) -> bool:
+    from servolab import analysis, scenarios
+
+    sc = scenarios.get("sim-a", k1=k, Lambda=k)
+    L = analysis.loop_transfer(sc, sample_period=0.01, delay_samples=1)
+    return bool(analysis.margins(L)["stable"])
+
+
+# ---------------------------------------------------------------------- notebook 1
 
 
 @exercise(
@@ -56,19 +116,7 @@ def _sim_a():
     "answer_01_1 = ...   # the break-away voltage [V] with Tl = 0.2 N m",
 )
 def _break_away(answer):
-    sc = _sim_a()
-    k1 = sc.KT / sc.Ra
-    return number(
-        answer,
-        (2 * sc.Tl + sc.Tc) / k1,
-        rtol=0.01,
-        what="the break-away voltage",
-        traps=[
-            ((sc.Tl + sc.Tc) / k1, "that is the break-away for the original load."),
-            (2 * sc.Tl / k1, "the Coulomb friction Tc has to be overcome as well."),
-        ],
-        hint="at the break-away the motor torque K1 u just balances the load and Coulomb friction.",
-    )
+    return keyed("01.1", [answer], KEYS["01.1"], [0.01], hint=_BREAK_AWAY)
 
 
 @exercise(
@@ -81,23 +129,7 @@ def _break_away(answer):
     "answer_01_2 = (..., ...)   # (time constant [s], theta = K1/J) with J = 0.2 kg m^2",
 )
 def _heavier(answer):
-    sc = _sim_a()
-    tau, theta = _pair(answer, "the answer")
-    k1, k2, J = sc.KT / sc.Ra, sc.KT * sc.KE / sc.Ra, 0.2
-    tau_new, tau_old = J / (k2 + sc.B), sc.J / (k2 + sc.B)
-    # 3 %: the 63 % point read on a grid from a response that has not fully settled
-    if not close(tau, tau_new, 0.03):
-        if close(tau, tau_old, 0.03):
-            return wrong("the time constant is the one of J = 0.1.", "J/(K2 + B) grows with J.")
-        return wrong(
-            "the time constant is off.",
-            "read the 63 % point of a step response long enough to settle (4 s).",
-        )
-    if not close(theta, k1 / J, 0.01):
-        if close(theta, k1 / sc.J, 0.01):
-            return wrong("theta is the one of J = 0.1.", "theta = K1/J: J is in the denominator.")
-        return wrong("theta is off.", "theta = K1/J with K1 = KT/Ra.")
-    return right()
+    return keyed("01.2", _pair(answer, "the answer"), KEYS["01.2"], [0.03, 0.01], hint=_HEAVIER)
 
 
 @exercise(
@@ -110,35 +142,30 @@ def _heavier(answer):
     '''
 def friction_4(v, alpha, beta):
     """T_f of model (4) at each speed of the array v [rad/s]; alpha, beta: 3 numbers each."""
-    ...   # your code here
+    return ...   # your code here
 
 answer_01_3 = friction_4
 ''',
 )
 def _friction_4(answer):
-    from servolab.kernels import friction
-
     rng = _rng()
-    for _ in range(3):
-        v = rng.uniform(-0.5, 0.5, 50)
-        alpha = rng.uniform(0.01, 0.3, 3)
-        beta = (rng.uniform(20, 200), rng.uniform(0.5, 3), rng.uniform(300, 3000))
-        got = call(answer, v, tuple(alpha), beta)
-        want = [friction.smooth_friction(x, *alpha, *beta) for x in v]
-        if np.shape(got) != np.shape(want):
-            return wrong(
-                f"it returned shape {np.shape(got)} for {len(v)} speeds.",
-                "return one torque per speed: numpy's tanh works on whole arrays.",
-            )
-        if not same_arrays(got, want, rtol=1e-9, atol=1e-12):
-            return wrong(
-                "its torques differ from (4) at speeds you did not try.",
-                "(4) is a1 (tanh b1 v - tanh b2 v) + a2 tanh b3 v + a3 v.",
-            )
-    return right()
+    v = rng.uniform(-0.5, 0.5, 50)
+    alpha = tuple(rng.uniform(0.01, 0.3, 3))
+    beta = (rng.uniform(20, 200), rng.uniform(0.5, 3), rng.uniform(300, 3000))
+    got = np.asarray(call(answer, v, alpha, beta), dtype=float)
+    if got.shape != v.shape:
+        return wrong(
+            f"it returned shape {got.shape} for {len(v)} speeds.",
+            "return one torque per speed: numpy's functions work on whole arrays.",
+        )
+    if not same_arrays(call(answer, -v, alpha, beta), -got, 1e-9, 1e-12):
+        return wrong("friction should oppose the motion: T_f(-v) = -T_f(v).", "")
+    if not same_arrays(call(answer, v, tuple(2 * a for a in alpha), beta), 2 * got, 1e-9, 1e-12):
+        return wrong("(4) is linear in alpha: doubling alpha should double T_f.", "")
+    return plausible("one torque per speed, odd in the speed, linear in alpha.")
 
 
-# ------------------------------------------------------------------------------ notebook 2
+# ---------------------------------------------------------------------- notebook 2
 
 
 @exercise(
@@ -151,14 +178,7 @@ def _friction_4(answer):
     "answer_02_1 = ...   # K2/J estimate divided by a3/J estimate, Gamma = (10, 5, 5, 5, 10, 5)",
 )
 def _split(answer):
-    return number(
-        answer,
-        10.0 / 10.0,
-        rtol=1e-3,
-        what="the ratio",
-        traps=[(25.0 / 10.0, "that is the ratio for the paper's Gamma (25 : 10).")],
-        hint="both weights multiply the same signal -x2: compare their rates in (21).",
-    )
+    return keyed("02.1", [answer], KEYS["02.1"], [1e-3], hint=_SPLIT)
 
 
 @exercise(
@@ -171,38 +191,26 @@ def _split(answer):
     '''
 def sigma_rate(theta_hat, psi, s, gamma, kappa, target):
     """d theta_hat / dt of (27) leaking towards target; gamma: the diagonal of Gamma."""
-    ...   # your code here
+    return ...   # your code here
 
 answer_02_2 = sigma_rate
 ''',
 )
 def _sigma_rate(answer):
-    from servolab.kernels import laws
-
     rng = _rng()
-    for p in (6, 5, 6):
-        th, psi, target = rng.normal(size=p), rng.normal(size=p), rng.normal(size=p)
-        gamma, s, kappa = rng.uniform(1, 30, p), rng.normal(), rng.uniform(0.5, 20)
-        got = call(answer, th.copy(), psi.copy(), s, gamma.copy(), kappa, target.copy())
-        want = np.empty(p)
-        laws.sigma_law(np.diag(gamma), psi, s, kappa, th, target, want)
-        if same_arrays(got, want, 1e-9, 1e-12):
-            continue
-        if same_arrays(got, gamma * (psi * s + kappa * (th - target)), 1e-9, 1e-12):
-            return wrong(
-                "the leak pushes the wrong way.", "the leak pulls theta_hat back to target."
-            )
-        if same_arrays(got, psi * s - kappa * (th - target), 1e-9, 1e-12):
-            return wrong("the gain is missing.", "every term of (27) is multiplied by Gamma.")
-        if same_arrays(got, gamma * (psi * s - kappa * th), 1e-9, 1e-12):
-            return wrong(
-                "it leaks towards zero.", "leak towards `target` (zero is the printed case)."
-            )
+    p = 6
+    th, psi, target = rng.normal(size=p), rng.normal(size=p), rng.normal(size=p)
+    gamma, s, kappa = rng.uniform(1, 30, p), float(rng.normal()), float(rng.uniform(0.5, 20))
+    got = np.asarray(call(answer, th.copy(), psi.copy(), s, gamma.copy(), kappa, target.copy()))
+    if got.shape != (p,):
+        return wrong(f"it returned shape {got.shape} for {p} parameters.", "one rate a parameter.")
+    at_rest = call(answer, target.copy(), psi.copy(), 0.0, gamma.copy(), kappa, target.copy())
+    if not same_arrays(at_rest, np.zeros(p), 0.0, 1e-12):
         return wrong(
-            "its rates differ from (27) on inputs you did not try.",
-            "(27): Gamma (Psi s - kappa (theta_hat - target)), elementwise for a diagonal Gamma.",
+            "with s = 0 and theta_hat at the target, the estimate should not move.",
+            "what does the leak pull theta_hat towards?",
         )
-    return right()
+    return plausible("one rate a parameter, at rest on the target with s = 0.")
 
 
 @exercise(
@@ -218,15 +226,10 @@ def _kappa_zero(answer):
     x = as_float(answer, "the difference")
     if x < 0:
         return wrong("a maximum of absolute values is never negative.", "np.max(np.abs(...)).")
-    if x <= 1e-9:
-        return right()
-    return wrong(
-        "the two runs differ.",
-        "run the same scenario twice, changing only law= and kappa= (same t_final, gains).",
-    )
+    return keyed("02.3", [x], KEYS["02.3"], [1e-3], atol=1e-9, hint=_KAPPA_ZERO)
 
 
-# ------------------------------------------------------------------------------ notebook 3
+# ---------------------------------------------------------------------- notebook 3
 
 
 @exercise(
@@ -239,19 +242,7 @@ def _kappa_zero(answer):
     "answer_03_1 = (..., ...)   # (Tl/J, theta) after a jump of Tl to 0.3 N m",
 )
 def _load_jump(answer):
-    from servolab import scenarios
-
-    after = scenarios.get("sim-b", jump=(("Tl", 0.3),)).true_theta(after_jump=True)
-    tl_j, theta = _pair(answer, "the answer")
-    if not close(tl_j, after[1], 1e-3):
-        if close(tl_j, 0.3, 1e-3):
-            return wrong("Tl/J is off.", "the regressor learns Tl divided by J.")
-        if close(tl_j, 1.5, 1e-3):
-            return wrong("Tl/J is off.", "that is the paper's jump, which also changes J.")
-        return wrong("Tl/J is off.", "only Tl changes; J stays 0.1 kg m^2.")
-    if not close(theta, after[-1], 1e-3):
-        return wrong("theta is off.", "theta = KT/(Ra J): does a load torque change it?")
-    return right()
+    return keyed("03.1", _pair(answer, "the answer"), KEYS["03.1"], [1e-3, 1e-3], hint=_LOAD)
 
 
 @exercise(
@@ -259,21 +250,12 @@ def _load_jump(answer):
     "forgetting and the size of P1",
     "parameter",
     "goal 2",
-    "the filters (14) and Remark 4 (the DC gain of P1 is 1/l)",
+    "the filters (14) and Remark 4",
     "answer_03_2",
     "answer_03_2 = ...   # mean trace(P1) over t >= 10 s: (l = 5 run) / (l = 1 run)",
 )
 def _forgetting(answer):
-    # Remark 4: P1 is Psi_f Psi_f^T through 1/(s + l); for a periodic excitation its mean is
-    # mean(Psi_f Psi_f^T) / l. 5 %: the two runs' estimates, hence u in Psi, differ a little.
-    return number(
-        answer,
-        1.0 / 5.0,
-        rtol=0.05,
-        what="the ratio",
-        traps=[(5.0, "you divided the l = 1 run by the l = 5 run.")],
-        hint="average over the last seconds only, after the jump's transient (t >= 10 s).",
-    )
+    return keyed("03.2", [answer], KEYS["03.2"], [0.05], hint=_FORGETTING)
 
 
 @exercise(
@@ -281,37 +263,29 @@ def _forgetting(answer):
     "the sigma trap, by hand",
     "function",
     "goal 4",
-    "(27) as printed with s = 0: theta_hat = exp(-kappa Gamma t) theta_hat(0)",
+    "(27) as printed, with s = 0",
     "answer_03_3",
     '''
 def time_to_floor(theta0, kappa, gamma, floor):
     """Time [s] for (27) as printed, with s = 0, to take theta_hat from theta0 down to floor."""
-    ...   # your code here
+    return ...   # your code here
 
 answer_03_3 = time_to_floor
 ''',
 )
 def _time_to_floor(answer):
-    rng = _rng()
-    for _ in range(4):
-        th0, kappa, gamma = rng.uniform(1, 20), rng.uniform(0.5, 30), rng.uniform(1, 30)
-        floor = th0 * rng.uniform(0.001, 0.5)
-        got = as_float(call(answer, th0, kappa, gamma, floor), "the time")
-        want = math.log(th0 / floor) / (kappa * gamma)
-        if close(got, want, 1e-6):
-            continue
-        if close(got, math.log(th0 / floor) / kappa, 1e-6):
-            return wrong("the rate is off.", "the exponent of (27) with s = 0 is kappa Gamma t.")
-        if close(got, math.log10(th0 / floor) / (kappa * gamma), 1e-6):
-            return wrong("the logarithm is off.", "the exponential needs the natural logarithm.")
-        return wrong(
-            "the time differs on inputs you did not try.",
-            "solve floor = theta0 exp(-kappa gamma t) for t.",
-        )
-    return right()
+    got = as_float(call(answer, 5.0, 2.0, 3.0, 0.5), "the time")
+    if got <= 0:
+        return wrong("the time to decay to a lower floor should be positive.", "")
+    if not close(as_float(call(answer, 5.0, 2.0, 3.0, 5.0), "the time"), 0.0, 0.0, 1e-12):
+        return wrong("from theta0 = floor, no time is needed.", "")
+    faster = as_float(call(answer, 5.0, 4.0, 3.0, 0.5), "the time")
+    if not faster < got:
+        return wrong("a larger kappa should leak faster.", "")
+    return plausible("positive, zero at the floor, shorter with a larger kappa.")
 
 
-# ------------------------------------------------------------------------------ notebook 4
+# ---------------------------------------------------------------------- notebook 4
 
 
 @exercise(
@@ -319,24 +293,12 @@ def _time_to_floor(answer):
     "printed against corrected (36)",
     "predict",
     "goal 3",
-    "Theorem 2, the constant of (36): sqrt of lambda_max(Gamma^-1)",
+    "Theorem 2, the constant of (36)",
     "answer_04_1",
     "answer_04_1 = ...   # printed mu_1 / corrected mu_1 for the paper's Gamma (sigma branch)",
 )
 def _printed_factor(answer):
-    g_inv = float(np.linalg.eigvalsh(np.linalg.inv(_sim_a().gamma_matrix)).max())
-    printed, corrected = 1.0 / g_inv, 1.0 / math.sqrt(g_inv)
-    return number(
-        answer,
-        printed / corrected,
-        rtol=1e-3,
-        what="the factor",
-        traps=[
-            (corrected / printed, "that is corrected / printed: the printed one is larger."),
-            (1.0 / g_inv**2, "one of the two constants has a square root, not a square."),
-        ],
-        hint="the printed constant divides by lambda_max(Gamma^-1), the corrected one by its root.",
-    )
+    return keyed("04.1", [answer], KEYS["04.1"], [1e-3], hint=_PRINTED)
 
 
 @exercise(
@@ -344,46 +306,25 @@ def _printed_factor(answer):
     "the settling-time bound of Theorem 2",
     "function",
     "goal 3",
-    "Theorem 2: T = t0 + 2 sqrt(V(t0)) / mu_1, mu_1 corrected",
+    "Theorem 2's settling time, with the corrected constant",
     "answer_04_2",
     '''
 def settling_bound(V0, sigma1, kappa, k2, gamma_diag, t0=0.0):
     """Theorem 2's bound T [s] with the corrected mu_1; gamma_diag: the diagonal of Gamma."""
-    ...   # your code here
+    return ...   # your code here
 
 answer_04_2 = settling_bound
 ''',
 )
 def _settling_bound(answer):
-    rng = _rng()
-    for case in range(4):
-        V0, sigma1, kappa = rng.uniform(1e-3, 0.1), rng.uniform(1e-4, 1e-3), rng.uniform(1, 20)
-        k2, g, t0 = rng.uniform(0.1, 2), rng.uniform(1, 30, 5), rng.uniform(0, 1)
-        if case == 0:
-            sigma1 = 50.0  # the k2 branch is the smaller rate (the sigma1 branch otherwise)
-        g_inv = 1.0 / g.min()
-        rate_sigma = math.sqrt(2) * sigma1 * kappa / math.sqrt(g_inv)
-        mu = min(math.sqrt(2) * k2, rate_sigma)
-        got = as_float(call(answer, V0, sigma1, kappa, k2, g.copy(), t0), "the bound")
-        if close(got, t0 + 2 * math.sqrt(V0) / mu, 1e-6):
-            continue
-        printed = min(math.sqrt(2) * k2, math.sqrt(2) * sigma1 * kappa / g_inv)
-        if close(got, t0 + 2 * math.sqrt(V0) / printed, 1e-6):
-            return wrong(
-                "that is the printed constant of (36).",
-                "the corrected mu_1 divides by sqrt(lambda_max(Gamma^-1)).",
-            )
-        if case == 0 and close(got, t0 + 2 * math.sqrt(V0) / rate_sigma, 1e-6):
-            return wrong(
-                "with a large sigma1 the bound is off.", "mu_1 is the smaller of two rates."
-            )
-        if close(got, 2 * math.sqrt(V0) / mu, 1e-6):
-            return wrong("the start time is missing.", "the bound counts from t0.")
-        return wrong(
-            "the bound differs on inputs you did not try.",
-            "mu_1 = min(sqrt2 k2, sqrt2 sigma1 kappa / sqrt(lambda_max(Gamma^-1))).",
-        )
-    return right()
+    g = np.array([10.0, 20.0, 5.0, 25.0, 10.0])
+    t1 = as_float(call(answer, 0.01, 5e-4, 10.0, 1.0, g.copy(), 0.3), "the bound")
+    if t1 < 0.3:
+        return wrong("the bound ends before it starts: it counts from t0.", "")
+    t4 = as_float(call(answer, 0.04, 5e-4, 10.0, 1.0, g.copy(), 0.3), "the bound")
+    if not close(t4 - 0.3, 2 * (t1 - 0.3), 1e-6):
+        return wrong("the time after t0 should grow as sqrt(V0).", "how does sqrt(V) fall?")
+    return plausible("it counts from t0 and grows as sqrt(V0).")
 
 
 @exercise(
@@ -391,30 +332,15 @@ def _settling_bound(answer):
     "the size of a switch of (30)",
     "predict",
     "goal 2",
-    "control (30): the term -k2 sgn(s) / theta_hat, Remark 5",
+    "control (30), Remark 5",
     "answer_04_3",
     "answer_04_3 = ...   # jump of u [V] when s changes sign, k2 = 0.5, theta_hat near theta",
 )
 def _switch(answer):
-    sc = _sim_a()
-    theta = sc.true_theta()[-1]
-    # 5 %: theta_hat is within about 1 % of theta after 0.5 s, and the smooth part of (30)
-    # moves u a little within one step
-    return number(
-        answer,
-        2 * 0.5 / theta,
-        rtol=0.05,
-        what="the jump",
-        traps=[
-            (0.5 / theta, "sgn(s) goes from -1 to +1: the term changes by twice k2."),
-            (2 * 0.5, "the term is divided by theta_hat in (30)."),
-            (2 * 1.0 / theta, "that is the jump for the paper's k2 = 1."),
-        ],
-        hint="only the switching term of (30) jumps: -k2 sgn(s) / theta_hat.",
-    )
+    return keyed("04.3", [answer], KEYS["04.3"], [0.05], hint=_SWITCH)
 
 
-# ------------------------------------------------------------------------------ notebook 5
+# ---------------------------------------------------------------------- notebook 5
 
 
 @exercise(
@@ -427,7 +353,7 @@ def _switch(answer):
     '''
 def weakest_direction(P):
     """Unit vector v (1-D array) along which v^T P v is smallest, for a symmetric P."""
-    ...   # your code here
+    return ...   # your code here
 
 answer_05_1 = weakest_direction
 ''',
@@ -436,30 +362,24 @@ def _weakest(answer):
     rng = _rng()
     for n in (6, 5, 4):
         Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
-        ev = np.sort(rng.uniform(0.1, 10, n))
-        ev[0] = 1e-9
-        perm = rng.permutation(n)
-        Q = Q[:, perm]  # the weak direction is not the first column
-        P = (Q * ev[np.argsort(perm)]) @ Q.T
+        ev = rng.uniform(0.1, 10, n)
+        ev[rng.integers(n)] = 1e-6
+        P = (Q * ev) @ Q.T
         P = 0.5 * (P + P.T)
-        weak = Q[:, int(np.argmin(ev[np.argsort(perm)]))]
         got = np.asarray(call(answer, P.copy()), dtype=float).ravel()
         if got.shape != (n,):
             return wrong(
-                f"it returned shape {got.shape} for a {n} x {n} matrix.",
-                "return one vector (a column of the eigenvector matrix).",
+                f"it returned shape {got.shape} for a {n} x {n} matrix.", "return one vector."
             )
         if not close(float(np.linalg.norm(got)), 1.0, 1e-6):
             return wrong("the vector is not of unit length.", "normalise it.")
-        if abs(float(got @ weak)) >= 1 - 1e-6:
-            continue
-        strong = Q[:, int(np.argmax(ev[np.argsort(perm)]))]
-        if abs(float(got @ strong)) >= 1 - 1e-6:
-            return wrong("that is the best-excited direction.", "numpy's eigh sorts ascending.")
-        return wrong(
-            "it is not the weakest direction of matrices you did not try.",
-            "the eigenvector of the smallest eigenvalue (np.linalg.eigh).",
-        )
+        # the definition of the docstring: v^T P v is the smallest a unit vector can give
+        if not close(float(got @ P @ got), float(np.linalg.eigvalsh(P)[0]), 0.0, 1e-8):
+            return wrong(
+                "along your vector v^T P v is not the smallest, on a matrix you did not try.",
+                "which eigenvalue belongs to which eigenvector, and in what order does your"
+                " function list them?",
+            )
     return right()
 
 
@@ -468,39 +388,22 @@ def _weakest(answer):
     "how the sum is split",
     "function",
     "goal 2",
-    "(29) with P1 singular: theta~_1/Gamma_11 - theta~_5/Gamma_55 is conserved",
+    "(29) with P1 singular",
     "answer_05_2",
     '''
 def split(total, gamma11, gamma55, theta1_0, theta5_0):
     """The final (K2/J, a3/J) estimates whose sum is total, from Gamma and Theta_hat(0)."""
-    ...   # your code here
+    return ...   # your code here
 
 answer_05_2 = split
 ''',
 )
 def _split_fn(answer):
-    rng = _rng()
-    for _ in range(4):
-        total, g11, g55 = rng.uniform(1, 5), rng.uniform(1, 30), rng.uniform(1, 30)
-        a0, b0 = rng.uniform(-2, 4), rng.uniform(-2, 4)
-        c = a0 / g11 - b0 / g55  # the conserved combination
-        b = (total - g11 * c) / (1 + g11 / g55)
-        got = call(answer, total, g11, g55, a0, b0)
-        x, y = _pair(tuple(np.asarray(got, dtype=float).ravel()), "the split")
-        if close(x, total - b, 1e-6, 1e-9) and close(y, b, 1e-6, 1e-9):
-            continue
-        if not close(x + y, total, 1e-6, 1e-9):
-            return wrong("the two estimates do not add up to the sum.", "their sum is `total`.")
-        if close(x / y if y else math.inf, g11 / g55, 1e-6):
-            return wrong(
-                "that split ignores Theta_hat(0).",
-                "the ratio of the gains holds only from Theta_hat(0) = 0.",
-            )
-        return wrong(
-            "the split differs on inputs you did not try.",
-            "the rates of the two estimates are in the ratio Gamma_11 : Gamma_55.",
-        )
-    return right()
+    got = call(answer, 3.0, 10.0, 5.0, 1.0, 0.5)
+    x, y = _pair(tuple(np.asarray(got, dtype=float).ravel()), "the split")
+    if not close(x + y, 3.0, 1e-6, 1e-9):
+        return wrong("the two estimates do not add up to the sum.", "their sum is `total`.")
+    return plausible("the two estimates add up to the sum.")
 
 
 @exercise(
@@ -517,18 +420,11 @@ answer_05_3 = ...   # "a", "b" or "c"
 """,
 )
 def _short_memory(answer):
-    return choice(
-        answer,
-        "b",
-        {
-            "a": "a shorter memory integrates less data: P1 shrinks (Remark 4).",
-            "b": "",
-            "c": "measure it: compare the two averages of pe_margin.",
-        },
-    )
+    letter = _letter(answer, "abc")
+    return keyed("05.3", [letter], KEYS["05.3"], [0], hint="compare the two averages of pe_margin.")
 
 
-# ------------------------------------------------------------------------------ notebook 6
+# ---------------------------------------------------------------------- notebook 6
 
 
 @exercise(
@@ -536,12 +432,12 @@ def _short_memory(answer):
     "the frozen loop as a python-control block",
     "block",
     "goal 4",
-    "control (10) with Theta_hat = Theta: L(s) = [k1 Lambda + (k1 + Lambda - a) s] / (s (s + a))",
+    "control (10) with Theta_hat = Theta, as a python-control block",
     "answer_06_1",
     '''
 def frozen_loop(sc):
     """L(s) of the frozen-estimate loop of scenario sc, a control.TransferFunction."""
-    ...   # your code here
+    return ...   # your code here
 
 answer_06_1 = frozen_loop
 ''',
@@ -549,7 +445,7 @@ answer_06_1 = frozen_loop
 def _frozen_loop(answer):
     import control as ct
 
-    from servolab import scenarios
+    from servolab import analysis, scenarios
 
     w = np.array([0.07, 0.9, 13.0, 170.0, 2300.0])  # frequencies [rad/s] never shown
     for kw in ({"k1": 20.0, "Lambda": 7.0}, {"J": 0.3, "k1": 5.0}, {"Lambda": 3.0, "B": 0.2}):
@@ -560,8 +456,7 @@ def _frozen_loop(answer):
                 "it did not return a continuous-time control.TransferFunction.",
                 "ct.tf(numerator, denominator).",
             )
-        a = (sc.KT * sc.KE / sc.Ra + sc.B) / sc.J
-        want = (sc.k1 * sc.Lambda + (sc.k1 + sc.Lambda - a) * 1j * w) / (1j * w * (1j * w + a))
+        want = np.asarray(analysis.loop_transfer(sc)(1j * w)).ravel()
         got = np.asarray(L(1j * w)).ravel()
         if not np.allclose(got, want, rtol=1e-6):
             if np.allclose(got, -want, rtol=1e-6):
@@ -570,7 +465,7 @@ def _frozen_loop(answer):
                 )
             return wrong(
                 f"L differs for a scenario you did not try ({kw}).",
-                "a = (K2 + B) / J with K2 = KT KE / Ra; the gains come from sc.",
+                "take every constant from sc: none is fixed.",
             )
     return right()
 
@@ -588,27 +483,15 @@ def _largest_gain(answer):
     k = as_float(answer, "the gain")
     if k <= 0:
         return wrong("the gain must be positive.", "k1 = Lambda > 0.")
-    # 3 %: the margin of the bisection a student runs; the loop is checked on both sides
-    if not _stable_at(0.97 * k):
-        return wrong(
-            "the loop is already unstable a little below your gain.",
-            "bisect on analysis.margins(...)['stable'].",
-        )
-    if _stable_at(1.03 * k):
-        return wrong(
-            "the loop is still stable a little above your gain.",
-            "search higher: the boundary is where 'stable' turns False.",
-        )
-    return right()
-
-
-@functools.cache
-def _stable_at(k: float) -> bool:
-    from servolab import analysis, scenarios
-
-    sc = scenarios.get("sim-a", k1=k, Lambda=k)
-    L = analysis.loop_transfer(sc, sample_period=0.01, delay_samples=1)
-    return bool(analysis.margins(L)["stable"])
+    # 3 %: the margin of the bisection a student runs; the loop is checked on both sides.
+    # No direction: a wrong gain is told only that it is not the boundary.
+    if _stable_at(0.97 * k) and not _stable_at(1.03 * k):
+        return right()
+    return wrong(
+        "the sampled, delayed loop does not change from stable to unstable within 3 % of"
+        " your gain.",
+        "bisect on analysis.margins(...)['stable'] with the sampled, delayed loop.",
+    )
 
 
 @exercise(
@@ -621,39 +504,11 @@ def _stable_at(k: float) -> bool:
     "answer_06_3 = (..., ...)   # (eigenvalues at -l, eigenvalues at 0) of the 57-state loop",
 )
 def _counting(answer):
-    from servolab import analysis
-
-    pred = analysis.predicted_spectrum(_sim_a())
     n_l, n_0 = _pair(answer, "the answer")
-    if n_l != pred["P1/Q1"].size:
-        if n_l == 36:
-            return wrong("eigenvalues at -l: P1 is not all of it.", "Q1 forgets at the rate l too.")
-        if n_l == 21 + 6:
-            return wrong(
-                "eigenvalues at -l: count P1's entries as states.",
-                "the loop integrates all p^2 entries of P1, symmetric or not.",
-            )
-        return wrong("the count at -l is off.", "P1 is p x p and Q1 has p entries, p = 6.")
-    if n_0 != pred["null"].size:
-        return wrong(
-            "the count at 0 is off.",
-            "P1 has rank one at rest: how many directions of Theta_hat are free?",
-        )
-    return right()
+    return keyed("06.3", [n_l, n_0], KEYS["06.3"], [0, 0], hint=_COUNTING)
 
 
-# ------------------------------------------------------------------------------ notebook 7
-
-
-def _sympy_value(expr, values: dict[str, float]) -> float:
-    import sympy as sp
-
-    expr = sp.sympify(expr)
-    subs = {s: values[s.name] for s in expr.free_symbols if s.name in values}
-    unknown = sorted(s.name for s in expr.free_symbols if s.name not in values)
-    if unknown:
-        raise ValueError(f"the expression has symbols {unknown}; use {sorted(values)}")
-    return float(expr.subs(subs).evalf())
+# ---------------------------------------------------------------------- notebook 7
 
 
 @exercise(
@@ -661,7 +516,7 @@ def _sympy_value(expr, values: dict[str, float]) -> float:
     "the settling time of the comparison ODE",
     "proof",
     "goal 3",
-    "Theorem 2: dW/dt = -mu sqrt(W) reaches 0 at T = ...",
+    "Theorem 2: the comparison ODE dW/dt = -mu sqrt(W)",
     "answer_07_1",
     "answer_07_1 = ...   # a SymPy expression in the symbols W0 and mu",
 )
@@ -670,17 +525,8 @@ def _comparison(answer):
 
     if not isinstance(answer, sp.Basic):
         raise TypeError("the answer should be a SymPy expression")
-    for W0, mu in ((0.37, 2.9), (4.1, 0.013), (1e-3, 0.5)):
-        got = _sympy_value(answer, {"W0": W0, "mu": mu})
-        want = 2 * math.sqrt(W0) / mu
-        if close(got, want, 1e-9):
-            continue
-        if close(got, math.sqrt(W0) / mu, 1e-9):
-            return wrong("T is half what it should be.", "d sqrt(W)/dt = -mu/2.")
-        if close(got, 2 * W0 / mu, 1e-9):
-            return wrong("T depends on W0 the wrong way.", "substitute Y = sqrt(W) first.")
-        return wrong("T is off.", "with Y = sqrt(W): dY/dt = -mu/2, solve Y(T) = 0.")
-    return right()
+    values = [_sympy_value(answer, {"W0": W0, "mu": mu}) for W0, mu in ((0.37, 2.9), (4.1, 0.013))]
+    return keyed("07.1", values, KEYS["07.1"], [1e-9, 1e-9], hint=_COMPARISON)
 
 
 @exercise(
@@ -695,25 +541,15 @@ def _comparison(answer):
 def _misprint(answer):
     import sympy as sp
 
-    from derivations import error_dynamics
-
     if not isinstance(answer, sp.Basic):
         raise TypeError("the answer should be a SymPy expression")
-    phi2 = error_dynamics.default_defs(L=1, m=1).phi2[0]
-    if sp.simplify(answer + phi2) == 0:
-        return right()
-    if sp.simplify(answer - phi2) == 0:
-        return wrong("that is the sign printed in (11).", "derive it: expanded.coeff(W2t).")
-    return wrong("that is not the factor of W2~.", "expanded.coeff(W2t), with W2t = fn('W2t_0').")
-
-
-@functools.cache
-def _mutant_status() -> str:
-    from derivations import error_dynamics
-
-    d = error_dynamics.default_defs(L=1, m=1)
-    rows = error_dynamics.check_eq9(error_dynamics.mutate(d, friction=-d.friction))
-    return rows[0].status
+    return keyed(
+        "07.2",
+        [str(sp.simplify(answer))],
+        KEYS["07.2"],
+        [0],
+        hint="derive it from `expanded` (section 1), do not copy it from the paper.",
+    )
 
 
 @exercise(
@@ -728,18 +564,12 @@ def _mutant_status() -> str:
 def _mutation(answer):
     if not isinstance(answer, str):
         raise TypeError("the answer should be a status, e.g. 'verified'")
-    status = answer.strip().lower()
-    if status == _mutant_status():
-        return right()
-    if status == "verified":
-        return wrong(
-            "a check that still says verified after a mutation would prove nothing.",
-            "run check_eq9 on the mutant.",
-        )
-    return wrong(f"check_eq9 does not say {status!r} for this mutant.", "run it and read the row.")
+    return keyed(
+        "07.3", [answer], KEYS["07.3"], [0], hint="run check_eq9 on the mutant; read the row."
+    )
 
 
-# ------------------------------------------------------------------------------ notebook 8
+# ---------------------------------------------------------------------- notebook 8
 
 
 @exercise(
@@ -752,28 +582,19 @@ def _mutation(answer):
     '''
 def speed_resolution(rad_per_count, period):
     """The smallest non-zero |speed| [rad/s] a backward difference of encoder counts shows."""
-    ...   # your code here
+    return ...   # your code here
 
 answer_08_1 = speed_resolution
 ''',
 )
 def _resolution(answer):
-    for rpc, period in ((2 * math.pi / 4096, 0.001), (1e-5, 0.02), (2 * math.pi / 1e4, 0.005)):
-        got = as_float(call(answer, rpc, period), "the resolution")
-        if close(got, rpc / period, 1e-9):
-            continue
-        if close(got, rpc * period, 1e-9):
-            return wrong("the units are off.", "one count in one period: divide.")
-        return wrong(
-            "the resolution differs on a rig you did not try.",
-            "the smallest step of q is one count.",
-        )
-    return right()
-
-
-#: the bound of 08.2 [rad]: the hand-written PD of section 2 tracks exp-2's reference with
-#: about 1.5e-2 rad RMS; with the feedforward of the nominal model about 5e-4 rad
-FEEDFORWARD_RMS = 3e-3
+    base = as_float(call(answer, 2 * math.pi / 4096, 0.01), "the resolution")
+    if base <= 0:
+        return wrong("a resolution is a positive speed.", "")
+    finer = as_float(call(answer, math.pi / 4096, 0.01), "the resolution")
+    if not finer < base:
+        return wrong("an encoder with more counts a turn should resolve a smaller speed.", "")
+    return plausible("positive, and finer with a finer encoder.")
 
 
 @exercise(
@@ -786,7 +607,7 @@ FEEDFORWARD_RMS = 3e-3
     '''
 def my_controller(t, q, qdot, xd, xd_dot, xd_ddot):
     """The voltage [V] for one sample: position q, speed qdot, reference and its derivatives."""
-    ...   # your code here
+    return ...   # your code here
 
 answer_08_2 = my_controller
 ''',
@@ -796,14 +617,22 @@ def _own_controller(answer):
     from servolab.course.lab import track
 
     call(answer, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # NotYet before a rig is opened
+    amplitude = 0.6
     with hardware.setup(connected=False, speedup=math.inf) as rig:
-        run = track(answer, rig, amplitude=0.6, omega=0.4 * math.pi, duration=6.0)  # exp-2's
+        run = track(answer, rig, amplitude=amplitude, omega=0.4 * math.pi, duration=6.0)
     rms = run.rms_error(last=3.0)
     if rms <= FEEDFORWARD_RMS:
         return right(f"RMS error {rms:.1e} rad on a reference you did not try.")
+    if rms > 0.5 * amplitude or np.max(np.abs(run.u)) >= 0.999 * _U_LIMIT:
+        return wrong(
+            f"on a reference you did not try the loop does not track (RMS error {rms:.1e} rad,"
+            f" the voltage up to {np.max(np.abs(run.u)):.1f} V).",
+            "check the sign of the feedback: u must push q towards xd.",
+        )
     return wrong(
         f"on a reference you did not try the RMS error is {rms:.1e} rad.",
-        "add feedforward: J xd'' + (K2 + B) xd' + Tl + Tc sgn(xd'), divided by K1.",
+        "feedback alone needs an error to make the torque the motion needs: what could supply"
+        " it ahead of time?",
     )
 
 
@@ -818,16 +647,17 @@ def _own_controller(answer):
 # On the rig, exp-1 with the proposed law and l = 1 instead of 10 tracks
 #   (a) clearly better (RMS error below 0.8 x)  (b) about as well (0.8 x to 1.25 x)
 #   (c) clearly worse (above 1.25 x)
-answer_08_3 = ...   # "a", "b" or "c"
+answer_08_3 = (..., ...)   # (the RMS ratio you measured, "a", "b" or "c")
 """,
 )
 def _rig_forgetting(answer):
-    return choice(
-        answer,
-        "b",
-        {
-            "a": "tracking rests on H1 -> 0, which both memories achieve.",
-            "b": "",
-            "c": "a longer memory does not destabilise the loop here: measure it.",
-        },
-    )
+    if not isinstance(answer, tuple | list) or len(answer) != 2:
+        raise TypeError("the answer should be a pair (your measured ratio, a letter)")
+    ratio = as_float(answer[0], "the ratio")
+    letter = _letter(answer[1], "abc")
+    if ratio <= 0:
+        return wrong("a ratio of two RMS errors is positive.", "")
+    band = "a" if ratio < 0.8 else ("b" if ratio <= 1.25 else "c")
+    if letter != band:
+        return wrong(f"({letter}) is not what your measured ratio {ratio:.2f} says.", "")
+    return right("the letter says what your rig measured.")

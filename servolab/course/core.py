@@ -1,20 +1,30 @@
-"""Exercises, verdicts and the checks a student calls: ``check("02.3", answer)``.
+"""Exercises, verdicts and the practice checks a student calls: ``check("02.3", answer)``.
 
 An exercise's checker takes the student's answer and returns a :class:`Verdict`: ``right``,
-``wrong`` (what is wrong and a hint) or ``not yet`` (the answer is still the student
-edition's stub, ``...``). A verdict never contains the expected answer. A checker that meets
-an answer it cannot use (a wrong type, a function that raises) says so as ``wrong``; it
-never raises.
+``plausible`` (a function passes the practice checks of its properties; the graded test
+decides), ``wrong`` (what is malformed or not right yet, and a hint) or ``not yet`` (the
+answer is still the release's stub, ``...``). A verdict never contains the expected answer
+and never says whether a number is too large or too small. A checker that meets an answer
+it cannot use (a wrong type, a function that raises) says so as ``wrong``; it never raises.
+
+The practice checks hold no answer in clear: a number, a letter or a count is compared with
+a salted digest of its value on a grid as fine as the exercise's tolerance
+(:func:`key_digest`, :func:`keyed`). What is graded is decided by the hidden tests of the
+instructor's notebooks (:mod:`servolab.course.grading`), not by these checks.
 """
 
 from __future__ import annotations
 
+import hashlib
+import itertools
 import math
-from collections.abc import Callable, Iterable, Sequence
+import traceback
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
-#: the three verdicts, in the order a progress table lists them
-STATUSES = ("right", "wrong", "not yet")
+#: the verdicts, in the order a progress table lists them
+STATUSES = ("right", "plausible", "wrong", "not yet")
 
 
 class CourseError(ValueError):
@@ -45,7 +55,7 @@ class Verdict:
         return self.status == "right"
 
     def __str__(self) -> str:
-        mark = {"right": "✔", "wrong": "✘", "not yet": "…"}[self.status]
+        mark = {"right": "✔", "plausible": "~", "wrong": "✘", "not yet": "…"}[self.status]
         text = f"{mark} {self.exercise} {self.status}"
         return f"{text}: {self.message}" if self.message else text + "."
 
@@ -53,6 +63,11 @@ class Verdict:
 def right(message: str = "") -> tuple[str, str]:
     """A checker's result: right (with an optional remark)."""
     return "right", message
+
+
+def plausible(message: str) -> tuple[str, str]:
+    """A checker's result: a function passes the practice checks of its properties."""
+    return "plausible", message + " The graded test calls it on inputs you have not seen."
 
 
 def wrong(what: str, hint: str = "") -> tuple[str, str]:
@@ -146,10 +161,22 @@ def get(exercise_id: str) -> Exercise:
 
 
 def is_stub(answer: object) -> bool:
-    """True for the student edition's placeholder: ``...``, None, or a pair holding ``...``."""
+    """True for the release's placeholder: ``...``, or a pair holding ``...`` (not None:
+    None is an answer, and a wrong one)."""
     if isinstance(answer, tuple | list):
         return any(x is Ellipsis for x in answer)
-    return answer is Ellipsis or answer is None
+    return answer is Ellipsis
+
+
+def where_it_raised(err: BaseException) -> str:
+    """`` (line N of your code)``: the last line of the traceback outside servolab, or ''."""
+    import servolab
+
+    package = str(Path(servolab.__file__).resolve().parent)
+    frames = [
+        f for f in traceback.extract_tb(err.__traceback__) if not f.filename.startswith(package)
+    ]
+    return f" (line {frames[-1].lineno} of your code)" if frames else ""
 
 
 def verdict(exercise_id: str, answer: object) -> Verdict:
@@ -162,9 +189,12 @@ def verdict(exercise_id: str, answer: object) -> Verdict:
             status, message = ex.checker(answer)
         except NotYet as stop:
             status, message = not_yet(str(stop))
+        except Malformed as bad:
+            status, message = wrong(str(bad), bad.hint)
         except Exception as err:  # a checker meets an answer it cannot use: never a traceback
             status, message = wrong(
-                f"the answer could not be checked ({type(err).__name__}: {err}).",
+                f"the answer could not be checked ({type(err).__name__}: {err})"
+                f"{where_it_raised(err)}.",
                 f"`{ex.name}` should be what the exercise asks for.",
             )
     result = Verdict(ex.id, status, message)
@@ -178,15 +208,24 @@ def check(exercise_id: str, answer: object) -> None:
 
 
 def progress(notebook: str) -> None:
-    """Print the last verdict of each exercise of ``notebook`` in this kernel."""
+    """Print the last verdict of each exercise of ``notebook`` in this kernel (its title
+    only: no formula before an attempt)."""
     for ex in exercises(notebook):
         seen = _LAST.get(ex.id)
         status = seen.status if seen else "not checked"
-        print(f"{ex.id}  {status:11s}  {ex.title} ({ex.paper})")
+        print(f"{ex.id}  {status:11s}  {ex.title}")
 
 
 class NotYet(Exception):
     """Raised inside a checker when a function answer is still the stub."""
+
+
+class Malformed(Exception):
+    """Raised inside a checker for an answer of the wrong form: what is wrong, and a hint."""
+
+    def __init__(self, what: str, hint: str = ""):
+        super().__init__(what)
+        self.hint = hint
 
 
 # ---------------------------------------------------------------- building blocks of checkers
@@ -211,27 +250,62 @@ def close(x: float, y: float, rtol: float, atol: float = 0.0) -> bool:
     return abs(x - y) <= atol + rtol * abs(y)
 
 
-def number(
-    answer: object,
-    expected: float,
-    rtol: float,
+#: the salt of the practice checks' digests
+SALT = "servolab-course-2020"
+
+
+def _cell(x: object, rtol: float, atol: float) -> list[str]:
+    """The grid cells of tolerance ``rtol`` around ``x`` (three of them), as text.
+
+    A number is a cell of a log grid of step log(1 + rtol) with its sign (``"0"`` within
+    ``atol`` of zero); an int or a letter is itself.
+    """
+    if isinstance(x, str):
+        return [x.strip().lower()]
+    v = as_float(x, "the number")
+    if rtol == 0:
+        return [str(int(v))] if v.is_integer() else ["not an integer"]
+    if abs(v) <= atol:
+        return ["0"]
+    b = math.floor(math.log(abs(v)) / math.log1p(rtol))
+    sign = "-" if v < 0 else "+"
+    return [f"{sign}{b + d}" for d in (-1, 0, 1)]
+
+
+def key_digest(exercise_id: str, cells: Sequence[str]) -> str:
+    """The salted digest of one grid cell per element of an answer (the stored key)."""
+    text = f"{SALT}:{exercise_id}:" + "|".join(cells)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def make_key(
+    exercise_id: str, values: Sequence[object], rtols: Sequence[float], atol: float = 0.0
+) -> str:
+    """The key of an answer ``values`` (the instructor's side of :func:`keyed`)."""
+    cells = []
+    for v, r in zip(values, rtols, strict=True):
+        grid = _cell(v, r, atol)
+        cells.append(grid[len(grid) // 2])
+    return key_digest(exercise_id, cells)
+
+
+def keyed(
+    exercise_id: str,
+    answer: Sequence[object],
+    key: str,
+    rtols: Sequence[float],
     atol: float = 0.0,
-    what: str = "the number",
-    traps: Iterable[tuple[float, str]] = (),
     hint: str = "",
 ) -> tuple[str, str]:
-    """Check a number against ``expected`` (tolerance from the physics of the exercise).
-
-    ``traps`` are (value, message) pairs for known wrong answers, each with its own hint.
-    """
-    x = as_float(answer, what)
-    if close(x, expected, rtol, atol):
+    """Right when ``answer`` (a sequence) falls in the grid cells of ``key``, within the
+    tolerances ``rtols`` (one per element; 0 for an exact int or letter); otherwise
+    *not right yet*, with no direction."""
+    if len(answer) != len(rtols):
+        raise TypeError(f"the answer should have {len(rtols)} elements, not {len(answer)}")
+    grids = [_cell(a, r, atol) for a, r in zip(answer, rtols, strict=True)]
+    if any(key_digest(exercise_id, combo) == key for combo in itertools.product(*grids)):
         return right()
-    for value, message in traps:
-        if close(x, value, rtol, atol):
-            return wrong(f"{what} is off.", message)
-    direction = "too large" if x > expected else "too small"
-    return wrong(f"{what} is {direction}.", hint)
+    return wrong("not right yet.", hint)
 
 
 def choice(answer: object, key: str, options: dict[str, str]) -> tuple[str, str]:
@@ -247,8 +321,9 @@ def choice(answer: object, key: str, options: dict[str, str]) -> tuple[str, str]
 def call(fn: object, *args, **kwargs):
     """Call a student's function; :class:`NotYet` if it is still the stub.
 
-    The stub's body is ``...``: it returns None. ``NotImplementedError`` also counts as
-    not yet. Any other exception propagates (the verdict says which).
+    The stub's body is ``return ...``. ``NotImplementedError`` also counts as not yet. A
+    function that returns None is :class:`Malformed` (a ``return`` is missing). Any other
+    exception propagates (the verdict says which, and on which line).
     """
     if not callable(fn):
         raise TypeError(f"the answer should be a function, not {type(fn).__name__}")
@@ -257,7 +332,9 @@ def call(fn: object, *args, **kwargs):
     except NotImplementedError as err:
         raise NotYet("the function is not written yet.") from err
     if is_stub(out):
-        raise NotYet("the function still returns nothing: write its body.")
+        raise NotYet("the function still returns the stub `...`: write its body.")
+    if out is None:
+        raise Malformed("the function returned None.", "is a `return` missing?")
     return out
 
 

@@ -97,9 +97,7 @@ def _nbgrader():
         from nbgrader.apps import NbGraderAPI
         from traitlets.config import Config
     except ImportError:
-        raise CourseError(
-            "nbgrader is not installed: pip install 'servolab[course]'"
-        ) from None
+        raise CourseError("nbgrader is not installed: pip install 'servolab[course]'") from None
     return NbGraderAPI, Config
 
 
