@@ -276,13 +276,13 @@ answer_03_3 = time_to_floor
 def _time_to_floor(answer):
     got = as_float(call(answer, 5.0, 2.0, 3.0, 0.5), "the time")
     if got <= 0:
-        return wrong("the time to decay to a lower floor should be positive.", "")
+        return wrong("the time to decay down to the floor should be positive.", "")
     if not close(as_float(call(answer, 5.0, 2.0, 3.0, 5.0), "the time"), 0.0, 0.0, 1e-12):
         return wrong("from theta0 = floor, no time is needed.", "")
     faster = as_float(call(answer, 5.0, 4.0, 3.0, 0.5), "the time")
     if not faster < got:
-        return wrong("a larger kappa should leak faster.", "")
-    return plausible("positive, zero at the floor, shorter with a larger kappa.")
+        return wrong("doubling kappa should shorten the time.", "")
+    return plausible("positive, zero at the floor, shorter with twice the kappa.")
 
 
 # ---------------------------------------------------------------------- notebook 4
@@ -360,7 +360,7 @@ answer_05_1 = weakest_direction
 )
 def _weakest(answer):
     rng = _rng()
-    for n in (6, 5, 4):
+    for n in (6, 5, 4, 6, 5, 4, 6, 3):  # eig lists the weakest first about half the time
         Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
         ev = rng.uniform(0.1, 10, n)
         ev[rng.integers(n)] = 1e-6
@@ -593,7 +593,9 @@ def _resolution(answer):
         return wrong("a resolution is a positive speed.", "")
     finer = as_float(call(answer, math.pi / 4096, 0.01), "the resolution")
     if not finer < base:
-        return wrong("an encoder with more counts a turn should resolve a smaller speed.", "")
+        return wrong(
+            "a finer encoder (more counts a turn) should resolve a finer step of speed.", ""
+        )
     return plausible("positive, and finer with a finer encoder.")
 
 

@@ -260,7 +260,7 @@ def _cell(x: object, rtol: float, atol: float) -> list[str]:
     A number is a cell of a log grid of step log(1 + rtol) with its sign (``"0"`` within
     ``atol`` of zero); an int or a letter is itself.
     """
-    if isinstance(x, str):
+    if rtol == 0 and isinstance(x, str):
         return [x.strip().lower()]
     v = as_float(x, "the number")
     if rtol == 0:

@@ -276,15 +276,28 @@ def grade(
     with tempfile.TemporaryDirectory(prefix="servolab-grade-") as tmp:
         root = Path(tmp)
         api = _generate(Path(source), root)
+        graded = []
         for student in students:
+            if not any(student.glob("*.ipynb")):
+                continue  # nothing submitted: zeros below, no run
             dest = root / "submitted" / student.name / ASSIGNMENT
             dest.mkdir(parents=True)
             for path in student.glob("*.ipynb"):
                 shutil.copy2(path, dest / path.name)
             with _quiet(), _no_compile_notice():
                 _run(f"autograde of {student.name}", api.autograde(ASSIGNMENT, student.name))
+            graded.append(student.name)
         with _quiet(), Gradebook(api.coursedir.db_url, ASSIGNMENT) as gb:
             for student in students:
+                if student.name not in graded:
+                    for notebook in sorted(
+                        gb.find_assignment(ASSIGNMENT).notebooks, key=lambda n: n.name
+                    ):
+                        for cell in sorted(notebook.grade_cells, key=lambda c: _order(c.name)):
+                            rows.append(
+                                Score(student.name, exercise_name(cell.name), 0.0, cell.max_score)
+                            )
+                    continue
                 sub = gb.find_submission(ASSIGNMENT, student.name)
                 for notebook in sorted(sub.notebooks, key=lambda n: n.name):
                     for g in sorted(notebook.grades, key=lambda g: _order(g.name)):
