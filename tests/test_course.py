@@ -444,9 +444,11 @@ def _solution_lines(path: Path) -> set[str]:
     }
 
 
-def _answer_key_in(text: str, keys: set[str]) -> list[str]:
-    markers = ("BEGIN SOLUTION", "HIDDEN TESTS", "Model answer")
-    return [m for m in markers if m in text] + sorted(k for k in keys if k in text)
+def _answer_key_in(text: str, keys: set[str], markers: bool = True) -> list[str]:
+    """The nbgrader markers of solutions and hidden tests, and the lines of ``keys``, in
+    ``text`` (``markers=False``: the lines only, for the module that names the markers)."""
+    found = [m for m in ("BEGIN SOLUTION", "HIDDEN TESTS", "Model answer") if m in text]
+    return (found if markers else []) + sorted(k for k in keys if k in text)
 
 
 def test_the_release_has_no_solution_no_hidden_test_and_no_output(released):
@@ -680,7 +682,7 @@ def test_the_wheel_carries_the_release_and_no_answer_key(tmp_path):
         found = {}
         for name in names:
             text = zf.read(name).decode("utf-8", errors="replace")
-            hits = _answer_key_in(text, keys)
+            hits = _answer_key_in(text, keys, markers=name != "servolab/course/grading.py")
             if hits:
                 found[name] = hits[:3]
         bank = (
