@@ -112,6 +112,7 @@ def _api(root: Path):
     config.Execute.allow_errors = True  # a raising cell costs only what depends on it
     config.OverwriteCells.add_missing_cells = True  # a deleted test cell comes back
     config.Autograde.create_student = True
+    config.Exchange.root = str(root / "exchange")  # nbgrader's default is a system folder
     return NbGraderAPI(config=config)
 
 
