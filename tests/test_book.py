@@ -437,3 +437,57 @@ def test_solutions_are_folded_offline(book, chromium):
     assert folds["count"] == len(solutions) >= 3, folds
     assert all(not f["open"] and not f["code_shown"] for f in folds["before"]), folds
     assert all(f["open"] and f["code_shown"] for f in folds["after"]), folds
+
+
+# ------------------------------------------------------------------------ the student book
+
+
+def _page_text(page: Path) -> str:
+    """What a reader can read on an HTML page: tags removed (syntax highlighting splits
+    code into spans), entities decoded."""
+    import html as html_module
+
+    return html_module.unescape(re.sub(r"<[^>]+>", "", page.read_text(encoding="utf-8")))
+
+
+@pytest.fixture(scope="module")
+def student_book(book, tmp_path_factory):
+    """The student book (book/student_book.py), built after the instructor book so that its
+    executed pages come from the same cache: the released notebooks are not executed."""
+    spec = importlib.util.spec_from_file_location(
+        "_servolab_student_book", BOOK / "student_book.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path_factory.mktemp("student-book")
+    start = time.perf_counter()
+    proc = module.build(out, cache=nbtests.shared_cache_dir(tmp_path_factory), strict=True)
+    print(f"student book built in {time.perf_counter() - start:.0f} s")
+    return proc, out / "_build" / "html"
+
+
+@pytest.mark.slow
+def test_the_student_book_has_no_solution(book, student_book):
+    """Every page of the student book is free of the solutions, the hidden tests and the model
+    explanations of the instructor's notebooks, which the instructor book shows (the same
+    search finds them there)."""
+    course = _sibling("test_course")
+    proc, html = student_book
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-5000:]
+    assert "(student edition)" in (html / "intro.html").read_text(encoding="utf-8")
+    keys = {p.name: course._solution_lines(p) for p in sorted((ROOT / "notebooks").glob("*.ipynb"))}
+    found = {}
+    for page in sorted(html.rglob("*.html")):
+        # the course guide names nbgrader's markers: they count on the notebooks' pages
+        markers = page.parent.name == "notebooks"
+        hits = course._answer_key_in(_page_text(page), set().union(*keys.values()), markers)
+        if hits:
+            found[str(page.relative_to(html))] = hits[:3]
+    assert not found, found
+    _, instructor = book
+    for name, lines in keys.items():
+        page = instructor / "notebooks" / name.replace(".ipynb", ".html")
+        text = _page_text(page)
+        assert sum(line in text for line in lines) >= len(lines) // 2, name  # the search works
+        student_page = _page_text(html / "notebooks" / name.replace(".ipynb", ".html"))
+        assert "YOUR ANSWER HERE" in student_page and "Graded test of exercise" in student_page
