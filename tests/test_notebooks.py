@@ -259,3 +259,71 @@ def test_notebook_executes(path, cache_dir):
     print(f"{path.name}: {seconds:.1f} s ({source})")
     assert not error_outputs(executed), error_outputs(executed)
     assert seconds < TIMEOUT, f"{path.name} took {seconds:.0f} s (limit {TIMEOUT:.0f} s)"
+
+
+# ------------------------------------------------------------------ the course's lesson text
+
+
+def _cell(nb: nbformat.NotebookNode, cell_id: str) -> nbformat.NotebookNode:
+    return next(c for c in nb.cells if c.get("id") == cell_id)
+
+
+def _quoted(text: str) -> list[float]:
+    """The numbers a Markdown cell quotes: ``3.4\\times10^{-2}`` and plain decimals."""
+    found = [float(f"{m}e{e}") for m, e in re.findall(r"([\d.]+)\\times10\^\{(-?\d+)\}", text)]
+    rest = re.sub(r"[\d.]+\\times10\^\{-?\d+\}", "", text)
+    return found + [float(x) for x in re.findall(r"\$(\d+\.\d+)\$", rest)]
+
+
+@pytest.mark.slow
+def test_notebook_2_says_what_its_plot_shows(cache_dir):
+    """Issue 40, item 8: section 3 said the gradient law stops learning, which its own plot
+    contradicts, and exercise 3 claimed e1 of 1e-4 rad or less for every law. Every number
+    the text quotes is the one the cell before it prints (to its two digits)."""
+    path = NOTEBOOK_DIR / "02_adaptive_laws.ipynb"
+    executed, _, _ = execute(path, cache_dir)
+    printed = "".join(
+        o.get("data", {}).get("text/plain", "") for o in _cell(executed, "02-011b").outputs
+    )
+    table = {
+        line.split()[0]: [float(x) for x in line.split()[1:]]
+        for line in printed.splitlines()
+        if line.split()
+        and line.split()[0] in ("proposed", "finite-time", "gradient", "sigma", "emod")
+    }
+    s, rate, e1 = ({law: row[i] for law, row in table.items()} for i in range(3))
+    text = _cell(executed, "02-011c").source
+    assert _quoted(text) == [s["gradient"], rate["gradient"], e1["gradient"], s["proposed"],
+                             e1["proposed"], rate["proposed"]]  # fmt: skip
+    assert "stops learning" not in _cell(executed, "02-010").source
+    assert s["gradient"] > 100 * s["proposed"] and rate["gradient"] > 10 * rate["proposed"]
+    exercise = _cell(executed, "02-020").source
+    assert "of the order of $10^{-4}$ rad or less" not in exercise
+    assert max(e1["proposed"], e1["finite-time"]) < 1e-6
+    for law in ("gradient", "sigma", "emod"):
+        assert 6e-4 <= e1[law] <= 8e-4, (law, e1[law])  # "about 7e-4 rad"
+
+
+def test_every_notebook_has_its_open_exercise_list_before_the_checked_ones():
+    """Issue 40, item 7: the open-exercise list that the checked exercises refer to. In
+    notebooks 03 and 05 it is a cell of its own, as in the others (07's sits at the end of a
+    cell of the proofs' text, left as it is)."""
+    for path in NOTEBOOKS:
+        nb = nbformat.read(path, as_version=4)
+        start = next(i for i, c in enumerate(nb.cells) if c.source.startswith("## Exercises with"))
+        before = nb.cells[start - 1].source
+        if path.name.startswith("07"):
+            before = before[before.index("## Exercises") :]
+        assert before.startswith("## Exercises\n"), path.name
+        assert len(re.findall(r"^\d\. \*\*", before, flags=re.M)) >= 3, path.name
+
+
+@pytest.mark.slow
+def test_notebook_8_rms_table_is_a_plain_table(cache_dir):
+    """Issue 40, item 9: the RMS table was a pandas Styler, whose HTML the book renders
+    without column spacing; a plain DataFrame has the table class the theme spaces."""
+    executed, _, _ = execute(NOTEBOOK_DIR / "08_turntable_lab.ipynb", cache_dir)
+    html = "".join(
+        o.get("data", {}).get("text/html", "") for o in _cell(executed, "08-011").outputs
+    )
+    assert 'class="dataframe' in html and "RMS e1, last 3 s [rad]" in html, html[:300]

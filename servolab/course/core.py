@@ -99,7 +99,7 @@ class Exercise:
     name : str
         The variable the solution defines and the check reads.
     stub : str
-        The code of the student edition in place of the solution.
+        The code the released notebook has in place of the solution.
     checker : callable
         ``checker(answer) -> (status, message)``.
     """
