@@ -269,10 +269,9 @@ def _cell(nb: nbformat.NotebookNode, cell_id: str) -> nbformat.NotebookNode:
 
 
 def _quoted(text: str) -> list[float]:
-    """The numbers a Markdown cell quotes: ``3.4\\times10^{-2}`` and plain decimals."""
-    found = [float(f"{m}e{e}") for m, e in re.findall(r"([\d.]+)\\times10\^\{(-?\d+)\}", text)]
-    rest = re.sub(r"[\d.]+\\times10\^\{-?\d+\}", "", text)
-    return found + [float(x) for x in re.findall(r"\$(\d+\.\d+)\$", rest)]
+    """The numbers a Markdown cell quotes, in order: ``3.4\\times10^{-2}`` and ``$0.41$``."""
+    found = re.findall(r"([\d.]+)\\times10\^\{(-?\d+)\}|\$(\d+\.\d+)\$", text)
+    return [float(f"{m}e{e}") if m else float(plain) for m, e, plain in found]
 
 
 @pytest.mark.slow
@@ -285,12 +284,11 @@ def test_notebook_2_says_what_its_plot_shows(cache_dir):
     printed = "".join(
         o.get("data", {}).get("text/plain", "") for o in _cell(executed, "02-011b").outputs
     )
-    table = {
-        line.split()[0]: [float(x) for x in line.split()[1:]]
-        for line in printed.splitlines()
-        if line.split()
-        and line.split()[0] in ("proposed", "finite-time", "gradient", "sigma", "emod")
-    }
+    table: dict[str, list[float]] = {}  # pandas may wrap the columns: the rows in blocks
+    for line in printed.splitlines():
+        words = line.split()
+        if words and words[0] in ("proposed", "finite-time", "gradient", "sigma", "emod"):
+            table.setdefault(words[0], []).extend(float(x) for x in words[1:])
     s, rate, e1 = ({law: row[i] for law, row in table.items()} for i in range(3))
     text = _cell(executed, "02-011c").source
     assert _quoted(text) == [s["gradient"], rate["gradient"], e1["gradient"], s["proposed"],
