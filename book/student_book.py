@@ -23,8 +23,9 @@ BOOK = Path(__file__).resolve().parent
 ROOT = BOOK.parent
 
 
-def stage(out: Path, cache: Path | None) -> Path:
-    """Copy the book into ``out / "source"`` with the released notebooks; return it."""
+def stage(out: Path, cache: Path | None, released: Path | None = None) -> Path:
+    """Copy the book into ``out / "source"`` with the released notebooks (made from the
+    instructor's notebooks, or copied from ``released``); return it."""
     import yaml
 
     from servolab.course import grading
@@ -35,7 +36,10 @@ def stage(out: Path, cache: Path | None) -> Path:
     ignore = shutil.ignore_patterns("_build", "notebooks", "docs", "student_book.py")
     shutil.copytree(BOOK, src, ignore=ignore)
     (src / "docs").symlink_to(ROOT / "docs", target_is_directory=True)
-    grading.release(src / "notebooks", source=ROOT / "notebooks")
+    if released is None:
+        grading.release(src / "notebooks", source=ROOT / "notebooks")
+    else:
+        shutil.copytree(released, src / "notebooks")
     config = yaml.safe_load((BOOK / "_config.yml").read_text())
     config["title"] = config["title"] + " (student edition)"
     execute = config.setdefault("execute", {})
@@ -46,11 +50,19 @@ def stage(out: Path, cache: Path | None) -> Path:
     return src
 
 
-def build(out: str | Path, cache: str | Path | None = None, strict: bool = False):
-    """Stage and build the student book into ``out``; the finished process."""
+def build(
+    out: str | Path,
+    cache: str | Path | None = None,
+    strict: bool = False,
+    released: str | Path | None = None,
+):
+    """Stage and build the student book into ``out``; the finished process. ``released``: a
+    folder of released notebooks to use instead of releasing the instructor's anew."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    src = stage(out, None if cache is None else Path(cache))
+    src = stage(
+        out, None if cache is None else Path(cache), None if released is None else Path(released)
+    )
     jb = shutil.which("jupyter-book")
     if jb is None:
         raise SystemExit("jupyter-book is not installed (the docs extra)")

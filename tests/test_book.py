@@ -453,7 +453,8 @@ def _page_text(page: Path) -> str:
 @pytest.fixture(scope="module")
 def student_book(book, tmp_path_factory):
     """The student book (book/student_book.py), built after the instructor book so that its
-    executed pages come from the same cache: the released notebooks are not executed."""
+    executed pages come from the same cache: the released notebooks are not executed. Its
+    notebooks are the release the package ships (no second nbgrader run)."""
     spec = importlib.util.spec_from_file_location(
         "_servolab_student_book", BOOK / "student_book.py"
     )
@@ -461,7 +462,11 @@ def student_book(book, tmp_path_factory):
     spec.loader.exec_module(module)
     out = tmp_path_factory.mktemp("student-book")
     start = time.perf_counter()
-    proc = module.build(out, cache=nbtests.shared_cache_dir(tmp_path_factory), strict=True)
+    # the package's release: tests/test_course.py checks that it is the notebooks' release
+    from servolab.course.grading import PACKAGED_RELEASE
+
+    cache = nbtests.shared_cache_dir(tmp_path_factory)
+    proc = module.build(out, cache=cache, strict=True, released=PACKAGED_RELEASE)
     print(f"student book built in {time.perf_counter() - start:.0f} s")
     return proc, out / "_build" / "html"
 
