@@ -6,16 +6,15 @@ Quick use::
     sc = sl.scenarios.get("sim-a", law="proposed")
     res = sl.simulate(sc)   # engine="fast" (compiled), "blocks" (python-control), "sampled"
     res.theta_hat[-1], res.pe_margin[-1]
+
+``import servolab`` loads nothing but this file: every name below is imported on first use
+(numba, numpy and the kernels take most of a second), so that the ``servolab`` command can
+take Ctrl-C from its first line on (``servolab.cli.main``).
 """
 
 import importlib
-
-from servolab import kernels, scenarios
-from servolab.errors import ScenarioError, SimulationDiverged
-from servolab.params import Scenario
-from servolab.result import Result
-from servolab.simulate import simulate
-from servolab.sweep import sweep
+import sys
+import types
 
 __version__ = "0.1.0"
 __all__ = [
@@ -30,8 +29,17 @@ __all__ = [
     "sweep",
 ]
 
+#: Names of the package that are objects of a submodule: name -> (module, attribute).
+_OBJECTS = {
+    "Result": ("servolab.result", "Result"),
+    "Scenario": ("servolab.params", "Scenario"),
+    "ScenarioError": ("servolab.errors", "ScenarioError"),
+    "SimulationDiverged": ("servolab.errors", "SimulationDiverged"),
+    "simulate": ("servolab.simulate", "simulate"),
+    "sweep": ("servolab.sweep", "sweep"),
+}
 #: Submodules loaded on first use: ``blocks`` imports python-control, which imports
-#: scipy.signal and matplotlib (1.2 s of the 1.4 s an eager ``import servolab`` took).
+#: scipy.signal and matplotlib; ``kernels`` numba.
 _LAZY = (
     "blocks",
     "analysis",
@@ -40,19 +48,43 @@ _LAZY = (
     "experiments",
     "hardware",
     "iosys",
+    "kernels",
     "model",
     "plots",
     "reproduce",
     "sampled",
     "sampled_blocks",
+    "scenarios",
 )
 
 
 def __getattr__(name: str):
+    if name in _OBJECTS:
+        module, attribute = _OBJECTS[name]
+        value = getattr(importlib.import_module(module), attribute)
+        globals()[name] = value
+        return value
     if name in _LAZY:
         return importlib.import_module(f"servolab.{name}")
     raise AttributeError(f"module 'servolab' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+    return sorted(set(globals()) | set(_LAZY) | set(_OBJECTS))
+
+
+class _Package(types.ModuleType):
+    """servolab's module type: ``servolab.simulate`` and ``servolab.sweep`` stay functions.
+
+    Loading a submodule sets it as an attribute of its package; the submodules
+    ``servolab.simulate`` and ``servolab.sweep`` (in ``sys.modules``) would then hide the
+    functions of the same names that the package exports.
+    """
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in _OBJECTS and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

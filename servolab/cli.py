@@ -2,25 +2,29 @@
 
 Every bad input ends the command with exit status 2 and one line on stderr that names the
 value and what is allowed, before any long work: output paths are checked first, then
-the scenario, then the simulation runs.
+the scenario, then the simulation runs. Options that set the same scenario field to
+different values (``--law pid --controller adaptive``, ``--seed 4 --set seed=5``) are such
+a bad input: the line names both. Ctrl-C at any moment, from the first import on, ends the
+command with ``servolab: interrupted`` and exit status 130: this module imports only the
+standard library at its top (``import servolab`` is light too), the rest inside
+:func:`main`.
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import json
 import os
 import shlex
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from servolab import scenarios
-from servolab.errors import ScenarioError, SimulationDiverged
-from servolab.params import CONTROLLERS, LAW_CHOICES, law_overrides
+from servolab.errors import ScenarioError, SimulationDiverged  # no imports of its own
 
 ENGINES = ("fast", "blocks")
 #: Engines of ``servolab simulate`` (the sampled-data loop too).
@@ -33,7 +37,12 @@ class UsageError(Exception):
 
 
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line (and exit status 2)."""
+    """An argument parser whose errors are one line (and exit status 2).
+
+    ``commands``: the sub-commands' parsers by name (set by :func:`build_parser`).
+    """
+
+    commands: dict[str, argparse.ArgumentParser] = {}
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
@@ -115,18 +124,111 @@ def check_output_dir(option: str, path: str) -> Path:
     return p
 
 
+@contextlib.contextmanager
+def _compile_notices(on: bool) -> Iterator[None]:
+    """With ``on`` False, servolab's compile notices are silenced while the command runs.
+
+    Sets the variable that servolab reads before each notice
+    (``servolab._jit.NOTICE_VARIABLE``, ``SERVOLAB_COMPILE_NOTICE=0``), and restores it.
+    """
+    if on:
+        yield
+        return
+    from servolab._jit import NOTICE_VARIABLE
+
+    before = os.environ.get(NOTICE_VARIABLE)
+    os.environ[NOTICE_VARIABLE] = "0"
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(NOTICE_VARIABLE, None)
+        else:
+            os.environ[NOTICE_VARIABLE] = before
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     check_output_dir("--out", args.out)
-    from servolab.reproduce import reproduce
+    with _compile_notices(not args.quiet):
+        from servolab.reproduce import reproduce
 
-    reproduce(
-        args.out,
-        engine=args.engine,
-        progress=not args.quiet,
-        experiments=not args.no_experiments,
-        command=args.command_line,
-    )
+        reproduce(
+            args.out,
+            engine=args.engine,
+            progress=not args.quiet,
+            experiments=not args.no_experiments,
+            command=args.command_line,
+        )
     return 0
+
+
+def simulate_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The scenario overrides of ``servolab simulate``'s options, refused where they conflict.
+
+    ``--set`` pairs first, then ``--law`` (``pid``: ``controller=pid``), ``--controller``,
+    ``--seed`` and ``--t-final``. Two options that set one field to different values are
+    a :class:`UsageError` naming both (no precedence applies), and so is an adaptive law
+    (``--law``, ``--set law=``) beside the PID controller, which runs none.
+    """
+    from servolab.params import law_overrides
+
+    overrides = parse_set(args.set)
+    given = {item.partition("=")[0].strip(): f"--set {item}" for item in args.set}
+    flags: list[tuple[str, Any, str]] = []
+    if args.law is not None:
+        ((field, value),) = law_overrides(args.law).items()
+        flags.append((field, value, f"--law {args.law}"))
+    flags += [
+        (field, getattr(args, field), f"{option} {getattr(args, field)}")
+        for field, option in (
+            ("controller", "--controller"),
+            ("seed", "--seed"),
+            ("t_final", "--t-final"),
+        )
+        if getattr(args, field) is not None
+    ]
+    for field, value, option in flags:
+        if field in overrides and overrides[field] != value:
+            raise UsageError(
+                f"{given[field]} and {option} conflict: they set {field} to "
+                f"{overrides[field]!r} and {value!r}; give one of them"
+            )
+        overrides[field] = value
+        given.setdefault(field, option)
+    if overrides.get("controller") == "pid" and "law" in overrides:
+        raise UsageError(
+            f"{given['law']} and {given['controller']} conflict: the PID controller runs no "
+            "adaptive law (--law pid selects it); give one of them"
+        )
+    return overrides
+
+
+#: Significant digits of the numbers in ``simulate --csv``: every digit a run's signals
+#: carry, none of the float noise of the time grid (0.7000000000000001 is written 0.7).
+CSV_DIGITS = 12
+
+
+def write_csv(res, path: str | Path) -> None:
+    """Every sample of ``res`` as CSV: a header with each column's unit, ``t [s]`` first.
+
+    Columns: :meth:`~servolab.result.Result.to_pandas`'s, each named ``NAME [UNIT]``
+    (units of :data:`servolab.signals.SIGNALS` and, for the estimates,
+    :func:`servolab.provenance.param_unit`); numbers with :data:`CSV_DIGITS` significant
+    digits.
+    """
+    from servolab.provenance import param_unit
+    from servolab.signals import SIGNALS
+
+    frame = res.to_pandas()
+    units = {name: unit for name, (unit, _) in SIGNALS.items()} | {"pe_margin": "1"}
+    columns = []
+    for name in frame.columns:
+        base, _, entry = name.partition("[")
+        unit = param_unit(entry.rstrip("]")) if entry else units[name]
+        columns.append(f"{name} [{unit}]")
+    frame.columns = columns
+    frame.index.name = "t [s]"
+    frame.to_csv(path, float_format=f"%.{CSV_DIGITS}g")
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -135,14 +237,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             check_output_file(option, path)
     if args.csv and args.json and Path(args.csv).resolve() == Path(args.json).resolve():
         raise UsageError(f"--csv and --json name the same file {args.csv!r}")
-    overrides = parse_set(args.set)
-    if args.law is not None:
-        overrides.update(law_overrides(args.law))
-    for field in ("seed", "t_final", "controller"):
-        value = getattr(args, field)
-        if value is not None:
-            overrides[field] = value
-    sc = scenarios.get(args.name, **overrides)
+    from servolab import scenarios
+
+    sc = scenarios.get(args.name, **simulate_overrides(args))
 
     from servolab import provenance
     from servolab.simulate import simulate
@@ -168,7 +265,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         "settings": provenance.scenario_fields(sc),
     }
     if args.csv:
-        res.to_pandas().to_csv(args.csv)
+        write_csv(res, args.csv)
     text = json.dumps(provenance.finite_json(summary), indent=2, allow_nan=False)
     if args.json:
         Path(args.json).write_text(text + "\n")
@@ -184,12 +281,16 @@ def _version() -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``servolab`` command."""
+    from servolab import scenarios
+    from servolab.params import CONTROLLERS, LAW_CHOICES
+
     parser = Parser(
         prog="servolab",
         description="Adaptive NN servo control after Na et al. (2020).",
     )
     parser.add_argument("--version", action="version", version=_version())
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser.commands = sub.choices  # name -> its parser (for the errors of _parse)
 
     p = sub.add_parser(
         "reproduce",
@@ -205,7 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="engine of the section V runs: fast (compiled, default) or blocks (python-control)",
     )
     p.add_argument("--no-experiments", action="store_true", help="skip section VI (Fig. 4-6)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress lines and no compile notices (sets SERVOLAB_COMPILE_NOTICE=0)",
+    )
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser(
@@ -219,13 +324,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--law",
         choices=LAW_CHOICES,
         metavar="LAW",
-        help=f"adaptive law, one of {', '.join(LAW_CHOICES)} (pid: the PID controller)",
+        help=f"adaptive law, one of {', '.join(LAW_CHOICES)} (pid: the PID controller, "
+        "the same as --controller pid). Options that disagree (--law pid --controller "
+        "adaptive, --law gradient --controller pid, --law sigma --set law=emod) stop with "
+        "exit status 2 naming both: none takes precedence",
     )
     p.add_argument(
         "--controller",
         choices=CONTROLLERS,
         metavar="CONTROLLER",
-        help=f"{', '.join(CONTROLLERS)} (default: the law's, (30) for finite-time, else (10))",
+        help=f"{', '.join(CONTROLLERS)} (default: the law's, (30) for finite-time, else (10); "
+        "pid runs no adaptive law, so it takes no --law but pid)",
     )
     p.add_argument(
         "--engine",
@@ -267,22 +376,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _parse(argv: list[str]) -> argparse.Namespace:
+    """Parse ``argv``; an unknown option is reported by the sub-command it was given to."""
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        command = parser.commands.get(args.command)
+        before = argv.index(args.command) if args.command in argv else len(argv)
+        blamed = parser if command is None or argv.index(extra[0]) < before else command
+        blamed.error(f"unrecognized arguments: {' '.join(extra)}")
+    return args
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``servolab`` console script; returns the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
-    args.command_line = shlex.join(["servolab", *argv])  # for the summaries' provenance
+    """Entry point of the ``servolab`` console script; returns the exit status.
+
+    Everything but the standard library is imported in here, inside the handler of
+    Ctrl-C: an interrupt while numba or the kernels load is the same clean
+    ``servolab: interrupted`` (exit status 130) as one during a run.
+    """
+    command = "servolab"
     try:
+        argv = list(sys.argv[1:] if argv is None else argv)
+        args = _parse(argv)
+        command = f"servolab {args.command}"
+        args.command_line = shlex.join(["servolab", *argv])  # for the summaries' provenance
         return int(args.func(args) or 0)
-    except (ScenarioError, SimulationDiverged, UsageError) as exc:
-        print(f"servolab {args.command}: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("servolab: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader of stdout went away (`servolab simulate ... | head`)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    except (UsageError, ScenarioError, SimulationDiverged) as exc:
+        print(f"{command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -17,6 +17,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from servolab.params import Scenario
+from servolab.provenance import PARAM_UNITS
 from servolab.result import Result
 
 #: Display names of the laws and controllers, the same in every figure and legend.
@@ -42,15 +43,7 @@ NAMES = {
     "theta": r"$\theta=K_1/J$",
 }
 #: SI units of the entries of Theta (x2' = theta u - (K2/J) x2 - Tl/J - friction/J).
-UNITS = {
-    "K2/J": "1/s",
-    "Tl/J": "rad/s²",
-    "a1/J": "rad/s²",
-    "a2/J": "rad/s²",
-    "a3/J": "1/s",
-    "(K2+a3)/J": "1/s",
-    "theta": "rad/(V s²)",
-}
+UNITS = PARAM_UNITS
 #: Axis labels: name and unit.
 LABELS = {key: f"{NAMES[key]} [{UNITS[key]}]" for key in NAMES}
 TIME = r"time $t$ [s]"

@@ -3,12 +3,16 @@
 ``servolab simulate --json`` and ``servolab reproduce``'s ``summary.json`` use these, so
 that a summary read months later says which code, which dependencies and which settings
 made it, and how long the numba compilation (or its cache load) took apart from the run.
+The code is named by servolab's version and a hash of its sources (:func:`source_hash`),
+in a git checkout and in an installed copy alike, and in a checkout by the commit too.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime
+import functools
+import hashlib
 import importlib.metadata
 import math
 import platform
@@ -48,28 +52,94 @@ UNITS = {
     "settings": "SI, as docs/scenarios.md",
 }
 
+#: SI units of the entries of Theta, by parameter name (the RBF weights ``w1``, ``w2``, ...
+#: are those of Tl/J: each multiplies a dimensionless Gaussian of the regressor).
+PARAM_UNITS = {
+    "K2/J": "1/s",
+    "Tl/J": "rad/s²",
+    "a1/J": "rad/s²",
+    "a2/J": "rad/s²",
+    "a3/J": "1/s",
+    "(K2+a3)/J": "1/s",
+    "theta": "rad/(V s²)",
+}
+
 _warmed: set[str] = set()
+#: The package folder whose sources :func:`source_hash` hashes.
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def param_unit(name: str) -> str:
+    """The SI unit of the entry ``name`` of Theta (:data:`PARAM_UNITS`; ``w<i>``: rad/s²)."""
+    if name not in PARAM_UNITS and name[:1] == "w" and name[1:].isdigit():
+        return PARAM_UNITS["Tl/J"]
+    return PARAM_UNITS[name]
+
+
+@functools.cache
+def source_hash(package: Path = PACKAGE_DIR) -> tuple[str, int]:
+    """SHA-256 of servolab's Python sources, and how many files it covers.
+
+    Over every ``*.py`` file under ``package`` (``__pycache__`` aside), sorted by its
+    path relative to ``package`` (``/``-separated): the path, a NUL byte, the file's
+    bytes, a NUL byte. The same sources give the same hash in a git checkout, a wheel and
+    an installed copy (``pip install .``); computed once per process. To recompute it::
+
+        python -c "from servolab import provenance; print(provenance.source_hash())"
+    """
+    digest = hashlib.sha256()
+    files = sorted(
+        (f.relative_to(package).as_posix(), f)
+        for f in package.rglob("*.py")
+        if "__pycache__" not in f.parts
+    )
+    for rel, path in files:
+        digest.update(rel.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest(), len(files)
+
+
+def _git(*args: str) -> str:
+    return subprocess.run(["git", "-C", str(PACKAGE_DIR), *args], capture_output=True,
+                          text=True, timeout=10, check=True).stdout  # fmt: skip
+
+
+def git_commit() -> tuple[str | None, bool | None]:
+    """The checkout's ``HEAD`` and whether servolab's files differ from it.
+
+    (None, None) where servolab's own files are not tracked by a git repository (an
+    installed copy, also one in a virtual environment inside some other checkout).
+    """
+    try:
+        if not _git("ls-files", "--", "__init__.py").strip():
+            return None, None
+        commit = _git("rev-parse", "HEAD").strip() or None
+        return commit, bool(_git("status", "--porcelain", "--", ".").strip())
+    except (OSError, subprocess.SubprocessError):
+        return None, None
 
 
 def run_info(command: str) -> dict[str, Any]:
-    """Who made a summary: the ``command``, a UTC ``timestamp`` and servolab's git ``commit``.
+    """Who made a summary: ``command``, UTC ``timestamp``, and the code that ran.
 
-    ``commit`` is the checkout's ``HEAD`` (with ``dirty`` true when it has uncommitted
-    changes), or None for an installed copy without git.
+    ``version`` is servolab's, ``source_sha256`` the hash of its sources
+    (:func:`source_hash`, ``source_files`` files): these name the code wherever it runs.
+    ``commit`` is the git checkout's ``HEAD`` (with ``dirty`` true when servolab's files
+    have uncommitted changes), or None for an installed copy.
     """
-    here = Path(__file__).resolve().parent
-    commit, dirty = None, None
-    try:
-        git = ["git", "-C", str(here)]
-        commit = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True,
-                                timeout=10, check=True).stdout.strip() or None  # fmt: skip
-        status = subprocess.run([*git, "status", "--porcelain", "--", "."], capture_output=True,
-                                text=True, timeout=10, check=True).stdout  # fmt: skip
-        dirty = bool(status.strip())
-    except (OSError, subprocess.SubprocessError):
-        pass
+    import servolab
+
+    commit, dirty = git_commit()
+    digest, files = source_hash()
     now = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-    return {"command": command, "timestamp": now, "commit": commit, "dirty": dirty}
+    return {
+        "command": command,
+        "timestamp": now,
+        "version": servolab.__version__,
+        "source_sha256": digest,
+        "source_files": files,
+        "commit": commit,
+        "dirty": dirty,
+    }
 
 
 def finite_json(value: Any) -> Any:

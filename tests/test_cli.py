@@ -6,6 +6,8 @@ import argparse
 import dataclasses
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
 
@@ -148,8 +150,17 @@ def _bad_inputs(tmp_path):
         (["reproduce", "--out", str(afile / "figs")], "afile"),
         (["reproduce", "--out", str(afile)], "afile"),
         (["reproduce", "--engine", "turbo"], "'turbo'"),
-        (["reproduce", "--nonsense"], "--nonsense"),
+        (["reproduce", "--nonsense"], "--nonsense (see servolab reproduce --help)"),
+        ([*sim, "--nonsense"], "--nonsense (see servolab simulate --help)"),
+        (["--nonsense", "simulate", "sim-a"], "--nonsense (see servolab --help)"),
         (["frobnicate"], "'frobnicate'"),
+        # options that disagree: both named, no precedence (issue 43)
+        ([*sim, "--law", "pid", "--controller", "adaptive"], "--law pid and --controller adaptive"),
+        ([*sim, "--law", "gradient", "--controller", "pid"], "--law gradient and --controller pid"),
+        ([*sim, "--set", "law=emod", "--law", "sigma"], "--set law=emod and --law sigma"),
+        ([*sim, "--set", "controller=pid", "--law", "drem"], "--law drem and --set controller=pid"),
+        ([*sim, "--set", "seed=3", "--seed", "4"], "--set seed=3 and --seed 4"),
+        ([*sim, "--set", "t_final=2", "--t-final", "3"], "--set t_final=2 and --t-final 3.0"),
     ]
 
 
@@ -173,6 +184,66 @@ def test_bad_input_exits_2_with_one_line_naming_it(tmp_path, capsys, monkeypatch
         assert code == 2, (args, err)
         assert named in err, (args, err)
         assert err.count("\n") == 1 and "Traceback" not in err, (args, err)
+
+
+def test_options_that_agree_run_and_say_what_ran(capsys, monkeypatch):
+    """Issue 43: --law pid with --controller pid (or --set of the same value) is no conflict,
+    and the summary of a PID run says what ran: no law, controller pid."""
+    parser = cli.build_parser()
+    args = parser.parse_args(["simulate", "sim-a", "--law", "pid", "--controller", "pid"])
+    assert cli.simulate_overrides(args) == {"controller": "pid"}
+    args = parser.parse_args(["simulate", "sim-a", "--set", "seed=4", "--seed", "4"])
+    assert cli.simulate_overrides(args) == {"seed": 4}
+    args = parser.parse_args(["simulate", "sim-a", "--law", "sigma", "--controller", "adaptive"])
+    assert cli.simulate_overrides(args) == {"law": "sigma", "controller": "adaptive"}
+
+
+def test_reproduce_quiet_silences_the_compile_notices(tmp_path, monkeypatch, capsys):
+    """Issue 43: --quiet sets the variable servolab reads before each compile notice, for
+    the command only; without --quiet it is left as it was."""
+    import servolab.reproduce
+    from servolab._jit import NOTICE_VARIABLE
+
+    seen = []
+    monkeypatch.setattr(
+        servolab.reproduce,
+        "reproduce",
+        lambda *a, **k: seen.append(os.environ.get(NOTICE_VARIABLE)),
+    )
+    monkeypatch.delenv(NOTICE_VARIABLE, raising=False)
+    assert cli.main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 0
+    assert cli.main(["reproduce", "--out", str(tmp_path)]) == 0
+    assert seen == ["0", None] and NOTICE_VARIABLE not in os.environ
+    monkeypatch.setenv(NOTICE_VARIABLE, "1")
+    assert cli.main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 0
+    assert seen[-1] == "0" and os.environ[NOTICE_VARIABLE] == "1"
+
+
+#: the console script that pip writes for ``servolab = "servolab.cli:main"``
+CONSOLE_SCRIPT = "import sys; from servolab.cli import main; sys.exit(main())"
+
+
+def test_ctrl_c_while_servolab_imports_is_a_clean_exit_130():
+    """Issue 43: SIGINT while numba and the kernels load (the first second of any command)
+    gives one line and exit status 130, never a traceback. The interrupt is sent when the
+    first module that main imports has loaded (-X importtime prints a line as each import
+    ends: the first one after servolab.cli's), with numba still loading."""
+    proc = subprocess.Popen(
+        [sys.executable, "-X", "importtime", "-c", CONSOLE_SCRIPT, "simulate", "sim-a"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if len(lines) > 1 and lines[-2].rstrip().endswith("| servolab.cli"):
+            proc.send_signal(signal.SIGINT)
+            break
+    err = "".join(lines) + proc.stderr.read()
+    out, code = proc.stdout.read(), proc.wait(timeout=60)
+    assert not any(ln.rstrip().endswith("| numba") for ln in lines), "numba loaded already"
+    assert code == 130, err[-2000:]
+    assert "Traceback" not in err and err.splitlines()[-1] == "servolab: interrupted"
+    assert out == ""
 
 
 def test_bad_input_from_a_shell_has_no_traceback():
@@ -204,9 +275,19 @@ def test_simulate_csv_and_set(tmp_path):
         )
         == 0
     )
-    table = pd.read_csv(out, index_col="t")
-    assert len(table) == 1001 and "theta_hat[theta]" in table and "e1" in table
+    table = pd.read_csv(out, index_col="t [s]")
+    assert len(table) == 1001 and "e1 [rad]" in table and "u [V]" in table
+    assert "theta_hat[theta] [rad/(V s²)]" in table and "theta_hat[Tl/J] [rad/s²]" in table
     assert np.all(np.isfinite(table.to_numpy()))
+    # issue 43: 12 significant digits, none of the time grid's float noise
+    # (0.7000000000000001), and every digit of the run: the samples agree to 1e-11
+    rows = out.read_text().splitlines()[1:]
+    times = [row.split(",", 1)[0] for row in rows]
+    assert times[700] == "0.7" and times == [f"{k / 1000:.12g}" for k in range(1001)]
+    assert max(len(v.lstrip("-").replace(".", "").split("e")[0].lstrip("0")) for row in rows
+               for v in row.split(",")) <= cli.CSV_DIGITS  # fmt: skip
+    res = sl.simulate(sl.scenarios.get("sim-b", seed=4, t_final=1.0, kappa=5.0))
+    np.testing.assert_allclose(table["u [V]"], res.u, rtol=1e-11, atol=1e-13)
 
 
 def test_simulate_summary_says_units_and_who_made_it(capsys):
