@@ -76,16 +76,13 @@ def param_unit(name: str) -> str:
     return PARAM_UNITS[name]
 
 
-@functools.cache
-def source_hash(package: Path = PACKAGE_DIR) -> tuple[str, int]:
-    """SHA-256 of servolab's Python sources, and how many files it covers.
+def hash_sources(package: Path) -> tuple[str, int]:
+    """SHA-256 of the Python sources under ``package``, and how many files it covers.
 
     Over every ``*.py`` file under ``package`` (``__pycache__`` aside), sorted by its
     path relative to ``package`` (``/``-separated): the path, a NUL byte, the file's
-    bytes, a NUL byte. The same sources give the same hash in a git checkout, a wheel and
-    an installed copy (``pip install .``); computed once per process. To recompute it::
-
-        python -c "from servolab import provenance; print(provenance.source_hash())"
+    bytes, a NUL byte. The same files give the same hash wherever they are: in a git
+    checkout, a wheel or an installed copy (``pip install .``).
     """
     digest = hashlib.sha256()
     files = sorted(
@@ -96,6 +93,17 @@ def source_hash(package: Path = PACKAGE_DIR) -> tuple[str, int]:
     for rel, path in files:
         digest.update(rel.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest(), len(files)
+
+
+@functools.cache
+def source_hash() -> tuple[str, int]:
+    """:func:`hash_sources` of this servolab (:data:`PACKAGE_DIR`), computed once per process.
+
+    To print it::
+
+        python -c "from servolab import provenance; print(provenance.source_hash())"
+    """
+    return hash_sources(PACKAGE_DIR)
 
 
 def _git(*args: str) -> str:
@@ -122,7 +130,7 @@ def run_info(command: str) -> dict[str, Any]:
     """Who made a summary: ``command``, UTC ``timestamp``, and the code that ran.
 
     ``version`` is servolab's, ``source_sha256`` the hash of its sources
-    (:func:`source_hash`, ``source_files`` files): these name the code wherever it runs.
+    (:func:`hash_sources`, over ``source_files`` files): these name the code wherever it runs.
     ``commit`` is the git checkout's ``HEAD`` (with ``dirty`` true when servolab's files
     have uncommitted changes), or None for an installed copy.
     """
