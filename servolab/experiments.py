@@ -72,7 +72,7 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
     Fig. 4: (a) tracking of (10)+(21), (b) tracking errors of PID, sigma-mod and
     proposed, (c) estimates with (21) and (27). Fig. 5 and 6: (a) tracking errors,
     (b) the control signal of (10)+(21). Each figure carries its caption
-    (:data:`servolab.plots.CAPTIONS`).
+    (:data:`servolab.plots.CAPTIONS`; fig4c's computed from its runs).
 
     Returns
     -------
@@ -81,7 +81,9 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
         "labels": {controller: display name in the figures}, "overrides": {controller:
         overrides of the preset}, "period", "run_seconds"}}``
         plus ``"settings"`` (period, differentiator gain, what the plant includes,
-        ``compile_seconds``) and ``"scenarios"`` (every field of each preset).
+        ``compile_seconds``), ``"scenarios"`` (every field of each preset) and
+        ``"captions"`` (figure name -> caption, fig4c's with the runs' numbers:
+        :func:`servolab.plots.fig4c_caption`).
     """
     import matplotlib
 
@@ -108,6 +110,7 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
             "voltage limit, speed from Levant's differentiator",
         },
         "scenarios": {},
+        "captions": {},
     }
     for name, fig in EXPERIMENTS:
         t0 = time.perf_counter()
@@ -133,7 +136,10 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
                 flush=True,
             )
         captions = {p: plots.CAPTIONS[f"{fig}{p}"] for p in "abc" if f"{fig}{p}" in plots.CAPTIONS}
+        if fig == "fig4":
+            captions["c"] = plots.fig4c_caption(results["proposed (21)"], results["sigma-mod (27)"])
         figs = plots.section_vi_figures(name, fig, results, rms, RMS_WINDOW, captions)
         for panel, f in figs.items():
             plots.save(f, out_dir / f"{fig}{panel}.png")
+            summary["captions"][f"{fig}{panel}"] = captions[panel]
     return summary

@@ -75,11 +75,13 @@ _BAND = (
 #: One-line captions of the figures of ``servolab reproduce``: what to observe and, where
 #: the reproduction differs from the paper's claim, that it does, why, and what to read.
 CAPTIONS = {
-    "fig1a": "Observe: from x1(0) = 0.1 rad, x1 joins x_d within half a second under (10) "
-    "with the proposed law (21), and stays on it.",
+    "fig1a": "Observe: from x1(0) = 0.1 rad, x1 joins x_d within a fraction of a second under "
+    "(10) with the proposed law (21), and stays on it (servolab reproduce writes this caption "
+    "with the run's numbers: fig1a_caption).",
     "fig1b": "Observe (right: zooms on the first 0.2 s and 2 s): θ̂ of (21) and (31) reaches "
-    "θ = 10 within 50 ms, T̂l/J within a second; the gradient law (25) ends far off. K̂2/J is "
-    f"only right by the split Γ makes of K2/J + α3/J ({_SEE_V}).",
+    "θ = 10 within tens of milliseconds, T̂l/J within a second; the gradient law (25) ends far "
+    "off (servolab reproduce writes this caption with the runs' numbers: fig1b_caption). K̂2/J "
+    f"is only right by the split Γ makes of K2/J + α3/J ({_SEE_V}).",
     "fig1c": "Differs from the paper: α̂1/J and α̂2/J do not converge to (0, 0.7) under any "
     "law: −x2 appears twice in Ψ and the friction columns are nearly collinear, so Ψ is "
     f"not PE ({_SEE_V}).",
@@ -89,17 +91,19 @@ CAPTIONS = {
     "fig2a_caption).",
     "fig2b": "Observe (right: around the jump): after t = 3 s the proposed law (21) follows "
     "θ from 10 to 8 and Tl/J from 1 to 1.5 within about two seconds; σ-modification "
-    "(27) stays near Θ̂(0).",
+    "(27) stays near Θ̂(0) (servolab reproduce writes this caption with the runs' numbers: "
+    "fig2b_caption).",
     "fig2c": "Differs from the paper: α̂1/J and α̂2/J do not converge to their true values, "
     f"before or after the jump: Ψ is not PE in those directions ({_SEE_V}).",
     "fig4a": "A simulation of the sampled loop against an assumed plant, not the paper's "
     f"rig ({_SEE_VI}). Observe: x1 follows x_d under (10) with (21).",
     "fig4b": "Observe: PID has the largest error, (10) with (21) the smallest, as in the "
     "paper (RMS over the last 3 s in the legend).",
-    "fig4c": "Differs from the paper: no estimate converges to its nominal value (dashed); "
-    "θ̂ ends near 6, not 10, under both laws: on these slow references P1, with a "
-    "memory 1/l = 0.1 s, is not PE "
-    f"({_SEE_VI}).",
+    "fig4c": "Differs from the paper: no estimate converges to its nominal value (the black "
+    "dashed lines; the estimates of (21) are solid, those of (27) dash-dotted); θ̂ ends near "
+    "where it started, Θ̂(0), not at the nominal 10, under both laws: on these slow "
+    "references P1, with a memory 1/l = 0.1 s, is not PE (servolab reproduce writes this "
+    f"caption with the runs' numbers: fig4c_caption; {_SEE_VI}).",
     "fig5a": "Observe: PID has the largest error, (10) with (21) the smallest (RMS over the "
     "last 3 s in the legend). Lettered as in the paper: Fig. 5(a) is the comparison that "
     "Fig. 4 has as (b).",
@@ -146,6 +150,138 @@ def fig2a_caption(noise_free: Result, noisy: Result) -> str:
         f"the measured position |e1| reaches {_e(noisy_max)} rad after 1 s: the rise is "
         f"{within} the noise's own level."
     )  # fmt: skip
+
+
+def _settle(res: Result, name: str, band: float, after: float = 0.0) -> float:
+    """Seconds from ``after`` until the estimate of ``name`` stays in the relative ``band``."""
+    from servolab.sweep import settling_time
+
+    j, keep = res.param_names.index(name), res.t >= after
+    return settling_time(res.t[keep], res.theta_hat[keep, j], res.theta_true[keep, j], band) - after
+
+
+def _by_law(results: Sequence[Result]) -> dict[str, Result]:
+    return {r.scenario.law: r for r in results}
+
+
+#: The band of |e1| that fig1a_caption names, relative to the reference's amplitude.
+TRACKING_BAND = 0.01
+
+
+def fig1a_caption(res: Result) -> str:
+    """The caption of Fig. 1(a), its numbers from the run it draws: the time from which
+    |e1| stays below :data:`TRACKING_BAND` of the reference's amplitude."""
+    sc = res.scenario
+    level = TRACKING_BAND * sc.ref_amplitude
+    above = np.flatnonzero(np.abs(res.e1) > level)
+    if not above.size:
+        joined = float(res.t[0])
+    elif above[-1] + 1 < res.t.size:
+        joined = float(res.t[above[-1] + 1])
+    else:
+        joined = math.inf
+    when = (
+        f"from t = {joined:.2f} s on |e1| stays below {level:g} rad ({TRACKING_BAND * 100:g} % "
+        "of x_d's amplitude)"
+        if math.isfinite(joined)
+        else f"|e1| does not stay below {level:g} rad"
+    )
+    return (
+        f"Observe: from x1(0) = {sc.q0:g} rad, x1 joins x_d under (10) with "
+        f"{LAW_LABELS[sc.law]}: {when}."
+    )
+
+
+def fig1b_caption(results: Sequence[Result]) -> str:
+    """The caption of Fig. 1(b), its numbers from the runs it draws: the times to the 1 %
+    bands of θ and Tl/J of (21) and (31) (the later of the two), the gradient law's end."""
+    laws = _by_law(results)
+    fast = [laws[k] for k in ("proposed", "finite-time") if k in laws]
+    theta_s = max(_settle(r, "theta", 0.01) for r in fast)
+    tl_s = max(_settle(r, "Tl/J", 0.01) for r in fast)
+    ref = fast[0]
+    theta, tl = ref.theta_true[-1, ref.param_names.index("theta")], ref.theta_true[-1, 1]
+    text = (
+        "Observe (right: zooms on the first 0.2 s and 2 s): θ̂ of (21) and (31) is within 1 % "
+        f"of θ = {theta:g} from t = {theta_s * 1e3:.0f} ms on, T̂l/J within 1 % of "
+        f"Tl/J = {tl:g} from {tl_s:.2f} s"
+    )
+    if "gradient" in laws:
+        g = laws["gradient"]
+        j = g.param_names.index("theta")
+        off = abs(g.theta_hat[-1, j] - g.theta_true[-1, j]) / abs(g.theta_true[-1, j])
+        text += (
+            f"; the gradient law (25) ends with θ̂ = {g.theta_hat[-1, j]:.2f}, {off * 100:.0f} % off"
+        )
+    return f"{text}. K̂2/J is only right by the split Γ makes of K2/J + α3/J ({_SEE_V})."
+
+
+def fig2b_caption(results: Sequence[Result]) -> str:
+    """The caption of Fig. 2(b), its numbers from the runs it draws: how θ and Tl/J jump,
+    when (21)'s estimates enter their 5 % bands after the jump, and how far
+    σ-modification's estimates stray from Θ̂(0) after 1 s."""
+    laws = _by_law(results)
+    pr = laws["proposed"]
+    tj = pr.scenario.jump_time
+    k = int(np.searchsorted(pr.t, tj)) - 1
+    jt, jl = pr.param_names.index("theta"), pr.param_names.index("Tl/J")
+
+    def change(j: int) -> str:
+        return f"from {pr.theta_true[k, j]:g} to {pr.theta_true[-1, j]:g}"
+
+    text = (
+        f"Observe (right: around the jump): after t = {tj:g} s the proposed law (21) follows "
+        f"θ {change(jt)} and Tl/J {change(jl)}, within 5 % of them "
+        f"{_settle(pr, 'theta', 0.05, tj):.1f} s and {_settle(pr, 'Tl/J', 0.05, tj):.1f} s "
+        "after the jump"
+    )
+    if "sigma" in laws:
+        sg = laws["sigma"]
+        dev = np.abs(sg.theta_hat[sg.t >= 1.0] - np.asarray(sg.scenario.theta0)).max()
+        text += f"; σ-modification (27) stays near Θ̂(0) (every entry within {dev:.2f} after 1 s)"
+    return text + "."
+
+
+def fig4c_caption(proposed: Result, sigma: Result) -> str:
+    """The caption of Fig. 4(c), its numbers from the two runs it draws: where θ̂ ends, the
+    initial and nominal values, the memory 1/l of P1 and whether any estimate ends within
+    5 % of its nominal value."""
+    j = proposed.param_names.index("theta")
+    runs = {"(21)": proposed, "(27)": sigma}
+    close = [
+        f"{NAMES[name]} under {law}"
+        for law, r in runs.items()
+        for i, name in enumerate(r.param_names)
+        if abs(r.theta_hat[-1, i] - r.theta_true[-1, i]) <= 0.05 * abs(r.theta_true[-1, i])
+    ]
+    ends = " and ".join(f"{r.theta_hat[-1, j]:.2f} under {law}" for law, r in runs.items())
+    which = (
+        "no estimate ends within 5 % of its nominal value"
+        if not close
+        else f"only {', '.join(close)} ends within 5 % of its nominal value"
+    )
+    return (
+        f"Differs from the paper: {which} (the black dashed lines; the estimates of (21) are "
+        f"solid, those of (27) dash-dotted). θ̂ "
+        f"ends at {ends}, near where it started, Θ̂(0) = {proposed.scenario.theta0[j]:g}, "
+        f"not at the nominal {proposed.theta_true[-1, j]:g}: on these slow references P1, "
+        f"with a memory 1/l = {1 / proposed.scenario.l:g} s, is not PE ({_SEE_VI})."
+    )
+
+
+def section_v_captions(
+    figure: str, results: Sequence[Result], tracked: Result, noise_free: Result | None = None
+) -> dict[str, str]:
+    """The captions of Fig. 1 or Fig. 2 (``figure``: ``"fig1"``, ``"fig2"``), panel -> text,
+    those that state numbers computed from the runs (:func:`fig1a_caption`, ...)."""
+    captions = {p: CAPTIONS[f"{figure}{p}"] for p in "abc"}
+    if figure == "fig1":
+        captions["a"], captions["b"] = fig1a_caption(tracked), fig1b_caption(results)
+    elif figure == "fig2":
+        captions["b"] = fig2b_caption(results)
+        if noise_free is not None:
+            captions["a"] = fig2a_caption(noise_free, tracked)
+    return captions
 
 
 #: Resolution of the PNG files [dots per inch].
@@ -418,7 +554,7 @@ def section_vi_figures(
             f, axes = plt.subplots(3, 2, figsize=(9, 6.6), layout="constrained", sharex=True)
             for ax, pname in zip(axes.flat, prop.param_names, strict=False):
                 j = prop.param_names.index(pname)
-                for r, ls in ((prop, "-"), (sig, "--")):
+                for r, ls in ((prop, "-"), (sig, "-.")):
                     ax.plot(r.t, r.theta_hat[:, j], ls=ls, label=run_label(r.scenario))
                 ax.plot(prop.t, prop.theta_true[:, j], label="nominal value", **TRUE_STYLE)
                 ax.set_ylabel(LABELS[pname])

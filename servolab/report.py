@@ -490,6 +490,9 @@ over √6, after 2 s) is {band_default} with that speed and {band_exact} with th
 
 ## What is not reproduced, and why
 
+- Fig. 3 of the paper is the diagram of its turntable test rig (section VI): a drawing of
+  hardware, with nothing to compute, so `servolab reproduce` writes fig1, fig2 and fig4-fig6
+  but no fig3 (its `index.md` says so too).
 - The section VI runs used a physical turntable. Servolab's rig is an emulator whose plant is an
   assumption (the section V servo plus Stribeck friction, a ripple torque and encoder
   quantisation), so those figures show the method, not the paper's data.

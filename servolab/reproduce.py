@@ -27,6 +27,14 @@ SECTION_V = (
 )
 
 
+#: Why there is no fig3 (written at the top of ``index.md``).
+NO_FIG3 = (
+    "The paper's Fig. 3 is the diagram of its turntable test rig (section VI): a drawing of "
+    "hardware, nothing a simulation computes, so there is no fig3 here. Fig. 4-6 are "
+    "sampled-data simulations of that rig (docs/reproduction.md, 'Section VI')."
+)
+
+
 def _say(progress: bool, text: str) -> None:
     if progress:
         print(text, flush=True)
@@ -146,9 +154,7 @@ def reproduce(
                 "run_seconds": round(time.perf_counter() - t0, 3),
                 "role": f"{figure}(a), law {tracked_law} without the measurement noise",
             })  # fmt: skip
-        captions = {p: plots.CAPTIONS[f"{figure}{p}"] for p in "abc"}
-        if noise_free is not None:
-            captions["a"] = plots.fig2a_caption(noise_free, tracked)
+        captions = plots.section_v_captions(figure, results, tracked, noise_free)
         panels = plots.figure_panels(
             results, figure.replace("fig", "Fig. "), tracked, error, captions, noise_free
         )
@@ -164,13 +170,15 @@ def reproduce(
         # the sampled-data engine announces each configuration it compiles
         _say(progress, "fig4-6: section VI, sampled-data experiments exp-1..3")
         summary["experiments"] = exp.reproduce_experiments(out, progress=progress)
+        captions = summary["experiments"].pop("captions")
         for name in sorted(p.name for p in out.glob("fig[456]*.png")):
             summary["figures"].append(name)
-            summary["captions"][name[:-4]] = plots.CAPTIONS[name[:-4]]
+            summary["captions"][name[:-4]] = captions[name[:-4]]
     summary = provenance.finite_json(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     (out / "index.md").write_text(
         "# servolab reproduce\n\n"
+        + f"{NO_FIG3}\n\n"
         + "".join(f"![{n}]({n})\n\n{summary['captions'][n[:-4]]}\n\n" for n in summary["figures"])
     )
     _say(progress, f"wrote {len(summary['figures'])} figures, index.md and summary.json to {out}/")

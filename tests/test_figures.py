@@ -132,15 +132,64 @@ def test_reproduce_makes_every_figure_with_its_caption(reproduced):
     }
     assert set(checked) == names == {p.stem for p in out.glob("*.png")}
     assert set(summary["captions"]) == names
+    computed = {"fig1a", "fig1b", "fig2a", "fig2b", "fig4c"}  # the runs' numbers in them
     for name, (_, _, text) in checked.items():
         assert " ".join(text.split()) == summary["captions"][name], name
-        if name != "fig2a":  # fig2a's caption carries the run's numbers (plots.fig2a_caption)
+        if name not in computed:
             assert summary["captions"][name] == plots.CAPTIONS[name], name
+        else:
+            assert f"{name}_caption" in plots.CAPTIONS[name], name  # the fallback says so
     fig2a = summary["captions"]["fig2a"]
     assert "-fold" in fig2a and "hundredfold" not in fig2a
     index = (out / "index.md").read_text()
     for name in names:
         assert f"![{name}.png]({name}.png)" in index and summary["captions"][name] in index
+    assert "Fig. 3" in index.splitlines()[2] and "test rig" in index  # why there is no fig3
+
+
+def test_fig4c_caption_states_the_runs_numbers(reproduced):
+    """Issue 43: fig4c's θ̂ values are the runs' (summary.json), 6 is named as Θ̂(0), and the
+    nominal value's line style is its own (not the dashes of an estimate)."""
+    import re
+
+    _, summary, _ = reproduced
+    text = summary["captions"]["fig4c"]
+    exp = summary["experiments"]["exp-1"]
+    for label, law in (("proposed (21)", "(21)"), ("sigma-mod (27)", "(27)")):
+        assert f"{exp[label]['theta_hat_final'][-1]:.2f} under {law}" in text, text
+    theta0 = summary["experiments"]["scenarios"]["exp-1"]["theta0"][-1]
+    assert f"Θ̂(0) = {theta0:g}" in text and "nominal 10" in text
+    memory = 1 / summary["experiments"]["scenarios"]["exp-1"]["l"]
+    assert re.search(rf"1/l = {memory:g} s", text)
+    assert "black dashed" in text and "(27) dash-dotted" in text
+
+
+def test_section_v_captions_state_the_runs_numbers():
+    """Issue 43: the times and values that fig1a, fig1b and fig2b state are the runs'."""
+    import re
+
+    from servolab.sweep import settling_time
+
+    runs = [sl.simulate(sl.scenarios.get("sim-a", law=law)) for law in ("proposed", "gradient")]
+    cap = plots.section_v_captions("fig1", runs, runs[0])
+    pr, gr = runs
+    joined = float(re.search(r"from t = ([\d.]+) s on \|e1\| stays below 0.001 rad", cap["a"])[1])
+    late = np.abs(pr.e1[pr.t >= joined])
+    assert late.max() < 1e-3 and np.abs(pr.e1[pr.t >= joined - 0.01]).max() > 1e-3
+    th = settling_time(pr.t, pr.theta_hat[:, 5], pr.theta_true[:, 5], 0.01)
+    tl = settling_time(pr.t, pr.theta_hat[:, 1], pr.theta_true[:, 1], 0.01)
+    assert (
+        f"θ = 10 from t = {th * 1e3:.0f} ms" in cap["b"] and f"Tl/J = 1 from {tl:.2f} s" in cap["b"]
+    )
+    assert f"θ̂ = {gr.theta_hat[-1, 5]:.2f}" in cap["b"]
+    runs = [sl.simulate(sl.scenarios.get("sim-b", law=law)) for law in ("proposed", "sigma")]
+    text = plots.section_v_captions("fig2", runs, runs[0])["b"]
+    pr, sg = runs
+    after = pr.t >= 3.0
+    tt = settling_time(pr.t[after], pr.theta_hat[after, 5], pr.theta_true[after, 5], 0.05) - 3
+    assert "θ from 10 to 8 and Tl/J from 1 to 1.5" in text and f"{tt:.1f} s and" in text
+    dev = np.abs(sg.theta_hat[sg.t >= 1.0] - np.asarray(sg.scenario.theta0)).max()
+    assert f"every entry within {dev:.2f} after 1 s" in text
 
 
 @pytest.mark.parametrize("name", ["fig1c", "fig2c", "fig4c", "fig5b", "fig6b"])
@@ -170,6 +219,7 @@ def test_summary_json_stands_alone(reproduced):
     assert data["units"]["e1_rms_after_1s"] == "rad" and "infinite" in data["null_means"]
     assert data["run"]["command"].startswith("servolab.reproduce.reproduce(")
     assert data["run"]["timestamp"].endswith("+00:00")
+    assert len(data["run"]["source_sha256"]) == 64 and data["run"]["version"] == sl.__version__
     assert data["versions"]["servolab"] == sl.__version__ and "numba" in data["versions"]
     fields = {f.name for f in dataclasses.fields(sl.Scenario)}
     assert set(data["scenarios"]) == {"sim-a", "sim-b"}
