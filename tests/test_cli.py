@@ -154,6 +154,11 @@ def _bad_inputs(tmp_path):
         ([*sim, "--nonsense"], "--nonsense (see servolab simulate --help)"),
         (["--nonsense", "simulate", "sim-a"], "--nonsense (see servolab --help)"),
         (["frobnicate"], "'frobnicate'"),
+        (
+            ["emulate", "--listen", "127.0.0.1:99999"],
+            "port 99999 is out of range; it must be 0..65535",
+        ),
+        (["emulate", "--listen", "5555"], "expected HOST:PORT"),
         # options that disagree: both named, no precedence (issue 43)
         ([*sim, "--law", "pid", "--controller", "adaptive"], "--law pid and --controller adaptive"),
         ([*sim, "--law", "gradient", "--controller", "pid"], "--law gradient and --controller pid"),
@@ -223,13 +228,15 @@ def test_reproduce_quiet_silences_the_compile_notices(tmp_path, monkeypatch, cap
 CONSOLE_SCRIPT = "import sys; from servolab.cli import main; sys.exit(main())"
 
 
-def test_ctrl_c_while_servolab_imports_is_a_clean_exit_130():
+@pytest.mark.parametrize("command", [["simulate", "sim-a"], ["reproduce", "--out", "{tmp}"]])
+def test_ctrl_c_while_servolab_imports_is_a_clean_exit_130(command, tmp_path):
     """Issue 43: SIGINT while numba and the kernels load (the first second of any command)
     gives one line and exit status 130, never a traceback. The interrupt is sent when the
     first module that main imports has loaded (-X importtime prints a line as each import
     ends: the first one after servolab.cli's), with numba still loading."""
     proc = subprocess.Popen(
-        [sys.executable, "-X", "importtime", "-c", CONSOLE_SCRIPT, "simulate", "sim-a"],
+        [sys.executable, "-X", "importtime", "-c", CONSOLE_SCRIPT]
+        + [word.format(tmp=tmp_path) for word in command],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     lines = []

@@ -249,3 +249,21 @@ def test_summary_json_stands_alone(reproduced):
         # the start-up spike sets max |u|; after 1 s the laws differ
         assert prop["max_abs_u_after_1s"] < prop["max_abs_u"]
         assert exp[name]["overrides"]["PID"] == {"controller": "pid"}
+
+
+def test_readme_names_every_value_that_jumps_in_sim_b():
+    """Issue 43: the README called sim-b's jump "an inertia increase"; KE, Tl, Tc and B jump
+    too. Its sentence names each field of the preset's jump, and J's values."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    text = " ".join(readme[readme.index("After the jump of section V-B") :].split())
+    text = text[: text.index(")")]
+    sc = sl.scenarios.get("sim-b")
+    jumped = dict(sc.jump)
+    count = {"five": 5, "four": 4, "six": 6}[re.search(r"as (\w+) plant values", text)[1]]
+    assert count == len(jumped)
+    named = set(re.findall(r"\b(J|KE|KT|Ra|Tl|Td|Tc|B|Ts)\b", text))
+    assert named == set(jumped), (named, jumped)
+    assert f"J from {sc.J:g} to {jumped['J']:g} kg m²" in text

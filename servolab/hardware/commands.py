@@ -80,9 +80,14 @@ def exit_code(exc: BaseException) -> int:
 def parse_listen(text: str) -> tuple[str, int]:
     """``HOST:PORT`` (``PORT`` 0: any free port) -> ``(host, port)``."""
     host, sep, port = text.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+    if not sep or not host or not port.isdigit():
         raise argparse.ArgumentTypeError(
             f"--listen {text!r}: expected HOST:PORT, e.g. 127.0.0.1:5555"
+        )
+    if not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(
+            f"--listen {text!r}: port {int(port)} is out of range; it must be 0..65535 "
+            "(0: any free port)"
         )
     return host.strip("[]"), int(port)
 
