@@ -4,10 +4,10 @@ Every bad input ends the command with exit status 2 and one line on stderr that 
 value and what is allowed, before any long work: output paths are checked first, then
 the scenario, then the simulation runs. Options that set the same scenario field to
 different values (``--law pid --controller adaptive``, ``--seed 4 --set seed=5``) are such
-a bad input: the line names both. Ctrl-C at any moment, from the first import on, ends the
-command with ``servolab: interrupted`` and exit status 130: this module imports only the
-standard library at its top (``import servolab`` is light too), the rest inside
-:func:`main`.
+a bad input: the line names both. Ctrl-C ends the command with ``servolab: interrupted``
+and exit status 130, also while numba and the kernels load: this module imports only the
+standard library and :mod:`servolab.errors` at its top (``import servolab`` is light too),
+the rest inside :func:`main`, under its handler.
 """
 
 from __future__ import annotations

@@ -86,7 +86,9 @@ def reproduce(
     Returns
     -------
     dict
-        What ``summary.json`` holds: ``run`` (command, UTC timestamp, git commit),
+        What ``summary.json`` holds: ``run`` (command, UTC timestamp, servolab's version
+        and the hash of its sources, the git commit in a checkout:
+        :func:`servolab.provenance.run_info`),
         ``versions``, ``units``, ``null_means`` (JSON has no infinity: null), ``engine``,
         ``compile_seconds`` (per engine: the first short calls of each configuration it
         compiled or loaded), ``scenarios`` (every field of each preset used), ``runs``
