@@ -361,7 +361,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="override any scenario field, e.g. --set kappa=5, --set projection=false, "
         "--set theta0='(0,0,0,0,0,5)' (repeatable; fields in docs/scenarios.md)",
     )
-    p.add_argument("--csv", metavar="FILE", help="write every sample to this CSV file")
+    p.add_argument(
+        "--csv",
+        metavar="FILE",
+        help="write every sample to this CSV file (header: each column with its unit, "
+        "t [s] first; numbers with 12 significant digits)",
+    )
     p.add_argument(
         "--json", metavar="FILE", help="write the printed summary also to this JSON file"
     )
