@@ -19,14 +19,19 @@ symbols: ``J``, ``KE``, ``KT``, ``Ra``, ``Tl``, ``Tc``, ``B``, ``beta``, ``Lambd
 ``k1``, ``k2``, ``k``, ``l``, ``kappa``, ``gamma``, ``theta0``, ...; :data:`PARAMS`
 lists them per block, ``book/api.md`` with units). As in python-control, a value can be
 overridden per call, ``ct.input_output_response(sys, T, U, X0, params={"J": 0.125})``,
-or per interconnection, ``ct.interconnect(..., params=...)``; python-control merges the
-params of every block, and a key means the same in every block that has it. A new value
-is validated as a :class:`~servolab.params.Scenario` field would be (a bad one raises
+or per interconnection, ``ct.interconnect(..., params=...)`` (``closed_loop(sc,
+params=...)``); python-control merges the params of every block and hands the merged
+dict to each of them: as python-control's own blocks, a servolab block takes the keys it
+knows (a key means the same in every block that has it) and ignores the rest, so the
+blocks and loops compose inside any interconnect of yours. A new value is validated as a
+:class:`~servolab.params.Scenario` field would be (a bad one raises
 :class:`~servolab.errors.ScenarioError`), and the scenario is packed once per simulation
-(:mod:`servolab.model`), not at every call of the right-hand side. A key that no block
-of a servolab block or closed loop knows raises :class:`~servolab.errors.ScenarioError`
-naming it; in your own ``ct.interconnect`` (where python-control hands every block the
-keys of all of them) such a key warns, and :func:`check_params` raises.
+(:mod:`servolab.model`; :class:`servolab.iosys.BlockData`), not at every call of the
+right-hand side. A misspelt key is caught where servolab is called:
+:func:`check_params` (and ``closed_loop(sc, params=...)``) raises
+:class:`~servolab.errors.ScenarioError` naming it and the nearest known key.
+Blocks and loops pickle (their functions are module-level, with frozen data), so they go
+to a process pool.
 What sets the size of a block (the basis and its RBF centres, the controller, the
 armature model ``La > 0``) is fixed when the block is built: pass it to
 :func:`servolab.scenarios.get`.
@@ -36,6 +41,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from functools import partial
 
 import control as ct
 import numpy as np
@@ -43,9 +49,19 @@ import numpy as np
 from servolab import model as md
 from servolab._jit import kernel
 from servolab.errors import ScenarioError
-from servolab.iosys import SGN_BAND, ServoBlock, ServoLoop, known_params, unknown_params_message
-from servolab.iosys import block_model as _model
-from servolab.iosys import block_scalars as _scalars
+from servolab.iosys import (
+    SGN_BAND,
+    BlockData,
+    Packed,
+    ServoBlock,
+    ServoLoop,
+    block_data,
+    check_params,
+    known_params,
+    no_state_rate,
+    one_pass,
+    unknown_params_message,
+)
 from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
@@ -87,16 +103,40 @@ def _default(sc: Scenario | None) -> Scenario:
     return _get("sim-a") if sc is None else sc
 
 
-def _bundle(params, make):
+def _packed(data: BlockData, params: dict | None, t) -> Packed:
+    """The block's scenario of ``params`` packed (:meth:`BlockData.packed`)."""
+    return data.packed(params, t)
+
+
+def _bundle(packed: Packed, make):
     """``make(model)`` (:func:`servolab.model.law_gains`, ``control_settings``) of the
-    block's packed scenario as a plain tuple (see :func:`_filter_bank_rates`),
-    remembered in ``params`` while that scenario stays."""
-    m = _model(params)
-    key = f"_bundle_{make.__name__}"
-    last = params.get(key)
-    if last is None or last[0] is not m:
-        last = params[key] = (m, tuple(make(m)))
+    packed scenario as a plain tuple (see :func:`_filter_bank_rates`), made once per
+    packing."""
+    last = packed.bundles.get(make.__name__)
+    if last is None:
+        last = packed.bundles[make.__name__] = tuple(make(packed.model))
+    return last
+
+
+def _remembered(data: BlockData, what: str, key, compute):
+    """``compute()``, remembered for the last ``key`` of ``what`` while the block's packed
+    scenario stays (python-control asks every block's outputs again in each of the passes
+    that settle an interconnect's signals, with the same t, x and, mostly, u)."""
+    last = data.memo.get(what)
+    if last is None or last[0] != key:
+        last = data.memo[what] = (key, compute())
     return last[1]
+
+
+def _vector(v) -> np.ndarray:
+    """``v`` as a 1-D float array (python-control's own are passed through)."""
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 1:
+        return v
+    return np.asarray(v, dtype=float).reshape(-1)
+
+
+def _arrays(x, u):
+    return _vector(x), _vector(u)
 
 
 # -- the kernels the blocks call, with their bundles as plain tuples -------------------
@@ -130,10 +170,68 @@ def _control_output(ctrl, basis, y, ref, theta_hat, e_int, settings, psi):
                              lp.ControlSettings(*settings), psi)  # fmt: skip
 
 
+# -- the kernel calls, one small function each (the rest of a block is bookkeeping) ----
+def _reference_kernel(t: float, pk_: Packed) -> np.ndarray:
+    e = pk_.epar
+    return np.array(rk.sine_reference(t, e[md.E_REF_A], e[md.E_REF_W], e[md.E_REF_OFF]))
+
+
+def _plant_rate_kernel(x, u_volts: float, pp, code: int, fp) -> np.ndarray:
+    dx = np.empty(x.shape[0])
+    pk.plant_rate(x, u_volts, pp, code, fp, dx)
+    return dx
+
+
+def _held_noise_kernel(t: float, pk_: Packed) -> float:
+    return pk.held_sample(t, pk_.model.noise, pk_.epar[md.E_NOISE_DT])
+
+
+def _regressor_kernel(q: float, qdot: float, u: float, pk_: Packed) -> np.ndarray:
+    m = pk_.model
+    psi = np.empty(pk_.ints[md.I_P])
+    xk.regressor(q, qdot, u, pk_.ints[md.I_BASIS], m.beta, m.centers, m.widths, psi)
+    return psi
+
+
+def _filters_rate_kernel(qdot, psi, x2f, psif, P1, Q1, pk_: Packed, dx) -> None:
+    """The rates of (13), (14) into ``dx`` (laid out as the filters block's state)."""
+    p = psi.shape[0]
+    _, dpsif, dP1, dQ1 = _split_filters(dx, p)
+    dx[0] = _filter_bank_rates(qdot, psi, x2f, (psif, P1, Q1), pk_.epar[md.E_K],
+                               pk_.epar[md.E_L], (dpsif, dP1, dQ1))  # fmt: skip
+
+
+def _lowpass_kernel(qdot: float, x2f: float, pk_: Packed) -> float:
+    return fk.lowpass_rate(qdot, x2f, pk_.epar[md.E_K])  # x2f' of (13)
+
+
+def _estimator_rate_kernel(theta_hat, s, psi, psif, P1, Q1, yf, pk_: Packed) -> np.ndarray:
+    p = theta_hat.shape[0]
+    out = np.empty(p)
+    signals = (psi, s, (psif, P1, Q1), yf, np.empty(p))  # lk.LawSignals' fields
+    _estimator_rate(pk_.ints[md.I_LAW], pk_.ints[md.I_PROJECTION] != 0,
+                    _bundle(pk_, md.law_gains), signals, theta_hat, out)  # fmt: skip
+    return out
+
+
+def _control_kernel(y, ref, theta_hat, e_int: float, pk_: Packed):
+    psi = np.empty(theta_hat.shape[0])
+    return _control_output(pk_.ints[md.I_CTRL], pk_.ints[md.I_BASIS], y, ref, theta_hat,
+                           e_int, _bundle(pk_, md.control_settings), psi)  # fmt: skip
+
+
 # -- reference ------------------------------------------------------------------------
-def _reference_output(t, x, u, params):
-    e = _scalars(params)[1]
-    return np.array(rk.sine_reference(float(t), e[md.E_REF_A], e[md.E_REF_W], e[md.E_REF_OFF]))
+def reference_output(data: BlockData, t, x, u, params) -> np.ndarray:
+    """The reference block's outputs ``[q_ref, qd_ref, qdd_ref]`` at ``t``."""
+    pk_ = _packed(data, params, t)
+    return _remembered(data, "out", float(t), lambda: _reference_kernel(float(t), pk_))
+
+
+def _block(update, output, data: BlockData, **kw) -> ServoBlock:
+    """A :class:`ServoBlock` whose functions are ``update`` and ``output`` of ``data``."""
+    upd = None if update is None else partial(update, data)
+    out = None if output is None else partial(output, data)
+    return ServoBlock(upd, out, data=data, **kw)
 
 
 def reference(sc: Scenario | None = None, name: str = "reference") -> ServoBlock:
@@ -142,39 +240,49 @@ def reference(sc: Scenario | None = None, name: str = "reference") -> ServoBlock
     Outputs ``q_ref`` [rad], ``qd_ref`` [rad/s], ``qdd_ref`` [rad/s^2];
     params ``ref_amplitude`` [rad], ``ref_omega`` [rad/s], ``ref_offset`` [rad].
     """
-    return ServoBlock(None, _reference_output, scenario=_default(sc),
-                      fields=PARAMS["reference"], inputs=[],
-                      outputs=["q_ref", "qd_ref", "qdd_ref"], name=name)  # fmt: skip
+    data = BlockData(_default(sc), PARAMS["reference"])
+    return _block(None, reference_output, data, inputs=[],
+                  outputs=["q_ref", "qd_ref", "qdd_ref"], name=name)  # fmt: skip
 
 
 # -- plant ----------------------------------------------------------------------------
-def _plant_arrays(t, u, params):
+def _plant_arrays(data: BlockData, t: float, u, pk_: Packed):
     """The plant and friction arrays at ``t`` (the jump), with the ``Td`` input added."""
-    m = _model(params)
-    ints, e = _scalars(params)
-    jumped = t >= e[md.E_TJUMP]
+    m = pk_.model
+    jumped = t >= pk_.epar[md.E_TJUMP]
     pp = m.pp1 if jumped else m.pp0
-    if params["_td_input"] is not None:
+    td = data.settings["td_input"]
+    if td is not None:
         pp = pp.copy()
-        pp[pk.TD] += float(u[params["_td_input"]])
-    return pp, m.fp1 if jumped else m.fp0, ints[md.I_FRICTION]
+        pp[pk.TD] += float(u[td])
+    return pp, m.fp1 if jumped else m.fp0, pk_.ints[md.I_FRICTION]
 
 
-def _plant_update(t, x, u, params):
-    pp, fp, code = _plant_arrays(t, u, params)
-    dx = np.empty(x.shape[0])
-    pk.plant_rate(x, float(u[0]), pp, code, fp, dx)
-    return dx
+def plant_update(data: BlockData, t, x, u, params) -> np.ndarray:
+    """dx/dt of the plant block (``x`` its states, ``u`` its inputs)."""
+    pk_ = _packed(data, params, t)
+    x, u = _arrays(x, u)
+    pp, fp, code = _plant_arrays(data, float(t), u, pk_)
+    return _plant_rate_kernel(x, float(u[0]), pp, code, fp)
 
 
-def _plant_output(t, x, u, params):
-    m = _model(params)
-    q_meas = float(x[0])
-    if m.noise.size:
-        q_meas += pk.held_sample(float(t), m.noise, _scalars(params)[1][md.E_NOISE_DT])
-    if params["_noise_input"] is not None:
-        q_meas += float(u[params["_noise_input"]])
-    return np.array([x[0], x[1], q_meas][: params["_n_out"]])
+def plant_output(data: BlockData, t, x, u, params) -> np.ndarray:
+    """The plant block's outputs ``[q, qdot[, q_meas]]``."""
+    pk_ = _packed(data, params, t)
+    x, u = _arrays(x, u)
+    st = data.settings
+    noise_in = st["noise_input"]
+    key = (t, x.tobytes(), u.tobytes() if noise_in is not None else b"")
+
+    def compute():
+        q_meas = float(x[0])
+        if pk_.model.noise.size:
+            q_meas += _held_noise_kernel(float(t), pk_)
+        if noise_in is not None:
+            q_meas += float(u[noise_in])
+        return np.array([x[0], x[1], q_meas][: st["n_out"]])
+
+    return _remembered(data, "out", key, compute)
 
 
 def plant(
@@ -245,17 +353,13 @@ def plant(
     sc = sc.replace(friction_width=float(friction_width))
     measured = bool(measured) or "noise" in inputs
     outputs = ["q", "qdot", "q_meas"] if measured else ["q", "qdot"]
-    fixed = {  # which input carries Td and the noise: set by the signals, not a parameter
-        "_td_input": inputs.index("Td") if "Td" in inputs else None,
-        "_noise_input": inputs.index("noise") if "noise" in inputs else None,
-        "_n_out": len(outputs),
-        "_out_reads_u": "noise" in inputs,  # else its outputs depend on t and x alone
-    }
-    return ServoBlock(
-        _plant_update, _plant_output, scenario=sc, fields=PARAMS["plant"], fixed=fixed,
-        inputs=inputs, outputs=outputs, states=list(md.PLANT_STATES[: md.n_plant(sc)]),
-        name=name,
+    data = BlockData(  # which input carries Td and the noise: set by the signals
+        sc, PARAMS["plant"], td_input=inputs.index("Td") if "Td" in inputs else None,
+        noise_input=inputs.index("noise") if "noise" in inputs else None, n_out=len(outputs),
+        feedthrough="noise" in inputs,  # else its outputs depend on t and x alone
     )  # fmt: skip
+    return _block(plant_update, plant_output, data, inputs=inputs, outputs=outputs,
+                  states=list(md.PLANT_STATES[: md.n_plant(sc)]), name=name)  # fmt: skip
 
 
 def sticking_band(sc: Scenario | None = None) -> tuple[float, float]:
@@ -275,46 +379,51 @@ def _split_filters(x, p):
     return x[0], x[1 : 1 + p], x[1 + p : 1 + p + p * p].reshape(p, p), x[1 + p + p * p :]
 
 
-def regressor_of(u, params):
-    """Psi (12) from the filters block's inputs ``[q_meas, qdot, u]`` and its params.
+def regressor_of(u, block: ct.NonlinearIOSystem, params: dict | None = None) -> np.ndarray:
+    """Psi (12) from the filters block's inputs ``u = [q_meas, qdot, u]``.
 
-    ``params``: the block's ``internal_params(...)`` (its named params, packed).
+    ``block`` is a :func:`filters` block, ``params`` values of its params (default its
+    own).
     """
-    m = _model(params)
-    ints = _scalars(params)[0]
-    psi = np.empty(ints[md.I_P])
-    xk.regressor(float(u[0]), float(u[1]), float(u[2]), ints[md.I_BASIS], m.beta,
-                 m.centers, m.widths, psi)  # fmt: skip
-    return psi
+    data = block_data(block)
+    if data is None:
+        raise ScenarioError("regressor_of takes a servolab.blocks.filters(...) block")
+    u = np.asarray(u, dtype=float).reshape(-1)
+    return _regressor_kernel(float(u[0]), float(u[1]), float(u[2]), data.packed(params))
 
 
-def _psi(u, params):
-    """:func:`regressor_of`, remembered for the last ``u`` (the update asks for the same
-    regressor as the output just before it)."""
-    key = u.tobytes()
-    last = params.get("_psi")
-    if last is None or last[0] != key:
-        last = params["_psi"] = (key, regressor_of(u, params))
-    return last[1]
+def _psi(data: BlockData, u, pk_: Packed) -> np.ndarray:
+    """The regressor of the inputs ``u``, remembered for the last ``u`` (the update asks
+    for the same regressor as the output just before it)."""
+    q, qdot, volts = float(u[0]), float(u[1]), float(u[2])
+    return _remembered(data, "psi", u.tobytes(), lambda: _regressor_kernel(q, qdot, volts, pk_))
 
 
-def _filters_update(t, x, u, params):
-    ints, e = _scalars(params)
-    p = ints[md.I_P]
-    x2f, psif, P1, Q1 = _split_filters(x, p)
+def filters_update(data: BlockData, t, x, u, params) -> np.ndarray:
+    """dx/dt of the filters block: x2f, psi_f (13), P1, Q1 (14)."""
+    pk_ = _packed(data, params, t)
+    x, u = _arrays(x, u)
+    x2f, psif, P1, Q1 = _split_filters(x, pk_.ints[md.I_P])
     dx = np.empty(x.shape[0])
-    dP1 = np.empty((p, p))
-    dQ1 = np.empty(p)
-    dpsif = np.empty(p)
-    dx[0] = _filter_bank_rates(float(u[1]), _psi(u, params), float(x2f), (psif, P1, Q1),
-                               e[md.E_K], e[md.E_L], (dpsif, dP1, dQ1))  # fmt: skip
-    dx[1 : 1 + p], dx[1 + p : 1 + p + p * p], dx[1 + p + p * p :] = dpsif, dP1.ravel(), dQ1
+    _filters_rate_kernel(float(u[1]), _psi(data, u, pk_), float(x2f), psif, P1, Q1, pk_, dx)
     return dx
 
 
-def _filters_output(t, x, u, params):
-    y_f = fk.lowpass_rate(float(u[1]), float(x[0]), _scalars(params)[1][md.E_K])  # x2f' of (13)
-    return np.concatenate([_psi(u, params), x[1:], [y_f]])
+def filters_output(data: BlockData, t, x, u, params) -> np.ndarray:
+    """The filters block's outputs ``[psi, psi_f, P1, Q1, y_f]``."""
+    pk_ = _packed(data, params, t)
+    x, u = _arrays(x, u)
+    key = (x.tobytes(), u.tobytes())
+    last = data.memo.get("out")
+    if last is not None and last[0] == key:
+        return last[1]
+    p = pk_.ints[md.I_P]
+    y = np.empty(p + x.shape[0])  # psi, then the states but x2f, then y_f
+    y[:p] = _psi(data, u, pk_)
+    y[p:-1] = x[1:]
+    y[-1] = _lowpass_kernel(float(u[1]), float(x[0]), pk_)
+    data.memo["out"] = (key, y)
+    return y
 
 
 def filters(sc: Scenario | None = None, name: str = "filters") -> ServoBlock:
@@ -327,8 +436,8 @@ def filters(sc: Scenario | None = None, name: str = "filters") -> ServoBlock:
     """
     sc = _default(sc)
     p = sc.n_params
-    return ServoBlock(
-        _filters_update, _filters_output, scenario=sc, fields=PARAMS["filters"],
+    return _block(
+        filters_update, filters_output, BlockData(sc, PARAMS["filters"]),
         inputs=["q_meas", "qdot", "u"],
         outputs=_vec("psi", p) + _vec("psi_f", p) + _mat("P1", p) + _vec("Q1", p) + ["y_f"],
         states=["x2f"] + _vec("psi_f", p) + _mat("P1", p) + _vec("Q1", p), name=name,
@@ -336,17 +445,6 @@ def filters(sc: Scenario | None = None, name: str = "filters") -> ServoBlock:
 
 
 # -- estimator ------------------------------------------------------------------------
-def _estimator_update(t, x, u, params):
-    ints = _scalars(params)[0]
-    p = x.shape[0]
-    psi, psif, P1, Q1, yf = _split_estimator_inputs(u, p)
-    out = np.empty(p)
-    signals = (psi, float(u[0]), (psif, P1, Q1), yf, np.empty(p))  # lk.LawSignals' fields
-    _estimator_rate(ints[md.I_LAW], ints[md.I_PROJECTION] != 0,
-                    _bundle(params, md.law_gains), signals, x, out)  # fmt: skip
-    return out
-
-
 def _split_estimator_inputs(u, p):
     """``[s, psi, psi_f, P1, Q1, y_f]`` -> (psi, psi_f, P1, Q1, y_f) as contiguous arrays."""
     c = np.ascontiguousarray
@@ -359,6 +457,14 @@ def _split_estimator_inputs(u, p):
     )
 
 
+def estimator_update(data: BlockData, t, x, u, params) -> np.ndarray:
+    """dTheta_hat/dt of the law ``law``."""
+    pk_ = _packed(data, params, t)
+    x, u = _arrays(x, u)
+    psi, psif, P1, Q1, yf = _split_estimator_inputs(u, x.shape[0])
+    return _estimator_rate_kernel(x, float(u[0]), psi, psif, P1, Q1, yf, pk_)
+
+
 def estimator(sc: Scenario | None = None, name: str = "estimator") -> ServoBlock:
     """The adaptive law ``law``: states and outputs ``theta_hat[i]``.
 
@@ -369,29 +475,34 @@ def estimator(sc: Scenario | None = None, name: str = "estimator") -> ServoBlock
     sc = _default(sc)
     p = sc.n_params
     inputs = ["s"] + _vec("psi", p) + _vec("psi_f", p) + _mat("P1", p) + _vec("Q1", p)
-    return ServoBlock(_estimator_update, None, scenario=sc, fields=PARAMS["estimator"],
-                      inputs=inputs + ["y_f"], outputs=_vec("theta_hat", p),
-                      states=_vec("theta_hat", p), name=name)  # fmt: skip
+    return _block(estimator_update, None, BlockData(sc, PARAMS["estimator"]),
+                  inputs=inputs + ["y_f"], outputs=_vec("theta_hat", p),
+                  states=_vec("theta_hat", p), name=name)  # fmt: skip
 
 
 # -- controller -----------------------------------------------------------------------
-def _controller_signals(x, u, params):
-    ints = _scalars(params)[0]
-    e_int = float(x[0]) if x.shape[0] else 0.0
-    psi = np.empty(u.shape[0] - 5)
-    y, ref = (float(u[0]), float(u[1])), (float(u[2]), float(u[3]), float(u[4]))
-    theta_hat, settings = np.ascontiguousarray(u[5:]), _bundle(params, md.control_settings)
-    return _control_output(ints[md.I_CTRL], ints[md.I_BASIS], y, ref, theta_hat, e_int,
-                           settings, psi)  # fmt: skip
+def _controller_signals(data: BlockData, t, x, u, params):
+    """(e1, e2, s, u) of the control law at the controller block's inputs."""
+    pk_ = _packed(data, params, t)
+    x, u = _arrays(x, u)
+
+    def compute():
+        e_int = float(x[0]) if x.shape[0] else 0.0
+        y, ref = (float(u[0]), float(u[1])), (float(u[2]), float(u[3]), float(u[4]))
+        return _control_kernel(y, ref, np.ascontiguousarray(u[5:]), e_int, pk_)
+
+    return _remembered(data, "signals", (x.tobytes(), u.tobytes()), compute)
 
 
-def _controller_output(t, x, u, params):
-    e1, e2, s, uu = _controller_signals(x, u, params)
+def controller_output(data: BlockData, t, x, u, params) -> np.ndarray:
+    """The controller block's outputs ``[u, s]``."""
+    e1, e2, s, uu = _controller_signals(data, t, x, u, params)
     return np.array([uu, s])
 
 
-def _controller_update(t, x, u, params):
-    e1, e2, s, uu = _controller_signals(x, u, params)
+def controller_update(data: BlockData, t, x, u, params) -> np.ndarray:
+    """d e_int/dt = -e1 of the PID."""
+    e1, e2, s, uu = _controller_signals(data, t, x, u, params)
     return np.array([-e1])
 
 
@@ -408,9 +519,9 @@ def controller(sc: Scenario | None = None, name: str = "controller") -> ServoBlo
     p = sc.n_params
     is_pid = ck.CODES[sc.controller_name] == ck.PID
     stateful = {"states": ["e_int"]} if is_pid else {}  # static blocks take no states=
-    return ServoBlock(
-        _controller_update if is_pid else None, _controller_output, scenario=sc,
-        fields=PARAMS["controller"],
+    return _block(
+        controller_update if is_pid else None, controller_output,
+        BlockData(sc, PARAMS["controller"]),
         inputs=["q_meas", "qdot", "q_ref", "qd_ref", "qdd_ref"] + _vec("theta_hat", p),
         outputs=["u", "s"], name=name, **stateful,
     )  # fmt: skip
@@ -433,28 +544,45 @@ def initial_state(sc: Scenario | None = None) -> np.ndarray:
     return md.initial_state(sc)[md.block_order(sc)]
 
 
+def zero_output(n: int, t, x, u, params) -> np.ndarray:
+    """``n`` zeros: the output of the reference block's stand-in (:func:`closed_loop`)."""
+    return np.zeros(n)
+
+
 def _zero_reference(signals: list[str]) -> ct.NonlinearIOSystem:
     """The reference block's stand-in: zero for the reference signals not taken as inputs."""
-    return ct.nlsys(None, lambda t, x, u, params: np.zeros(len(signals)), inputs=[],
-                    outputs=signals, name="reference")  # fmt: skip
+    return ct.nlsys(no_state_rate, partial(zero_output, len(signals)), inputs=[],
+                    outputs=signals, states=0, name="reference")  # fmt: skip
+
+
+def loop_scenario(loop: ct.InputOutputSystem) -> Scenario | None:
+    """The scenario of the servolab blocks of ``loop`` (the plant's first), or None."""
+    data = block_data(loop)
+    if data is not None:
+        return data.scenario
+    found = [block_data(s) for s in getattr(loop, "syslist", ())]
+    found = [d for d in found if d is not None]
+    plants = [d for d in found if "td_input" in d.settings]
+    return (plants or found)[0].scenario if found else None
 
 
 def closed_loop(
     sc: Scenario | None = None,
     *,
     inputs: Sequence[str] = (),
-    **replacements: ct.NonlinearIOSystem,
+    params: dict | None = None,
+    **replacements: ct.InputOutputSystem,
 ) -> ServoLoop:
     """The closed loop of ``sc`` as one ``ct.InterconnectedSystem``.
 
     Subsystems are named ``'reference'``, ``'plant'``, ``'filters'``, ``'estimator'``,
     ``'controller'`` and joined by signal name. Pass a replacement by keyword (e.g.
     ``closed_loop(sc, controller=my_block)``) to swap a block for your own with the
-    same signal names. Outputs: ``q``, ``qdot`` (true), ``q_meas``, ``q_ref``, ``u``,
-    ``s``, ``theta_hat[i]``; states under the same names as the blocks' (``q``,
-    ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``, ``theta_hat[i]``[, ``e_int``]),
-    the names of ``Result.to_timeresponse`` (:mod:`servolab.signals`). For an
-    equilibrium (to linearise), :func:`operating_point`.
+    same signal names (a ``ct.interconnect`` of your own too). Outputs: ``q``, ``qdot``
+    (true), ``q_meas``, ``q_ref``, ``u``, ``s``, ``theta_hat[i]``; states under the same
+    names as the blocks' (``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``,
+    ``theta_hat[i]``[, ``e_int``]), the names of ``Result.to_timeresponse``
+    (:mod:`servolab.signals`). For an equilibrium (to linearise), :func:`operating_point`.
 
     Parameters
     ----------
@@ -471,6 +599,17 @@ def closed_loop(
         ``inputs=["q_ref"]`` is a set-point input), ``Td`` (a disturbance torque [N m]
         added to the scenario's) and ``noise`` (added to the measured position [rad]);
         ``"reference"`` stands for all three reference signals.
+    params : dict, optional
+        Named values for the blocks (``ct.interconnect``'s ``params``), checked by
+        :func:`check_params` first: a key no block knows raises
+        :class:`~servolab.errors.ScenarioError` naming it and the nearest known one.
+
+    Notes
+    -----
+    A key of ``params`` given later, to ``ct.input_output_response(loop, ...,
+    params=...)``, goes to python-control, which hands it to every block; each block
+    takes the keys it knows and ignores the rest (so the loop composes inside any
+    interconnect of yours): check such a dict with :func:`check_params`.
     """
     sc = _default(sc)
     unknown = sorted(set(replacements) - set(SUBSYSTEMS))
@@ -495,37 +634,80 @@ def closed_loop(
     }
     wanted = [n for n in SUBSYSTEMS if n != "reference" or rest]
     syslist = [replacements.get(n) or makers[n](sc) for n in wanted]
+    if params:  # a misspelt key or a bad value fails here, before any simulation
+        message = unknown_params_message(params, set().union(*map(known_params, syslist)))
+        if message:
+            raise ScenarioError(message)
+        for data in filter(None, map(block_data, syslist)):
+            data.scenario_of(params)
     p = sc.n_params
     outputs = ["q", "qdot", "q_meas", "q_ref", "u", "s"] + _vec("theta_hat", p)
     outlist = [o if o != "q_ref" or "q_ref" not in refs else "controller.q_ref" for o in outputs]
     states = [x for block in syslist for x in block.state_labels]
     named = {"states": states} if len(set(states)) == len(states) else {}  # else python-control's
-    loop = ct.interconnect(syslist, inplist=inputs, inputs=inputs, outlist=outlist,
-                           outputs=outputs, name=f"closed_loop[{sc.name}]", **named)  # fmt: skip
-    loop.__class__ = ServoLoop
-    loop.scenario = sc
-    return loop
+    joined = ct.interconnect(syslist, inplist=inputs, inputs=inputs, outlist=outlist,
+                             outputs=outputs, name=f"closed_loop[{sc.name}]", params=params,
+                             **named)  # fmt: skip
+    return ServoLoop.from_interconnect(joined, sc)
+
+
+#: Largest max |dx/dt| that :func:`operating_point` accepts as an equilibrium.
+EQUILIBRIUM_TOL = 1e-9
+
+
+def _solve_equilibrium(loop, x0, u0, pinned, tol, every_rate=False):
+    """The states of ``loop`` (``pinned`` ones held at ``x0``) where the rates vanish,
+    with ``ct.find_operating_point``, and max |dx/dt| of every state there.
+
+    By default as many equations as unknowns: the rates of the states not pinned
+    (Powell's hybrid method, python-control's default). ``every_rate``: every rate
+    (more equations than unknowns, Levenberg-Marquardt), for an estimate that must move
+    along its manifold of equilibria.
+    """
+    n = loop.nstates
+    free = [i for i in range(n) if i not in set(pinned)]
+    kw = {"root_method": "lm"} if every_rate else {}
+    system = one_pass(loop)
+    with warnings.catch_warnings():
+        # with every rate a constraint there are more of them than unknowns, on purpose;
+        # and python-control counts the outputs as constraints even when none is asked
+        warnings.filterwarnings("ignore", message="number of constraints")
+        op = ct.find_operating_point(system, x0, u0, ix=list(pinned),
+                                     idx=list(range(n)) if every_rate else free,
+                                     iu=list(range(loop.ninputs)), root_kwargs={"tol": tol},
+                                     return_result=True, **kw)  # fmt: skip
+    x = np.asarray(op.states, dtype=float)
+    return x, np.abs(np.asarray(loop.dynamics(0.0, x, u0), dtype=float))
 
 
 def operating_point(
-    loop: ServoLoop,
+    loop: ct.InterconnectedSystem,
     q: float | None = None,
     theta_hat: Sequence[float] | None = None,
     inputs: Sequence[float] | None = None,
     *,
-    tol: float = 1e-12,
+    initial_state: Sequence[float] | None = None,
+    tol: float = 1e-14,
+    residual_tol: float = EQUILIBRIUM_TOL,
 ) -> ct.OperatingPoint:
-    """An equilibrium of a :func:`closed_loop` as python-control's ``ct.OperatingPoint``.
+    """An equilibrium of a closed loop as python-control's ``ct.OperatingPoint``.
 
-    ``ct.find_operating_point`` with every state free does not converge on the adaptive
-    loop (its equilibria form a manifold, Theta_hat is only determined along Psi*); this
-    holds the position ``q`` [rad] and ``theta_hat`` fixed and solves for the rest
-    (filters, P1, Q1, the PID's integral), as ``ix``/``idx`` of ``find_operating_point``.
+    Every state derivative of the loop vanishes there, to ``residual_tol``: the loop of
+    :func:`closed_loop` with any controller (adaptive, PID, a block of your own) and
+    any constant inputs (a disturbance ``Td`` too). With ``ct.find_operating_point``
+    (python-control's public solver, Levenberg-Marquardt on every derivative) it holds
+    the position ``q`` [rad] and ``theta_hat`` and solves for the other states
+    (filters, P1, Q1, the PID's integral); when no equilibrium has that ``theta_hat``
+    (a disturbance the estimate must take up), it frees ``theta_hat`` too and finds the
+    equilibrium nearest to it. (``ct.find_operating_point`` alone, with every state
+    free and as many equations as unknowns, does not converge on the adaptive loop: its
+    equilibria form a manifold, Theta_hat is only determined along Psi*.)
 
     Parameters
     ----------
-    loop : ServoLoop
-        From :func:`closed_loop`; with ``inputs=["q_ref", ...]`` for a set point.
+    loop : ct.InterconnectedSystem
+        From :func:`closed_loop` (blocks replaced by your own too); with
+        ``inputs=["q_ref", ...]`` for a set point.
     q : float, optional
         Position [rad] to hold; default: ``q_ref`` of ``inputs`` when the loop takes it,
         else the scenario's ``ref_offset``.
@@ -534,24 +716,30 @@ def operating_point(
     inputs : sequence of float, optional
         The loop's input values (in ``loop.input_labels`` order); default ``q_ref = q``
         and zero for the others.
+    initial_state : sequence of float, optional
+        Where the solver starts (default: ``q``, ``theta_hat`` and zero elsewhere).
     tol : float
         Tolerance of the root finder.
+    residual_tol : float
+        The largest max |dx/dt| accepted.
 
     Returns
     -------
     ct.OperatingPoint
-        ``.states``, ``.inputs``, ``.outputs``; unpacks as ``x, u`` and goes to
-        ``ct.linearize(loop, op)``.
+        ``.states``, ``.inputs``, ``.outputs``, ``.result`` (the solver's); unpacks as
+        ``x, u`` and goes to ``ct.linearize(loop, op)``.
 
     Raises
     ------
     ScenarioError
-        When the loop is not a closed loop of servolab blocks, or no equilibrium is found
-        (the message says what to change).
+        When the loop has no servolab plant, or no equilibrium exists near the request:
+        the message names the state with the largest residual dx/dt and its value.
     """
-    sc = getattr(loop, "scenario", None)
-    if sc is None or not isinstance(loop, ServoLoop):
-        raise ScenarioError("operating_point takes a servolab.blocks.closed_loop(...)")
+    sc = getattr(loop, "scenario", None) or loop_scenario(loop)
+    states = list(getattr(loop, "state_labels", ()))
+    if sc is None or not isinstance(loop, ct.InterconnectedSystem) or "q" not in states:
+        raise ScenarioError("operating_point takes a closed loop of servolab blocks "
+                            "(servolab.blocks.closed_loop(...))")  # fmt: skip
     labels = list(loop.input_labels)
     if inputs is None:
         u0 = np.zeros(loop.ninputs)
@@ -564,59 +752,44 @@ def operating_point(
                                 f"for {labels}")  # fmt: skip
     if q is None:
         q = u0[labels.index("q_ref")] if "q_ref" in labels else sc.ref_offset
+    th_names = [n for n in _vec("theta_hat", sc.n_params) if n in states]
     th = sc.true_theta() if theta_hat is None else np.asarray(theta_hat, dtype=float)
-    if th.shape != (sc.n_params,) or not np.all(np.isfinite(th)):
+    if th_names and (th.shape != (len(th_names),) or not np.all(np.isfinite(th))):
         raise ScenarioError(
-            f"operating_point theta_hat: give {sc.n_params} finite values "
+            f"operating_point theta_hat: give {len(th_names)} finite values "
             f"(the scenario's basis {sc.basis!r} has no true weights)"
         )
-    states = list(loop.state_labels)
-    fixed_names = ["q"] + _vec("theta_hat", sc.n_params)
-    if not set(fixed_names) <= set(states):
-        raise ScenarioError(f"operating_point: the loop has no states {fixed_names}")
-    fixed = [states.index(n) for n in fixed_names]
-    free_eqs = [i for i in range(loop.nstates) if i not in fixed]
-    x0 = np.zeros(loop.nstates)  # where a run starts: filters, P1, Q1 (and e_int) at zero
-    x0[fixed] = np.concatenate([[float(q)], th])
-    with warnings.catch_warnings():
-        # with ix/idx given, python-control counts every output as a constraint even
-        # when no y0 is given (and iy=[] fails on min([])): the count warning is spurious
-        warnings.filterwarnings("ignore", message="number of constraints")
-        op = ct.find_operating_point(loop, x0, u0, ix=fixed, idx=free_eqs, iu=range(loop.ninputs),
-                                     root_kwargs={"tol": tol})  # fmt: skip
-    if op.states is not None and op.outputs is None:
-        op.outputs = loop.output(0.0, op.states, op.inputs)
-    if op.states is None:
+    i_q, i_th = states.index("q"), [states.index(n) for n in th_names]
+    if initial_state is None:
+        x0 = np.zeros(loop.nstates)  # where a run starts: filters, P1, Q1, e_int at zero
+    else:
+        x0 = np.asarray(initial_state, dtype=float).reshape(-1).copy()
+    x0[i_q] = float(q)
+    x0[i_th] = th[: len(i_th)]
+    x, res = _solve_equilibrium(loop, x0, u0, [i_q, *i_th], tol)
+    if i_th and not np.max(res) <= residual_tol:  # the estimate must move: free it
+        moved, _ = _solve_equilibrium(loop, x, u0, [i_q], tol, every_rate=True)
+        x, res = _solve_equilibrium(loop, moved, u0, [i_q, *i_th], tol)  # and polish
+    if not np.max(res) <= residual_tol:  # NaN too
+        k = int(np.nanargmax(np.where(np.isfinite(res), res, np.inf)))
         exact = sc.friction_width == 0.0 and sc.friction != "smooth"
         hint = (
             "the exact sgn friction holds the table for every voltage of "
             "blocks.sticking_band(): build the loop from sc.replace(friction_width=1e-3)"
             if exact
-            else "give a theta_hat and q the loop can hold (residual "
-            f"{np.max(np.abs(op.result.fun)):.2g})"
+            else "the loop cannot rest there: change q, theta_hat or the inputs"
         )
         raise ScenarioError(
-            f"operating_point: no equilibrium at q={q:g}, "
-            f"theta_hat={np.round(th, 6).tolist()}; {hint}"
+            f"operating_point: no equilibrium at q={q:g} with inputs {u0.tolist()}: "
+            f"d{states[k]}/dt = {res[k]:.3g} (largest residual, max |dx/dt| allowed "
+            f"{residual_tol:g}); {hint}"
         )
-    return op
-
-
-def check_params(system: ct.InputOutputSystem, params: dict) -> None:
-    """Raise :class:`~servolab.errors.ScenarioError` for a key no block of ``system`` knows.
-
-    In your own ``ct.interconnect`` python-control hands every block every key of
-    ``params`` and ignores the ones no block reads; call this first (a misspelt
-    ``{"kapa": 5}`` then fails naming the key and the nearest known one). Keys are
-    those of ``system.params`` and of its subsystems' ``params``.
-    """
-    message = unknown_params_message(params, known_params(system))
-    if message:
-        raise ScenarioError(message)
+    return ct.OperatingPoint(x, u0, np.asarray(loop.output(0.0, x, u0), dtype=float))
 
 
 __all__ = [
     "BLOCK_FRICTION_WIDTH",
+    "EQUILIBRIUM_TOL",
     "check_params",
     "operating_point",
     "LOOP_INPUTS",
@@ -630,6 +803,8 @@ __all__ = [
     "estimator",
     "filters",
     "initial_state",
+    "loop_scenario",
+    "one_pass",
     "plant",
     "reference",
     "regressor_of",

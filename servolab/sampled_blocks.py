@@ -11,6 +11,7 @@ output functions call the same kernels as the sampled-data engine
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import control as ct
 import numpy as np
@@ -19,7 +20,7 @@ from servolab import digital
 from servolab import model as md
 from servolab.blocks import PARAMS
 from servolab.errors import SimulationDiverged
-from servolab.iosys import ServoBlock, block_model
+from servolab.iosys import BlockData, ServoBlock
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import loop as lp
@@ -32,23 +33,26 @@ CONTROLLER_PARAMS = PARAMS["reference"] + PARAMS["estimator"] + PARAMS["controll
 PLANT_PARAMS = PARAMS["plant"] + ("encoder_resolution",)
 
 
-def _ctrl_eval(t, x, u, params):
-    m = block_model(params)
+def _ctrl_eval(data: BlockData, t, x, u, params):
+    m = data.packed(params, t).model
     xn = np.array(x, dtype=float)
     work = digital.work_arrays(int(m.ints[md.I_P]))
     cmd = digital.controller_step(
-        float(t), float(u[0]), float(u[1]), math.nan, xn, params["_T"], m, work
+        float(t), float(u[0]), float(u[1]), math.nan, xn, data.settings["T"], m, work
     )
     return cmd, xn, work[-1]
 
 
-def _ctrl_update(t, x, u, params):
-    return _ctrl_eval(t, x, u, params)[1]
+def controller_update(data: BlockData, t, x, u, params) -> np.ndarray:
+    """The digital controller's next state (:func:`servolab.digital.controller_step`)."""
+    return _ctrl_eval(data, t, x, u, params)[1]
 
 
-def _ctrl_output(t, x, u, params):
-    cmd, _, sig = _ctrl_eval(t, x, u, params)
-    i_th, i_ei = md.layout_offsets(0, int(block_model(params).ints[md.I_P]))[4:]
+def controller_output(data: BlockData, t, x, u, params) -> np.ndarray:
+    """The digital controller's outputs ``[u, s, q_ref, theta_hat[i]]``."""
+    cmd, _, sig = _ctrl_eval(data, t, x, u, params)
+    i_th, i_ei = md.layout_offsets(0, int(data.packed(params, t).ints[md.I_P]))[4:]
+    x = np.asarray(x, dtype=float)
     return np.concatenate([[cmd, sig[3], sig[0]], x[i_th:i_ei]])
 
 
@@ -65,8 +69,9 @@ def controller_block(
     """
     T = digital.period_of(sc, period)
     p = sc.n_params
+    data = BlockData(sc, CONTROLLER_PARAMS, T=T)
     return ServoBlock(
-        _ctrl_update, _ctrl_output, scenario=sc, fields=CONTROLLER_PARAMS, fixed={"_T": T},
+        partial(controller_update, data), partial(controller_output, data), data=data,
         inputs=["q_meas", "qdot_hat"],
         outputs=["u", "s", "q_ref"] + [f"theta_hat[{i}]" for i in range(p)],
         states=md.controller_state_names(sc), dt=T, name=name,
@@ -81,11 +86,13 @@ def _diff_eval(t, x, u, params):
     return z, v
 
 
-def _diff_update(t, x, u, params):
+def differentiator_update(t, x, u, params) -> np.ndarray:
+    """Levant's differentiator's next state."""
     return _diff_eval(t, x, u, params)[0]
 
 
-def _diff_output(t, x, u, params):
+def differentiator_output(t, x, u, params) -> np.ndarray:
+    """Levant's differentiator's speed estimate ``[qdot_hat]``."""
     return np.array([_diff_eval(t, x, u, params)[1]])
 
 
@@ -105,8 +112,8 @@ def differentiator_block(
     ``implicit``.
     """
     return ct.nlsys(
-        _diff_update,
-        _diff_output,
+        differentiator_update,
+        differentiator_output,
         inputs=["q_meas"],
         outputs=["qdot_hat"],
         states=["z0", "z1", "z2"],
@@ -121,37 +128,41 @@ def differentiator_block(
     )
 
 
-def _plant_update(t, x, u, params):
-    m = block_model(params)
-    n, d = int(m.ints[md.I_NPLANT]), params["_delay"]
+def plant_update(data: BlockData, t, x, u, params) -> np.ndarray:
+    """The sampled plant's next state: one period of (1)-(3) behind the ZOH and delay."""
+    m = data.packed(params, t).model
+    st = data.settings
+    x = np.asarray(x, dtype=float)
+    n, d = int(m.ints[md.I_NPLANT]), st["delay"]
     xp = np.array(x[:n], dtype=float)
     pipe = np.concatenate([[float(u[0])], x[n : n + d]])  # u[k], u[k-1], ... u[k-d]
     jumped = t >= m.epar[md.E_TJUMP]
-    _check_bounded(t, "u", float(u[0]), params)
+    _check_bounded(t, "u", float(u[0]), st)
     u_plant = ck.saturate(float(pipe[d]), m.cpar[lp.C_ULIM])
-    pk.zoh_step(xp, u_plant, params["_T"], params["_n_sub"], m.pp1 if jumped else m.pp0,
+    pk.zoh_step(xp, u_plant, st["T"], st["n_sub"], m.pp1 if jumped else m.pp0,
                 int(m.ints[md.I_FRICTION]), m.fp1 if jumped else m.fp0,
                 rk4.Stages(np.empty((4, n)), np.empty(n)))  # fmt: skip
     for name, v in zip(md.PLANT_STATES, xp, strict=False):
-        _check_bounded(t, name, float(v), params)
+        _check_bounded(t, name, float(v), st)
     return np.concatenate([xp, pipe[:d]])
 
 
-def _check_bounded(t, name: str, value: float, params) -> None:
+def _check_bounded(t, name: str, value: float, settings: dict) -> None:
     """Stop a diverging loop with one line, before its NaN trips python-control's
     "algebraic loop detected"."""
-    bound = params["_bound"]
+    bound = settings["bound"]
     if not abs(value) <= bound:  # also NaN
         raise SimulationDiverged(
             t, name, value,
-            f"beyond divergence_bound={bound:g} in the loop sampled at T = {params['_T']:g} s: "
+            f"beyond divergence_bound={bound:g} in the loop sampled at T = {settings['T']:g} s: "
             "the scenario's gains must suit the sampled loop (the exp-* presets are tuned "
             "for it; the sim-* gains are for the continuous loop)",
         )  # fmt: skip
 
 
-def _plant_output(t, x, u, params):
-    res = params["encoder_resolution"]
+def plant_output(data: BlockData, t, x, u, params) -> np.ndarray:
+    """The sampled plant's outputs ``[q_meas, q, qdot]`` (the encoder reading first)."""
+    res = data.packed(params, t).scenario.encoder_resolution
     return np.array([pk.encoder_position(float(x[0]), res), x[0], x[1]])
 
 
@@ -170,12 +181,11 @@ def sampled_plant_block(
     T = digital.period_of(sc, period)
     states = list(md.PLANT_STATES[: md.n_plant(sc)])
     states += [f"u_pipe[{j + 1}]" for j in range(sc.delay_samples)]
-    fixed = {"_T": T, "_n_sub": int(substeps), "_delay": sc.delay_samples,
-             "_bound": sc.divergence_bound}  # fmt: skip
+    data = BlockData(sc, PLANT_PARAMS + ("u_limit",), T=T, n_sub=int(substeps),
+                     delay=sc.delay_samples, bound=sc.divergence_bound)  # fmt: skip
     return ServoBlock(
-        _plant_update, _plant_output, scenario=sc, fields=PLANT_PARAMS + ("u_limit",),
-        fixed=fixed, inputs=["u"], outputs=["q_meas", "q", "qdot"], states=states,
-        dt=T, name=name,
+        partial(plant_update, data), partial(plant_output, data), data=data,
+        inputs=["u"], outputs=["q_meas", "q", "qdot"], states=states, dt=T, name=name,
     )  # fmt: skip
 
 

@@ -136,7 +136,8 @@ def _simulate_blocks(sc: Scenario, progress: bool = True) -> Result:
 
     from servolab import blocks
 
-    sys = blocks.closed_loop(sc)
+    loop = blocks.closed_loop(sc)
+    sys = blocks.one_pass(loop)  # the same loop, each block evaluated once per call
     perm = md.block_order(sc)
     x0_blocks = blocks.initial_state(sc)
     n_out = int(round(sc.t_final / sc.sample_dt)) + 1
@@ -187,9 +188,8 @@ def _simulate_blocks(sc: Scenario, progress: bool = True) -> Result:
     out = {name: resp.outputs[i] for i, name in enumerate(resp.output_labels)}
     p = sc.n_params
     psi = np.empty((n_out, p))
-    filters = sys.syslist[blocks.SUBSYSTEMS.index("filters")]
-    params = filters.internal_params(filters.current_params)
+    filters = loop.syslist[blocks.SUBSYSTEMS.index("filters")]
     for i in range(n_out):  # the regressor at the applied input, as the filters block sees it
-        psi[i] = blocks.regressor_of(np.array([out["q_meas"][i], X[i, 1], out["u"][i]]), params)
+        psi[i] = blocks.regressor_of([out["q_meas"][i], X[i, 1], out["u"][i]], filters)
     sig = {"q_ref": out["q_ref"], "q_meas": out["q_meas"], "s": out["s"], "u": out["u"]}
     return Result.from_states(sc, "blocks", t, X, sig, psi)

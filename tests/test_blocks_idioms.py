@@ -63,16 +63,27 @@ def test_an_override_of_the_closed_loop_reaches_the_estimator():
 
 
 @pytest.mark.parametrize("make", [blocks.plant, blocks.closed_loop])
-def test_an_unknown_param_is_refused_and_named(make):
-    sys_ = make(sl.scenarios.get("sim-a", t_final=0.1))
-    x0 = np.zeros(sys_.nstates)
+def test_an_unknown_param_is_refused_and_named_where_servolab_is_called(make):
+    """python-control hands every block the keys of all: a block ignores those it does
+    not know (issue 39); check_params and closed_loop(params=) name a misspelt one."""
+    sc = sl.scenarios.get("sim-a", t_final=0.1)
+    sys_ = make(sc)
     with pytest.raises(ScenarioError, match=r"unknown parameter\(s\) \['Jay'\].*'J'"):
-        ct.input_output_response(sys_, T[:10], 0.0, x0, params={"Jay": 0.2})
+        blocks.check_params(sys_, {"Jay": 0.2})
+    with pytest.raises(ScenarioError, match=r"unknown parameter\(s\) \['Jay'\].*'J'"):
+        blocks.closed_loop(sc, params={"Jay": 0.2})
+    x0 = blocks.initial_state(sc) if sys_.ninputs == 0 else np.zeros(sys_.nstates)
+    kw = {"solve_ivp_kwargs": TIGHT}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ignored = ct.input_output_response(sys_, T[:10], 0.0, x0, params={"Jay": 0.2}, **kw)
+    plain = ct.input_output_response(sys_, T[:10], 0.0, x0, **kw)
+    np.testing.assert_array_equal(ignored.outputs, plain.outputs)
 
 
 def test_a_size_setting_cannot_be_changed_through_params():
-    with pytest.raises(ScenarioError, match="basis"):
-        ct.input_output_response(blocks.filters(), T[:10], 0.0, 0.0, params={"basis": "rbf"})
+    with pytest.raises(ScenarioError, match="'basis' is fixed when a block is built"):
+        blocks.check_params(blocks.filters(), {"basis": "rbf"})
 
 
 def test_a_bad_override_value_is_refused_like_a_scenario_field():
@@ -264,7 +275,7 @@ def test_case7_update_and_output_functions_take_the_public_params():
     heavy = plant.updfcn(0.0, x, u, {**plant.params, "J": 0.2})
     assert heavy[1] == pytest.approx(plant.dynamics(0.0, x, u)[1] / 2)
     np.testing.assert_allclose(plant.outfcn(0.0, x, u, plant.params), [0.0, 0.5, 0.0])
-    assert not [k for k in (*plant.params, *plant.current_params) if k.startswith("_")]
+    assert not [k for k in plant.params if k.startswith("_")]
 
 
 def test_case8_a_diverging_sampled_loop_says_why():
@@ -300,18 +311,17 @@ def test_case10_a_misspelt_key_in_your_own_interconnect_is_caught():
     with pytest.raises(ScenarioError, match="did you mean 'kappa'"):
         blocks.check_params(loop, {"kapa": 5})
     blocks.check_params(loop, {"J": 0.2})  # a key the plant knows passes
-    with pytest.warns(RuntimeWarning, match=r"\['kapa'\]"):
-        ct.input_output_response(loop, T[:5], 0, [0.1, 0.0], params={"kapa": 5})
 
 
-def test_case11_the_blocks_ask_each_output_once_per_right_hand_side():
-    """python-control settles the loop's outputs in four passes; servolab's blocks compute
-    each output once per (t, x, u) and the regressor once for the filters' two functions."""
+def test_case11_one_pass_asks_each_output_once_per_right_hand_side():
+    """python-control settles the loop's outputs in four passes; blocks.one_pass (the
+    blocks engine's) evaluates each block once, and the filters' two functions share
+    one regressor."""
     sc = sl.scenarios.get("sim-a")
     loop = blocks.closed_loop(sc)
     calls = {}
     for b in loop.syslist:
-        for kind in ("_outf", "_upd"):
+        for kind in ("outfcn", "updfcn"):
             f = getattr(b, kind)
             if f is not None:
 
@@ -321,18 +331,16 @@ def test_case11_the_blocks_ask_each_output_once_per_right_hand_side():
 
                 setattr(b, kind, counted)
     regressors = []
-    real = blocks.regressor_of
-    blocks.regressor_of = lambda u, p: regressors.append(1) or real(u, p)
+    real = blocks._regressor_kernel
+    blocks._regressor_kernel = lambda *a: regressors.append(1) or real(*a)
     try:
-        loop._update_params(None)
-        loop._rhs(0.01, blocks.initial_state(sc), np.zeros(0))
+        blocks.one_pass(loop).dynamics(0.01, blocks.initial_state(sc), np.zeros(0))
     finally:
-        blocks.regressor_of = real
-    # inputs change from pass to pass only as the feedthrough settles: reference and plant
-    # once, the controller twice (zero inputs first), the filters three times
-    assert calls[("reference", "_outf")] == 1 and calls[("plant", "_outf")] == 1
-    assert calls[("controller", "_outf")] <= 2 and calls[("filters", "_outf")] <= 3
-    assert len(regressors) == calls[("filters", "_outf")]  # the update reuses the last one
+        blocks._regressor_kernel = real
+    assert {k: v for k, v in calls.items() if k[1] == "outfcn"} == {
+        (n, "outfcn"): 1 for n in ("reference", "plant", "filters", "controller")
+    }
+    assert len(regressors) == 1  # the update reuses the output's
 
 
 def test_case11_the_blocks_engine_reports_progress(monkeypatch, capsys):
@@ -353,42 +361,43 @@ def test_case11_the_blocks_engine_reports_progress(monkeypatch, capsys):
     assert "blocks engine at" not in capsys.readouterr().err
 
 
-def _static_io_pairs(loop, sc, n=12, seed=3):
-    """(servolab's one-pass, python-control's iterated) static inputs and outputs of
-    ``loop`` at random states, inputs and times."""
+def _one_pass_pairs(loop, sc, n=12, seed=3):
+    """(one_pass's, python-control's) rates and outputs of ``loop`` at random states,
+    inputs and times."""
+    flat = blocks.one_pass(loop)
     rng = np.random.default_rng(seed)
     x0 = blocks.initial_state(sc)
-    loop._update_params(None)
     for _ in range(n):
         x = x0 + 0.1 * rng.standard_normal(x0.shape)
         u = rng.standard_normal(loop.ninputs)
         t = float(rng.uniform(0.0, 15.0))
-        yield (
-            loop._compute_static_io(t, x, u),
-            ct.InterconnectedSystem._compute_static_io(loop, t, x, u),
-        )
+        yield (flat.dynamics(t, x, u), loop.dynamics(t, x, u))
+        yield (flat.output(t, x, u), loop.output(t, x, u))
 
 
 @pytest.mark.parametrize("replace", [False, True])
-def test_the_loop_settles_its_signals_in_one_ordered_pass_to_python_controls_values(replace):
-    """ServoLoop evaluates each block once, in an order where its inputs are known:
-    bit for bit what python-control's repeated passes settle to (with the reference
-    block replaced by a user's own ``ct.nlsys`` too, which is taken to read its inputs)."""
+def test_one_pass_gives_python_controls_values_bit_for_bit(replace):
+    """one_pass evaluates each block once, in an order where its inputs are known: bit
+    for bit what python-control's repeated passes settle to (with the reference block
+    replaced by a user's own ``ct.nlsys`` too, which is taken to read its inputs)."""
+    from servolab.iosys import evaluation_order
+
     sc = sl.scenarios.get("sim-b")
-    wave = lambda t, x, u, params: np.array([0.3 * np.sin(t), 0.3 * np.cos(t), 0.0])  # noqa: E731
-    mine = ct.nlsys(None, wave, inputs=[], outputs=["q_ref", "qd_ref", "qdd_ref"], name="reference")
-    loop = blocks.closed_loop(sc, **({"reference": mine} if replace else {}))
-    names = [loop.syslist[k].name for k in loop.order()]
+    refs = ["q_ref", "qd_ref", "qdd_ref"]
+    mine = ct.nlsys(None, _wave, inputs=[], outputs=refs, name="reference")
+    loop = blocks.closed_loop(sc, inputs=["Td"], **({"reference": mine} if replace else {}))
+    names = [loop.syslist[k].name for k in evaluation_order(loop)]
     assert names.index("controller") > max(names.index(b) for b in ("plant", "estimator"))
     assert names.index("filters") > names.index("controller")  # psi holds the applied u
-    for (u1, y1), (u2, y2) in _static_io_pairs(loop, sc):
-        assert np.array_equal(u1, u2) and np.array_equal(y1, y2)
+    for a, b in _one_pass_pairs(loop, sc):
+        assert np.array_equal(a, b)
 
 
-def test_a_loop_whose_feedthrough_closes_falls_back_to_python_controls_passes():
+def _wave(t, x, u, params):
+    return np.array([0.3 * np.sin(t), 0.3 * np.cos(t), 0.0])
+
+
+def test_a_loop_whose_feedthrough_closes_stays_python_controls():
     """With a noise input the plant's output reads its inputs: no order exists."""
-    sc = sl.scenarios.get("sim-a")
-    loop = blocks.closed_loop(sc, inputs=["noise"])
-    assert loop.order() is None
-    for (u1, y1), (u2, y2) in _static_io_pairs(loop, sc, n=3):
-        assert np.array_equal(u1, u2) and np.array_equal(y1, y2)
+    loop = blocks.closed_loop(sl.scenarios.get("sim-a"), inputs=["noise"])
+    assert blocks.one_pass(loop) is loop

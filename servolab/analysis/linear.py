@@ -154,7 +154,7 @@ def operating_point(
     sys = blocks.closed_loop(sc, inputs=LOOP_INPUTS)
     op = blocks.operating_point(sys, q=sc.ref_offset, theta_hat=th, tol=1e-14)
     x = np.asarray(op.states, dtype=float)
-    residual = float(np.max(np.abs(sys._rhs(0.0, x, np.asarray(op.inputs, dtype=float)))))
+    residual = float(np.max(np.abs(sys.dynamics(0.0, x, np.asarray(op.inputs, dtype=float)))))
     return sc, sys, op, residual
 
 
