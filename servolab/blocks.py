@@ -45,6 +45,7 @@ from functools import partial
 
 import control as ct
 import numpy as np
+from scipy.optimize import least_squares
 
 from servolab import model as md
 from servolab._jit import kernel
@@ -668,6 +669,8 @@ def _solve_equilibrium(loop, x0, u0, pinned, tol, every_rate=False):
     free = [i for i in range(n) if i not in set(pinned)]
     kw = {"root_method": "lm"} if every_rate else {}
     system = one_pass(loop)
+    if not every_rate:
+        free = _square_equations(system, x0, u0, free, pinned)
     with warnings.catch_warnings():
         # with every rate a constraint there are more of them than unknowns, on purpose;
         # and python-control counts the outputs as constraints even when none is asked
@@ -678,6 +681,49 @@ def _solve_equilibrium(loop, x0, u0, pinned, tol, every_rate=False):
                                      return_result=True, **kw)  # fmt: skip
     x = np.asarray(op.states, dtype=float)
     return x, np.abs(np.asarray(loop.dynamics(0.0, x, u0), dtype=float))
+
+
+def _square_equations(system, x0, u0, free, pinned) -> list[int]:
+    """The rates to solve for the states ``free``: their own, but where one of them does
+    not depend on any of them (the PID's integral, whose rate -e1 is fixed once q is
+    held) the rate of the first pinned state (q' = qdot) takes its place."""
+    f0 = np.asarray(system.dynamics(0.0, x0, u0), dtype=float)
+    depends = np.zeros(len(free), dtype=bool)
+    for i in free:
+        z = np.array(x0, dtype=float)
+        z[i] += 1e-6 * (1.0 + abs(z[i]))
+        depends |= np.asarray(system.dynamics(0.0, z, u0), dtype=float)[free] != f0[free]
+    dead = [i for i, d in zip(free, depends, strict=True) if not d]
+    if len(dead) == 1:
+        return [i for i in free if i != dead[0]] + [pinned[0]]
+    return free
+
+
+#: Weight of the distance from the requested estimate in :func:`_move_estimate`.
+_NEAREST_WEIGHT = 1e-6
+
+
+def _move_estimate(loop, x, u0, i_q, i_th, tol, max_nfev=60):
+    """The equilibrium whose estimate is nearest to ``x[i_th]``: least squares over the
+    estimate of every rate (the other states solved for each estimate), with a small
+    weight on the distance moved; then the states solved again at the estimate found."""
+    requested = x[i_th].copy()
+    current = [x.copy()]
+
+    def rates(theta):
+        z = current[0].copy()
+        z[i_th] = theta
+        z, _ = _solve_equilibrium(loop, z, u0, [i_q, *i_th], tol)
+        current[0] = z
+        moved = _NEAREST_WEIGHT * (theta - requested)
+        return np.concatenate([np.asarray(loop.dynamics(0.0, z, u0), dtype=float), moved])
+
+    with np.errstate(all="ignore"):
+        found = least_squares(rates, requested, method="lm", xtol=tol, ftol=tol, gtol=tol,
+                              max_nfev=max_nfev)  # fmt: skip
+    z = current[0].copy()
+    z[i_th] = found.x
+    return _solve_equilibrium(loop, z, u0, [i_q, *i_th], tol)
 
 
 def operating_point(
@@ -768,17 +814,21 @@ def operating_point(
     x0[i_th] = th[: len(i_th)]
     x, res = _solve_equilibrium(loop, x0, u0, [i_q, *i_th], tol)
     if i_th and not np.max(res) <= residual_tol:  # the estimate must move: free it
-        moved, _ = _solve_equilibrium(loop, x, u0, [i_q], tol, every_rate=True)
-        x, res = _solve_equilibrium(loop, moved, u0, [i_q, *i_th], tol)  # and polish
+        moved, res_moved = _move_estimate(loop, x, u0, i_q, i_th, tol)
+        if np.max(res_moved) < np.max(res):  # else name the residual of the request
+            x, res = moved, res_moved
     if not np.max(res) <= residual_tol:  # NaN too
         k = int(np.nanargmax(np.where(np.isfinite(res), res, np.inf)))
         exact = sc.friction_width == 0.0 and sc.friction != "smooth"
-        hint = (
-            "the exact sgn friction holds the table for every voltage of "
-            "blocks.sticking_band(): build the loop from sc.replace(friction_width=1e-3)"
-            if exact
-            else "the loop cannot rest there: change q, theta_hat or the inputs"
-        )
+        if states[k] == "e_int":
+            hint = "the PID's integral rests only where q = q_ref"
+        elif exact:
+            hint = (
+                "the exact sgn friction holds the table for every voltage of "
+                "blocks.sticking_band(): build the loop from sc.replace(friction_width=1e-3)"
+            )
+        else:
+            hint = "the loop cannot rest there: change q, theta_hat or the inputs"
         raise ScenarioError(
             f"operating_point: no equilibrium at q={q:g} with inputs {u0.tolist()}: "
             f"d{states[k]}/dt = {res[k]:.3g} (largest residual, max |dx/dt| allowed "

@@ -94,7 +94,8 @@ class Result:
             x2f=X[:, lay["x2f"]][:, 0],
             P1=X[:, lay["P1"]].reshape(n, p, p),
             Q1=X[:, lay["Q1"]],
-            extra={"i_a": X[:, 2]} if n_plant == 3 else {},
+            extra=({"i_a": X[:, 2]} if n_plant == 3 else {})
+            | ({"e_int": X[:, lay["e_int"]][:, 0]} if scenario.controller_name == "pid" else {}),
         )
 
     @property
@@ -214,8 +215,10 @@ class Result:
         -------
         control.TimeResponseData
             No inputs (the run, like ``blocks.closed_loop(sc)``, is self-contained);
-            the states under the names of ``closed_loop``'s states (``q``, ``qdot``,
-            ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``, ``theta_hat[i]``); ``params``
+            the states of ``closed_loop(scenario)``, under its names and in its order
+            (``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``,
+            ``theta_hat[i]``, the PID's ``e_int``): ``tr.states[:, k]`` is an initial
+            state of ``closed_loop``; ``params``
             the blocks' named values of the scenario. It unpacks as ``t, y``, as
             ``ct.input_output_response``'s does; ``.to_pandas()`` and
             ``ct.time_response_plot`` take it as python-control's own responses.
@@ -236,8 +239,11 @@ class Result:
                 f"choose from {list(sig)} (or 'theta_hat', 'all')"
             )
         n_plant = md.n_plant(self.scenario)
-        state_labels = [x for x in md.state_names(n_plant, p) if x != "e_int"]
         sc = self.scenario
+        # closed_loop's states, in its order (the PID's integral last): an X0 for it
+        state_labels = list(np.array(md.state_names(n_plant, p))[md.block_order(sc)])
+        if "e_int" in state_labels:
+            sig = sig | {"e_int": self.extra["e_int"]}
         params = {f: getattr(sc, f) for fields in PARAMS.values() for f in fields}
         return ct.TimeResponseData(
             self.t,

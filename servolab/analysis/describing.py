@@ -93,7 +93,8 @@ def friction_loop(
 
     Linearised at rest (q = x_d = ``ref_offset``, v = 0) with the scenario's controller
     and frozen true Theta; ``delay`` > 0 [s] puts a Pade approximation of that order
-    in the control path.
+    in the control path. Named ``friction_loop[<scenario>]``: input ``T_f``, the
+    friction torque [N m], output ``qdot`` [rad/s].
     """
     sc = friction_free(scenario).replace(ref_amplitude=0.0)
     P, _ = loop_components(sc, qdot0=0.0)
@@ -102,7 +103,9 @@ def friction_loop(
         num, den = ct.pade(delay, pade_order)
         L = L * ct.tf(num, den)
     K1 = sc.KT / sc.Ra
-    return ct.minreal(ct.tf(P[1, 0]) / (K1 * (1 + L)), verbose=False)
+    H = ct.minreal(ct.tf(P[1, 0]) / (K1 * (1 + L)), verbose=False)
+    return ct.tf(H.num, H.den, name=f"friction_loop[{scenario.name}]", inputs=["T_f"],
+                 outputs=["qdot"])  # fmt: skip
 
 
 def nonlinearity_of(scenario: Scenario, kind: str = "coulomb") -> ct.DescribingFunctionNonlinearity:

@@ -98,8 +98,18 @@ def loop_transfer(
     Returns
     -------
     control.TransferFunction
-        SISO L(s) or L(z) (``dt = sample_period``).
+        SISO L(s) or L(z) (``dt = sample_period``), named ``loop_transfer[<scenario>]``:
+        input ``u``, the voltage [V] injected at the plant input where the loop is
+        broken, output ``u_return`` [V], the negated voltage the controller returns
+        (``ct.margin``'s negative-feedback convention: the loop closes as
+        ``ct.feedback(L, 1)``).
     """
+    L = _loop_transfer(scenario, qdot0, theta_hat, velocity_filter, sample_period, delay_samples)
+    return ct.tf(L.num, L.den, L.dt, name=f"loop_transfer[{scenario.name}]", inputs=["u"],
+                 outputs=["u_return"])  # fmt: skip
+
+
+def _loop_transfer(scenario, qdot0, theta_hat, velocity_filter, sample_period, delay_samples):
     P, K = loop_components(scenario, qdot0, theta_hat)
     if sample_period > 0:
         if velocity_filter:
