@@ -311,7 +311,8 @@ def plant(
         you build, ``plant()`` or ``plant(sc)``, is smooth; ``friction_width=0`` gives the
         exact sgn of the paper's presets (which :func:`closed_loop` keeps). The exact sgn
         makes python-control's adaptive solvers crawl wherever the table sticks: a
-        set-point loop around it (a PD, 2 s to 0.5 rad) took 134 s with RK45; smooth, it
+        set-point loop around it (a PD, 2 s to 0.5 rad) took 134 s with RK45, and LSODA
+        too runs past 120 s (measured once, not by the tests: too slow); smooth, it
         takes about a second.
     measured : bool
         Whether the block has the output ``q_meas``, which the controller and filters

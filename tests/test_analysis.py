@@ -4,6 +4,7 @@ identifiability, and the law-comparison figures of merit."""
 from __future__ import annotations
 
 import math
+import re
 
 import control as ct
 import numpy as np
@@ -32,6 +33,37 @@ def test_operating_point_found_by_python_control_is_the_analytic_equilibrium(sim
     P1 = lin.states[3 + p : 3 + p + p * p].reshape(p, p)
     assert np.linalg.matrix_rank(P1, tol=1e-9) == 1  # at rest P1 = Psi* Psi*^T / l
     assert isinstance(an.linearize(sc), ct.StateSpace)
+
+
+def test_the_adaptive_loop_margins_the_docs_quote(sim_a_lin):
+    """docs/analysis.md: the input loop of the linearised adaptive sim-a has one gain
+    crossover (8.56 rad/s, PM +24.4 deg), GM 1.164 at 54.5 rad/s; dcgain prints 1.00093
+    where the frequency response is 1; the closed-loop map's own margins are 1.11, -1.17."""
+    import pathlib
+    import warnings
+
+    sc, lin = sim_a_lin
+    sys_ = lin.system
+    w = np.logspace(-3, 4, 4000)
+    L = ct.feedback(sc.KT / sc.Ra * ct.frd(sys_["u", "Td"], w), -1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        gm, pm, _, wpc, wgc, _ = ct.stability_margins(L, returnall=True)
+        closed = ct.stability_margins(sys_["u", "Td"])
+    mag = np.abs(L.eval(w)).ravel()
+    assert np.count_nonzero(np.diff(np.sign(mag - 1.0))) == 1  # one gain crossover
+    assert (wgc.size, wpc.size) == (1, 1)
+    doc = pathlib.Path(__file__).parents[1].joinpath("docs", "analysis.md").read_text()
+    quoted = {"8.56 rad/s": wgc[0], "+24.4°": pm[0], "54.5 rad/s": wpc[0], "1.164": gm[0],
+              "1.00093": ct.dcgain(sys_["q", "q_ref"]), "gm 1.11": closed[0],
+              "pm -1.17°": closed[1]}  # fmt: skip
+    for text, value in quoted.items():
+        assert text in doc, text
+        number = float(re.search(r"[-+]?\d+\.\d+", text).group())
+        digits = len(text.split(".")[1].rstrip("°").split()[0].rstrip(" rad/s"))
+        assert round(float(value), digits) == number, (text, value)
+    assert abs(sys_["q", "q_ref"](1e-4j)) == pytest.approx(1.0, abs=1e-7)
+    assert np.count_nonzero(np.abs(np.linalg.eigvals(sys_.A)) < 1e-8) == 5
 
 
 def test_linearised_sim_a_has_the_predicted_eigenvalue_groups(sim_a_lin):

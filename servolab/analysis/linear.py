@@ -201,7 +201,10 @@ def linearize(
         A, B, C, D with the closed loop's state, input and output names: inputs ``q_ref``
         [rad] and ``Td`` [N m] (:data:`LOOP_INPUTS`), so that python-control's own
         functions apply: ``ct.bode_plot(lin["q", "q_ref"])``,
-        ``ct.stability_margins(lin["u", "Td"])``, ``ct.step_response(lin["q", "Td"])``.
+        ``ct.step_response(lin["q", "Td"])``. ``lin["u", "Td"]`` is a closed-loop map:
+        for margins break the loop at the plant input first, ``L = ct.feedback(K1 *
+        ct.frd(lin["u", "Td"], w), -1)`` with K1 = KT/Ra, then ``ct.stability_margins(L)``
+        (docs/analysis.md).
         The operating point and the residual there are :func:`linearization` 's.
     """
     return linearization(scenario, q_ref, theta_hat, friction_width, eps).system
