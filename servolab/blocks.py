@@ -657,29 +657,20 @@ def closed_loop(
 EQUILIBRIUM_TOL = 1e-9
 
 
-def _solve_equilibrium(loop, x0, u0, pinned, tol, every_rate=False):
+def _solve_equilibrium(loop, x0, u0, pinned, tol):
     """The states of ``loop`` (``pinned`` ones held at ``x0``) where the rates vanish,
-    with ``ct.find_operating_point``, and max |dx/dt| of every state there.
-
-    By default as many equations as unknowns: the rates of the states not pinned
-    (Powell's hybrid method, python-control's default). ``every_rate``: every rate
-    (more equations than unknowns, Levenberg-Marquardt), for an estimate that must move
-    along its manifold of equilibria.
-    """
+    with ``ct.find_operating_point`` (Powell's hybrid method, as many equations as
+    unknowns: :func:`_square_equations`), and max |dx/dt| of every state there."""
     n = loop.nstates
+    system = one_pass(loop)  # the same rates, in half the time
     free = [i for i in range(n) if i not in set(pinned)]
-    kw = {"root_method": "lm"} if every_rate else {}
-    system = one_pass(loop)
-    if not every_rate:
-        free = _square_equations(system, x0, u0, free, pinned)
+    equations = _square_equations(system, x0, u0, free, pinned)
     with warnings.catch_warnings():
-        # with every rate a constraint there are more of them than unknowns, on purpose;
-        # and python-control counts the outputs as constraints even when none is asked
+        # python-control counts the outputs as constraints even when none is asked
         warnings.filterwarnings("ignore", message="number of constraints")
-        op = ct.find_operating_point(system, x0, u0, ix=list(pinned),
-                                     idx=list(range(n)) if every_rate else free,
+        op = ct.find_operating_point(system, x0, u0, ix=list(pinned), idx=equations,
                                      iu=list(range(loop.ninputs)), root_kwargs={"tol": tol},
-                                     return_result=True, **kw)  # fmt: skip
+                                     return_result=True)  # fmt: skip
     x = np.asarray(op.states, dtype=float)
     return x, np.abs(np.asarray(loop.dynamics(0.0, x, u0), dtype=float))
 
@@ -739,16 +730,16 @@ def operating_point(
 ) -> ct.OperatingPoint:
     """An equilibrium of a closed loop as python-control's ``ct.OperatingPoint``.
 
-    Every state derivative of the loop vanishes there, to ``residual_tol``: the loop of
-    :func:`closed_loop` with any controller (adaptive, PID, a block of your own) and
-    any constant inputs (a disturbance ``Td`` too). With ``ct.find_operating_point``
-    (python-control's public solver, Levenberg-Marquardt on every derivative) it holds
-    the position ``q`` [rad] and ``theta_hat`` and solves for the other states
-    (filters, P1, Q1, the PID's integral); when no equilibrium has that ``theta_hat``
-    (a disturbance the estimate must take up), it frees ``theta_hat`` too and finds the
-    equilibrium nearest to it. (``ct.find_operating_point`` alone, with every state
-    free and as many equations as unknowns, does not converge on the adaptive loop: its
-    equilibria form a manifold, Theta_hat is only determined along Psi*.)
+    Every rate of the loop vanishes there, to ``residual_tol``: the loop of
+    :func:`closed_loop` with any controller (adaptive, PID, a block of your own) and any
+    constant inputs (a disturbance ``Td`` too). It holds the position ``q`` [rad] and
+    ``theta_hat`` and solves for the other states (filters, P1, Q1, the PID's integral)
+    with ``ct.find_operating_point``, then checks the rate of every state. When no
+    equilibrium has that ``theta_hat`` (a disturbance the estimate must take up), it
+    looks for the equilibrium whose estimate is nearest (``scipy.optimize.least_squares``
+    over the estimate). (``ct.find_operating_point`` alone, with every state free, does
+    not converge on the adaptive loop: its equilibria form a manifold, Theta_hat is only
+    determined along Psi*.)
 
     Parameters
     ----------
