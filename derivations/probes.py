@@ -52,7 +52,7 @@ def resolved(loop: str, scenario) -> str:
         return loop
     from servolab._jit import in_disk_cache
 
-    return "shared" if in_disk_cache(_loop_of(scenario, "shared").march) else "own"
+    return "shared" if in_disk_cache("fast") else "own"
 
 
 def compile_loop(index: int) -> None:

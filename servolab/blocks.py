@@ -118,7 +118,7 @@ def _estimator_rate(law, projection, gains, signals, theta_hat, out):
     :class:`~servolab.kernels.laws.LawSignals`' fields."""
     psi, s, f, yf, H1 = signals
     sig = lk.LawSignals(psi, s, fk.Filters(*f), yf, H1)
-    lp.estimator_rate(law, law, projection, lk.LawGains(*gains), sig, theta_hat, out)
+    lp.estimator_rate(law, projection, lk.LawGains(*gains), sig, theta_hat, out)
 
 
 @kernel
@@ -126,7 +126,7 @@ def _control_output(ctrl, basis, y, ref, theta_hat, e_int, settings, psi):
     """:func:`servolab.kernels.loop.control_output` with ``y``, ``ref`` and ``settings``
     as plain tuples of their bundles' fields."""
     states = lp.ControllerStates(theta_hat, e_int)
-    return lp.control_output(ctrl, ctrl, basis, lp.Measured(*y), rk.Reference(*ref), states,
+    return lp.control_output(ctrl, basis, lp.Measured(*y), rk.Reference(*ref), states,
                              lp.ControlSettings(*settings), psi)  # fmt: skip
 
 

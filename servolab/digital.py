@@ -51,14 +51,14 @@ from typing import NamedTuple
 import numpy as np
 
 from servolab import model as md
-from servolab._jit import first_call, kernel, made_once, specialised_function, square
+from servolab._jit import kernel
+from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import reference as rk
 from servolab.kernels import regressor as xk
-from servolab.kernels.controllers import PID  # bare: see configured_step
 from servolab.params import Scenario
 
 #: Default sampling period of the controller [s] (section VI: 0.01 s).
@@ -129,73 +129,48 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work) -> float:
 
     Notes
     -----
-    :func:`configured_step` compiled for the model's controller, law, basis and
-    projection (:func:`compiled_step`): called from Python, this looks the compiled
-    function up at every call (its first through ``servolab._jit.first_call``);
-    :class:`DiscreteController` keeps it instead.
+    :func:`sample_step`, compiled once for every configuration (the codes are
+    ``model.ints``); :class:`DiscreteController` calls it at every sample.
     """
-    step = compiled_step(md.config_of(model))
-    return first_call(step, t, q, qdot, u_applied, x, T, model, work)
-
-
-def compiled_step(config: md.Config):
-    """:func:`configured_step` compiled for the controller part of ``config``.
-
-    The controller, law, basis and projection are compile-time constants of the
-    function returned (``step(t, q, qdot, u_applied, x, T, model, work)``), so only
-    their branches are compiled, as in the sampled-data engine (whose loop inlines the
-    same :func:`configured_step`): a first lab run compiles one law, not all of them.
-    Made once per process, compiled on its first call or loaded from numba's disk cache.
-    """
-    return _step_of(config.law, config.controller, config.basis, config.projection)
-
-
-@made_once
-def _step_of(law: int, ctrl: int, basis: int, projection: int):
-    projected = projection != 0
-
-    def step(t, q, qdot, u_applied, x, T, model, work):
-        inp = StepInput(t, q, qdot, u_applied, T)
-        return configured_step(ctrl, law, basis, projected, inp, x, model, work)
-
-    name = md.controller_config_name(law, ctrl, basis, projection)
-    return specialised_function(step, f"step_{name}")
+    return sample_step(t, q, qdot, u_applied, x, T, model, work)
 
 
 @kernel
-def configured_step(ctrl, law, basis, projected, inp, x, model, work):
-    """:func:`controller_step` for the controller, law, basis and projection given.
+def sample_step(t, q, qdot, u_applied, x, T, model, work):
+    """:func:`controller_step` compiled: :func:`configured_step` of the sample's
+    :class:`StepInput`."""
+    return configured_step(StepInput(t, q, qdot, u_applied, T), x, model, work)
 
-    ``ctrl``, ``law``, ``basis`` are the codes of ``model.ints``, ``projected`` whether
-    theta_hat is projected; ``inp`` the sample's :class:`StepInput`. The sampled-data
-    engine, compiled per configuration (:func:`servolab.sampled.compiled`), passes the
-    codes as compile-time constants, so that the other controllers' and laws' branches
-    are dropped before they are compiled (the codes are compared as bare names, ``PID``
-    not ``ck.PID``, for that).
+
+@kernel
+def configured_step(inp, x, model, work):
+    """:func:`controller_step` of the sample ``inp`` (a :class:`StepInput`), for the
+    controller, law, basis and projection of ``model.ints``. The sampled-data engine
+    calls it too (:mod:`servolab.sampled`).
     """
     t, q, qdot, u_applied, T = inp
-    epar = model.epar
+    epar, ints = model.epar, model.ints
+    ctrl, law, basis = ints[md.I_CTRL], ints[md.I_LAW], ints[md.I_BASIS]
+    projected = ints[md.I_PROJECTION] != 0
     settings = md.control_settings(model)
     psi, H1, dpsif, dP1, dQ1, dth, sig = work
     rate = fk.Filters(dpsif, dP1, dQ1)
-    p = model.ints[md.I_P]
+    p = ints[md.I_P]
     i_x2f, i_pf, i_p1, i_q1, i_th, i_ei = md.offsets(0, p)
     n_delay = x.shape[0] - i_ei - 1
     ref = rk.sine_reference(t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF])
     theta_hat = x[i_th:i_ei]
     states = lp.ControllerStates(theta_hat, x[i_ei])
-    e1, e2, s, u = lp.control_output(
-        ctrl, ctrl, basis, lp.Measured(q, qdot), ref, states, settings, psi
-    )
+    e1, e2, s, u = lp.control_output(ctrl, basis, lp.Measured(q, qdot), ref, states, settings, psi)
     if math.isnan(u_applied):
         u_applied = x[i_ei + 1 + n_delay - 1] if n_delay > 0 else u
     # the regressor (12) at the input the plant sees over this sample
     xk.regressor(q, qdot, u_applied, basis, model.beta, model.centers, model.widths, psi)
     k, l = epar[md.E_K], epar[md.E_L]  # noqa: E741 - the paper's symbols
-    f = fk.Filters(x[i_pf:i_p1], square(x[i_p1:i_q1], p), x[i_q1:i_th])
+    f = fk.Filters(x[i_pf:i_p1], x[i_p1:i_q1].reshape((p, p)), x[i_q1:i_th])
     dx2f = lp.filter_bank_rates(qdot, psi, x[i_x2f], f, k, l, rate)
     signals = lk.LawSignals(psi, s, f, dx2f, H1)
-    lp.estimator_rate(law, law, projected, md.law_gains(model), signals, theta_hat, dth)
+    lp.estimator_rate(law, projected, md.law_gains(model), signals, theta_hat, dth)
     # advance every state with its discretisation (module docstring)
     psif, P1, Q1 = f
     g_f = exp_euler_gain(1.0 / k, T)
@@ -209,7 +184,7 @@ def configured_step(ctrl, law, basis, projected, inp, x, model, work):
             P1[i, j] += g_l * dP1[i, j]
     if projected:
         lk.project_sample(theta_hat, p - 1, epar[md.E_THMIN])
-    if ctrl == PID:
+    if ctrl == ck.PID:
         x[i_ei] += -T * e1
     for j in range(n_delay - 1, 0, -1):
         x[i_ei + 1 + j] = x[i_ei + j]
@@ -217,14 +192,6 @@ def configured_step(ctrl, law, basis, projected, inp, x, model, work):
         x[i_ei + 1] = u
     sig[0], sig[1], sig[2], sig[3], sig[4], sig[5] = ref.xd, e1, e2, s, u, u_applied
     return u
-
-
-def compile_controller(scenario: Scenario) -> None:
-    """Compile (or load from the disk cache) the controller step of ``scenario``'s
-    configuration and the kernels it calls, as :meth:`DiscreteController.warm_up` does:
-    the part of the sampled-data engine's first compile that a helper process does
-    (``servolab._jit.ahead``)."""
-    DiscreteController(scenario).warm_up()
 
 
 def work_arrays(p: int):
@@ -341,8 +308,6 @@ class DiscreteController:
         self.scenario = scenario
         self.period = period_of(scenario, period)
         self._model = md.pack(scenario)
-        self._step = compiled_step(md.config_of(self._model))
-        self._first = True  # its first call goes through servolab._jit.first_call
         self._layout = md.controller_layout(scenario)
         self._work = work_arrays(scenario.n_params)
         self.signals = self._work[-1]  # the kernel writes a sample's signals here
@@ -368,11 +333,7 @@ class DiscreteController:
         ua = math.nan if u_applied is None else float(u_applied)
         args = (float(t), float(q), float(qdot), ua, self.x, self.period, self._model,
                 self._work)  # fmt: skip
-        if self._first:  # not first_call at every sample: its check costs more than a step
-            u = first_call(self._step, *args)
-            self._first = False
-            return float(u)
-        return float(self._step(*args))
+        return float(sample_step(*args))
 
     def _get(self, name: str) -> np.ndarray:
         return self.x[self._layout[name]].copy()

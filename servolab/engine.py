@@ -12,23 +12,13 @@ sub-steps where it needs it (near q_dot = 0; where its embedded error estimate i
 ``Scenario.rk4_tol``) and is split where theta_hat meets the bound of its projection:
 see :func:`integrate`. Only the output samples are stored.
 
-Speed: the loop is compiled once per :class:`~servolab.model.Config` (law, controller,
-basis, plant friction and the state's size), with these as compile-time constants
-(:func:`compiled`), with three exceptions read from the packed scenario as the loop runs
-(:func:`servolab.model.loop_config`): the projection on or off (a branch per step),
-which of the five gradient-type laws (25), (27), e-modification, (21), (31) it is, and,
-with such a law, which of the controllers (10), (30) (a branch each per right-hand
-side), so one compile serves the paper's laws and controllers on a basis (or, with
-``loop="own"``, a loop of one law and controller: :func:`compiled`). numba then
-drops the branches of the other laws and controllers (DREM, composite, the PID) before
-it inlines and types them (``servolab._jit.PruningCompiler``;
-``tests/test_first_use.py`` checks it), so a configuration compiles only the code it
-runs, and the loops over the state have constant lengths (``servolab._jit.fixed``),
-which LLVM unrolls. The RK4 step is written into the loop and the right-hand side is
-inlined into it once (the samples' signals are those of the first stage of a step, not a
-second evaluation), and the loop runs on borrowed views of its arrays
-(``servolab._jit.borrow``: no reference counting). ``benchmarks/engines.py`` times it
-against a C program of the same loop.
+Speed: the loop is one module-level function compiled by numba (cached on disk by numba
+itself) for every configuration: the law, controller, basis, friction, projection and the
+state's sizes are integers of the packed scenario (``Model.ints``) that the kernels
+branch on as the loop runs. The right-hand side, the RK4 step and the loop are kernels
+of their own; LLVM inlines them into the loop. ``benchmarks/engines.py`` times it against
+a C program of the same loop; ``benchmarks/jit_before_after.py`` against the engine of
+servolab 0.1's own compiler.
 """
 
 from __future__ import annotations
@@ -39,18 +29,8 @@ from typing import NamedTuple
 import numpy as np
 
 from servolab import model as md
-from servolab._jit import (
-    borrow,
-    engine_function,
-    first_call,
-    fixed,
-    inlined_engine_function,
-    made_once,
-    specialised_function,
-    square,
-)
+from servolab._jit import borrow, engine_function, kernel, mark_compiled
 from servolab.errors import ScenarioError
-from servolab.kernels import arrays as ak
 from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
@@ -68,15 +48,14 @@ MAX_SUBSTEPS = 64
 
 
 class Loop(NamedTuple):
-    """The compiled functions of one configuration (:func:`compiled`).
+    """The compiled functions of the fast engine (:func:`compiled`): the same for every
+    configuration.
 
     ``march(n_steps, settings, model, stores, work, bufs)`` is the loop of
-    :func:`integrate`; ``rk4_step(t, x, h, xnew, model, work)`` one RK4 step of the
-    closed loop (returns its error estimate), compiled on first use only (for tests and
-    studies of the integrator).
+    :func:`integrate`; ``rk4_step(t, x, h, xnew, model, work, keep)`` one RK4 step of the
+    closed loop (returns its error estimate).
     """
 
-    config: md.Config
     march: object
     rk4_step: object
 
@@ -105,249 +84,72 @@ class Stores(NamedTuple):
     PSI: np.ndarray
 
 
-def _right_hand_side(config: md.Config):
-    """The closed loop's right-hand side for ``config``, inlined into its callers."""
-    law, ctrl, basis, friction, _, n_plant, p = config
-    o, i_pf, i_p1, i_q1, i_th, i_ei = md.layout_offsets(n_plant, p)
-    is_pid = ctrl == ck.PID
+@kernel(inline="always")
+def closed_loop_rate(t, t_hold, x, dx, model, work, keep):
+    """Closed-loop derivative: controller, plant (1)-(3), filter bank (13)-(14), law.
 
-    @inlined_engine_function
-    def closed_loop_rate(t, t_hold, x, dx, model, work, keep):
-        """Closed-loop derivative: controller, plant (1)-(3), filter bank (13)-(14), law.
-
-        Held (piecewise-constant) inputs, the measurement noise and the parameter jump,
-        are read at ``t_hold``: the start of the integration step, so that every stage of
-        a step sees the same held value (steps are aligned with the hold grid).
-        ``work.psi`` gets the regressor at the applied input. With ``keep`` the signals
-        (``SIGNALS``: reference, measured position, e1, s, u) and the regressor are
-        written to ``work.sig``.
-        """
-        epar, psi, sig = model.epar, work.psi, work.sig
-        ref = rk.sine_reference(t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF])
-        q_meas = x[0] + pk.held_sample(t_hold, model.noise, epar[md.E_NOISE_DT])
-        y = lp.Measured(q_meas, x[1])
-        theta_hat = x[i_th:i_ei]
-        chosen_ctrl = model.ints[md.I_CTRL]  # read only where ctrl is ck.ANY_ADAPTIVE_TYPE
-        states = lp.ControllerStates(theta_hat, x[i_ei])
-        e1, e2, s, u = lp.control_output(ctrl, chosen_ctrl, basis, y, ref, states,
-                                         md.control_settings(model), psi)  # fmt: skip
-        if keep:
-            sig[0], sig[1], sig[2], sig[3], sig[4] = ref.xd, q_meas, e1, s, u
-            ak.copy_into(sig[5:], psi)
-        jumped = t_hold >= epar[md.E_TJUMP]
-        pk.plant_rate(x[:n_plant], u, model.pp1 if jumped else model.pp0, friction,
-                      model.fp1 if jumped else model.fp0, dx[:n_plant])  # fmt: skip
-        f = fk.Filters(x[i_pf:i_p1], square(x[i_p1:i_q1], p), x[i_q1:i_th])
-        rate = fk.Filters(dx[i_pf:i_p1], square(dx[i_p1:i_q1], p), dx[i_q1:i_th])
-        dx[o] = lp.filter_bank_rates(x[1], psi, x[o], f, epar[md.E_K], epar[md.E_L], rate)
-        signals = lk.LawSignals(psi, s, f, dx[o], work.H1)
-        projected = model.ints[md.I_PROJECTION] != 0
-        chosen_law = model.ints[md.I_LAW]  # read only where law is lk.ANY_GRADIENT_TYPE
-        lp.estimator_rate(law, chosen_law, projected, md.law_gains(model), signals, theta_hat,
-                          dx[i_th:i_ei])  # fmt: skip
-        dx[i_ei] = -e1 if is_pid else 0.0
-
-    return closed_loop_rate
-
-
-def _step(config: md.Config, closed_loop_rate):
-    """The RK4 step of ``closed_loop_rate`` and its error estimate, for ``config``.
-
-    Returns ``(rk4_step, step_error)``, both inlined into their callers.
+    Held (piecewise-constant) inputs, the measurement noise and the parameter jump,
+    are read at ``t_hold``: the start of the integration step, so that every stage of
+    a step sees the same held value (steps are aligned with the hold grid).
+    ``work.psi`` gets the regressor at the applied input. With ``keep`` the signals
+    (``SIGNALS``: reference, measured position, e1, s, u) and the regressor are
+    written to ``work.sig``. The configuration is ``model.ints``.
     """
-    n_plant, p = config.n_plant, config.p
-    i_th = md.layout_offsets(n_plant, p)[4]
-
-    @inlined_engine_function
-    def step_error(x, h, k):
-        """The error estimate of a step: the largest over the plant and Theta_hat."""
-        err = 0.0
-        for i in range(n_plant + p):
-            e = rk4.rk4_error(x, h, k, i if i < n_plant else i_th + i - n_plant)
-            if not e <= err:  # a NaN wins too
-                err = e
-        return err
-
-    @inlined_engine_function
-    def rk4_step(t, x, h, xnew, model, work):
-        """One RK4 step of ``closed_loop_rate`` from ``x`` into ``xnew``, for ``Loop.rk4_step``.
-
-        The step of ``march`` (where it is written into the loop, so that the compiled
-        loop holds one copy of the right-hand side and compiles faster); returns its
-        error estimate (:func:`~servolab.kernels.rk4.rk4_error`, the largest over the
-        plant and Theta_hat).
-        """
-        k, xs = work.k, work.xs
-        for stage in range(4):
-            xe = x if stage == 0 else xs
-            closed_loop_rate(rk4.rk4_time(t, h, stage), t, xe, k[stage], model, work, False)
-            rk4.rk4_stage(stage, x, h, k, xs, xnew)
-        return step_error(x, h, k)
-
-    return rk4_step, step_error
+    ints, epar, psi, sig = model.ints, model.epar, work.psi, work.sig
+    n_plant, p = ints[md.I_NPLANT], ints[md.I_P]
+    o, i_pf, i_p1, i_q1, i_th, i_ei = md.offsets(n_plant, p)
+    ref = rk.sine_reference(t, epar[md.E_REF_A], epar[md.E_REF_W], epar[md.E_REF_OFF])
+    q_meas = x[0] + pk.held_sample(t_hold, model.noise, epar[md.E_NOISE_DT])
+    y = lp.Measured(q_meas, x[1])
+    theta_hat = x[i_th:i_ei]
+    states = lp.ControllerStates(theta_hat, x[i_ei])
+    e1, e2, s, u = lp.control_output(ints[md.I_CTRL], ints[md.I_BASIS], y, ref, states,
+                                     md.control_settings(model), psi)  # fmt: skip
+    if keep:
+        sig[0], sig[1], sig[2], sig[3], sig[4] = ref.xd, q_meas, e1, s, u
+        sig[5:] = psi
+    jumped = t_hold >= epar[md.E_TJUMP]
+    pk.plant_rate(x[:n_plant], u, model.pp1 if jumped else model.pp0, ints[md.I_FRICTION],
+                  model.fp1 if jumped else model.fp0, dx[:n_plant])  # fmt: skip
+    f = fk.Filters(x[i_pf:i_p1], x[i_p1:i_q1].reshape((p, p)), x[i_q1:i_th])
+    rate = fk.Filters(dx[i_pf:i_p1], dx[i_p1:i_q1].reshape((p, p)), dx[i_q1:i_th])
+    dx[o] = lp.filter_bank_rates(x[1], psi, x[o], f, epar[md.E_K], epar[md.E_L], rate)
+    signals = lk.LawSignals(psi, s, f, dx[o], work.H1)
+    projected = ints[md.I_PROJECTION] != 0
+    lp.estimator_rate(ints[md.I_LAW], projected, md.law_gains(model), signals, theta_hat,
+                      dx[i_th:i_ei])  # fmt: skip
+    dx[i_ei] = -e1 if ints[md.I_CTRL] == ck.PID else 0.0
 
 
-def _march(config: md.Config, closed_loop_rate, step_error):
-    """The loop of :func:`integrate` for ``config`` (a closure :func:`compiled` compiles)."""
-    n_plant, p = config.n_plant, config.p
-    i_th, i_ei = md.layout_offsets(n_plant, p)[4:]
-    n = i_ei + 1
-    k_th = i_th + p - 1  # theta_hat[-1], the projected estimate
-    n_sig = len(SIGNALS) + p  # the signals and the regressor of a sample
-
-    def march(n_steps, settings, model_in, stores_in, work_in, bufs_in):
-        """The loop of :func:`integrate`, on borrowed views of its arguments.
-
-        ``settings`` is a :class:`~servolab.model.FastSettings`, ``stores_in`` the
-        :class:`Stores` of the samples, ``work_in`` the :class:`Work`. The caller owns
-        every array (and holds it for the call): here they are borrowed
-        (``servolab._jit.borrow``, ``fixed``), so that the millions of views and calls of
-        the loop count no references. ``bufs_in`` is (4, n): the state (row 0, holding
-        x0) and three work states. Returns ``(samples stored, status, time, index,
-        value, n_redone)``.
-
-        A step of the grid is taken as jobs of one loop, with one RK4 step written in it
-        (one copy of the right-hand side in the compiled loop, inlined once): ``m = -1``
-        the whole step from ``x``, then ``m = 0 .. m_sub - 1`` the sub-steps it is redone
-        in, if any.
-        Each job stops where theta_hat[-1] meets the bound of its projection: the exact
-        solution slides along theta_hat[-1] = theta_min once it reaches it, but a whole
-        step that crosses the bound ends below it (the rate is clamped only at the bound,
-        :func:`~servolab.kernels.laws.project_lower`), and it would stay there, a floor
-        that depends on the step. So a job that crosses is split where it crosses
-        (linear interpolation, up to ``MAX_SPLITS`` times; ``phase`` 0 is the whole job,
-        1 the part up to the bound, 2 the rest after it), the estimate is put on the bound
-        there (:func:`~servolab.kernels.laws.project_sample`) and the job goes on from
-        it. The error estimate of a step is that of its whole first job.
-
-        The signals of a sample are those of the first stage of the step that starts
-        there (the last sample's: of a step of length 0).
-        """
-        h, every, bound, band, n_sub, tol = settings
-        model = _borrowed_model(model_in)
-        X, S, PSI = fixed(stores_in.X, n), borrow(stores_in.S), fixed(stores_in.PSI, p)
-        work = Work(fixed(work_in.psi, p), fixed(work_in.H1, p), fixed(work_in.k, n),
-                    fixed(work_in.xs, n), fixed(work_in.sig, n_sig))  # fmt: skip
-        bufs = fixed(bufs_in, n)
-        x, xn, xm, xa = bufs[0], bufs[1], bufs[2], bufs[3]
-        k, xs, sig = work.k, work.xs, work.sig
-        theta_min = model.epar[md.E_THMIN]
-        projected = model.ints[md.I_PROJECTION] != 0
-        n_redone = 0
-        j = 0
-        for step in range(n_steps + 1):
-            t = step * h
-            keep = step % every == 0
-            last = step == n_steps
-            if keep:
-                ak.store_row(X, j, x)  # (not X[j] = x: see kernels.arrays)
-            m, m_sub, src, t0, hs = -1, 1, x, t, 0.0 if last else h
-            err = 0.0
-            while True:
-                phase, splits, done = 0, 0, 0.0
-                tq, xq, hq = t0, src, hs
-                while True:
-                    # one RK4 step (kernels.rk4) from xq over hq; with `first` its first
-                    # stage keeps the sample's signals
-                    first = keep and m < 0 and phase == 0
-                    for stage in range(4):
-                        xe = xq if stage == 0 else xs
-                        closed_loop_rate(
-                            rk4.rk4_time(tq, hq, stage), tq, xe, k[stage], model, work,
-                            first and stage == 0,
-                        )  # fmt: skip
-                        rk4.rk4_stage(stage, xq, hq, k, xs, xn)
-                    e = step_error(xq, hq, k)
-                    if phase == 0:
-                        if m < 0:
-                            err = e
-                        if not projected or xn[k_th] >= theta_min:
-                            break
-                        ak.copy_into(xa, src)
-                    elif phase == 1:
-                        lk.project_sample(xn[i_th:i_ei], p - 1, theta_min)
-                        done += hq
-                        ak.copy_into(xa, xn)
-                        tq, xq, hq, phase = t0 + done, xa, hs - done, 2
-                        continue
-                    else:
-                        if xn[k_th] >= theta_min:
-                            break
-                        splits += 1
-                    if splits == MAX_SPLITS or xa[k_th] <= theta_min:
-                        lk.project_sample(xn[i_th:i_ei], p - 1, theta_min)
-                        break
-                    part = (hs - done) * (xa[k_th] - theta_min) / (xa[k_th] - xn[k_th])
-                    tq, xq, hq, phase = t0 + done, xa, part, 1
-                if m >= 0:
-                    ak.copy_into(xm, xn)
-                    if m + 1 == m_sub:
-                        break
-                else:
-                    if keep:
-                        S[j, 0], S[j, 1], S[j, 2], S[j, 3], S[j, 4] = (
-                            sig[0], sig[1], sig[2], sig[3], sig[4]
-                        )  # fmt: skip
-                        ak.store_row(PSI, j, sig[5:])
-                        j += 1
-                    if last:
-                        break
-                    if n_sub > 1 and (abs(x[1]) < band or abs(xn[1]) < band or x[1] * xn[1] < 0.0):
-                        m_sub = n_sub
-                    if not err <= tol:
-                        n_redone += 1
-                        m_err = MAX_SUBSTEPS
-                        if err < tol * MAX_SUBSTEPS**3:
-                            m_err = int(math.ceil((err / tol) ** (1.0 / 3.0)))
-                        m_sub = max(m_sub, m_err)
-                    if m_sub == 1:
-                        break
-                    ak.copy_into(xm, x)
-                    src, hs = xm, h / m_sub
-                m += 1
-                t0 = t + m * hs
-            if last:
-                break
-            for i in range(n):
-                v = xn[i]
-                x[i] = v
-                if not math.isfinite(v):
-                    return j, 1, t + h, i, v, n_redone
-                if abs(v) > bound:
-                    return j, 2, t + h, i, v, n_redone
-        return j, 0, 0.0, -1, 0.0, n_redone
-
-    return march
+@kernel(inline="always")
+def step_error(x, h, k, n_plant, p):
+    """The error estimate of a step: the largest over the plant and Theta_hat."""
+    i_th = md.theta_offset(n_plant, p)
+    err = 0.0
+    for i in range(n_plant + p):
+        e = rk4.rk4_error(x, h, k, i if i < n_plant else i_th + i - n_plant)
+        if not e <= err:  # a NaN wins too
+            err = e
+    return err
 
 
-def _build(config: md.Config) -> Loop:
-    """Make the engine's functions for ``config``: the right-hand side, the step, the
-    march over the grid, and the entry points :func:`compiled` compiles (their
-    arguments as borrowed views of constant lengths, ``fixed``)."""
-    p = config.p
-    n = md.state_size(config.n_plant, p)
-    n_sig = len(SIGNALS) + p
-    closed_loop_rate = _right_hand_side(config)
-    rk4_step, step_error = _step(config, closed_loop_rate)
-    march = _march(config, closed_loop_rate, step_error)
-
-    def step(t, x_in, h, xnew_in, model_in, work_in):
-        model = _borrowed_model(model_in)
-        work = Work(fixed(work_in.psi, p), fixed(work_in.H1, p), fixed(work_in.k, n),
-                    fixed(work_in.xs, n), fixed(work_in.sig, n_sig))  # fmt: skip
-        return rk4_step(t, fixed(x_in, n), h, fixed(xnew_in, n), model, work)
-
-    name = md.config_name(config)
-    return Loop(
-        config=config,
-        march=specialised_function(march, f"march_{name}"),
-        rk4_step=specialised_function(step, f"rk4_step_{name}"),
-    )
+@kernel(inline="always")
+def rk4_step_of(t, x, h, xnew, model, work, keep):
+    """One RK4 step (:mod:`servolab.kernels.rk4`) of :func:`closed_loop_rate` from ``x``
+    into ``xnew``; returns its error estimate (:func:`step_error`). With ``keep`` its
+    first stage keeps the sample's signals in ``work.sig``."""
+    k, xs = work.k, work.xs
+    for stage in range(4):
+        xe = x if stage == 0 else xs
+        closed_loop_rate(rk4.rk4_time(t, h, stage), t, xe, k[stage], model, work,
+                         keep and stage == 0)  # fmt: skip
+        rk4.rk4_stage(stage, x, h, k, xs, xnew)
+    return step_error(x, h, k, model.ints[md.I_NPLANT], model.ints[md.I_P])
 
 
-@engine_function
-def _borrowed_model(model):
-    """``model`` with every array borrowed (``servolab._jit.borrow``)."""
+@kernel
+def borrowed_model(model):
+    """``model`` with every array borrowed (:func:`servolab._jit.borrow`)."""
     return md.Model(
         borrow(model.ints), borrow(model.cpar), borrow(model.epar), borrow(model.pp0),
         borrow(model.pp1), borrow(model.fp0), borrow(model.fp1), borrow(model.beta),
@@ -356,27 +158,138 @@ def _borrowed_model(model):
     )  # fmt: skip
 
 
-#: The fast engine's choices of loop (``simulate(..., loop=...)``): ``"shared"`` by the
-#: gradient-type laws and the controllers (10), (30) on a basis, or the configuration's
-#: ``"own"`` (:func:`servolab.model.loop_config`).
+@kernel
+def borrowed_work(work):
+    """``work`` with every array borrowed (:func:`servolab._jit.borrow`)."""
+    return Work(borrow(work.psi), borrow(work.H1), borrow(work.k), borrow(work.xs),
+                borrow(work.sig))  # fmt: skip
+
+
+@engine_function
+def march(n_steps, settings, model_in, stores, work_in, bufs_in):
+    """The loop of :func:`integrate`.
+
+    ``settings`` is a :class:`~servolab.model.FastSettings`, ``stores`` the
+    :class:`Stores` of the samples, ``work`` the :class:`Work`. ``bufs`` is (4, n): the
+    state (row 0, holding x0) and three work states. Returns ``(samples stored, status,
+    time, index, value, n_redone)``.
+
+    A step of the grid is taken as jobs of one loop: ``m = -1`` the whole step from
+    ``x``, then ``m = 0 .. m_sub - 1`` the sub-steps it is redone in, if any.
+    Each job stops where theta_hat[-1] meets the bound of its projection: the exact
+    solution slides along theta_hat[-1] = theta_min once it reaches it, but a whole
+    step that crosses the bound ends below it (the rate is clamped only at the bound,
+    :func:`~servolab.kernels.laws.project_lower`), and it would stay there, a floor
+    that depends on the step. So a job that crosses is split where it crosses
+    (linear interpolation, up to ``MAX_SPLITS`` times; ``phase`` 0 is the whole job,
+    1 the part up to the bound, 2 the rest after it), the estimate is put on the bound
+    there (:func:`~servolab.kernels.laws.project_sample`) and the job goes on from
+    it. The error estimate of a step is that of its whole first job.
+
+    The signals of a sample are those of the first stage of the step that starts
+    there (the last sample's: of a step of length 0). The loop runs on borrowed views
+    of its arguments (:func:`servolab._jit.borrow`), which its caller holds.
+    """
+    h, every, bound, band, n_sub, tol = settings
+    model, work, bufs = borrowed_model(model_in), borrowed_work(work_in), borrow(bufs_in)
+    n_plant, p = model.ints[md.I_NPLANT], model.ints[md.I_P]
+    i_th, i_ei = md.offsets(n_plant, p)[4:]
+    n = i_ei + 1
+    k_th = i_th + p - 1  # theta_hat[-1], the projected estimate
+    X, S, PSI = borrow(stores.X), borrow(stores.S), borrow(stores.PSI)
+    x, xn, xm, xa = bufs[0], bufs[1], bufs[2], bufs[3]
+    sig = work.sig
+    theta_min = model.epar[md.E_THMIN]
+    projected = model.ints[md.I_PROJECTION] != 0
+    n_redone = 0
+    j = 0
+    for step in range(n_steps + 1):
+        t = step * h
+        keep = step % every == 0
+        last = step == n_steps
+        if keep:
+            X[j] = x
+        m, m_sub, src, t0, hs = -1, 1, x, t, 0.0 if last else h
+        err = 0.0
+        while True:
+            phase, splits, done = 0, 0, 0.0
+            tq, xq, hq = t0, src, hs
+            while True:
+                # one RK4 step from xq over hq; with `first` its first stage keeps the
+                # sample's signals
+                first = keep and m < 0 and phase == 0
+                e = rk4_step_of(tq, xq, hq, xn, model, work, first)
+                if phase == 0:
+                    if m < 0:
+                        err = e
+                    if not projected or xn[k_th] >= theta_min:
+                        break
+                    xa[:] = src
+                elif phase == 1:
+                    lk.project_sample(xn[i_th:i_ei], p - 1, theta_min)
+                    done += hq
+                    xa[:] = xn
+                    tq, xq, hq, phase = t0 + done, xa, hs - done, 2
+                    continue
+                else:
+                    if xn[k_th] >= theta_min:
+                        break
+                    splits += 1
+                if splits == MAX_SPLITS or xa[k_th] <= theta_min:
+                    lk.project_sample(xn[i_th:i_ei], p - 1, theta_min)
+                    break
+                part = (hs - done) * (xa[k_th] - theta_min) / (xa[k_th] - xn[k_th])
+                tq, xq, hq, phase = t0 + done, xa, part, 1
+            if m >= 0:
+                xm[:] = xn
+                if m + 1 == m_sub:
+                    break
+            else:
+                if keep:
+                    S[j, 0], S[j, 1], S[j, 2], S[j, 3], S[j, 4] = (
+                        sig[0], sig[1], sig[2], sig[3], sig[4]
+                    )  # fmt: skip
+                    PSI[j] = sig[5:]
+                    j += 1
+                if last:
+                    break
+                if n_sub > 1 and (abs(x[1]) < band or abs(xn[1]) < band or x[1] * xn[1] < 0.0):
+                    m_sub = n_sub
+                if not err <= tol:
+                    n_redone += 1
+                    m_err = MAX_SUBSTEPS
+                    if err < tol * MAX_SUBSTEPS**3:
+                        m_err = int(math.ceil((err / tol) ** (1.0 / 3.0)))
+                    m_sub = max(m_sub, m_err)
+                if m_sub == 1:
+                    break
+                xm[:] = x
+                src, hs = xm, h / m_sub
+            m += 1
+            t0 = t + m * hs
+        if last:
+            break
+        for i in range(n):
+            v = xn[i]
+            x[i] = v
+            if not math.isfinite(v):
+                return j, 1, t + h, i, v, n_redone
+            if abs(v) > bound:
+                return j, 2, t + h, i, v, n_redone
+    return j, 0, 0.0, -1, 0.0, n_redone
+
+
+#: The fast engine's choices of loop (``simulate(..., loop=...)``), kept for the callers
+#: of servolab 0.1: one compiled loop serves every configuration now, so both are it.
 LOOPS = ("shared", "own")
 
 
-def compiled(config: md.Config, loop: str = "shared") -> Loop:
-    """The engine's functions for ``config``, made once per process (numba compiles them
-    on their first call, or loads them from its disk cache): those of
-    :func:`servolab.model.loop_config`, the same for either projection and, with ``loop``
-    ``"shared"``, for each of the gradient-type laws and for the controllers (10) and
-    (30); with ``"own"``, for ``config``'s law and controller only (about two thirds of
-    the compile; the results are the same to the bit)."""
+def compiled(config: md.Config | None = None, loop: str = "shared") -> Loop:
+    """The engine's compiled functions (numba compiles them on their first call, or loads
+    them from its disk cache): the same for every ``config``; ``loop`` is checked."""
     if loop not in LOOPS:
         raise ScenarioError(f"loop={loop!r} is not known; choose one of {list(LOOPS)}")
-    return _compiled(md.loop_config(config, shared=loop == "shared"))
-
-
-@made_once
-def _compiled(config: md.Config) -> Loop:
-    return _build(config)
+    return Loop(march=march, rk4_step=rk4_step_of)
 
 
 def work_arrays(n: int, p: int) -> Work:
@@ -435,8 +348,11 @@ def integrate(
     PSI = np.empty((n_out, p))
     bufs = np.empty((4, n))
     bufs[0] = x0
-    args = (n_steps, settings, model, Stores(X, S, PSI), work_arrays(n, p), bufs)
-    j, status, t_end, i_bad, v_bad, n_redone = first_call(compiled(config, loop).march, *args)
+    compiled(config, loop)  # checks loop
+    j, status, t_end, i_bad, v_bad, n_redone = march(
+        n_steps, settings, model, Stores(X, S, PSI), work_arrays(n, p), bufs
+    )
+    mark_compiled("fast")
     if status:
         return X[:j], S[:j], PSI[:j], status, t_end, i_bad, v_bad, n_redone
     return X, S, PSI, 0, t_final, -1, 0.0, n_redone
@@ -446,11 +362,10 @@ def rk4_step(t, x, h, xnew, model) -> float:
     """One RK4 step of the closed loop from ``x`` into ``xnew``; returns its error estimate.
 
     The step of :func:`integrate` (without the projection split), for tests and studies
-    of the integrator; its first call per configuration compiles it.
+    of the integrator.
     """
     config = md.config_of(model)
     n = md.state_size(config.n_plant, config.p)
     if x.shape != (n,) or xnew.shape != (n,):
         raise ValueError(f"x and xnew must have shape ({n},), not {x.shape}, {xnew.shape}")
-    args = (t, x, h, xnew, model, work_arrays(n, config.p))
-    return first_call(compiled(config).rk4_step, *args)
+    return rk4_step_of(t, x, h, xnew, model, work_arrays(n, config.p), False)

@@ -81,9 +81,7 @@ class Config(NamedTuple):
     (:mod:`~servolab.kernels.controllers`), basis (:mod:`~servolab.kernels.regressor`)
     and plant friction (:mod:`~servolab.kernels.friction`), the projection (0/1), the
     number of plant states and of parameters: ``Model.ints`` in the order of ``I_*``.
-    The fast engine reads the projection, a gradient-type law and the controller (10) or
-    (30) as it runs (one compile serves them all: its loops have the :func:`loop_config`
-    of a configuration).
+    The compiled engines read them as they run (one compile serves every configuration).
     """
 
     law: int
@@ -95,34 +93,9 @@ class Config(NamedTuple):
     p: int
 
 
-#: ``Config.projection`` of a loop that reads the projection as it runs (the fast engine's).
-EITHER_PROJECTION = -1
-
-
-def loop_config(config: Config, shared: bool = True) -> Config:
-    """The :class:`Config` the fast engine's loop for ``config`` is compiled for: the
-    projection :data:`EITHER_PROJECTION`, a gradient-type law (``GRADIENT_TYPE_LAWS`` of
-    :mod:`servolab.kernels.laws`) ``ANY_GRADIENT_TYPE`` and, with such a law, the
-    controllers (10) and (30) (``ADAPTIVE_TYPE_CONTROLLERS`` of
-    :mod:`servolab.kernels.controllers`) ``ANY_ADAPTIVE_TYPE``, all three read as the loop
-    runs. The other laws (DREM, composite) keep their controller: their loops are compiled
-    for one. With ``shared=False`` only the projection is read as the loop runs: a loop
-    of ``config``'s own law and controller (``simulate(..., loop="own")``)."""
-    if not shared or config.law not in lk.GRADIENT_TYPE_LAWS:  # a loop of their own
-        return config._replace(projection=EITHER_PROJECTION)
-    ctrl = config.controller
-    ctrl = ck.ANY_ADAPTIVE_TYPE if ctrl in ck.ADAPTIVE_TYPE_CONTROLLERS else ctrl
-    return config._replace(law=lk.ANY_GRADIENT_TYPE, controller=ctrl, projection=EITHER_PROJECTION)
-
-
 def config_of(model: Model) -> Config:
     """The :class:`Config` of a packed scenario."""
     return Config(*(int(v) for v in model.ints))
-
-
-#: the laws' and controllers' names, with those of the groups :func:`loop_config` reads
-_LAW_NAMES = {**lk.CODES, "gradient-type": lk.ANY_GRADIENT_TYPE}
-_CONTROLLER_NAMES = {**ck.CODES, "adaptive-type": ck.ANY_ADAPTIVE_TYPE}
 
 
 def _name(table: dict[str, int], code: int) -> str:
@@ -131,7 +104,7 @@ def _name(table: dict[str, int], code: int) -> str:
 
 def _code_names(codes) -> list[str]:
     """The names of ``codes``, the first of (law, controller, basis, friction)."""
-    tables = (_LAW_NAMES, _CONTROLLER_NAMES, xk.CODES, frk.CODES)[: len(codes)]
+    tables = (lk.CODES, ck.CODES, xk.CODES, frk.CODES)[: len(codes)]
     return [_name(t, c) for t, c in zip(tables, codes, strict=True)]
 
 
@@ -141,24 +114,13 @@ def _identifier(words) -> str:
 
 def config_name(config: Config) -> str:
     """A name of ``config`` that is an identifier, e.g. ``proposed_adaptive_linear_...``."""
-    proj = "projeither" if config.projection == EITHER_PROJECTION else f"proj{config.projection}"
-    words = [*_code_names(config[:4]), proj, f"n{config.n_plant}"]
+    words = [*_code_names(config[:4]), f"proj{config.projection}", f"n{config.n_plant}"]
     return _identifier([*words, f"p{config.p}"])
-
-
-def controller_config_name(law: int, controller: int, basis: int, projection: int) -> str:
-    """A name (an identifier) of the controller part of a configuration, e.g.
-    ``proposed_adaptive_reduced_proj1``: what the discrete controller is compiled for."""
-    return _identifier([*_code_names((law, controller, basis)), f"proj{projection}"])
 
 
 def config_text(config: Config) -> str:
     """``config`` in words, e.g. ``law proposed, controller adaptive, basis linear, p = 6``."""
-    law, ctrl, basis, friction = _code_names(config[:4])
-    if config.law == lk.ANY_GRADIENT_TYPE:
-        law = f"{law} ({', '.join(_name(lk.CODES, c) for c in lk.GRADIENT_TYPE_LAWS)})"
-    if config.controller == ck.ANY_ADAPTIVE_TYPE:
-        ctrl = f"{ctrl} ({', '.join(_name(ck.CODES, c) for c in ck.ADAPTIVE_TYPE_CONTROLLERS)})"
+    law, ctrl, basis, _ = _code_names(config[:4])
     return f"law {law}, controller {ctrl}, basis {basis}, p = {config.p}"
 
 
@@ -212,7 +174,7 @@ class SampledSettings(NamedTuple):
 
 
 # -- the bundles the kernels take, from a packed scenario ------------------------------
-@kernel
+@kernel(inline="always")
 def law_gains(model: Model) -> lk.LawGains:
     """The estimator's settings of ``model`` (Gamma, kappa, the leakage target, delta,
     theta_min)."""
@@ -220,7 +182,7 @@ def law_gains(model: Model) -> lk.LawGains:
     return lk.LawGains(model.gamma, e[E_KAPPA], model.target, e[E_DELTA], e[E_THMIN])
 
 
-@kernel
+@kernel(inline="always")
 def control_settings(model: Model) -> lp.ControlSettings:
     """The control output's constants of ``model`` (the gains, the regressor's shape)."""
     return lp.ControlSettings(model.cpar, model.beta, model.centers, model.widths)
@@ -232,7 +194,7 @@ def n_plant(sc: Scenario) -> int:
     return 3 if sc.has_armature else 2
 
 
-@kernel
+@kernel(inline="always")
 def offsets(n_plant: int, p: int):
     """Start indices of the groups after the plant: (x2f, Psi_f, P1, Q1, Theta_hat, e_int)."""
     o = n_plant
@@ -240,8 +202,7 @@ def offsets(n_plant: int, p: int):
 
 
 def layout_offsets(n_plant: int, p: int) -> tuple[int, ...]:
-    """:func:`offsets` as plain Python (``servolab._jit.plain``), for Python callers: the
-    engines build their loops with these as constants."""
+    """:func:`offsets` as plain Python (``servolab._jit.plain``), for Python callers."""
     return plain(offsets)(n_plant, p)
 
 

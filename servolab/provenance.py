@@ -148,16 +148,10 @@ def warm_up(kind: str, run: Callable[[], Any]) -> float:
 def compiled_kind(engine: str, scenario: Scenario) -> str:
     """What a run of ``scenario`` compiles, as a :func:`warm_up` kind.
 
-    The fast and the sampled-data engines are compiled per configuration
-    (:func:`servolab.engine.compiled`, :func:`servolab.sampled.compiled`; the fast one
-    for its :func:`servolab.model.loop_config`), the blocks engine once.
+    Each engine is compiled once for every configuration (its configuration is read
+    as the compiled code runs: :mod:`servolab._jit`).
     """
-    if engine not in ("fast", "sampled"):
-        return engine
-    from servolab import model as md
-
-    config = md.config_of(md.pack(scenario))
-    return f"{engine} {md.config_name(md.loop_config(config) if engine == 'fast' else config)}"
+    return engine
 
 
 def short(scenario: Scenario, samples: int = 10) -> Scenario:

@@ -5,8 +5,8 @@ plant, zero-order hold, quantised encoder, the command delay, the voltage limit,
 from Levant's differentiator and the controller of :mod:`servolab.digital` at its period.
 The plant between samples is :func:`servolab.kernels.plant.zoh_step`; one sample of the
 controller is :func:`servolab.digital.controller_step`. Layouts and packing come from
-:mod:`servolab.model`. A configuration is compiled on its first use; on an empty cache a
-helper process compiles the controller's kernels meanwhile (``servolab._jit.ahead``).
+:mod:`servolab.model`. The loop is one compiled function for every configuration
+(:mod:`servolab._jit`), compiled on its first use or loaded from numba's disk cache.
 """
 
 from __future__ import annotations
@@ -14,22 +14,12 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from servolab import digital
 from servolab import model as md
-from servolab._jit import (
-    ahead,
-    announce_first_use,
-    first_call,
-    in_disk_cache,
-    kernel,
-    made_once,
-    specialised_function,
-)
+from servolab._jit import announce_first_use, kernel, mark_compiled
 from servolab.errors import ScenarioError, SimulationDiverged, divergence_reason
-from servolab.kernels import arrays as ak
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import loop as lp
@@ -70,80 +60,61 @@ def _finite_within(x, bound):
     return 0
 
 
-class SampledLoop(NamedTuple):
-    """The sampled-data loop compiled for one configuration (:func:`compiled`).
+@kernel
+def run(n_samples, settings, model, bufs):
+    """Sampled-data closed loop: continuous plant, ZOH, encoder, delay, voltage limit.
 
-    ``run(n_samples, settings, model, bufs)`` is the loop (``_build``): the number of
-    samples, the loop's :class:`~servolab.model.SampledSettings`, the packed scenario
-    (:func:`servolab.model.pack`) and the run's :class:`Buffers` (:func:`buffers`: the
-    stores, and the plant and controller states from t = 0, :mod:`servolab.model`). It
-    fills ``XP`` (plant states at t_k), ``XC`` (controller states at t_k before the
-    update), ``S`` (``LOOP_SIGNALS``) and ``PSI`` (regressors) and returns ``(samples
-    stored, status, k_bad)``: ``status`` 0 (ok), 1 (non-finite), 2 (beyond ``bound``)
-    at sample ``k_bad``.
+    At each sample t_k: the encoder reads the plant (plus held noise), the speed source
+    gives q_dot (``settings.velocity``, see ``VELOCITY``), the controller computes u[k]
+    (:func:`servolab.digital.configured_step`), the plant integrates over
+    [t_k, t_{k+1}) with u[k - delay] held (limited to ``u_limit``) and the
+    differentiator takes the sample. ``settings`` is the loop's
+    :class:`~servolab.model.SampledSettings`, ``model`` the packed scenario
+    (:func:`servolab.model.pack`, its configuration ``model.ints``), ``bufs`` the run's
+    :class:`Buffers` (:func:`buffers`: the stores, and the plant and controller states
+    from t = 0). Fills ``XP`` (plant states at t_k), ``XC`` (controller states at t_k
+    before the update), ``S`` (``LOOP_SIGNALS``) and ``PSI`` (regressors) and returns
+    ``(samples stored, status, k_bad)``: ``status`` 0 (ok), 1 (non-finite), 2 (beyond
+    ``bound``) at sample ``k_bad``.
     """
-
-    config: md.Config
-    run: object
-
-
-def _build(config: md.Config) -> SampledLoop:
-    """Make the sampled-data loop for ``config`` (the closure :func:`compiled` compiles)."""
-    law, ctrl, basis, friction, projection, _, _ = config
-    projected = projection != 0
-
-    def run(n_samples, settings, model, bufs):
-        """Sampled-data closed loop: continuous plant, ZOH, encoder, delay, voltage limit.
-
-        At each sample t_k: the encoder reads the plant (plus held noise), the speed
-        source gives q_dot (``settings.velocity``, see ``VELOCITY``), the controller
-        computes u[k] (:func:`servolab.digital.configured_step`, this configuration's
-        codes constant), the plant integrates over [t_k, t_{k+1}) with u[k - delay] held
-        (limited to ``u_limit``) and the differentiator takes the sample. ``bufs`` is
-        the run's :class:`Buffers` (:func:`buffers`). Returns ``(samples stored, status,
-        k_bad)``.
-        """
-        epar = model.epar
-        T, delay = settings.T, settings.delay
-        XP, XC, S, PSI = bufs.XP, bufs.XC, bufs.S, bufs.PSI
-        xp, xc, work, stages = bufs.xp, bufs.xc, bufs.work, bufs.stages
-        z, rate, pipe = bufs.z, bufs.rate, bufs.pipe
-        psi, sig = work[0], work[-1]
-        q_prev = 0.0
-        for step in range(n_samples):
-            t = step * T
-            q_meas = pk.encoder_position(xp[0], settings.resolution) + pk.held_sample(
-                t, model.noise, epar[md.E_NOISE_DT]
-            )
-            if step == 0:
-                dk.levant_reset(z, q_meas)
-                q_prev = q_meas
-            qdot = speed_estimate(settings, q_meas, q_prev, xp[1], z, rate)
-            ak.store_row(XP, step, xp)  # (not XP[step] = xp: see kernels.arrays)
-            ak.store_row(XC, step, xc)
-            inp = digital.StepInput(t, q_meas, qdot, math.nan, T)
-            u = digital.configured_step(ctrl, law, basis, projected, inp, xc, model, work)
-            for j in range(delay, 0, -1):
-                pipe[j] = pipe[j - 1]
-            pipe[0] = u
-            u_plant = ck.saturate(pipe[delay], model.cpar[lp.C_ULIM])
-            S[step, 0], S[step, 1], S[step, 2] = sig[0], q_meas, qdot
-            S[step, 3], S[step, 4], S[step, 5] = sig[3], u, u_plant
-            ak.store_row(PSI, step, psi)
-            jumped = t >= epar[md.E_TJUMP]
-            pk.zoh_step(xp, u_plant, T, settings.n_sub, model.pp1 if jumped else model.pp0,
-                        friction, model.fp1 if jumped else model.fp0, stages)  # fmt: skip
+    epar = model.epar
+    friction = model.ints[md.I_FRICTION]
+    T, delay = settings.T, settings.delay
+    XP, XC, S, PSI = bufs.XP, bufs.XC, bufs.S, bufs.PSI
+    xp, xc, work, stages = bufs.xp, bufs.xc, bufs.work, bufs.stages
+    z, rate, pipe = bufs.z, bufs.rate, bufs.pipe
+    psi, sig = work[0], work[-1]
+    q_prev = 0.0
+    for step in range(n_samples):
+        t = step * T
+        q_meas = pk.encoder_position(xp[0], settings.resolution) + pk.held_sample(
+            t, model.noise, epar[md.E_NOISE_DT]
+        )
+        if step == 0:
+            dk.levant_reset(z, q_meas)
             q_prev = q_meas
-            status = _finite_within(xp, settings.bound)
-            if status == 0 and _finite_within(xc, math.inf) != 0:
-                status = 1
-            if status != 0:
-                return step + 1, status, step
-        return n_samples, 0, -1
-
-    return SampledLoop(
-        config=config, run=specialised_function(run, f"sampled_{md.config_name(config)}")
-    )
+        qdot = speed_estimate(settings, q_meas, q_prev, xp[1], z, rate)
+        XP[step] = xp
+        XC[step] = xc
+        inp = digital.StepInput(t, q_meas, qdot, math.nan, T)
+        u = digital.configured_step(inp, xc, model, work)
+        for j in range(delay, 0, -1):
+            pipe[j] = pipe[j - 1]
+        pipe[0] = u
+        u_plant = ck.saturate(pipe[delay], model.cpar[lp.C_ULIM])
+        S[step, 0], S[step, 1], S[step, 2] = sig[0], q_meas, qdot
+        S[step, 3], S[step, 4], S[step, 5] = sig[3], u, u_plant
+        PSI[step] = psi
+        jumped = t >= epar[md.E_TJUMP]
+        pk.zoh_step(xp, u_plant, T, settings.n_sub, model.pp1 if jumped else model.pp0,
+                    friction, model.fp1 if jumped else model.fp0, stages)  # fmt: skip
+        q_prev = q_meas
+        status = _finite_within(xp, settings.bound)
+        if status == 0 and _finite_within(xc, math.inf) != 0:
+            status = 1
+        if status != 0:
+            return step + 1, status, step
+    return n_samples, 0, -1
 
 
 class Buffers(NamedTuple):
@@ -179,34 +150,6 @@ def buffers(xp0: np.ndarray, xc0: np.ndarray, n_samples: int, p: int, delay: int
         stages=rk4.Stages(np.empty((4, n_plant)), np.empty(n_plant)),
         z=np.empty(dk.N_STATES), rate=np.empty(dk.N_STATES), pipe=np.zeros(delay + 1),
     )  # fmt: skip
-
-
-def _compile_ahead(
-    sc: Scenario, settings: md.SampledSettings, model: md.Model, bufs: Buffers, config: md.Config
-) -> None:
-    """Before the loop's first compile: a helper process compiles the controller's step and
-    its kernels (:func:`servolab.digital.compile_controller`, what the loop calls in its
-    middle) while this process compiles the plant's step (:func:`pk.zoh_step`, what it
-    calls last, for the types of the loop's call), so that the two compile different
-    kernels at the same time (``servolab._jit.ahead``). Nothing where no helper starts
-    (its controller step in the cache already, one core, ``SERVOLAB_COMPILE_HELPER=0``)."""
-    if in_disk_cache(digital.compiled_step(config)):
-        return
-    if ahead.compile_ahead("servolab.digital:compile_controller", sc) is None:
-        return
-    plant_step = (bufs.xp, 0.0, settings.T, settings.n_sub, model.pp0, config.friction,
-                  model.fp0, bufs.stages)  # fmt: skip
-    types = [numba.typeof(v) for v in plant_step]
-    types[5] = numba.types.literal(config.friction)  # a constant of the loop
-    pk.zoh_step.compile(tuple(types))
-
-
-@made_once
-def compiled(config: md.Config) -> SampledLoop:
-    """The sampled-data loop for ``config``, made once per process (numba compiles it on
-    its first call, or loads it from its disk cache), as the fast engine's
-    (:func:`servolab.engine.compiled`)."""
-    return _build(config)
 
 
 def settings_of(
@@ -295,13 +238,11 @@ def simulate_sampled(
     t_end = sc.t_final if t_final is None else float(t_final)
     n = int(math.floor(t_end / T + 1e-9)) + 1
     model = md.pack(sc)
-    loop = compiled(md.config_of(model))
-    announce_first_use("sampled", [loop.run], md.config_text(loop.config))
+    announce_first_use("sampled", [run])
     bufs = buffers(md.initial_plant_state(sc), md.initial_controller_state(sc), n, sc.n_params,
                    settings.delay)  # fmt: skip
-    if not (numba.config.DISABLE_JIT or loop.run.signatures or in_disk_cache(loop.run)):
-        _compile_ahead(sc, settings, model, bufs, loop.config)
-    m, status, k_bad = first_call(loop.run, n, settings, model, bufs)
+    m, status, k_bad = run(n, settings, model, bufs)
+    mark_compiled("sampled")
     XP, XC, S, PSI = bufs.XP[:m], bufs.XC[:m], bufs.S[:m], bufs.PSI[:m]
     if status:
         bad = np.flatnonzero(~np.isfinite(XP[-1]) | (np.abs(XP[-1]) > sc.divergence_bound))

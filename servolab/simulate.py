@@ -96,7 +96,7 @@ def _simulate_fast(sc: Scenario, loop: str = "shared") -> Result:
 
     model = md.pack(sc)
     compiled = fast.compiled(md.config_of(model), loop)  # checks loop
-    announce_first_use("fast", [compiled.march], md.config_text(compiled.config))
+    announce_first_use("fast", [compiled.march])
     X, S, PSI, status, t_bad, i_bad, v_bad, n_redone = fast.integrate(
         md.initial_state(sc), sc.t_final, md.fast_settings(sc), model, loop
     )

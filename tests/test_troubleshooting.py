@@ -1,8 +1,6 @@
 """Every statement of docs/troubleshooting.md: the numba cache (where it lives, that a second
-process loads it, clearing and moving it, each sampled configuration calling the shared
-kernels, processes side by side naming a kernel alike, one fast loop for the projection on
-and off and for the gradient-type laws and their controllers, a loop of its own with the
-same numbers), running without a display, the emulator's ports.
+process loads it, clearing and moving it, one compiled fast loop for every configuration,
+``loop="own"`` with the same numbers), running without a display, the emulator's ports.
 
 The cache tests run a small kernel (``friction.stribeck``) in fresh processes with their own
 home and cache folders, so they neither use nor disturb the user's cache.
@@ -29,10 +27,9 @@ PAGE = ROOT / "docs" / "troubleshooting.md"
 #: compile (or load) one kernel; report numba's cache folder and this kernel's cache hits
 KERNEL_RUN = """
 import json, numba, servolab
-from servolab._jit import python_twin
 from servolab.kernels import friction
 friction.stribeck(0.1, 0.07, 0.1, 0.05, 0.08, 0.0)
-stats = python_twin(friction.stribeck).stats  # a call from Python runs the kernel's twin
+stats = friction.stribeck.stats
 print(json.dumps({"dir": numba.config.CACHE_DIR,
                   "hits": sum(stats.cache_hits.values()),
                   "misses": sum(stats.cache_misses.values())}))
@@ -131,98 +128,57 @@ def _plot(tmp_path: Path, **env_vars: str | None) -> tuple[str, Path]:
     return proc.stdout.strip(), png
 
 
-def test_the_sampled_engines_loop_calls_the_kernels_its_configurations_share():
-    """docs/troubleshooting.md: each sampled configuration's machine code calls the machine
-    code of the kernels the configurations share. Its cache entry names them, and its code
-    declares ``zoh_step`` without defining it (numba alone would have compiled it in)."""
-    from llvmlite import binding as llvm
-
-    import servolab as sl
-    from servolab import model as md
-    from servolab import sampled
-
-    sc = sl.scenarios.get("exp-1", t_final=0.02)
-    sl.simulate(sc, "sampled")  # compiled or loaded (the suite meets it anyway)
-    files = sampled.compiled(md.config_of(md.pack(sc))).run._cache._cache_file
-    payloads = [files._load_data(name) for name in files._load_index().values()]
-    assert payloads
-    for dependencies, inner in payloads:
-        assert ("servolab.kernels.plant", "zoh_step") in {(m, q) for m, q, _ in dependencies}
-        _, kind, (_, shared_bitcode) = inner[0]
-        zoh = [f for f in llvm.parse_bitcode(shared_bitcode).functions if "zoh_step" in f.name]
-        assert kind == "object" and zoh and all(f.is_declaration for f in zoh)
-
-
 def test_one_fast_loop_serves_the_projection_on_and_off():
-    """docs/troubleshooting.md: the fast engine's configuration leaves the projection out
-    (read as the loop runs). One compiled loop serves both settings, and each run obeys its
-    own: sim-b's gradient law with theta_min = 2 slides on the bound with the projection and
-    ends well below it without."""
+    """docs/troubleshooting.md: the fast engine reads the projection as the loop runs. One
+    compiled loop serves both settings, and each run obeys its own: sim-b's gradient law
+    with theta_min = 2 slides on the bound with the projection and ends well below it
+    without."""
     import numpy as np
 
     import servolab as sl
     from servolab import engine
-    from servolab import model as md
 
     on = sl.scenarios.get("sim-b", law="gradient", theta_min=2.0, t_final=0.3)
     off = on.replace(projection=False)
-    loops = [engine.compiled(md.config_of(md.pack(sc))) for sc in (on, off)]
-    assert loops[0] is loops[1] and loops[0].config.projection == md.EITHER_PROJECTION
     low = [float(np.min(sl.simulate(sc).theta_hat[:, -1])) for sc in (on, off)]
     assert low[0] == on.theta_min and low[1] < on.theta_min - 1.0, low
+    assert len(engine.march.signatures) == 1
 
 
-def test_one_fast_loop_serves_the_gradient_type_laws_and_both_controllers():
-    """docs/troubleshooting.md: the five gradient-type laws and the controllers (10) and
-    (30) share one compiled loop, which picks them as it runs, and each run follows its own
-    law and controller: over the same 50 ms of sim-a the final estimates or the inputs u
-    differ, by 0.22 or more (each law's agreement with the blocks engine or the independent
-    reference is tests/test_engines.py's and tests/test_reference.py's). DREM keeps a loop
-    of its own."""
+def test_one_fast_loop_serves_every_law_and_controller():
+    """docs/troubleshooting.md: every law and controller runs on one compiled loop, which
+    picks them as it runs, and each run follows its own law and controller: over the
+    same 50 ms of sim-a the final estimates or the inputs u differ, by 0.05 or more (each
+    law's agreement with the blocks engine or the independent reference is
+    tests/test_engines.py's and tests/test_reference.py's)."""
     import numpy as np
 
     import servolab as sl
     from servolab import engine
-    from servolab import model as md
-    from servolab.kernels import controllers as ck
     from servolab.kernels import laws as lk
 
     base = sl.scenarios.get("sim-a", t_final=0.05)
-    names = [n for n, c in lk.CODES.items() if c in lk.GRADIENT_TYPE_LAWS]
-    assert sorted(names) == ["emod", "finite-time", "gradient", "proposed", "sigma"]
-    # each law with its own controller, and the finite-time law with (10) too
-    runs = [base.replace(law=n) for n in names]
+    runs = [base.replace(law=n) for n in lk.CODES]
     runs.append(base.replace(law="finite-time", controller="adaptive"))
-    loops = [engine.compiled(md.config_of(md.pack(sc))) for sc in runs]
-    assert all(loop is loops[0] for loop in loops)
-    assert loops[0].config.law == lk.ANY_GRADIENT_TYPE
-    assert loops[0].config.controller == ck.ANY_ADAPTIVE_TYPE
-    assert engine.compiled(md.config_of(md.pack(base.replace(law="drem")))) is not loops[0]
+    runs.append(base.replace(controller="pid"))
     ends = [np.concatenate([r.theta_hat[-1], r.u]) for r in map(sl.simulate, runs)]
     gaps = [np.max(np.abs(a - b)) for i, a in enumerate(ends) for b in ends[i + 1 :]]
     assert min(gaps) > 0.05, gaps
+    assert len(engine.march.signatures) == 1
 
 
 def test_a_loop_of_its_own_gives_the_shared_loops_numbers_to_the_bit():
-    """docs/troubleshooting.md: ``simulate(sc, loop="own")`` runs the scenario on a loop of
-    its law and controller alone (the derivations' reduced-basis probe's: (31) with (30)),
-    with the shared loop's numbers to the bit; another value, or ``loop`` for another
-    engine, is refused in one line before anything compiles."""
+    """docs/troubleshooting.md: ``simulate(sc, loop="own")`` (kept from servolab 0.1) runs
+    the one compiled loop too, with the same numbers to the bit; another value, or
+    ``loop`` for another engine, is refused in one line before anything compiles."""
     import numpy as np
     import pytest
 
     import servolab as sl
     from derivations import probes
-    from servolab import engine
-    from servolab import model as md
     from servolab.errors import ScenarioError
-    from servolab.kernels import laws as lk
 
     sc = sl.scenarios.get("sim-a", **probes.REDUCED, law="finite-time", t_final=0.2)
-    config = md.config_of(md.pack(sc))
-    shared, own = (engine.compiled(config, loop) for loop in ("shared", "own"))
-    assert shared.config.law == lk.ANY_GRADIENT_TYPE
-    assert own.config == config._replace(projection=md.EITHER_PROJECTION)
     runs = [sl.simulate(sc, loop=loop) for loop in ("shared", "own")]
     for name in ("theta_hat", "P1", "H1", "psi", "s", "u", "qdot"):
         a, b = (getattr(r, name) for r in runs)
@@ -232,32 +188,6 @@ def test_a_loop_of_its_own_gives_the_shared_loops_numbers_to_the_bit():
         sl.simulate(sc, loop="both")
     with pytest.raises(ScenarioError, match=r"^engine='blocks' does not take options \['loop'\]"):
         sl.simulate(sc, engine="blocks", loop="own")
-
-
-#: the machine-code name of a shared kernel, after compiling ``sys.argv[1]`` other functions
-NAMED_KERNEL = """
-import json, sys, numba, numpy as np, servolab
-from servolab.kernels import laws
-for _ in range(int(sys.argv[1])):  # another history of compiles: numba's counter moves on
-    numba.njit(lambda x: x)(1.0)
-args = (np.ones((2, 2)), np.ones(2), np.empty(2))
-laws._gain.compile(tuple(numba.typeof(a) for a in args))  # as a compiled caller compiles it
-print(json.dumps([c.fndesc.mangled_name for c in laws._gain.overloads.values()]))
-"""
-
-
-def test_processes_side_by_side_name_a_kernel_alike(tmp_path):
-    """docs/troubleshooting.md: processes that meet an empty cache side by side load what
-    the others compiled. A cached configuration calls the shared kernels by name, so each
-    process names a kernel alike, whatever it compiled before (the loading itself, in
-    ``tests/test_jit_cache.py``'s ``recompiled`` process)."""
-    env = _env(tmp_path, XDG_CACHE_HOME=str(tmp_path / "cache"))
-    names = []
-    for before in ("0", "3"):
-        names.append(_kernel_run(env, NAMED_KERNEL, before, timeout=120))
-        for path in (tmp_path / "cache").rglob("*_gain*"):
-            path.unlink()  # the second process compiles it too
-    assert len(names[0]) == 1 and names[0] == names[1]
 
 
 def test_reproduce_draws_with_agg_whatever_the_environment_says():

@@ -13,13 +13,8 @@ ADAPTIVE = 0
 FINITE_TIME = 1
 PID = 2
 CODES = {"adaptive": ADAPTIVE, "finite-time": FINITE_TIME, "pid": PID}
-#: The controllers that use Theta_hat, (10) and (30): the fast engine compiles one loop for
-#: both and picks the controller as it runs (:data:`ANY_ADAPTIVE_TYPE`).
+#: The controllers that use Theta_hat, (10) and (30).
 ADAPTIVE_TYPE_CONTROLLERS = (ADAPTIVE, FINITE_TIME)
-#: ``ctrl`` of :func:`servolab.kernels.loop.control_output` that stands for either of
-#: :data:`ADAPTIVE_TYPE_CONTROLLERS`: the one of the argument ``chosen``, read as the code
-#: runs (not a controller of its own: not in ``CODES``).
-ANY_ADAPTIVE_TYPE = -1
 
 
 class Gains(NamedTuple):
@@ -37,7 +32,7 @@ class Gains(NamedTuple):
     floor: float
 
 
-@kernel
+@kernel(inline="always")
 def switching(s: float, width: float) -> float:
     """sgn(s) of (30) when ``width == 0``; the saturation sat(s / width) of Remark 5 otherwise."""
     if width > 0.0:
@@ -49,7 +44,7 @@ def switching(s: float, width: float) -> float:
     return 0.0
 
 
-@kernel
+@kernel(inline="always")
 def safe_divisor(theta_hat: float, floor: float) -> float:
     """theta_hat kept at least ``floor`` away from zero (sign preserved).
 
@@ -62,7 +57,7 @@ def safe_divisor(theta_hat: float, floor: float) -> float:
     return floor if theta_hat >= 0.0 else -floor
 
 
-@kernel
+@kernel(inline="always")
 def adaptive_control(
     s: float,
     e2: float,
@@ -87,7 +82,7 @@ def adaptive_control(
     return (-gains.k1 * s - acc - gains.lam * e2 + xd_ddot + robust) / divisor
 
 
-@kernel
+@kernel(inline="always")
 def finite_time_control(
     s: float, e2: float, xd_ddot: float, psi_w: np.ndarray, theta_hat: np.ndarray, gains: Gains
 ) -> float:
@@ -96,13 +91,13 @@ def finite_time_control(
     return adaptive_control(s, e2, xd_ddot, psi_w, theta_hat, gains, robust)
 
 
-@kernel
+@kernel(inline="always")
 def pid_control(e: float, e_int: float, e_dot: float, kp: float, ki: float, kd: float) -> float:
     """PID of section VI-C: u = Kp e + Ki int(e) + Kd e', with e = x_d - x1."""
     return kp * e + ki * e_int + kd * e_dot
 
 
-@kernel
+@kernel(inline="always")
 def saturate(u: float, limit: float) -> float:
     """Voltage limit |u| <= limit (``limit`` = inf: no limit)."""
     if math.isinf(limit):

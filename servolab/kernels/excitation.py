@@ -7,7 +7,6 @@ import math
 import numpy as np
 
 from servolab._jit import kernel
-from servolab.kernels.arrays import copy_into
 from servolab.kernels.laws import cholesky_lower
 
 #: Shift of the inverse iteration of :func:`warm_margins`, relative to trace(P1): P1 +
@@ -106,7 +105,7 @@ def warm_margins(P1: np.ndarray, out: np.ndarray, ok: np.ndarray) -> int:
         if not certified:
             values, vectors = np.linalg.eigh(A)
             out[s] = previous = values[0]
-            copy_into(v, vectors[:, 0])  # (not v[:] = ...: see kernels.arrays)
+            v[:] = vectors[:, 0]
             solved += 1
     return solved
 

@@ -22,7 +22,7 @@ class Filters(NamedTuple):
     Q1: np.ndarray
 
 
-@kernel
+@kernel(inline="always")
 def control_error(q: float, qdot: float, xd: float, xd_dot: float, lam: float):
     """Tracking errors and the control error s = Lambda e1 + e2, eq. (5).
 
@@ -36,13 +36,13 @@ def control_error(q: float, qdot: float, xd: float, xd_dot: float, lam: float):
     return e1, e2, lam * e1 + e2
 
 
-@kernel
+@kernel(inline="always")
 def lowpass_rate(v: float, vf: float, k: float) -> float:
     """First-order filter k vf' + vf = v of eq. (13): returns vf' = (v - vf) / k."""
     return (v - vf) / k
 
 
-@kernel
+@kernel(inline="always")
 def filter_rates(
     x2: float,
     x2f: float,
@@ -60,7 +60,7 @@ def filter_rates(
     return lowpass_rate(x2, x2f, k)
 
 
-@kernel
+@kernel(inline="always")
 def pq_rates(
     f: Filters,
     x2: float,
@@ -83,7 +83,7 @@ def pq_rates(
             dP1[i, j] = -l * P1[i, j] + psif[i] * psif[j]
 
 
-@kernel
+@kernel(inline="always")
 def leakage(P1: np.ndarray, Q1: np.ndarray, theta_hat: np.ndarray, out: np.ndarray) -> None:
     """Leakage vector H1 = P1 Theta_hat - Q1 of eq. (15), into ``out``.
 

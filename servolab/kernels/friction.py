@@ -24,7 +24,7 @@ STRIBECK = 2
 CODES = {"coulomb-viscous": COULOMB_VISCOUS, "smooth": SMOOTH, "stribeck": STRIBECK}
 
 
-@kernel
+@kernel(inline="always")
 def signum(v: float, width: float) -> float:
     """sgn(v) when ``width == 0``, else the smooth tanh(v / width)."""
     if width > 0.0:
@@ -36,13 +36,13 @@ def signum(v: float, width: float) -> float:
     return 0.0
 
 
-@kernel
+@kernel(inline="always")
 def coulomb_viscous(v: float, tc: float, b: float, width: float) -> float:
     """Coulomb plus viscous friction T_f = Tc sgn(q_dot) + B q_dot (section V)."""
     return tc * signum(v, width) + b * v
 
 
-@kernel
+@kernel(inline="always")
 def smooth_friction(
     v: float, a1: float, a2: float, a3: float, b1: float, b2: float, b3: float
 ) -> float:
@@ -53,14 +53,14 @@ def smooth_friction(
     return a1 * (math.tanh(b1 * v) - math.tanh(b2 * v)) + a2 * math.tanh(b3 * v) + a3 * v
 
 
-@kernel
+@kernel(inline="always")
 def stribeck(v: float, tc: float, ts: float, vs: float, b: float, width: float) -> float:
     """Exponential Stribeck friction (Tc + (Ts - Tc) exp(-(v/vs)^2)) sgn(v) + B v."""
     r = v / vs
     return (tc + (ts - tc) * math.exp(-r * r)) * signum(v, width) + b * v
 
 
-@kernel
+@kernel(inline="always")
 def friction_regressor(v: float, b1: float, b2: float, b3: float, out: np.ndarray) -> None:
     """Regressor phi_2 of the smooth friction model, eq. (8).
 

@@ -30,13 +30,8 @@ CODES = {
     "finite-time": FINITE_TIME,
 }
 #: The gradient-type laws, Theta_hat' = Gamma (Psi s - leakage): (25), (27), the
-#: e-modification, (21) and (31). Their kernels are small and alike, so the fast engine
-#: compiles one loop for the five and picks the law as it runs (:data:`ANY_GRADIENT_TYPE`).
+#: e-modification, (21) and (31).
 GRADIENT_TYPE_LAWS = (GRADIENT, SIGMA, EMOD, PROPOSED, FINITE_TIME)
-#: ``law`` of :func:`adaptation_rate` that stands for any of :data:`GRADIENT_TYPE_LAWS`: the
-#: one of the argument ``chosen``, read as the code runs (not a law of its own: not in
-#: ``CODES``).
-ANY_GRADIENT_TYPE = -1
 
 
 class LawGains(NamedTuple):
@@ -71,7 +66,7 @@ class LawSignals(NamedTuple):
     H1: np.ndarray
 
 
-@kernel
+@kernel(inline="always")
 def _gain(gamma: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
     """out = Gamma v (``v`` and ``out`` distinct)."""
     p = v.shape[0]
@@ -82,13 +77,13 @@ def _gain(gamma: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
         out[i] = acc
 
 
-@kernel
+@kernel(inline="never")
 def _general_gain(gamma: np.ndarray, out: np.ndarray) -> None:
     """out <- Gamma out for any (p, p) Gamma (a temporary copy of ``out``)."""
     _gain(gamma, out.copy(), out)
 
 
-@kernel
+@kernel(inline="always")
 def _apply_gain(gamma: np.ndarray, out: np.ndarray) -> None:
     """out <- Gamma out, the common last step of every law.
 
@@ -108,7 +103,7 @@ def _apply_gain(gamma: np.ndarray, out: np.ndarray) -> None:
         out[i] *= gamma[i, i]
 
 
-@kernel
+@kernel(inline="always")
 def gradient_law(gamma: np.ndarray, psi: np.ndarray, s: float, out: np.ndarray) -> None:
     """Gradient law, eq. (25): Theta_hat' = Gamma Psi s."""
     for i in range(psi.shape[0]):
@@ -116,7 +111,7 @@ def gradient_law(gamma: np.ndarray, psi: np.ndarray, s: float, out: np.ndarray) 
     _apply_gain(gamma, out)
 
 
-@kernel
+@kernel(inline="always")
 def sigma_law(
     gamma: np.ndarray,
     psi: np.ndarray,
@@ -136,7 +131,7 @@ def sigma_law(
     _apply_gain(gamma, out)
 
 
-@kernel
+@kernel(inline="always")
 def emod_law(
     gamma: np.ndarray,
     psi: np.ndarray,
@@ -156,7 +151,7 @@ def emod_law(
     _apply_gain(gamma, out)
 
 
-@kernel
+@kernel(inline="always")
 def proposed_law(
     gamma: np.ndarray, psi: np.ndarray, s: float, kappa: float, H1: np.ndarray, out: np.ndarray
 ) -> None:
@@ -166,7 +161,7 @@ def proposed_law(
     _apply_gain(gamma, out)
 
 
-@kernel
+@kernel(inline="always")
 def finite_time_law(
     gamma: np.ndarray,
     psi: np.ndarray,
@@ -198,7 +193,7 @@ def finite_time_law(
     _apply_gain(gamma, out)
 
 
-@kernel
+@kernel(inline="always")
 def project_lower(theta_hat: np.ndarray, rate: np.ndarray, index: int, bound: float) -> None:
     """Projection keeping ``theta_hat[index] >= bound`` (Ioannou and Sun, sec. 4.11).
 
@@ -210,7 +205,7 @@ def project_lower(theta_hat: np.ndarray, rate: np.ndarray, index: int, bound: fl
         rate[index] = 0.0
 
 
-@kernel
+@kernel(inline="always")
 def project_sample(theta_hat: np.ndarray, index: int, bound: float) -> None:
     """Projection of a state onto the admissible set: ``theta_hat[index] = max(., bound)``.
 
@@ -225,13 +220,17 @@ def project_sample(theta_hat: np.ndarray, index: int, bound: float) -> None:
 
 
 @kernel
-def gradient_type_rate(
+def adaptation_rate(
     law: int, gains: LawGains, sig: LawSignals, theta_hat: np.ndarray, out: np.ndarray
 ) -> None:
-    """Dispatch to the gradient-type law with code ``law`` (one of
-    :data:`GRADIENT_TYPE_LAWS`); writes into ``out``."""
+    """Dispatch to the law with code ``law`` (see ``CODES``); writes into ``out``.
+
+    Every law sees the same signals (:class:`LawSignals`): ``psi`` (12), ``s`` (5), the
+    filtered regression Psi_f and ``yf`` = (x2 - x2f)/k = x2f' of (13), ``P1``, ``Q1``
+    (14) and ``H1`` (15), so that a new law needs no change to any engine.
+    """
     gamma, kappa, target = gains.gamma, gains.kappa, gains.target
-    psi, s, H1 = sig.psi, sig.s, sig.H1
+    psi, s, f, yf, H1 = sig.psi, sig.s, sig.filters, sig.yf, sig.H1
     if law == GRADIENT:
         gradient_law(gamma, psi, s, out)
     elif law == SIGMA:
@@ -240,41 +239,14 @@ def gradient_type_rate(
         emod_law(gamma, psi, s, kappa, theta_hat, target, out)
     elif law == PROPOSED:
         proposed_law(gamma, psi, s, kappa, H1, out)
-    else:
-        finite_time_law(gamma, psi, s, kappa, sig.filters.P1, H1, gains.delta, out)
-
-
-@kernel
-def adaptation_rate(
-    law: int,
-    chosen: int,
-    gains: LawGains,
-    sig: LawSignals,
-    theta_hat: np.ndarray,
-    out: np.ndarray,
-) -> None:
-    """Dispatch to the law with code ``law`` (see ``CODES``); writes into ``out``.
-
-    ``law`` may also be :data:`ANY_GRADIENT_TYPE`: then ``chosen``, one of
-    :data:`GRADIENT_TYPE_LAWS`, picks the law as the code runs (the fast engine passes
-    ``law`` as a compile-time constant, so that numba drops the branches of the laws it
-    does not serve); otherwise ``chosen`` is not read. Every law sees the same signals
-    (:class:`LawSignals`): ``psi`` (12), ``s`` (5), the filtered regression Psi_f and
-    ``yf`` = (x2 - x2f)/k = x2f' of (13), ``P1``, ``Q1`` (14) and ``H1`` (15), so that a
-    new law needs no change to any engine.
-    """
-    gamma, kappa = gains.gamma, gains.kappa
-    psi, s, f, yf = sig.psi, sig.s, sig.filters, sig.yf
-    if law == ANY_GRADIENT_TYPE:
-        gradient_type_rate(chosen, gains, sig, theta_hat, out)
+    elif law == FINITE_TIME:
+        finite_time_law(gamma, psi, s, kappa, f.P1, H1, gains.delta, out)
     elif law == DREM:
         drem_law(gamma, psi, f, theta_hat, DREM_DELTA, False, out)
     elif law == DREM_FT:
         drem_law(gamma, psi, f, theta_hat, DREM_DELTA, True, out)
-    elif law == COMPOSITE:
-        composite_law(gamma, psi, s, kappa, theta_hat, f.psif, yf, out)
     else:
-        gradient_type_rate(law, gains, sig, theta_hat, out)
+        composite_law(gamma, psi, s, kappa, theta_hat, f.psif, yf, out)
 
 
 # -- estimators beyond the paper, on the same filtered regression (13)-(14) -------------
@@ -463,7 +435,7 @@ def drem_power(S: float, e: float, delta: float) -> float:
     return S * sig / (S * S + delta * delta) ** (0.5 * (1.0 + a))
 
 
-@kernel
+@kernel(inline="never")
 def drem_law(
     gamma: np.ndarray,
     psi: np.ndarray,
@@ -528,7 +500,7 @@ def drem_law(
                 out[j] = gamma[j, j] * h
 
 
-@kernel
+@kernel(inline="never")
 def composite_law(
     gamma: np.ndarray,
     psi: np.ndarray,

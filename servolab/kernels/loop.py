@@ -20,7 +20,6 @@ from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
 from servolab.kernels import regressor as xk
-from servolab.kernels.controllers import ADAPTIVE, ANY_ADAPTIVE_TYPE, PID  # bare: see below
 from servolab.kernels.filters import Filters
 from servolab.kernels.laws import LawGains, LawSignals
 from servolab.kernels.reference import Reference
@@ -58,7 +57,6 @@ class ControlSettings(NamedTuple):
 @kernel
 def control_output(
     ctrl: int,
-    chosen: int,
     basis: int,
     y: Measured,
     ref: Reference,
@@ -71,27 +69,23 @@ def control_output(
     ``y`` holds the measured signals, ``ref`` the reference at this time, ``states`` the
     controller's (theta_hat and the PID's integral). Fills ``psi`` with the regressor (12) of
     ``basis`` at the applied input and returns ``(e1, e2, s, u)``. ``ctrl`` is the
-    controller's code, or :data:`~servolab.kernels.controllers.ANY_ADAPTIVE_TYPE`: then
-    ``chosen`` picks (10) or (30) as the code runs; otherwise ``chosen`` is not read. The
-    controller codes are compared as bare names (``PID``, not ``ck.PID``): where ``ctrl``
-    is a compile-time constant (the engines, :mod:`servolab.engine`) numba then drops the
-    other controllers' branches before it compiles them.
+    controller's code (:data:`~servolab.kernels.controllers.CODES`).
     """
     q, qdot = y.q, y.qdot
     theta_hat, e_int = states.theta_hat, states.e_int
     cpar, beta, centers, widths = settings.cpar, settings.beta, settings.centers, settings.widths
     e1, e2, s = fk.control_error(q, qdot, ref.xd, ref.xd_dot, cpar[C_LAMBDA])
-    if ctrl == PID:
+    if ctrl == ck.PID:
         u = ck.pid_control(-e1, e_int, -e2, cpar[C_KP], cpar[C_KI], cpar[C_KD])
     else:
         xk.regressor(q, qdot, 0.0, basis, beta, centers, widths, psi)
         gains = ck.Gains(cpar[C_K1], cpar[C_LAMBDA], cpar[C_K2], cpar[C_WIDTH], cpar[C_FLOOR])
-        if ctrl == ADAPTIVE or (ctrl == ANY_ADAPTIVE_TYPE and chosen == ADAPTIVE):
+        if ctrl == ck.ADAPTIVE:
             u = ck.adaptive_control(s, e2, ref.xd_ddot, psi, theta_hat, gains, 0.0)
         else:
             u = ck.finite_time_control(s, e2, ref.xd_ddot, psi, theta_hat, gains)
     u = ck.saturate(u, cpar[C_ULIM])
-    if ctrl == PID:
+    if ctrl == ck.PID:
         xk.regressor(q, qdot, u, basis, beta, centers, widths, psi)
     else:  # Psi at u = 0 is already there: only its input entry changes
         xk.set_input(psi, u)
@@ -117,7 +111,6 @@ def filter_bank_rates(
 @kernel
 def estimator_rate(
     law: int,
-    chosen: int,
     projection: bool,
     gains: LawGains,
     sig: LawSignals,
@@ -125,11 +118,9 @@ def estimator_rate(
     out: np.ndarray,
 ) -> None:
     """Leakage (15) into ``sig.H1``, the selected law, then the projection of theta_hat;
-    into ``out``. ``law`` and ``chosen`` as in :func:`~servolab.kernels.laws.adaptation_rate`
-    (``law`` the code, ``chosen`` read only where ``law`` is
-    :data:`~servolab.kernels.laws.ANY_GRADIENT_TYPE`)."""
+    into ``out``. ``law`` is the law's code (:data:`~servolab.kernels.laws.CODES`)."""
     f = sig.filters
     fk.leakage(f.P1, f.Q1, theta_hat, sig.H1)
-    lk.adaptation_rate(law, chosen, gains, sig, theta_hat, out)
+    lk.adaptation_rate(law, gains, sig, theta_hat, out)
     if projection:
         lk.project_lower(theta_hat, out, theta_hat.shape[0] - 1, gains.theta_min)

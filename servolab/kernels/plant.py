@@ -23,13 +23,13 @@ J, KE, KT, RA, LA, TL, TD, RIPPLE_AMPLITUDE, RIPPLE_PERIODS = range(9)
 N_PLANT_PARAMS = 9
 
 
-@kernel
+@kernel(inline="always")
 def ripple_torque(q: float, pp: np.ndarray) -> float:
     """Unknown torque f(q, q_dot) of (1): a position ripple A sin(n q) [N m]."""
     return pp[RIPPLE_AMPLITUDE] * math.sin(pp[RIPPLE_PERIODS] * q)
 
 
-@kernel
+@kernel(inline="always")
 def reduced_rate(q: float, qdot: float, u: float, pp: np.ndarray, tf: float):
     """State equations (3) of the reduced model (2) (armature inductance neglected).
 
@@ -47,7 +47,7 @@ def reduced_rate(q: float, qdot: float, u: float, pp: np.ndarray, tf: float):
     return qdot, (k1 * u - k2 * qdot - f - pp[TL] - pp[TD] - tf) / pp[J]
 
 
-@kernel
+@kernel(inline="always")
 def armature_rate(q: float, qdot: float, ia: float, u: float, pp: np.ndarray, tf: float):
     """Full model (1) with armature dynamics.
 
@@ -79,7 +79,7 @@ def plant_rate(
         out[0], out[1] = reduced_rate(x[0], x[1], u, pp, tf)
 
 
-@kernel
+@kernel(inline="always")
 def held_sample(t: float, samples: np.ndarray, period: float) -> float:
     """Zero-order hold of a sequence sampled every ``period`` seconds (0 if empty).
 

@@ -16,7 +16,7 @@ class Reference(NamedTuple):
     xd_ddot: float
 
 
-@kernel
+@kernel(inline="always")
 def sine_reference(t: float, amplitude: float, omega: float, offset: float) -> Reference:
     """Sinusoidal reference x_d = offset + A sin(omega t) of sections V and VI.
 

@@ -24,14 +24,14 @@ RBF = 2
 CODES = {"linear": LINEAR, "reduced": REDUCED, "rbf": RBF}
 
 
-@kernel
+@kernel(inline="always")
 def linear_basis(x2: float, out: np.ndarray) -> None:
     """NN basis of section V, phi_1 = [-x2, -1] (W_1 = [K2/J, Tl/J]), into ``out[0:2]``."""
     out[0] = -x2
     out[1] = -1.0
 
 
-@kernel
+@kernel(inline="always")
 def rbf_basis(
     x1: float, x2: float, centers: np.ndarray, widths: np.ndarray, out: np.ndarray
 ) -> None:
@@ -52,7 +52,7 @@ def n_params(basis: int, n_centers: int) -> int:
     return n_centers + 4
 
 
-@kernel
+@kernel(inline="always")
 def set_input(psi: np.ndarray, u: float) -> None:
     """Put the control input into Psi (12): its last entry is u (the theta column)."""
     psi[psi.shape[0] - 1] = u

@@ -29,7 +29,7 @@ class Stages(NamedTuple):
     xs: np.ndarray
 
 
-@kernel
+@kernel(inline="always")
 def rk4_time(t: float, h: float, stage: int) -> float:
     """Time of stage ``stage`` (0..3) of the step from ``t`` of length ``h``."""
     if stage == 0:
@@ -39,7 +39,7 @@ def rk4_time(t: float, h: float, stage: int) -> float:
     return t + 0.5 * h
 
 
-@kernel
+@kernel(inline="always")
 def rk4_stage(
     stage: int, x: np.ndarray, h: float, k: np.ndarray, xs: np.ndarray, xnew: np.ndarray
 ) -> None:
@@ -60,7 +60,7 @@ def rk4_stage(
             xnew[i] = x[i] + h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
 
 
-@kernel
+@kernel(inline="always")
 def rk4_error(x: np.ndarray, h: float, k: np.ndarray, i: int) -> float:
     """Estimate of the local error of entry ``i`` of the step, relative to ``1 + |x_i|``.
 
