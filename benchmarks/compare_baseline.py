@@ -48,15 +48,24 @@ def main() -> int:
         np.savez(args.baseline, **out)
         return 0
     saved = np.load(args.baseline)
-    worst = 0.0
+    worst = worst_rel = 0.0
     for key, res in runs():
         ref = saved[f"{key}/theta"]
         end = float(np.max(np.abs(res.theta_hat[-1] - ref[-1])))
         whole = float(np.max(np.abs(res.theta_hat - ref)))
-        worst = max(worst, end)
+        rel = 0.0
+        for name, now in (("theta", res.theta_hat), ("u", res.u), ("q", res.q)):
+            old = saved[f"{key}/{name}"]
+            if old.shape != now.shape:
+                rel = np.inf
+                continue
+            scale = max(float(np.max(np.abs(old))), 1e-300)
+            rel = max(rel, float(np.max(np.abs(now - old))) / scale)
+        worst, worst_rel = max(worst, end), max(worst_rel, rel)
         flag = "" if end <= args.tol else "   <-- above tol"
-        print(f"{key:22s} |dTheta(15)| {end:.2e}  max over run {whole:.2e}{flag}", flush=True)
-    print(f"worst |dTheta(15)| = {worst:.2e} (tol {args.tol:g})")
+        print(f"{key:22s} |dTheta(15)| {end:.2e}  max over run {whole:.2e}  "
+              f"relative (theta, u, q) {rel:.2e}{flag}", flush=True)  # fmt: skip
+    print(f"worst |dTheta(15)| = {worst:.2e} (tol {args.tol:g}); worst relative {worst_rel:.2e}")
     return 0 if worst <= args.tol else 1
 
 

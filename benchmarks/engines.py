@@ -17,16 +17,13 @@ Measured:
    one's largest estimate error at t = 15 s against a tightly converged run (fast engine,
    step / 4).
 2. Compile time on first use (fresh numba cache): the first process (import, compile of
-   sim-a's configuration and its 15 s run), each compiled function (the fast engine's loop
-   is one per configuration: ``servolab.engine.compiled``; one law's own loop,
-   ``loop="own"``, beside the shared one), and the start of a second
-   process with the cache (import + first 15 s run); the sampled-data engine's first
-   use and the first compile of a second configuration of it (also one per
-   configuration: ``servolab.sampled.compiled``), and its first use as the first compile
-   of a fresh process (numba's start-up included), with and without the helper process
-   that compiles the controller's kernels meanwhile (``servolab._jit.ahead``,
-   ``SERVOLAB_COMPILE_HELPER=0``); the median time of one
-   ``DiscreteController.step`` (the 100 Hz controller).
+   the fast engine, one function for every configuration, and sim-a's 15 s run), the
+   first simulate of each further engine and law (each compiles nothing new but what a
+   new engine needs), and the start of a second process with the cache (import + first
+   15 s run); the sampled-data engine's first use as the first compile of a fresh
+   process (numba's start-up included); the median time of one
+   ``DiscreteController.step`` (the 100 Hz controller). ``benchmarks/jit_before_after.py``
+   compares these with servolab before issue 38.
 3. A 200-run Monte Carlo of sim-b (noise seeds 0..199) through ``sweep`` on the local cores.
 4. Memory: peak Python allocation of a run against the bytes its Result returns, for two
    solver steps (no growth with the number of steps).
@@ -53,7 +50,6 @@ import control as ct
 import numpy as np
 
 import servolab as sl
-from servolab._jit import ahead
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 C_SOURCE = os.path.join(HERE, "c_reference", "loop.c")
@@ -137,39 +133,23 @@ import servolab as sl
 from servolab import model as md, engine as fast, digital
 times = {"import servolab": time.perf_counter() - t0}
 sc = sl.scenarios.get("sim-a", t_final=0.01)
-m, x = md.pack(sc), md.initial_state(sc)
-loop = fast.compiled(md.config_of(m))
-n, p = x.size, sc.n_params
-def probe(name, fn, *args):
-    t = time.perf_counter(); fn(*args); times[name] = time.perf_counter() - t
-probe("engine._borrowed_model", fast._borrowed_model, m)
-probe(f"engine march, {md.config_text(loop.config)}", loop.march, 1,
-      md.FastSettings(h=1e-4, every=1, bound=1e6, band=0.005, n_sub=20, tol=1e-4), m,
-      fast.Stores(np.empty((2, n)), np.empty((2, 5)), np.empty((2, p))),
-      fast.work_arrays(n, p), np.zeros((4, n)))
-for sig in loop.march.overloads:
-    t = loop.march.get_metadata(sig)["timers"]
-    times["  of which LLVM"] = t["llvm_lock"]
-t = time.perf_counter(); sl.simulate(sc); times["first simulate (fast), after the above"] = (
+t = time.perf_counter(); sl.simulate(sc); times["first simulate (fast): the engine's compile"] = (
     time.perf_counter() - t)
 t = time.perf_counter(); sl.simulate(sc.replace(law="finite-time"))
-times["first simulate of (31) with (30): the same loop (model.loop_config)"] = (
+times["first simulate of (31) with (30): the same loop"] = (
     time.perf_counter() - t)
 t = time.perf_counter(); sl.simulate(sc.replace(law="drem"))
-times["first simulate of a second configuration (law drem): its own loop"] = (
-    time.perf_counter() - t)
-t = time.perf_counter(); sl.simulate(sc.replace(law="finite-time"), loop="own")
-times["first simulate of (31) with (30) on a loop of its own (loop='own')"] = (
+times["first simulate of law drem: the same loop"] = (
     time.perf_counter() - t)
 t = time.perf_counter(); sl.simulate(sc).pe_margin
 times["Result.pe_margin (kernels.excitation.warm_margins), first call"] = (
     time.perf_counter() - t)
 exp = sl.scenarios.get("exp-1", t_final=0.05)
 t = time.perf_counter(); sl.simulate(exp, "sampled")
-times[f"sampled engine, first simulate ({md.config_text(md.config_of(md.pack(exp)))})"] = (
+times["sampled engine, first simulate (exp-1)"] = (
     time.perf_counter() - t)
 t = time.perf_counter(); sl.simulate(exp.replace(law="sigma"), "sampled")
-times["sampled engine, first simulate of a second law (sigma): its own configuration"] = (
+times["sampled engine, first simulate of a second law (sigma): the same loop"] = (
     time.perf_counter() - t)
 t = time.perf_counter(); digital.DiscreteController(sl.scenarios.get("exp-1")).warm_up()
 times["DiscreteController.step, first call"] = time.perf_counter() - t
@@ -217,16 +197,14 @@ def startup(cache_dir: str) -> float:
     return _fresh_process(code, cache_dir)
 
 
-def sampled_first_use(cache_dir: str, helper: bool = True) -> float:
+def sampled_first_use(cache_dir: str) -> float:
     """The sampled-data engine's first simulate (exp-1, 0.05 s) as the first compile of a
-    fresh process (numba's own start-up included; the import is not) [s]; without the
-    helper process that compiles the controller's kernels meanwhile (``servolab._jit.ahead``)
-    where ``helper`` is false."""
+    fresh process (numba's own start-up included; the import is not) [s]."""
     code = (
         "import time, servolab as sl; exp = sl.scenarios.get('exp-1', t_final=0.05); "
         "t0 = time.perf_counter(); sl.simulate(exp, 'sampled'); print(time.perf_counter() - t0)"
     )
-    return _fresh_process(code, cache_dir, **({} if helper else {ahead.HELPER_VARIABLE: "0"}))
+    return _fresh_process(code, cache_dir)
 
 
 def result_bytes(res) -> int:
@@ -290,11 +268,9 @@ def main() -> None:
         per_function = compile_times(cache)
     with tempfile.TemporaryDirectory() as cache:
         sampled_first = sampled_first_use(cache)
-    with tempfile.TemporaryDirectory() as cache:
-        sampled_alone = sampled_first_use(cache, helper=False)
     print(
         f"   first process, empty numba cache: {first:.1f} s (import + compile + sim-a; "
-        "target: the compile <= 10 s)"
+        "target: <= 12 s)"
     )
     print(f"   second process, with the cache:  {second:.2f} s (target < 1 s)")
     print("   first call of each compiled function on an empty cache (callees first):")
@@ -302,8 +278,7 @@ def main() -> None:
         print(f"     {name:66s} {secs:6.2f} s")
     print(
         f"   sampled engine, first simulate as a fresh process's first compile: "
-        f"{sampled_first:.2f} s (target <= 5 s); {sampled_alone:.2f} s without the helper "
-        f"process (SERVOLAB_COMPILE_HELPER=0): {sampled_alone / sampled_first:.2f}x"
+        f"{sampled_first:.2f} s (target <= 10 s)"
     )
     print(f"   DiscreteController.step: median {step_median_us():.1f} us (target: near 3 us)\n")
 

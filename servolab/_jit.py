@@ -128,7 +128,7 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 #: controller's step). The notice scales it by the speed of the machine it runs on.
 COMPILE_SECONDS = {"fast": (9, 12), "sampled": (6, 8)}
 #: Seconds of :func:`machine_speed`'s loop on the reference machine of COMPILE_SECONDS.
-REFERENCE_LOOP_SECONDS = 0.010
+REFERENCE_LOOP_SECONDS = 0.009
 #: The environment variable that silences the first-use line when it is ``0``.
 NOTICE_VARIABLE = "SERVOLAB_COMPILE_NOTICE"
 _announced: set[str] = set()
@@ -143,8 +143,8 @@ def machine_speed(repeats: int = 3) -> float:
     for _ in range(repeats):
         t0 = time.perf_counter()
         acc = 0
-        for i in range(60_000):
-            acc += i * i % 7
+        for i in range(100_000):
+            acc = (acc + 3 * i) % 1009
         best = min(best, time.perf_counter() - t0)
     return best
 
