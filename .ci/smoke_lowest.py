@@ -18,6 +18,14 @@ import servolab as sl
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _release(version: str) -> tuple[int, ...]:
+    """``version``'s release numbers without trailing zeros: 2.0 and 2.0.0 are one."""
+    parts = [int(p) for p in re.match(r"[\d.]+", version).group(0).strip(".").split(".")]
+    while parts and parts[-1] == 0:
+        parts.pop()
+    return tuple(parts)
+
+
 def test_the_venv_has_the_declared_lower_bounds():
     """What this file tests is the lower bounds: each installed version is the bound."""
     deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
@@ -25,7 +33,7 @@ def test_the_venv_has_the_declared_lower_bounds():
         name = re.match(r"\s*([A-Za-z0-9_.\-]+)", dep).group(1)
         lower = re.search(r">=\s*([\w.]+)", dep).group(1)
         have = md.version(name)
-        assert have == lower or have.startswith(lower + "."), (name, have, lower)
+        assert _release(have) == _release(lower), (name, have, lower)
 
 
 def test_each_engine_runs():
