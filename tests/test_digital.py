@@ -156,7 +156,7 @@ print(json.dumps(sl.simulate(sl.scenarios.get("exp-1", t_final=0.2), "sampled").
 
 def test_step_runs_as_plain_python_with_numba_disabled():
     """``NUMBA_DISABLE_JIT=1`` (the debugging mode ``servolab._jit`` documents) runs the
-    same step as plain Python, its views of P1 NumPy's (``_jit.views``): the commands and
+    same step as plain Python, its views of P1 NumPy's (``reshape``): the commands and
     P1 of the compiled step, to rounding; and the sampled-data engine, whose commands are
     the compiled engine's (no helper process, nothing compiled ahead)."""
     import json
