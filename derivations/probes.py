@@ -69,34 +69,16 @@ def compile_loop(index: int) -> None:
     sl.simulate(sc, engine="fast", loop=resolved(loop, sc))
 
 
-@functools.cache
-def _loops_compiled() -> frozenset:
-    """The configurations of every loop :data:`LOOPS` may compile."""
-    import servolab as sl
-
-    return frozenset(_loop_of(sl.scenarios.get(name, **overrides), choice).config
-                     for name, overrides, loop in LOOPS
-                     for choice in (("shared", "own") if loop == READY else (loop,)))  # fmt: skip
-
-
 @functools.lru_cache(maxsize=32)
 def run(name: str, loop: str = "shared", **overrides):
     """One cached fast-engine run of preset ``name`` on the fast engine's ``loop``
-    (``"shared"``, ``"own"`` or :data:`READY`).
-
-    Raises
-    ------
-    ValueError
-        If the run needs a loop that is not one of :data:`LOOPS` (which the pool compiles
-        first): it would compile in the middle of its probe.
+    (``"shared"``, ``"own"`` or :data:`READY`): one compiled loop serves every run
+    (:mod:`servolab.engine`), which the pool compiles first (:data:`LOOPS`).
     """
     import servolab as sl
 
     sc = sl.scenarios.get(name, **overrides)
     loop = resolved(loop, sc)
-    if _loop_of(sc, loop).config not in _loops_compiled():
-        raise ValueError(f"probe run {name} {overrides} on loop {loop!r}: its loop is not one "
-                         "of derivations.probes.LOOPS; add it there")  # fmt: skip
     return sl.simulate(sc, engine="fast", loop=loop)
 
 

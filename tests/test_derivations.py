@@ -365,9 +365,8 @@ def test_the_pool_compiles_the_probes_loops_first_and_runs_the_probes_last():
 
 def test_the_reduced_basis_probes_take_the_shared_loop_when_ready_and_else_their_own(monkeypatch):
     """The reduced-basis probes run on the shared loop where it is compiled or cached (no
-    compile of another), on a loop of their own where it is not (two thirds of the
-    compile); a probe run whose loop the pool does not compile first is refused, before
-    anything compiles."""
+    compile of another), on a loop of their own where it is not (since issue 38 both
+    are the one compiled loop)."""
     import servolab as sl
     from servolab import _jit
 
@@ -379,10 +378,6 @@ def test_the_reduced_basis_probes_take_the_shared_loop_when_ready_and_else_their
     monkeypatch.setattr(_jit, "in_disk_cache", lambda fn: True)
     assert probes.resolved(probes.READY, sc) == "shared"
     assert [loop for _, _, loop in probes.LOOPS] == ["shared", probes.READY]
-    with pytest.raises(ValueError, match="its loop is not one of derivations.probes.LOOPS"):
-        probes.run("sim-b", law="drem")
-    with pytest.raises(ValueError, match="its loop is not one of derivations.probes.LOOPS"):
-        probes.run("sim-a", "own", law="proposed")
 
 
 def test_readings_of_the_text_are_counted_apart(rows):

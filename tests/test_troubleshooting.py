@@ -148,7 +148,8 @@ def test_one_fast_loop_serves_the_projection_on_and_off():
 def test_one_fast_loop_serves_every_law_and_controller():
     """docs/troubleshooting.md: every law and controller runs on one compiled loop, which
     picks them as it runs, and each run follows its own law and controller: over the
-    same 50 ms of sim-a the final estimates or the inputs u differ, by 0.05 or more (each
+    same 50 ms of sim-a the final estimates or the inputs u differ, by 0.05 or more (DREM's
+    two laws alike: neither moves before the regressor is excited; each
     law's agreement with the blocks engine or the independent reference is
     tests/test_engines.py's and tests/test_reference.py's)."""
     import numpy as np
@@ -158,7 +159,8 @@ def test_one_fast_loop_serves_every_law_and_controller():
     from servolab.kernels import laws as lk
 
     base = sl.scenarios.get("sim-a", t_final=0.05)
-    runs = [base.replace(law=n) for n in lk.CODES]
+    laws = [n for n, c in lk.CODES.items() if c in lk.GRADIENT_TYPE_LAWS] + ["composite", "drem"]
+    runs = [base.replace(law=n) for n in laws]
     runs.append(base.replace(law="finite-time", controller="adaptive"))
     runs.append(base.replace(controller="pid"))
     ends = [np.concatenate([r.theta_hat[-1], r.u]) for r in map(sl.simulate, runs)]
