@@ -120,13 +120,15 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 
 # -- the first-use notice --------------------------------------------------------------
-#: First-use time [s] of each engine on the reference machine (a quiet 2-core machine
-#: whose C reference loop, ``benchmarks/c_reference``, takes 0.027-0.030 s and whose
-#: :func:`machine_speed` loop takes :data:`REFERENCE_LOOP_SECONDS`), as a range over the
-#: fresh processes of ``benchmarks/jit_before_after.py``: the fast engine's compile (one
-#: function for every configuration), the sampled engine's (the loop and the
-#: controller's step). The notice scales it by the speed of the machine it runs on.
-COMPILE_SECONDS = {"fast": (9, 12), "sampled": (6, 8)}
+#: First-use time [s] of each engine on the reference machine (the 2-core machine of
+#: ``benchmarks/jit_before_after.py``, quiet: its C reference loop takes 0.027-0.030 s,
+#: its :func:`machine_speed` loop :data:`REFERENCE_LOOP_SECONDS`): the fast engine's first
+#: ``simulate`` (one compile for every configuration), the sampled engine's first use.
+#: Measured as CPU seconds in alternating fresh processes while the machine was shared
+#: (fast 20-26 s, sampled 18.6 s there, where servolab 0.1 took 9-12 s and 7.7-9.5 s, which
+#: took 7.1-8.9 s and 4.3-4.7 s quiet), scaled alike. The notice scales the range by the
+#: speed of the machine it runs on (:func:`scaled_range`).
+COMPILE_SECONDS = {"fast": (15, 25), "sampled": (10, 20)}
 #: Seconds of :func:`machine_speed`'s loop on the reference machine of COMPILE_SECONDS.
 REFERENCE_LOOP_SECONDS = 0.009
 #: The environment variable that silences the first-use line when it is ``0``.
