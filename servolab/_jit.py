@@ -65,8 +65,9 @@ def borrow(typingctx, arr):
     """A view of the array ``arr`` that does not own it: no reference count.
 
     numba counts references to an array's memory atomically at every view, call and
-    tuple unpacking; in the fast engine's loop that was about half of the run time
-    (``perf``: ``benchmarks/jit_before_after.py`` measures the loop with and without).
+    tuple unpacking: ``perf`` found the fast engine's loop spending about half of its time
+    there, and without borrowed views the loop took 2.8 times as long (0.73 s against
+    0.26 s for sim-a, measured alternately on a loaded machine).
     A borrowed view has the same data, shape and strides but a null memory-info
     pointer, on which numba's reference counting does nothing, nor on any view of it.
     The caller keeps ``arr`` alive while the view is used: borrow only the arguments of
@@ -121,16 +122,15 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 # -- the first-use notice --------------------------------------------------------------
 #: First-use time [s] of each engine on the reference machine (the 2-core machine of
-#: ``benchmarks/jit_before_after.py``, quiet: its C reference loop takes 0.027-0.030 s,
-#: its :func:`machine_speed` loop :data:`REFERENCE_LOOP_SECONDS`): the fast engine's first
-#: ``simulate`` (one compile for every configuration), the sampled engine's first use.
-#: Measured as CPU seconds in alternating fresh processes while the machine was shared
-#: (fast 20-26 s, sampled 18.6 s there, where servolab 0.1 took 9-12 s and 7.7-9.5 s, which
-#: took 7.1-8.9 s and 4.3-4.7 s quiet), scaled alike. The notice scales the range by the
-#: speed of the machine it runs on (:func:`scaled_range`).
-COMPILE_SECONDS = {"fast": (15, 25), "sampled": (10, 20)}
+#: ``benchmarks/jit_before_after.py``, quiet: its C reference loop took 0.026-0.030 s,
+#: its :func:`machine_speed` loop :data:`REFERENCE_LOOP_SECONDS`), over alternating fresh
+#: processes on empty caches: the fast engine's first ``simulate(sim-a)``, import
+#: included (12.2-15.3 s; one compile for every configuration), the sampled engine's
+#: first use as a process's first compile (13.1-14.5 s). The notice scales the range by
+#: the speed of the machine it runs on (:func:`scaled_range`).
+COMPILE_SECONDS = {"fast": (12, 16), "sampled": (13, 15)}
 #: Seconds of :func:`machine_speed`'s loop on the reference machine of COMPILE_SECONDS.
-REFERENCE_LOOP_SECONDS = 0.009
+REFERENCE_LOOP_SECONDS = 0.0053
 #: The environment variable that silences the first-use line when it is ``0``.
 NOTICE_VARIABLE = "SERVOLAB_COMPILE_NOTICE"
 _announced: set[str] = set()
@@ -138,7 +138,7 @@ _announce_lock = threading.Lock()
 
 
 def machine_speed(repeats: int = 3) -> float:
-    """Seconds of a fixed pure-Python loop (about 10 ms on the reference machine): the
+    """Seconds of a fixed pure-Python loop (about 5 ms on the reference machine): the
     best of ``repeats``, a measure of how fast this machine compiles (numba's compiler
     is mostly Python)."""
     best = float("inf")
