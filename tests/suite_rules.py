@@ -23,10 +23,10 @@ import pytest
 SLOW_FILES = {
     "test_book.py": 330,
     "test_reference.py": 116,
-    "test_first_use.py": 75,  # issue 38: 208 s on a machine 2.7x slower than quiet
+    "test_troubleshooting.py": 45,  # its first test compiles the fast engine (21 s)
     "test_conformance.py": 44,
     "test_engines.py": 40,
-    "test_troubleshooting.py": 40,  # issue 38: its first test compiles the fast engine
+    "test_first_use.py": 35,
     "test_paper_claims.py": 28,
     "test_runner.py": 26,
     "test_derivations_mutations.py": 22,
