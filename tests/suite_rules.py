@@ -23,12 +23,12 @@ import pytest
 SLOW_FILES = {
     "test_book.py": 330,
     "test_reference.py": 116,
+    "test_troubleshooting.py": 45,  # its first test compiles the fast engine (21 s)
     "test_conformance.py": 44,
     "test_engines.py": 40,
-    "test_first_use.py": 40,
+    "test_first_use.py": 35,
     "test_paper_claims.py": 28,
     "test_runner.py": 26,
-    "test_troubleshooting.py": 22,
     "test_derivations_mutations.py": 22,
     "test_first_run.py": 18,
     "test_rbf_basis.py": 16,
