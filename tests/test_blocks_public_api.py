@@ -26,13 +26,11 @@ PRIVATE = re.compile(
 
 def test_no_private_attribute_of_python_control_in_servolab():
     """No override of python-control's private methods, no read of its private state, no
-    frame inspection, no class swap in the package. (``_jit``'s numba dispatchers are
-    issue 38's, which takes their class swap out: drop the exclusion once it has.)"""
+    frame inspection, no class swap in the package."""
     root = pathlib.Path(sl.__file__).parent
     hits = [
         f"{path.relative_to(root)}:{i}: {line.strip()}"
         for path in sorted(root.rglob("*.py"))
-        if "_jit" not in path.relative_to(root).parts
         for i, line in enumerate(path.read_text().splitlines(), 1)
         if PRIVATE.search(line)
     ]

@@ -80,19 +80,12 @@ def private_uses(source: str) -> list[str]:
     return found
 
 
-#: Known uses, each to be removed by the issue named: python-control's class swap of the
-#: closed loop (issue 39 rewrites the blocks on python-control's public API; delete this
-#: entry when it lands).
-KNOWN = {"blocks.py": ["assignment to .__class__"]}
-
-
 def test_servolab_uses_no_private_numba_or_llvmlite_name():
     """Issue 38: numba's public API only, in every module of the package."""
     bad = {}
     for path in sorted(PACKAGE.rglob("*.py")):
         name = str(path.relative_to(PACKAGE))
-        uses = [u for u in private_uses(path.read_text())
-                if not any(u.endswith(k) for k in KNOWN.get(name, ()))]  # fmt: skip
+        uses = private_uses(path.read_text())
         if uses:
             bad[name] = uses
     assert bad == {}
