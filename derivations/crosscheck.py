@@ -65,7 +65,7 @@ class Trajectory:
 
 
 def servolab_available() -> bool:
-    """True if ``servolab.simulate`` can be imported."""
+    """True if ``servolab.simulation`` can be imported."""
     try:
         from servolab import simulate  # noqa: F401
     except Exception:  # noqa: BLE001 - any import failure means "not available"

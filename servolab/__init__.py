@@ -13,8 +13,6 @@ take Ctrl-C from its first line on (``servolab.cli.main``).
 """
 
 import importlib
-import sys
-import types
 
 __version__ = "0.1.0"
 __all__ = [
@@ -35,8 +33,8 @@ _OBJECTS = {
     "Scenario": ("servolab.params", "Scenario"),
     "ScenarioError": ("servolab.errors", "ScenarioError"),
     "SimulationDiverged": ("servolab.errors", "SimulationDiverged"),
-    "simulate": ("servolab.simulate", "simulate"),
-    "sweep": ("servolab.sweep", "sweep"),
+    "simulate": ("servolab.simulation", "simulate"),
+    "sweep": ("servolab.sweeps", "sweep"),
 }
 #: Submodules loaded on first use: ``blocks`` imports python-control, which imports
 #: scipy.signal and matplotlib; ``kernels`` numba.
@@ -71,20 +69,3 @@ def __getattr__(name: str):
 
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_LAZY) | set(_OBJECTS))
-
-
-class _Package(types.ModuleType):
-    """servolab's module type: ``servolab.simulate`` and ``servolab.sweep`` stay functions.
-
-    Loading a submodule sets it as an attribute of its package; the submodules
-    ``servolab.simulate`` and ``servolab.sweep`` (in ``sys.modules``) would then hide the
-    functions of the same names that the package exports.
-    """
-
-    def __setattr__(self, name: str, value) -> None:
-        if name in _OBJECTS and isinstance(value, types.ModuleType):
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package

@@ -242,7 +242,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     sc = scenarios.get(args.name, **simulate_overrides(args))
 
     from servolab import provenance
-    from servolab.simulate import simulate
+    from servolab.simulation import simulate
 
     compile_s = provenance.warm_up(
         provenance.compiled_kind(args.engine, sc),

@@ -154,7 +154,7 @@ def fig2a_caption(noise_free: Result, noisy: Result) -> str:
 
 def _settle(res: Result, name: str, band: float, after: float = 0.0) -> float:
     """Seconds from ``after`` until the estimate of ``name`` stays in the relative ``band``."""
-    from servolab.sweep import settling_time
+    from servolab.sweeps import settling_time
 
     j, keep = res.param_names.index(name), res.t >= after
     return settling_time(res.t[keep], res.theta_hat[keep, j], res.theta_true[keep, j], band) - after

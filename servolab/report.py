@@ -20,8 +20,8 @@ import numpy as np
 from servolab import scenarios
 from servolab.errors import SimulationDiverged
 from servolab.result import Result
-from servolab.simulate import simulate
-from servolab.sweep import settling_time
+from servolab.simulation import simulate
+from servolab.sweeps import settling_time
 
 THETA, TL, K2, A1, A2, A3 = 5, 1, 0, 2, 3, 4  # columns of the section V basis
 #: Lemma 2's threshold used on the page.
@@ -366,7 +366,7 @@ docs/reproduction.md` from servolab runs with the preset scenarios and the defau
 (fast engine, RK4 step 2e-4 s, finite-time regularisation δ = 0.05, leak of the σ-modification
 towards Θ̂(0), projection θ̂ ≥ 0.1), and the test suite checks that the page is what the code
 gives now. `servolab reproduce --out figures` writes the figures and a `summary.json` with the
-final estimates and errors. Settling times are `servolab.sweep.settling_time` (the first time
+final estimates and errors. Settling times are `servolab.sweeps.settling_time` (the first time
 after which an estimate stays within the band, relative to the true value); ‖H1‖ is
 `Result.H1`. The course notebooks draw the same runs: notebook 2 (Fig. 1), 3 (Fig. 2 and the
 σ-modification), 4 (the finite-time law), 5 (excitation), 8 (section VI).

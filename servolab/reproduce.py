@@ -18,7 +18,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 from servolab import plots, provenance, scenarios  # noqa: E402
-from servolab.simulate import simulate  # noqa: E402
+from servolab.simulation import simulate  # noqa: E402
 
 #: (figure, scenario, laws drawn, law of panel (a), panel (a) shows the error)
 SECTION_V = (

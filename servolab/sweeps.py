@@ -49,7 +49,7 @@ def settling_time(
 
 def run_row(sc: Scenario, engine: str = "fast") -> dict[str, Any]:
     """Simulate ``sc`` and condense it into one row (used by :func:`sweep`)."""
-    from servolab.simulate import simulate
+    from servolab.simulation import simulate
 
     row: dict[str, Any] = {"scenario": sc.name, "law": sc.law, "diverged": False, "error": ""}
     try:

@@ -346,7 +346,7 @@ def test_case11_one_pass_asks_each_output_once_per_right_hand_side():
 def test_case11_the_blocks_engine_reports_progress(monkeypatch, capsys):
     import importlib
 
-    sim = importlib.import_module("servolab.simulate")
+    sim = importlib.import_module("servolab.simulation")
     monkeypatch.setattr(sim, "PROGRESS_AFTER", 0.0)
     monkeypatch.setattr(sim, "PROGRESS_EVERY", 0.05)
     monkeypatch.delenv(sim.NOTICE_VARIABLE, raising=False)

@@ -176,7 +176,7 @@ def test_bad_input_exits_2_with_one_line_naming_it(tmp_path, capsys, monkeypatch
     def no_run(*args, **kwargs):
         raise AssertionError("a simulation started before the input was checked")
 
-    for module, name in (("servolab.simulate", "simulate"), ("servolab.reproduce", "reproduce")):
+    for module, name in (("servolab.simulation", "simulate"), ("servolab.reproduce", "reproduce")):
         monkeypatch.setattr(importlib.import_module(module), name, no_run)
     cases = _bad_inputs(tmp_path)
     assert len(cases) >= 25

@@ -9,7 +9,7 @@ from verdict_flips import flips
 from derivations import crosscheck as cc
 from derivations.core import FALSIFIED, UNVERIFIABLE, VERIFIED
 
-pytest.importorskip("servolab.simulate")
+pytest.importorskip("servolab.simulation")
 
 
 @pytest.fixture(scope="module")

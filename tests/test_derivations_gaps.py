@@ -149,7 +149,7 @@ def test_v0_row_follows_p1_at_zero_and_the_printed_name():
 # ---------------------------------------------------------------------------------------
 
 probes = pytest.importorskip("derivations.probes")
-pytest.importorskip("servolab.simulate")
+pytest.importorskip("servolab.simulation")
 
 
 def test_pole_probe_finds_theta_crossing_zero_with_a_nonzero_bracket():

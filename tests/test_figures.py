@@ -168,7 +168,7 @@ def test_section_v_captions_state_the_runs_numbers():
     """Issue 43: the times and values that fig1a, fig1b and fig2b state are the runs'."""
     import re
 
-    from servolab.sweep import settling_time
+    from servolab.sweeps import settling_time
 
     runs = [sl.simulate(sl.scenarios.get("sim-a", law=law)) for law in ("proposed", "gradient")]
     cap = plots.section_v_captions("fig1", runs, runs[0])

@@ -219,7 +219,7 @@ def test_readme_example_runs_and_prints_what_it_says():
 def test_figure_captions_say_what_the_runs_show(cached_run):
     """The "Observe" parts of plots.CAPTIONS, at the strength they are worded."""
     from servolab import experiments as ex
-    from servolab.sweep import settling_time
+    from servolab.sweeps import settling_time
 
     for law in ("proposed", "finite-time"):  # fig1b: theta within 50 ms, Tl/J within 1 s
         r = cached_run("sim-a", law=law)

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 import servolab as sl
-from servolab.sweep import _local_pool, settling_time, varying_fields
+from servolab.sweeps import _local_pool, settling_time, varying_fields
 
 
 def _study():

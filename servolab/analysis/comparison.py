@@ -103,7 +103,7 @@ def comparison_runs(law: str) -> tuple[Result | str, Result | str, Result | str]
     """
     from servolab import scenarios
     from servolab.errors import SimulationDiverged
-    from servolab.simulate import simulate
+    from servolab.simulation import simulate
 
     out: list[Result | str] = []
     for name, kw in (("sim-a", {}), ("sim-b", {}), ("sim-b", {"noise_amplitude": 0.0})):

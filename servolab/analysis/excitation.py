@@ -205,7 +205,7 @@ def excitation_study(
         its message under ``diverged``.
     """
     from servolab.errors import SimulationDiverged
-    from servolab.simulate import simulate
+    from servolab.simulation import simulate
 
     rows = []
     for A in amplitudes:
