@@ -28,7 +28,7 @@ blocks and loops compose inside any interconnect of yours. A new value is valida
 :class:`~servolab.errors.ScenarioError`), and the scenario is packed once per simulation
 (:mod:`servolab.model`; :class:`servolab.iosys.BlockData`), not at every call of the
 right-hand side. A misspelt key is caught where servolab is called:
-:func:`check_params` (and ``closed_loop(sc, params=...)``) raises
+:func:`~servolab.iosys.check_params` (and ``closed_loop(sc, params=...)``) raises
 :class:`~servolab.errors.ScenarioError` naming it and the nearest known key.
 Blocks and loops pickle (their functions are module-level, with frozen data), so they go
 to a process pool.
@@ -603,7 +603,7 @@ def closed_loop(
         ``"reference"`` stands for all three reference signals.
     params : dict, optional
         Named values for the blocks (``ct.interconnect``'s ``params``), checked by
-        :func:`check_params` first: a key no block knows raises
+        :func:`~servolab.iosys.check_params` first: a key no block knows raises
         :class:`~servolab.errors.ScenarioError` naming it and the nearest known one.
 
     Notes
@@ -611,7 +611,7 @@ def closed_loop(
     A key of ``params`` given later, to ``ct.input_output_response(loop, ...,
     params=...)``, goes to python-control, which hands it to every block; each block
     takes the keys it knows and ignores the rest (so the loop composes inside any
-    interconnect of yours): check such a dict with :func:`check_params`.
+    interconnect of yours): check such a dict with :func:`~servolab.iosys.check_params`.
     """
     sc = _default(sc)
     unknown = sorted(set(replacements) - set(SUBSYSTEMS))

@@ -149,7 +149,7 @@ def rk4_step_of(t, x, h, xnew, model, work, keep):
 
 @kernel
 def borrowed_model(model):
-    """``model`` with every array borrowed (:func:`servolab._jit.borrow`)."""
+    """``model`` with every array borrowed (``servolab._jit.borrow``)."""
     return md.Model(
         borrow(model.ints), borrow(model.cpar), borrow(model.epar), borrow(model.pp0),
         borrow(model.pp1), borrow(model.fp0), borrow(model.fp1), borrow(model.beta),
@@ -160,7 +160,7 @@ def borrowed_model(model):
 
 @kernel
 def borrowed_work(work):
-    """``work`` with every array borrowed (:func:`servolab._jit.borrow`)."""
+    """``work`` with every array borrowed (``servolab._jit.borrow``)."""
     return Work(borrow(work.psi), borrow(work.H1), borrow(work.k), borrow(work.xs),
                 borrow(work.sig))  # fmt: skip
 
@@ -188,7 +188,7 @@ def march(n_steps, settings, model_in, stores, work_in, bufs_in):
 
     The signals of a sample are those of the first stage of the step that starts
     there (the last sample's: of a step of length 0). The loop runs on borrowed views
-    of its arguments (:func:`servolab._jit.borrow`), which its caller holds.
+    of its arguments (``servolab._jit.borrow``), which its caller holds.
     """
     h, every, bound, band, n_sub, tol = settings
     model, work, bufs = borrowed_model(model_in), borrowed_work(work_in), borrow(bufs_in)

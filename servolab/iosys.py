@@ -62,6 +62,8 @@ class Packed(NamedTuple):
 class BlockData:
     """What a block's update and output functions know besides ``(t, x, u, params)``.
 
+    Pickles without its memo (:meth:`packed`, the last outputs), which is rebuilt.
+
     Parameters
     ----------
     scenario : Scenario
@@ -71,8 +73,6 @@ class BlockData:
         The scenario fields the block takes as ``params``.
     **settings
         Fixed by the block's signals when it is built (which input carries ``Td``, ...).
-
-    Pickles without its memo (:meth:`packed`, the last outputs), which is rebuilt.
     """
 
     def __init__(self, scenario: Scenario, fields: Sequence[str], **settings: Any):
@@ -262,7 +262,7 @@ class ServoLoop(ct.InterconnectedSystem):
     ``ct.interconnect`` resolves by signal name (:meth:`from_interconnect`), through
     python-control's public constructor and ``set_connect_map``, ``set_input_map``,
     ``set_output_map``. It adds :attr:`scenario`, pickling (the blocks and the three
-    maps: :meth:`__reduce__`) and a :meth:`linearize` that warns when it would
+    maps: ``__reduce__``) and a :meth:`linearize` that warns when it would
     difference the plant's exact sgn(qdot). It simulates, linearises and composes as
     the interconnect it was made from.
     """

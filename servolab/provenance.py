@@ -227,7 +227,7 @@ def compiled_kind(engine: str, scenario: Scenario) -> str:
     """What a run of ``scenario`` compiles, as a :func:`warm_up` kind.
 
     Each engine is compiled once for every configuration (its configuration is read
-    as the compiled code runs: :mod:`servolab._jit`).
+    as the compiled code runs: ``servolab._jit``).
     """
     return engine
 

@@ -6,7 +6,7 @@ from Levant's differentiator and the controller of :mod:`servolab.digital` at it
 The plant between samples is :func:`servolab.kernels.plant.zoh_step`; one sample of the
 controller is :func:`servolab.digital.controller_step`. Layouts and packing come from
 :mod:`servolab.model`. The loop is one compiled function for every configuration
-(:mod:`servolab._jit`), compiled on its first use or loaded from numba's disk cache.
+(``servolab._jit``), compiled on its first use or loaded from numba's disk cache.
 """
 
 from __future__ import annotations

@@ -386,6 +386,7 @@ class Emulator:
         scenario: str | Scenario = "exp-1",
         rate_hz: float = 100.0,
         watchdog_ms: int | None = None,
+        *,
         substeps: int = 10,
         faults: Faults | None = None,
         record: bool = False,

@@ -69,7 +69,7 @@ def control_output(
     ``y`` holds the measured signals, ``ref`` the reference at this time, ``states`` the
     controller's (theta_hat and the PID's integral). Fills ``psi`` with the regressor (12) of
     ``basis`` at the applied input and returns ``(e1, e2, s, u)``. ``ctrl`` is the
-    controller's code (:data:`~servolab.kernels.controllers.CODES`).
+    controller's code (``servolab.kernels.controllers.CODES``).
     """
     q, qdot = y.q, y.qdot
     theta_hat, e_int = states.theta_hat, states.e_int
@@ -118,7 +118,7 @@ def estimator_rate(
     out: np.ndarray,
 ) -> None:
     """Leakage (15) into ``sig.H1``, the selected law, then the projection of theta_hat;
-    into ``out``. ``law`` is the law's code (:data:`~servolab.kernels.laws.CODES`)."""
+    into ``out``. ``law`` is the law's code (``servolab.kernels.laws.CODES``)."""
     f = sig.filters
     fk.leakage(f.P1, f.Q1, theta_hat, sig.H1)
     lk.adaptation_rate(law, gains, sig, theta_hat, out)
