@@ -8,8 +8,8 @@ units; every name as in :data:`servolab.signals.SIGNALS`, shared with the closed
     reference  -> q_ref, qd_ref, qdd_ref
     plant      u[, Td][, noise] -> q, qdot, q_meas      (q true, q_meas measured)
     controller q_meas, qdot, q_ref, qd_ref, qdd_ref, theta_hat[i] -> u, s
-    filters    q_meas, qdot, u -> psi[i], psi_f[i], P1[i,j], Q1[i], y_f
-    estimator  s, psi[i], psi_f[i], P1[i,j], Q1[i], y_f -> theta_hat[i]
+    filters    q_meas, qdot, u -> psi[i], psi_f[i], P1[k], Q1[i], y_f
+    estimator  s, psi[i], psi_f[i], P1[k], Q1[i], y_f -> theta_hat[i]
 
 Any block can be replaced by a user's own system with the same signal names, e.g.
 ``ct.interconnect([my_controller, sl.blocks.plant(), ...], ...)``.
@@ -431,9 +431,9 @@ def filters_output(data: BlockData, t, x, u, params) -> np.ndarray:
 def filters(sc: Scenario | None = None, name: str = "filters") -> ServoBlock:
     """Regressor (12), filters (13) and P1, Q1 (14); inputs ``q_meas``, ``qdot``, ``u``.
 
-    States ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]`` (all zero at t = 0 in the paper);
+    States ``x2f``, ``psi_f[i]``, ``P1[k]``, ``Q1[i]`` (all zero at t = 0 in the paper);
     outputs ``psi[i]`` (unfiltered, for the gradient part of the laws), ``psi_f[i]``,
-    ``P1[i,j]``, ``Q1[i]`` and ``y_f`` = x2f'. Params ``k`` [s] (13), ``l`` [1/s] (14),
+    ``P1[k]``, ``Q1[i]`` and ``y_f`` = x2f'. Params ``k`` [s] (13), ``l`` [1/s] (14),
     ``beta`` of (4) and the RBF ``rbf_widths``.
     """
     sc = _default(sc)
@@ -582,7 +582,7 @@ def closed_loop(
     ``closed_loop(sc, controller=my_block)``) to swap a block for your own with the
     same signal names (a ``ct.interconnect`` of your own too). Outputs: ``q``, ``qdot``
     (true), ``q_meas``, ``q_ref``, ``u``, ``s``, ``theta_hat[i]``; states under the same
-    names as the blocks' (``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``,
+    names as the blocks' (``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[k]``, ``Q1[i]``,
     ``theta_hat[i]``[, ``e_int``]), the names of ``Result.to_timeresponse``
     (:mod:`servolab.signals`). For an equilibrium (to linearise), :func:`operating_point`.
 

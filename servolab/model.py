@@ -37,6 +37,7 @@ from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import regressor as xk
 from servolab.params import Scenario
+from servolab.signals import matrix, vector
 
 #: Indices of ``Model.ints`` (integer settings).
 I_LAW, I_CTRL, I_BASIS, I_FRICTION, I_PROJECTION, I_NPLANT, I_P = range(7)
@@ -219,11 +220,8 @@ def state_layout(n_plant: int, p: int) -> dict[str, slice]:
 
 def state_names(n_plant: int, p: int) -> list[str]:
     """Names of every entry of the closed-loop state vector."""
-    names = list(PLANT_STATES[:n_plant]) + ["x2f"]
-    names += [f"psi_f[{i}]" for i in range(p)]
-    names += [f"P1[{i},{j}]" for i in range(p) for j in range(p)]
-    names += [f"Q1[{i}]" for i in range(p)] + [f"theta_hat[{i}]" for i in range(p)]
-    return names + ["e_int"]
+    names = list(PLANT_STATES[:n_plant]) + ["x2f", *vector("psi_f", p), *matrix("P1", p)]
+    return names + vector("Q1", p) + vector("theta_hat", p) + ["e_int"]
 
 
 @kernel

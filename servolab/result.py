@@ -185,7 +185,7 @@ class Result:
 
         The outputs of ``blocks.closed_loop`` (``q``, ``qdot``, ``q_meas``, ``q_ref``,
         ``u``, ``s``, ``theta_hat[i]``), ``e1``, ``psi[i]`` and the states (``x2f``,
-        ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``[, ``i_a``]).
+        ``psi_f[i]``, ``P1[k]``, ``Q1[i]``[, ``i_a``]).
         """
         p = self.scenario.n_params
         out = {"q": self.q, "qdot": self.qdot}
@@ -216,7 +216,7 @@ class Result:
         control.TimeResponseData
             No inputs (the run, like ``blocks.closed_loop(sc)``, is self-contained);
             the states of ``closed_loop(scenario)``, under its names and in its order
-            (``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``,
+            (``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[k]``, ``Q1[i]``,
             ``theta_hat[i]``, the PID's ``e_int``): ``tr.states[:, k]`` is an initial
             state of ``closed_loop``; ``params``
             the blocks' named values of the scenario. It unpacks as ``t, y``, as

@@ -4,9 +4,11 @@ Every python-control block of :mod:`servolab.blocks` and :mod:`servolab.sampled_
 every closed loop, :class:`~servolab.result.Result` (its attributes) and
 :meth:`Result.to_timeresponse <servolab.result.Result.to_timeresponse>` use these names
 with these meanings and SI units; ``book/api.md`` shows the table. A vector signal is
-``name[i]`` (``i`` from 0, in the paper's order of the scenario's ``param_names``), P1's
-entries are ``P1[i,j]``. The states of a closed loop carry the same names as the signals
-(``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[i,j]``, ``Q1[i]``, ``theta_hat[i]``,
+``name[i]`` (``i`` from 0, in the paper's order of the scenario's ``param_names``); P1's
+entries are ``P1[k]``, row major (``k = i p + j`` for the entry P1[i, j]), as python-control
+names the entries of any vector signal, so that ``"estimator.P1"`` connects all of them by
+their base name. The states of a closed loop carry the same names as the signals
+(``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[k]``, ``Q1[i]``, ``theta_hat[i]``,
 ``e_int``: :func:`servolab.model.state_names`).
 """
 
@@ -32,7 +34,7 @@ SIGNALS: dict[str, tuple[str, str]] = {
     "psi_f[i]": ("-", "filtered regressor of (13) (state)"),
     "x2f": ("rad/s", "filtered speed of (13) (state)"),
     "y_f": ("rad/s^2", "x2f' of (13)"),
-    "P1[i,j]": ("-", "the matrix P1 of (14) (state)"),
+    "P1[k]": ("-", "the matrix P1 of (14), row major: k = i p + j (state)"),
     "Q1[i]": ("-", "the vector Q1 of (14) (state)"),
     "e_int": ("rad s", "integral of the error, the PID's state"),
 }
@@ -44,5 +46,6 @@ def vector(name: str, n: int) -> list[str]:
 
 
 def matrix(name: str, n: int) -> list[str]:
-    """``name[i,j]`` of an n x n matrix, row major."""
-    return [f"{name}[{i},{j}]" for i in range(n) for j in range(n)]
+    """The entries of an n x n matrix, row major, named as python-control names a vector
+    signal's: ``name[k]`` for the entry (i, j), ``k = i n + j``."""
+    return vector(name, n * n)

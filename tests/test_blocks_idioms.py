@@ -241,7 +241,7 @@ def test_case3_one_naming_for_blocks_loop_result_and_timeresponse(cached_run):
     res = cached_run("sim-a", t_final=0.2)
     np.testing.assert_array_equal(tr.outputs["q"], res.q)  # q is the true position everywhere
     np.testing.assert_array_equal(tr.outputs["q_meas"], res.q_meas)
-    np.testing.assert_array_equal(tr.states["P1[1,2]"], res.P1[:, 1, 2])
+    np.testing.assert_array_equal(tr.states[f"P1[{1 * res.P1.shape[1] + 2}]"], res.P1[:, 1, 2])
     np.testing.assert_array_equal(tr.outputs["theta_hat[5]"], res.theta_hat[:, 5])
 
 

@@ -131,6 +131,29 @@ def test_case5_a_pid_runs_timeresponse_has_closed_loops_states(cached_run):
     np.testing.assert_array_equal(tr.states[:, 0], blocks.initial_state(sc))  # an X0
 
 
+def test_case7_vector_and_matrix_signals_connect_by_base_name():
+    """``psi`` and ``P1`` connect by their base names in a user's interconnect: P1's
+    entries are named as python-control names a vector's (``P1[k]``, row major); with
+    ``P1[i,j]`` python-control answered "couldn't find input signal"."""
+    import control as ct
+
+    sc = sl.scenarios.get("sim-a")
+    p = len(sc.param_names)
+    f, e = blocks.filters(sc), blocks.estimator(sc)
+    sys = ct.interconnect(
+        [f, e],
+        connections=[["estimator.P1", "filters.P1"], ["estimator.psi", "filters.psi"]],
+        inplist=["filters.qdot"], outlist=["estimator.theta_hat"],
+    )  # fmt: skip
+    # each entry of the estimator's P1 input is fed by the filters' entry of the same index
+    # (rows: the subsystems' inputs in order; columns: their outputs)
+    i_in = [e.input_labels.index(f"P1[{k}]") for k in range(p * p)]
+    o_f = [f.output_labels.index(f"P1[{k}]") for k in range(p * p)]
+    for k in range(p * p):
+        row = sys.connect_map[f.ninputs + i_in[k]]
+        assert row[o_f[k]] == 1 and row.sum() == 1, k
+
+
 def test_case6_loop_transfer_and_friction_loop_name_their_signals():
     from servolab.analysis.describing import friction_loop
     from servolab.analysis.margins import loop_transfer
