@@ -34,7 +34,7 @@ SIGNALS: dict[str, tuple[str, str]] = {
     "psi_f[i]": ("-", "filtered regressor of (13) (state)"),
     "x2f": ("rad/s", "filtered speed of (13) (state)"),
     "y_f": ("rad/s^2", "x2f' of (13)"),
-    "P1[k]": ("-", "the matrix P1 of (14), row major: k = i p + j (state)"),
+    "P1[i]": ("-", "the matrix P1 of (14), row major: entry (r, c) is P1[r p + c] (state)"),
     "Q1[i]": ("-", "the vector Q1 of (14) (state)"),
     "e_int": ("rad s", "integral of the error, the PID's state"),
 }
