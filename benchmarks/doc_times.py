@@ -181,11 +181,10 @@ def _quickstart(v: dict) -> str:
     return (
         "Everything works offline once installed. The kernels are compiled by numba the "
         "first time they are used, a line on stderr says so, and cached on disk. The fast "
-        "engine is compiled once per configuration (one loop serves the five gradient-type "
-        "laws (25), (27), e-modification, (21), (31) with the controllers (10) and (30); "
-        "PID, DREM and the RBF basis have loops of their own): "
-        f"{span([v['compile']], '.1f')} s for sim-a's. A new process then imports servolab "
-        f"and runs a 15 s simulation of sim-a in {span(v['warm'], '.2f')} s, of which the "
+        "engine is compiled once for every configuration (the law, controller, basis, "
+        "friction and sizes are read as it runs): "
+        f"{span([v['compile']], '.1f')} s at sim-a's first run. A new process then imports "
+        f"servolab and runs a 15 s simulation of sim-a in {span(v['warm'], '.2f')} s, of which the "
         f"run itself takes {span(v['run'], '.3f')} s. Measured by `python "
         f"benchmarks/doc_times.py` {machine(v)}."
     )
@@ -211,7 +210,7 @@ def _readme(v: dict) -> str:
         f"{span(v['sim_b_proposed'], '.3f')} s with the proposed law; a 200-run sim-b Monte "
         f"Carlo through `sweep` (threads, one per core) in {span(v['monte_carlo'], '.1f')} s; "
         "the first compile of the fast engine's loop for sim-a (on an empty cache; it then "
-        "runs every law and controller of the paper's section V, and says so on stderr) "
+        "runs every law, controller and basis, and says so on stderr) "
         f"{span([v['compile']], '.1f')} s, after which a new process imports servolab and "
         f"runs sim-a in {span(v['warm'], '.2f')} s."
     )
