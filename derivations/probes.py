@@ -25,14 +25,11 @@ REDUCED = {"basis": "reduced", "theta0": (0.0, 0.0, 0.0, 0.0, 5.0), "gamma": (25
 #: The numbers are the same to the bit on either.
 READY = "ready"
 
-#: The fast engine's loops that the probes run, as (preset, overrides, loop), one scenario
-#: each: sim-a's shared loop (it serves every law and controller of the probes on the
-#: paper's basis, sim-b's runs too: ``servolab.model.loop_config``), and the reduced
-#: basis's loop of (31) with (30) (:data:`READY`).
-LOOPS: tuple[tuple[str, dict, str], ...] = (
-    ("sim-a", {}, "shared"),
-    ("sim-a", {**REDUCED, "law": "finite-time"}, READY),
-)
+#: The fast engine's loops that the probes run, as (preset, overrides, loop): since issue
+#: 38 one compiled function serves every law, controller and basis, the reduced basis's
+#: runs too, so one entry, compiled by one process of the pool while the other checks
+#: symbols (two entries had both processes compile the same function at once).
+LOOPS: tuple[tuple[str, dict, str], ...] = (("sim-a", {}, "shared"),)
 
 
 def _loop_of(scenario, loop: str):

@@ -74,10 +74,11 @@ _DEFAULT_SECTIONS = SECTIONS
 
 
 #: the ranks of the pool's order (:func:`schedule`): the probes' loops compiled first (the
-#: symbolic pieces run beside them), the pieces with probes last (their loops are ready by
-#: then), the rest between; within a rank, largest first (:data:`COST`)
+#: symbolic pieces run beside them), the pieces that simulate last (the probes and the
+#: numerical cross-checks: their loop is ready by then, not compiled a second time in the
+#: other process), the rest between; within a rank, largest first (:data:`COST`)
 RANK: dict[str, int] = {"compiled_loop@gaps": 0, "checks_rest@gaps": 2,
-                        "checks_symbolic_first@gaps": 2}
+                        "checks_symbolic_first@gaps": 2, "checks@crosscheck": 2}
 
 
 def _pieces(func: Callable[[], list[Row]], include_numeric: bool) -> list[Callable[[], list[Row]]]:

@@ -350,15 +350,17 @@ def test_the_schedule_names_every_piece_of_the_pool():
 
 
 def test_the_pool_compiles_the_probes_loops_first_and_runs_the_probes_last():
-    """With the numeric probes, the pool starts with the fast-engine loops they run (the
-    symbolic pieces beside them) and hands out the two pieces with probes last, so that no
-    probe waits for a compile in the middle of its piece; without them nothing compiles."""
+    """With the numeric probes, the pool starts with the fast-engine loop they run (the
+    symbolic pieces beside it) and hands out the pieces that simulate last (the two with
+    probes and the numerical cross-checks), so that none waits for a compile, or compiles
+    the loop a second time, in the middle of its piece; without them nothing compiles."""
     jobs = [(name, piece) for name, func in report.SECTIONS
             for piece in report._pieces(func, True)]  # fmt: skip
     keys = [report._key(jobs[i][1]) for i in report.schedule(jobs)]
     n_loops = len(report.probes.LOOPS)
-    assert n_loops == 2 and keys[:n_loops] == ["compiled_loop@gaps"] * n_loops
-    assert sorted(keys[-2:]) == ["checks_rest@gaps", "checks_symbolic_first@gaps"]
+    assert n_loops == 1 and keys[:n_loops] == ["compiled_loop@gaps"] * n_loops
+    last = ["checks@crosscheck", "checks_rest@gaps", "checks_symbolic_first@gaps"]
+    assert sorted(keys[-3:]) == last
     assert "compiled_loop@gaps" not in keys[n_loops:]
     gaps_pieces = report._pieces(report.gaps.checks, False)
     assert "compiled_loop@gaps" not in [report._key(p) for p in gaps_pieces]
@@ -378,7 +380,7 @@ def test_the_reduced_basis_probes_take_the_shared_loop_when_ready_and_else_their
     assert probes.resolved("shared", sc) == "shared"
     monkeypatch.setattr(_jit, "in_disk_cache", lambda fn: True)
     assert probes.resolved(probes.READY, sc) == "shared"
-    assert [loop for _, _, loop in probes.LOOPS] == ["shared", probes.READY]
+    assert [loop for _, _, loop in probes.LOOPS] == ["shared"]  # one loop serves them all
 
 
 def test_readings_of_the_text_are_counted_apart(rows):
