@@ -20,6 +20,7 @@ as it is.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import sys
@@ -102,13 +103,37 @@ def plain(fn: F) -> F:
 _PACKAGE = Path(__file__).resolve().parent
 
 
-def source_hash(root: Path = _PACKAGE) -> str:
-    """Hash of every source file below ``root`` (all may hold compiled functions)."""
+def hash_sources(package: Path) -> tuple[str, int]:
+    """SHA-256 of the Python sources under ``package``, and how many files it covers.
+
+    Over every ``*.py`` file under ``package`` (``__pycache__`` aside), sorted by its
+    path relative to ``package`` (``/``-separated): the path, a NUL byte, the file's
+    bytes, a NUL byte. The same files give the same hash wherever they are: in a git
+    checkout, a wheel or an installed copy (``pip install .``).
+    """
     digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        digest.update(path.relative_to(root).as_posix().encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
+    files = sorted(
+        (f.relative_to(package).as_posix(), f)
+        for f in package.rglob("*.py")
+        if "__pycache__" not in f.parts
+    )
+    for rel, path in files:
+        digest.update(rel.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest(), len(files)
+
+
+@functools.cache
+def package_sources() -> tuple[str, int]:
+    """:func:`hash_sources` of this servolab, computed once per process: it names the
+    cache folder and, in every summary, the sources that ran
+    (:func:`servolab.provenance.run_info`)."""
+    return hash_sources(_PACKAGE)
+
+
+def source_hash(root: Path = _PACKAGE) -> str:
+    """The first 16 hex digits of :func:`hash_sources` of ``root`` (all its files may hold
+    compiled functions): the cache folder's name."""
+    return (package_sources() if root == _PACKAGE else hash_sources(root))[0][:16]
 
 
 def _cache_dir() -> str:
@@ -222,10 +247,12 @@ __all__ = [
     "announce_first_use",
     "borrow",
     "engine_function",
+    "hash_sources",
     "in_disk_cache",
     "kernel",
     "machine_speed",
     "mark_compiled",
+    "package_sources",
     "plain",
     "scaled_range",
     "source_hash",

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import functools
-import hashlib
 import importlib.metadata
 import math
 import platform
@@ -22,6 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from servolab._jit import package_sources
 from servolab.params import Scenario
 
 #: The dependencies whose versions can change a result.
@@ -76,34 +75,15 @@ def param_unit(name: str) -> str:
     return PARAM_UNITS[name]
 
 
-def hash_sources(package: Path) -> tuple[str, int]:
-    """SHA-256 of the Python sources under ``package``, and how many files it covers.
-
-    Over every ``*.py`` file under ``package`` (``__pycache__`` aside), sorted by its
-    path relative to ``package`` (``/``-separated): the path, a NUL byte, the file's
-    bytes, a NUL byte. The same files give the same hash wherever they are: in a git
-    checkout, a wheel or an installed copy (``pip install .``).
-    """
-    digest = hashlib.sha256()
-    files = sorted(
-        (f.relative_to(package).as_posix(), f)
-        for f in package.rglob("*.py")
-        if "__pycache__" not in f.parts
-    )
-    for rel, path in files:
-        digest.update(rel.encode() + b"\0" + path.read_bytes() + b"\0")
-    return digest.hexdigest(), len(files)
-
-
-@functools.cache
 def source_hash() -> tuple[str, int]:
-    """:func:`hash_sources` of this servolab (:data:`PACKAGE_DIR`), computed once per process.
+    """:func:`~servolab._jit.hash_sources` of this servolab and its number of files,
+    computed once per process (the hash that names numba's cache folder, in full).
 
     To print it::
 
         python -c "from servolab import provenance; print(provenance.source_hash())"
     """
-    return hash_sources(PACKAGE_DIR)
+    return package_sources()
 
 
 def _git(*args: str) -> str:

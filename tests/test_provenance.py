@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 import servolab as sl
-from servolab import provenance
+from servolab import _jit, provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_INFO = (
@@ -37,9 +37,9 @@ def test_the_hash_covers_every_source_file_and_changes_with_one(tmp_path):
     assert len(digest) == 64 and files == len(list((ROOT / "servolab").rglob("*.py")))
     copy = tmp_path / "servolab"
     shutil.copytree(ROOT / "servolab", copy, ignore=shutil.ignore_patterns("__pycache__"))
-    assert provenance.hash_sources(copy) == (digest, files)  # the files, not where they are
+    assert _jit.hash_sources(copy) == (digest, files)  # the files, not where they are
     (copy / "errors.py").write_text((copy / "errors.py").read_text() + "# edited\n")
-    assert provenance.hash_sources(copy)[0] != digest
+    assert _jit.hash_sources(copy)[0] != digest
 
 
 def test_a_checkout_names_its_commit_and_its_sources():
