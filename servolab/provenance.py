@@ -76,7 +76,7 @@ def param_unit(name: str) -> str:
 
 
 def source_hash() -> tuple[str, int]:
-    """:func:`~servolab._jit.hash_sources` of this servolab and its number of files,
+    """``servolab._jit.hash_sources`` of this servolab and its number of files,
     computed once per process (the hash that names numba's cache folder, in full).
 
     To print it::
@@ -110,7 +110,8 @@ def run_info(command: str) -> dict[str, Any]:
     """Who made a summary: ``command``, UTC ``timestamp``, and the code that ran.
 
     ``version`` is servolab's, ``source_sha256`` the hash of its sources
-    (:func:`hash_sources`, over ``source_files`` files): these name the code wherever it runs.
+    (``servolab._jit.hash_sources``, over ``source_files`` files): these name the code
+    wherever it runs.
     ``commit`` is the git checkout's ``HEAD`` (with ``dirty`` true when servolab's files
     have uncommitted changes), or None for an installed copy.
     """
