@@ -46,19 +46,30 @@ def kernel(fn: F | None = None, **options) -> F:
     (the engines give the same numbers to the bit on every run), with numba's
     ``options`` beside :data:`OPTIONS`.
 
-    ``@kernel(inline="always")`` marks the small kernels of the inner loops (numba
-    inlines their IR into every compiled caller: no call, and no reference counting of
-    their array arguments); the others are called (each compiled once and cached on its
-    own). Inlining every kernel ran the fast engine's loop twice as fast again but made
-    its first compile about twice as long (``benchmarks/jit_before_after.py``).
+    How a compiled caller calls it:
+
+    - ``@kernel``: LLVM inlines it into every compiled caller (numba's ``forceinline``).
+      numba types and optimises it once, on its own, and caches it; its caller gets a
+      copy of its machine code and no call. Calls between kernels cost the fast
+      engine's loop about as much as the arithmetic without this (two struct-passing
+      calls per kernel and stage): sim-a ran in 3.4-3.8 times the C reference's time
+      called, 1.9-2.1 times inlined (``benchmarks/jit_before_after.py``).
+    - ``@kernel(inline="always")``: numba inlines its IR into the caller's before
+      typing (for the small kernels of the inner loops whose array arguments would
+      otherwise be reference counted at every call).
+    - ``@kernel(inline="never")``: a real call (the laws beyond the paper: a loop that
+      does not run them need not optimise their code again).
     """
     if fn is None:
         return lambda f: kernel(f, **options)
+    options.setdefault("forceinline", "inline" not in options)
     return numba.njit(cache=True, **OPTIONS, **options)(fn)
 
 
-#: An engine's compiled entry point (called from Python) is compiled as a kernel is.
-engine_function = kernel
+def engine_function(fn: F) -> F:
+    """Compile ``fn``, an engine's entry point (called from Python), as :func:`kernel`
+    compiles a kernel, but as a function of its own (it is not inlined anywhere)."""
+    return numba.njit(cache=True, **OPTIONS)(fn)
 
 
 @intrinsic

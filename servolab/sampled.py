@@ -18,7 +18,7 @@ import numpy as np
 
 from servolab import digital
 from servolab import model as md
-from servolab._jit import announce_first_use, kernel, mark_compiled
+from servolab._jit import announce_first_use, engine_function, kernel, mark_compiled
 from servolab.errors import ScenarioError, SimulationDiverged, divergence_reason
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
@@ -60,7 +60,7 @@ def _finite_within(x, bound):
     return 0
 
 
-@kernel
+@engine_function
 def run(n_samples, settings, model, bufs):
     """Sampled-data closed loop: continuous plant, ZOH, encoder, delay, voltage limit.
 
