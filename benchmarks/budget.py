@@ -77,8 +77,10 @@ def slowest(junit: Path, n: int = 20) -> tuple[list[tuple[str, float]], dict[str
     """The ``n`` slowest tests (setup, call and teardown) and the seconds of every file."""
     cases = []
     for case in ET.parse(junit).getroot().iter("testcase"):
+        # tests.<folder>.test_<name>[.<Class>]: the file is the parts up to test_<name>
         module = case.get("classname", "").split(".")
-        file = "/".join(p for p in module if p.startswith("test") or p == "tests") + ".py"
+        last = next((i for i, p in enumerate(module) if p.startswith("test_")), len(module) - 1)
+        file = "/".join(module[: last + 1]) + ".py"
         cases.append((file, f"{file}::{case.get('name')}", float(case.get("time", 0))))
     per_file: dict[str, float] = defaultdict(float)
     for file, _, seconds in cases:

@@ -17,7 +17,7 @@ import servolab as sl  # noqa: E402
 pytest_plugins = ["pytester"]
 
 # the suite's own rules: long files first, no skip in CI
-from suite_rules import (  # noqa: E402, F401
+from tests.support.suite_rules import (  # noqa: E402, F401
     pytest_collection_modifyitems,
     pytest_runtest_makereport,
     pytest_xdist_make_scheduler,

@@ -53,7 +53,7 @@ def test_the_adaptive_loop_margins_the_docs_quote(sim_a_lin):
     mag = np.abs(L.eval(w)).ravel()
     assert np.count_nonzero(np.diff(np.sign(mag - 1.0))) == 1  # one gain crossover
     assert (wgc.size, wpc.size) == (1, 1)
-    doc = pathlib.Path(__file__).parents[1].joinpath("docs", "analysis.md").read_text()
+    doc = pathlib.Path(__file__).parents[2].joinpath("docs", "analysis.md").read_text()
     quoted = {"8.56 rad/s": wgc[0], "+24.4°": pm[0], "54.5 rad/s": wpc[0], "1.164": gm[0],
               "1.00093": ct.dcgain(sys_["q", "q_ref"]), "gm 1.11": closed[0],
               "pm -1.17°": closed[1]}  # fmt: skip

@@ -33,7 +33,7 @@ from servolab import course
 from servolab.course import core, grading
 from servolab.course.__main__ import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 IDS = [p.stem for p in NOTEBOOKS]
 #: words that would tell a student which way to move a number
@@ -700,7 +700,7 @@ def test_the_wheel_carries_the_release_and_no_answer_key(tmp_path):
 
 def _sibling(name: str):
     path = ROOT / "tests" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"_servolab_{name}", path)
+    spec = importlib.util.spec_from_file_location(f"_servolab_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
     spec.loader.exec_module(module)
@@ -710,7 +710,7 @@ def _sibling(name: str):
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
 def test_every_check_and_graded_test_of_the_instructor_edition_passes(path, tmp_path_factory):
-    nbtests = _sibling("test_notebooks")
+    nbtests = _sibling("docs/test_notebooks")
     executed, _, _ = nbtests.execute(path, nbtests.shared_cache_dir(tmp_path_factory))
     checks = [c for c in executed.cells if "check" in _tags(c)]
     tests = [c for c in executed.cells if "graded-test" in _tags(c)]

@@ -435,7 +435,7 @@ def _declared_flips() -> dict[str, list[str]]:
 
     declared: dict[str, list[str]] = {}
     for m in MODULES:
-        module = importlib.import_module(f"test_derivations_{m}")
+        module = importlib.import_module(f"{__package__}.test_{m}")
         for name, test in vars(module).items():
             if name.startswith("test_") and callable(test):
                 for eq in getattr(test, "flips", ()):
@@ -465,7 +465,7 @@ def test_every_row_has_a_mutation_test(rows, monkeypatch):
 def test_flips_fails_a_test_that_does_not_move_its_row():
     """The decorator the audit relies on: a row seen with one status fails the test, a row
     seen with two passes, rows a fixture hands in count, and a row never built fails."""
-    from verdict_flips import flips
+    from tests.support.verdict_flips import flips
 
     def build(*statuses: str) -> list[Row]:
         return [Row("(x)", "c", status, "n") for status in statuses]

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BOOK = ROOT / "book"
 #: an upper bound for the whole build, notebooks included [s]
 BUILD_TIMEOUT = 1800
@@ -41,17 +41,17 @@ HTML_ERROR_MARKERS = (
 
 
 def _sibling(name: str):
-    """Import ``tests/<name>.py`` by path (works whatever pytest's import mode)."""
+    """Import ``tests/<folder>/<name>.py`` by path (works whatever pytest's import mode)."""
     path = ROOT / "tests" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"_servolab_{name}", path)
+    spec = importlib.util.spec_from_file_location(f"_servolab_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
 
-nbtests = _sibling("test_notebooks")
-browser = _sibling("book_browser")
+nbtests = _sibling("docs/test_notebooks")
+browser = _sibling("support/book_browser")
 
 #: TeX a reader must never see in a page's text (outside code): math delimiters, commands,
 #: ``$...$`` that dollarmath did not parse
@@ -476,7 +476,7 @@ def test_the_student_book_has_no_solution(book, student_book):
     """Every page of the student book is free of the solutions, the hidden tests and the model
     explanations of the instructor's notebooks, which the instructor book shows (the same
     search finds them there)."""
-    course = _sibling("test_course")
+    course = _sibling("course/test_course")
     proc, html = student_book
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-5000:]
     assert "(student edition)" in (html / "intro.html").read_text(encoding="utf-8")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("doc_times", ROOT / "benchmarks" / "doc_times.py")
 doc_times = importlib.util.module_from_spec(_spec)
 sys.modules[_spec.name] = doc_times

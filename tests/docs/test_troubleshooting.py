@@ -21,7 +21,7 @@ import numba
 
 from servolab import _jit
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAGE = ROOT / "docs" / "troubleshooting.md"
 
 #: compile (or load) one kernel; report numba's cache folder and this kernel's cache hits

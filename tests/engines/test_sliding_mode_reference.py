@@ -30,10 +30,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import reference_sim as rs
-import sliding_reference as sr
 
 import servolab as sl
+from tests.support import reference_sim as rs
+from tests.support import sliding_reference as sr
 
 T = 0.35
 TIMES = np.round(np.arange(0.0, T + 1e-9, 0.01), 6)
@@ -65,7 +65,8 @@ def test_sliding_reference_imports_nothing_of_servolab():
     tree = ast.parse(Path(sr.__file__).read_text(encoding="utf-8"))
     names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
     names += [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
-    assert "reference_sim" in names and not [m for m in names if m.startswith("servolab")]
+    assert "tests.support.reference_sim" in names
+    assert not [m for m in names if m.startswith("servolab")]
 
 
 def test_reaching_time_is_within_the_printed_reading_of_theorem_2_bound():

@@ -15,10 +15,10 @@ import time
 
 import pytest
 import serial
-from firmware_devices import DEVICES, RATE_DEVICES, TCP_DEVICES, start
-from hardware_timing import CALM_WATCHDOG_MS
 
 from servolab.hardware import protocol as pr
+from tests.support.firmware_devices import DEVICES, RATE_DEVICES, TCP_DEVICES, start
+from tests.support.hardware_timing import CALM_WATCHDOG_MS
 
 VERSION = 2
 ARMED, TRIPPED, SATURATED, HANDSHAKE, COMMAND, ARM_REJECTED = 1, 2, 4, 8, 16, 32
@@ -512,7 +512,7 @@ def test_a_default_watchdog_under_two_periods_rounded_up_is_refused():
     emulator's start-up check: ``tests/test_hardware_args.py`` (in-process)."""
     import subprocess
 
-    from firmware_devices import DEVICE, ROOT, make
+    from tests.support.firmware_devices import DEVICE, ROOT, make
 
     make("host")
     argv = [str(DEVICE), "--listen", "127.0.0.1:0", "--rate-hz", "30", "--watchdog-ms"]

@@ -8,7 +8,6 @@ import time
 
 import numpy as np
 import pytest
-from hardware_timing import CALM_WATCHDOG_MS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
@@ -17,6 +16,7 @@ import servolab as sl
 from servolab.hardware import Emulator, Rig
 from servolab.hardware import protocol as pr
 from servolab.hardware.emulator import EmulatedPlant, Firmware
+from tests.support.hardware_timing import CALM_WATCHDOG_MS
 
 T = 0.01
 

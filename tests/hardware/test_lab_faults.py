@@ -17,15 +17,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
 from servolab import hardware
 from servolab.hardware import Emulator, Rig, commands, read_log, run
 from servolab.hardware import protocol as pr
 from servolab.hardware.errors import DeviceError, LinkLost, RunStopped
 from servolab.hardware.signals import SignalStop
+from tests.support.hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 HANDSHAKE, ARMED = pr.FLAG_HANDSHAKE, pr.FLAG_ARMED
 
 
@@ -227,7 +227,7 @@ def test_drawing_at_full_rate_beside_a_100_hz_run_delays_no_command(tmp_path):
     attempts on a loaded machine; in the run's process, drawing took 0.4-1.3 s a
     redraw and made 94 of 401 commands late), and every copy of the PNG read meanwhile
     is a whole PNG (it is replaced atomically; 2 of 6 copies were empty)."""
-    from firmware_devices import start
+    from tests.support.firmware_devices import start
 
     cpus = os.sched_getaffinity(0)
     if (os.cpu_count() or 1) < 2:
@@ -433,7 +433,7 @@ def test_baud_option_and_a_hint_when_bytes_come_but_none_parse(capsys):
 
 # -- item 10: 30 Hz devices start, their default watchdog is two periods rounded up ---
 def test_30_hz_devices_start_with_a_67_ms_default_watchdog():
-    from firmware_devices import start
+    from tests.support.firmware_devices import start
 
     emu = Emulator(rate_hz=30)
     assert emu.firmware.default_watchdog_ms == 67

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from servolab.hardware import protocol as pr
 from servolab.hardware.errors import ProtocolError
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "protocol.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "protocol.md"
 
 # Hypothesis: fixed seed, so that the (rare, by design 2^-16) CRC collision a random
 # mutation of a COBS code byte could produce cannot make the suite flaky; see

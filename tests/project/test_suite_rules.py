@@ -7,8 +7,11 @@ import sys
 
 import pytest
 
-#: a conftest with the suite's rules only (tests/ is on the path)
-CONFTEST = "from suite_rules import pytest_collection_modifyitems, pytest_runtest_makereport\n"
+#: a conftest with the suite's rules only (the repository is on the path: tests/ is a package)
+CONFTEST = (
+    "from tests.support.suite_rules import pytest_collection_modifyitems,"
+    " pytest_runtest_makereport\n"
+)
 
 
 @pytest.mark.parametrize("ci", [True, False])
@@ -30,7 +33,7 @@ def test_a_skip_fails_in_ci_and_skips_elsewhere(pytester, monkeypatch, ci):
 
 
 def test_long_files_are_handed_out_first(pytester, monkeypatch):
-    import suite_rules
+    from tests.support import suite_rules
 
     # names of its own (a file named as one of the suite's would clash with its module)
     monkeypatch.setattr(suite_rules, "SLOW_FILES", {"test_zz_long.py": 60, "test_yy.py": 5})
@@ -52,9 +55,8 @@ def test_long_files_are_handed_out_first(pytester, monkeypatch):
 def test_started_processes_import_the_tests_package(tmp_path, monkeypatch):
     """An installed copy on the path (as after ``pip install .``) does not win over the
     package the tests import, in a process started in another folder."""
-    import suite_rules
-
     import servolab
+    from tests.support import suite_rules
 
     installed = tmp_path / "site" / "servolab"
     installed.mkdir(parents=True)

@@ -257,7 +257,7 @@ def test_readme_names_every_value_that_jumps_in_sim_b():
     import re
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     text = " ".join(readme[readme.index("After the jump of section V-B") :].split())
     text = text[: text.index(")")]
     sc = sl.scenarios.get("sim-b")

@@ -116,7 +116,7 @@ def test_only_the_sum_of_the_two_x2_weights_is_learnt(cached_run):
 
 def test_reproduction_page_is_what_the_code_gives(cached_run):
     """docs/reproduction.md is written by servolab.report; the committed page must match."""
-    committed = (Path(__file__).resolve().parents[1] / "docs" / "reproduction.md").read_text()
+    committed = (Path(__file__).resolve().parents[2] / "docs" / "reproduction.md").read_text()
     computed = report.page(report.compute(run=cached_run))
     if committed != computed:
         diff = "".join(
@@ -194,7 +194,7 @@ def test_fig5b_band_on_u_comes_from_the_speed_estimate():
 
 
 def _readme_block(after: str, lang: str) -> str:
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     rest = text[text.index(after) :]
     start = rest.index(f"```{lang}\n") + len(lang) + 4
     return rest[start : rest.index("```", start)]

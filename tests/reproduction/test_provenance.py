@@ -15,7 +15,7 @@ import pytest
 import servolab as sl
 from servolab import _jit, provenance
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RUN_INFO = (
     "import json, servolab; from servolab import provenance; "
     "print(json.dumps(provenance.run_info('x') | {'file': servolab.__file__}))"

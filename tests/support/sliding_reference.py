@@ -32,7 +32,8 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-import reference_sim as rs
+
+import tests.support.reference_sim as rs
 
 #: ||H1||/||P1|| below this (t > 0) ends the run: the law (31) starts sliding on H1 = 0
 #: (in sim-a at about 0.37 s: ||H1||/||P1|| falls from 1.6e-3 at 0.3625 s to 8.5e-5 at 0.375 s,

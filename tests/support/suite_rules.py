@@ -1,5 +1,8 @@
 """The test suite's own rules, as pytest hooks (tests/conftest.py uses them).
 
+Test files are named by their file name alone here: no two files of tests/'s folders share
+one.
+
 * pytest-xdist runs the suite a file per worker at a time (``--dist loadfile`` in
   pyproject.toml, so that the runs a file caches stay in one process) and hands the files
   out in collection order: the long ones (:data:`SLOW_FILES`) go first, so that no worker
@@ -19,31 +22,32 @@ import pytest
 
 #: Seconds each long test file takes on a quiet 2-core machine with an empty cache (measured
 #: with ``python benchmarks/budget.py``; the book's file with the notebooks' tests joined to
-#: it, :data:`SAME_WORKER`).
+#: it, :data:`SAME_WORKER`), by file name.
 SLOW_FILES = {
     "test_book.py": 330,
-    "test_reference.py": 116,
+    "test_independent_reference.py": 116,
     "test_troubleshooting.py": 45,  # its first test compiles the fast engine (21 s)
-    "test_conformance.py": 44,
-    "test_engines.py": 40,
+    "test_device_conformance.py": 44,
+    "test_engines_agree.py": 40,
     "test_first_use.py": 35,
     "test_paper_claims.py": 28,
     "test_runner.py": 26,
-    "test_derivations_mutations.py": 22,
-    "test_first_run.py": 18,
+    "test_mutations.py": 22,
+    "test_first_lab_run.py": 18,
     "test_rbf_basis.py": 16,
     "test_digital.py": 13,
     "test_derivations.py": 8,
 }
 
 
-#: Files that read what another file's tests compute: each runs in that file's worker. The
+#: Files that read what another file's tests compute: each runs in that file's worker (a
+#: file and its partner are in one folder). The
 #: derivations' rows are computed once per process (``derivations.report.cached_sections``);
 #: the notebooks are executed once per session, shared by the notebooks' tests and the book
-#: (tests/test_notebooks.py): in one worker, neither file waits for the other to finish a
+#: (tests/docs/test_notebooks.py): in one worker, neither file waits for the other to finish a
 #: notebook (split between two workers, each waited about a minute for the other).
 SAME_WORKER = {
-    "test_derivations_gaps.py": "test_derivations.py",
+    "test_gaps.py": "test_derivations.py",
     "test_notebooks.py": "test_book.py",
 }
 
