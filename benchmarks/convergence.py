@@ -3,7 +3,7 @@
 ``python benchmarks/convergence.py`` halves the fast engine's RK4 step, tightens its error
 tolerance ``rk4_tol`` (and, with ``--blocks``, the blocks engine's RK45 tolerances) and
 prints how far Theta_hat(t_final) moves. The defaults are converged when halving moves it
-less than 1e-4 (the criterion ``tests/test_engines.py`` asserts for the paper's runs).
+less than 1e-4 (the criterion ``tests/engines/test_engines_agree.py`` asserts for the paper's runs).
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ block) and the README's "Numerics" section quote sits in a measured block::
 
 where NAME is a key of :data:`BLOCKS`; ``--write`` replaces the text between the markers
 and nothing else, and keeps the measurement in ``benchmarks/doc_times.json``
-(``tests/test_doc_times.py`` checks that every time in those docs sits in such a block,
+(``tests/docs/test_doc_times.py`` checks that every time in those docs sits in such a block,
 that each block is the text of the kept measurement, and that the writer round-trips one).
 Each block gives the machine's speed beside its times: the C reference loop
 (``benchmarks/c_reference/loop.c``, 15 s of sim-a in C, ``cc -O3 -march=native``), timed

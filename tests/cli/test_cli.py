@@ -309,7 +309,8 @@ def test_simulate_summary_says_units_and_who_made_it(capsys):
     assert run["command"] == "servolab simulate sim-a --t-final 0.2"
     assert run["timestamp"].endswith("+00:00") and run["timestamp"][:2] == "20"
     assert run["commit"] is None or len(run["commit"]) == 40
-    # issue 43: the code is named without git too (tests/test_provenance.py installs a copy)
+    # issue 43: the code is named without git too (tests/reproduction/test_provenance.py
+    # installs a copy)
     from servolab import provenance
 
     assert run["version"] == sl.__version__

@@ -6,7 +6,7 @@ answers, and each hidden graded test (the code between ``### BEGIN HIDDEN TESTS`
 wrong answers. nbgrader runs twice: once to release the student notebooks (compared with the
 ones the package ships), and once to grade three synthetic submissions of one small notebook
 (notebook 04's exercise cells). That the instructor edition passes every check and every
-graded test is read from the executed notebooks that ``tests/test_notebooks.py`` and the book
+graded test is read from the executed notebooks that ``tests/docs/test_notebooks.py`` and the book
 build share (jupyter-cache).
 """
 

@@ -1,7 +1,7 @@
 """Tests for ``derivations``: the report, the CLI, the machinery, and the paper's verdicts.
 
-Mutation tests live in ``test_derivations_mutations.py``; the numerical cross-checks in
-``test_derivations_crosscheck.py``.
+Mutation tests live in ``test_mutations.py``; the numerical cross-checks in
+``test_crosscheck.py``.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from derivations.falsify import search
 @pytest.fixture(scope="module")
 def rows() -> list[Row]:
     """Every symbolic row (the numeric cross-checks are tested separately), from the one
-    run per test process that ``test_derivations_gaps.py`` shares (``report.cached_sections``)."""
+    run per test process that ``test_gaps.py`` shares (``report.cached_sections``)."""
     return [r for rows in report.cached_sections(False).values() for r in rows]
 
 

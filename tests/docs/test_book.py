@@ -3,12 +3,13 @@ page reads offline as it would online.
 
 The book is built once per session into a temporary folder with
 ``jupyter-book build book -W -n --keep-going``. Its notebooks are executed through the
-jupyter-cache folder that ``tests/test_notebooks.py`` also uses, so every notebook runs once
+jupyter-cache folder that ``tests/docs/test_notebooks.py`` also uses, so every notebook runs once
 per session whichever file runs first.
 
-Then every page is opened in headless Chromium with the network off (``tests/book_browser.py``):
-no request may leave the machine, math must be typeset, images load, notebook pages show every
-figure their notebook made, code fits or wraps, and the console stays free of errors. Chromium
+Then every page is opened in headless Chromium with the network off
+(``tests/support/book_browser.py``): no request may leave the machine, math must be typeset,
+images load, notebook pages show every figure their notebook made, code fits or wraps, and the
+console stays free of errors. Chromium
 is Debian's ``chromium`` (``.ci/run`` installs it); without it these tests fail in CI and are
 skipped elsewhere. ``SERVOLAB_BOOK_SCREENSHOTS=DIR`` saves a screenshot of every page.
 """
@@ -462,7 +463,7 @@ def student_book(book, tmp_path_factory):
     spec.loader.exec_module(module)
     out = tmp_path_factory.mktemp("student-book")
     start = time.perf_counter()
-    # the package's release: tests/test_course.py checks that it is the notebooks' release
+    # the package's release: tests/course/test_course.py checks that it is the notebooks' release
     from servolab.course.grading import PACKAGED_RELEASE
 
     cache = nbtests.shared_cache_dir(tmp_path_factory)

@@ -1,6 +1,6 @@
 """The course notebooks: committed clean, well formed, and each one executes in under 120 s.
 
-Each notebook is executed once per test session. The book build (``tests/test_book.py``) and
+Each notebook is executed once per test session. The book build (``tests/docs/test_book.py``) and
 this file share one jupyter-cache folder in the session's temporary directory (the parent of
 the pytest-xdist workers' own): whichever process comes first executes a notebook, holding a
 lock on it, and stores the executed copy there; the others wait for the lock and reuse it (the
@@ -114,7 +114,7 @@ DERIVATIONS = "from derivations.report import run_all; run_all(include_numeric=T
 def start_derivations(shared: Path) -> None:
     """Start computing the derivations once per session, in the background, so that the
     notebook and the book page that show them read them instead of waiting for a worker
-    whose turn for tests/test_derivations.py comes later (one lock guards the shared
+    whose turn for tests/derivations/test_derivations.py comes later (one lock guards the shared
     folder: a reader waits for the run, it does not compute the sections again). Only when
     the session shares a folder (tests/conftest.py sets it); the process ends with the run,
     or with this worker."""

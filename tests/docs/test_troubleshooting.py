@@ -151,7 +151,7 @@ def test_one_fast_loop_serves_every_law_and_controller():
     same 50 ms of sim-a the final estimates or the inputs u differ, by 0.05 or more (DREM's
     two laws alike: neither moves before the regressor is excited; each
     law's agreement with the blocks engine or the independent reference is
-    tests/test_engines.py's and tests/test_reference.py's)."""
+    tests/engines/test_engines_agree.py's and tests/engines/test_independent_reference.py's)."""
     import numpy as np
 
     import servolab as sl

@@ -13,8 +13,9 @@ import servolab as sl
 LAWS = ["gradient", "sigma", "emod", "proposed", "finite-time"]
 
 
-#: the laws that tests/test_reference.py does not check on the blocks engine (it checks
-#: proposed, gradient and finite-time, both engines, against the independent reference)
+#: the laws that tests/engines/test_independent_reference.py does not check on the blocks
+#: engine (it checks proposed, gradient and finite-time, both engines, against the
+#: independent reference)
 BLOCKS_ONLY_HERE = [law for law in LAWS if law not in ("proposed", "gradient", "finite-time")]
 
 

@@ -1,6 +1,6 @@
 """Both engines against an independent reference that shares no code with them.
 
-``tests/reference_sim.py`` integrates sim-a and sim-b from the paper's equations with
+``tests/support/reference_sim.py`` integrates sim-a and sim-b from the paper's equations with
 DOP853, restarted at every velocity reversal, every kink of sat(s/w), every noise hold and
 the jump (it imports nothing from servolab). The engines call the same kernels, so a wrong
 kernel would be wrong in both; the reference would see it.
@@ -10,7 +10,7 @@ Horizons: sim-a over the paper's 15 s for the fast engine and 2 s for the blocks
 second after it) for the fast engine, 0.6 s for the gradient law (where theta_hat slides on
 its projection bound from ~0.3 s on). The blocks engine is not checked on sim-b here: its
 RK45 restarts every millisecond at the noise holds and takes over a minute a second
-(tests/test_engines.py compares it with the fast engine there).
+(tests/engines/test_engines_agree.py compares it with the fast engine there).
 
 The reference is computed once per session at rtol = atol = 1e-11; its convergence is shown
 against a run at 1e-10 (ten times looser), which moves nothing at the digits tested.

@@ -1,6 +1,6 @@
 """(30)/(31) as printed (sgn(s), ||H1||) against Theorem 2 and against servolab's regularised law.
 
-``tests/sliding_reference.py`` integrates sim-a's finite-time loop with the discontinuity
+``tests/support/sliding_reference.py`` integrates sim-a's finite-time loop with the discontinuity
 kept (event s = 0, Filippov's equivalent control on the surface). The window is 0.35 s: it
 holds the reaching of s = 0 (0.174 s, after a transversal crossing at 0.090 s), a velocity
 reversal on the surface (0.25 s), and ends before the law's own sliding mode on H1 = 0

@@ -1,6 +1,6 @@
 """Protocol version 2 conformance of every device: the Python emulator, the C firmware
 core on the host (over TCP and over a pty), and the ATmega2560 binary in simavr
-(``tests/firmware_devices.py``).
+(``tests/support/firmware_devices.py``).
 
 The tests speak raw frames (``servolab.hardware.protocol`` encodes them) and judge the
 devices by their TELEMETRY only, in device time (``time_us``), since this machine
@@ -509,7 +509,7 @@ def _rated(name: str, rate_hz: int, watchdog_ms: int):
 def test_a_default_watchdog_under_two_periods_rounded_up_is_refused():
     """At 30 Hz two periods are 66.666 ms: the smallest watchdog is 67 (issue 23,
     defect 3: the C device accepted 66, and one late sample then tripped it). The
-    emulator's start-up check: ``tests/test_hardware_args.py`` (in-process)."""
+    emulator's start-up check: ``tests/hardware/test_bad_arguments.py`` (in-process)."""
     import subprocess
 
     from tests.support.firmware_devices import DEVICE, ROOT, make

@@ -1,7 +1,7 @@
 """The reference firmware (``firmware/``): its unit tests, the AVR build, the host plant,
 and ``servolab run exp-1`` against the C host device and the AVR binary in simavr.
 
-The protocol conformance of the devices is ``test_conformance.py``.
+The protocol conformance of the devices is ``test_device_conformance.py``.
 """
 
 from __future__ import annotations

@@ -105,7 +105,7 @@ def _stop(proc: subprocess.Popen) -> None:
 # -- the paper's claim on the emulated rig --------------------------------------------
 def test_exp1_proposed_tracks_better_than_pid_on_the_emulator(tmp_path):
     """8 s at 100 Hz each, on the emulated rig in device time (``speedup=inf``: the same
-    samples as the real-time emulator, tests/test_speedup.py): this test is about
+    samples as the real-time emulator, tests/hardware/test_emulated_speedup.py): this test is about
     tracking; the real-time link, its watchdog and its faults have their own tests."""
     results = {}
     for law in ("proposed", "pid"):

@@ -1,4 +1,5 @@
-"""The suite's own rules (tests/suite_rules.py): in CI nothing skips; long files go first."""
+"""The suite's own rules (tests/support/suite_rules.py): in CI nothing skips; long files go
+first."""
 
 from __future__ import annotations
 

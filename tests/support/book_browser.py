@@ -4,7 +4,7 @@ Chrome DevTools Protocol (a websocket, ``websocket-client``).
 :class:`OfflineBrowser` starts Debian's ``chromium`` with every request to a host other than
 the loopback address refused: all proxied requests go to a proxy on a closed local port, and
 every host name but ``127.0.0.1`` resolves to nothing (``localhost`` included, which the
-self-test of ``tests/test_book.py`` uses to show that the rules are in force). The book is
+self-test of ``tests/docs/test_book.py`` uses to show that the rules are in force). The book is
 served from ``127.0.0.1`` by :class:`Server`. :meth:`OfflineBrowser.visit` loads a page, waits
 for MathJax's first typesetting, web fonts and images, and returns a :class:`PageReport`:
 what was requested from outside, what failed to load, what the console said, TeX left

@@ -23,7 +23,7 @@ Conventions matched (read off servolab's scenario, re-implemented here): the noi
 measured position only (the velocity is measured exactly); the jump applies from ``t = 3``
 on; ``||H1||`` in (31) is ``sqrt(||H1||^2 + delta^2)``; (30) uses ``sat(s/0.01)``.
 
-``tests/sliding_reference.py`` reuses these functions for (30)/(31) as printed (sgn(s) and
+``tests/support/sliding_reference.py`` reuses these functions for (30)/(31) as printed (sgn(s) and
 ||H1||, with Filippov's equivalent control on s = 0): :func:`rate_with` and
 :func:`control_with` take the switching term's value as an argument for that.
 """
@@ -193,7 +193,7 @@ def control_with(prm, t, q_meas, x2, th, switch):
     """(10), or (30) with ``switch`` in place of sgn(s) (the finite-time law): (u, s).
 
     ``switch`` is the value of the switching term: sat(s/w) here, sgn(s) or Filippov's
-    equivalent value on s = 0 in ``tests/sliding_reference.py``."""
+    equivalent value on s = 0 in ``tests/support/sliding_reference.py``."""
     s, e2, xd2 = control_error(prm, t, q_meas, x2)
     phi = regressor(prm, x2, 0.0)
     known = 0.0  # W1^ phi1 - W2^ phi2

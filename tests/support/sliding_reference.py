@@ -1,6 +1,6 @@
 """The finite-time loop (30)/(31) as printed: sgn(s) and ||H1||, integrated sliding-mode aware.
 
-``tests/reference_sim.py`` integrates (30) with servolab's sat(s/w), w = 0.01, and (31) with
+``tests/support/reference_sim.py`` integrates (30) with servolab's sat(s/w), w = 0.01, and (31) with
 sqrt(||H1||^2 + delta^2): smooth, but it cannot show a finite reaching time. This module
 integrates the same loop (the same plant, regressor, filters and law, from
 ``reference_sim``; nothing of servolab) with the discontinuity kept:
