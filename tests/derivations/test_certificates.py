@@ -13,11 +13,11 @@ from fractions import Fraction
 
 import pytest
 import sympy as sp
+from tests.support.verdict_flips import flips
 
 from derivations import certificates as cert
 from derivations import scope
 from derivations.core import CORRECTED, EXAMPLE, FALSIFIED, GAP, UNVERIFIABLE, VERIFIED, t
-from tests.support.verdict_flips import flips
 
 #: one instance of (24) keeps the LMI mutations cheap
 ONE = cert.INSTANCES_24[:1]

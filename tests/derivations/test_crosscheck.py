@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tests.support.verdict_flips import flips
 
 from derivations import crosscheck as cc
 from derivations.core import FALSIFIED, UNVERIFIABLE, VERIFIED
-from tests.support.verdict_flips import flips
 
 pytest.importorskip("servolab.simulation")
 

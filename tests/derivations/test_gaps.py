@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
+from tests.support.verdict_flips import flips
 
 from derivations import error_dynamics as ed
 from derivations import filtered_regression as fr
@@ -24,7 +25,6 @@ from derivations.core import (
     VERIFIED,
     t,
 )
-from tests.support.verdict_flips import flips
 
 EXPECTED = {
     "Lemma 1, Thm 2: Psi bounded": GAP,

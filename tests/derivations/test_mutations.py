@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import pytest
 import sympy as sp
+from tests.support.verdict_flips import flips
 
 from derivations import error_dynamics as ed
 from derivations import filtered_regression as fr
 from derivations import laws, lemma1, lemma2, report, steps, theorem1, theorem2
 from derivations.core import CORRECTED, EXAMPLE, FALSIFIED, GAP, VERIFIED, t
-from tests.support.verdict_flips import flips
 
 OK = (VERIFIED, CORRECTED)
 #: random samples of a control run (the paper's definitions, expected to hold): fewer than a

@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.support import reference_sim as rs
 
 import servolab as sl
-from tests.support import reference_sim as rs
 
 TOL = 1e-11
 LOOSE = 1e-10

@@ -30,10 +30,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
-import servolab as sl
 from tests.support import reference_sim as rs
 from tests.support import sliding_reference as sr
+
+import servolab as sl
 
 T = 0.35
 TIMES = np.round(np.arange(0.0, T + 1e-9, 0.01), 6)

@@ -15,10 +15,10 @@ import time
 
 import pytest
 import serial
-
-from servolab.hardware import protocol as pr
 from tests.support.firmware_devices import DEVICES, RATE_DEVICES, TCP_DEVICES, start
 from tests.support.hardware_timing import CALM_WATCHDOG_MS
+
+from servolab.hardware import protocol as pr
 
 VERSION = 2
 ARMED, TRIPPED, SATURATED, HANDSHAKE, COMMAND, ARM_REJECTED = 1, 2, 4, 8, 16, 32

@@ -11,12 +11,12 @@ import socket
 import time
 
 import pytest
+from tests.support.hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
 from servolab import hardware
 from servolab.hardware import DeviceError, Emulator, Faults, LinkLost, Rig, WatchdogTripped
 from servolab.hardware import protocol as pr
 from servolab.hardware.emulator import VirtualPort
-from tests.support.hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
 
 def _wait_for(condition, timeout: float = 2.0) -> None:

@@ -8,10 +8,10 @@ import time
 
 import numpy as np
 import pytest
+from tests.support.hardware_timing import CALM_WATCHDOG_MS
 
 from servolab import hardware
 from servolab.hardware import protocol as pr
-from tests.support.hardware_timing import CALM_WATCHDOG_MS
 
 COMPARED = ["seq", "q", "qdot", "q_ref", "e1", "u", "u_applied", "flags", "theta_hat[theta]"]
 

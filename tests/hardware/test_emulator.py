@@ -11,12 +11,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
+from tests.support.hardware_timing import CALM_WATCHDOG_MS
 
 import servolab as sl
 from servolab.hardware import Emulator, Rig
 from servolab.hardware import protocol as pr
 from servolab.hardware.emulator import EmulatedPlant, Firmware
-from tests.support.hardware_timing import CALM_WATCHDOG_MS
 
 T = 0.01
 

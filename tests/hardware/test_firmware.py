@@ -13,13 +13,13 @@ import sys
 
 import numpy as np
 import pytest
+from tests.support import firmware_devices
+from tests.support.firmware_devices import DEVICE, ENV, ROOT, make, start
+from tests.support.hardware_timing import CALM_WATCHDOG_MS
 
 from servolab import model, scenarios
 from servolab.hardware import protocol as pr
 from servolab.hardware.emulator import EmulatedPlant
-from tests.support import firmware_devices
-from tests.support.firmware_devices import DEVICE, ENV, ROOT, make, start
-from tests.support.hardware_timing import CALM_WATCHDOG_MS
 
 FLASH_BYTES, BOOTLOADER_BYTES, RAM_BYTES = 262144, 8192, 8192
 

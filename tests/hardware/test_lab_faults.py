@@ -17,13 +17,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.support.hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
 from servolab import hardware
 from servolab.hardware import Emulator, Rig, commands, read_log, run
 from servolab.hardware import protocol as pr
 from servolab.hardware.errors import DeviceError, LinkLost, RunStopped
 from servolab.hardware.signals import SignalStop
-from tests.support.hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
 ROOT = Path(__file__).resolve().parents[2]
 HANDSHAKE, ARMED = pr.FLAG_HANDSHAKE, pr.FLAG_ARMED

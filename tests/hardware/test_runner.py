@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.support.hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
 from servolab import hardware
 from servolab.cli import main as cli_main
@@ -41,7 +42,6 @@ from servolab.hardware.emulator import VirtualPort
 from servolab.hardware.errors import ControllerFailed, RunawayTripped, RunStopped
 from servolab.hardware.guard import Guard, Limits
 from servolab.hardware.runner import LOG_COLUMNS, resolve_scenario
-from tests.support.hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 

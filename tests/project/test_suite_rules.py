@@ -56,8 +56,9 @@ def test_long_files_are_handed_out_first(pytester, monkeypatch):
 def test_started_processes_import_the_tests_package(tmp_path, monkeypatch):
     """An installed copy on the path (as after ``pip install .``) does not win over the
     package the tests import, in a process started in another folder."""
-    import servolab
     from tests.support import suite_rules
+
+    import servolab
 
     installed = tmp_path / "site" / "servolab"
     installed.mkdir(parents=True)

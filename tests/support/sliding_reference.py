@@ -32,7 +32,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-
 import tests.support.reference_sim as rs
 
 #: ||H1||/||P1|| below this (t > 0) ends the run: the law (31) starts sliding on H1 = 0
