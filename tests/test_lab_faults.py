@@ -22,7 +22,7 @@ from hardware_timing import CALM_WATCHDOG_MS, MARGIN
 from servolab import hardware
 from servolab.hardware import Emulator, Rig, commands, read_log, run
 from servolab.hardware import protocol as pr
-from servolab.hardware.errors import DeviceError, LinkLost, RunStopped
+from servolab.hardware.lab_errors import DeviceError, LinkLost, RunStopped
 from servolab.hardware.signals import SignalStop
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -45,7 +45,7 @@ def test_a_device_that_restarts_mid_run_is_detected_within_two_periods(tmp_path)
     up): the run ends with DeviceRestarted (exit 8) within two periods, after the safe
     stop, every sample received before it logged (issue 41: no command and no log row
     for 16 s, then exit 5)."""
-    from servolab.hardware.errors import DeviceRestarted
+    from servolab.hardware.lab_errors import DeviceRestarted
 
     log = tmp_path / "restart.csv"
     restarted_at = []
@@ -149,7 +149,7 @@ def test_two_older_samples_in_a_row_are_a_restart():
     """seq going back while HANDSHAKE stays set (a device that restarted and was given a
     HELLO by someone else, or a bridge that replays): the second older sample in a row
     ends the read (docs/protocol.md section 10)."""
-    from servolab.hardware.errors import DeviceRestarted
+    from servolab.hardware.lab_errors import DeviceRestarted
 
     dev = _FakeDevice(seq_back=True)
     with Rig(dev.url, port=dev, link_timeout=5.0) as rig:
@@ -365,7 +365,7 @@ def test_a_device_default_watchdog_over_the_cap_needs_the_flag(tmp_path):
 
 # -- item 6: one run per serial port --------------------------------------------------
 def test_a_second_run_on_the_same_port_is_refused(tmp_path, capsys):
-    from servolab.hardware.errors import PortBusy
+    from servolab.hardware.lab_errors import PortBusy
 
     emu = Emulator()
     emu.open_pty()

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from servolab.hardware import protocol as pr
-from servolab.hardware.errors import ProtocolError
+from servolab.hardware.lab_errors import ProtocolError
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "protocol.md"
 

@@ -39,8 +39,8 @@ from servolab.hardware import (
 )
 from servolab.hardware import protocol as pr
 from servolab.hardware.emulator import VirtualPort
-from servolab.hardware.errors import ControllerFailed, RunawayTripped, RunStopped
 from servolab.hardware.guard import Guard, Limits
+from servolab.hardware.lab_errors import ControllerFailed, RunawayTripped, RunStopped
 from servolab.hardware.runner import LOG_COLUMNS, resolve_scenario
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -437,7 +437,7 @@ def test_register_adds_emulate_and_run():
 
 def test_run_exit_codes(monkeypatch, capsys):
     from servolab.hardware import runner
-    from servolab.hardware.errors import DeviceError, DeviceRestarted, PortBusy
+    from servolab.hardware.lab_errors import DeviceError, DeviceRestarted, PortBusy
 
     assert (
         commands.main(["run", "exp-1", "--device", "/dev/nonexistent-servolab", "--quiet"])

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from servolab.hardware.driver import Rig, Sample
 from servolab.hardware.emulator import Emulator, Faults, VirtualPort, check_speedup
-from servolab.hardware.errors import (
+from servolab.hardware.lab_errors import (
     ControllerFailed,
     DeviceError,
     HardwareError,

@@ -26,7 +26,7 @@ from collections.abc import Sequence
 
 from servolab.errors import ScenarioError
 from servolab.hardware import checks
-from servolab.hardware.errors import (
+from servolab.hardware.lab_errors import (
     ControllerFailed,
     DeviceRestarted,
     HardwareError,

@@ -20,14 +20,14 @@ import serial
 
 from servolab import digital
 from servolab.hardware import protocol as pr
-from servolab.hardware.errors import (
+from servolab.hardware.gaps import fill_gap
+from servolab.hardware.lab_errors import (
     DeviceError,
     DeviceRestarted,
     LinkLost,
     PortBusy,
     WatchdogTripped,
 )
-from servolab.hardware.gaps import fill_gap
 from servolab.kernels import controllers
 
 #: Default link timeout in sampling periods ("a few periods"; see ``docs/lab.md``).

@@ -5,7 +5,7 @@ voltage (its clamp), not from a host that commands a loop that diverges within t
 voltage limit. :class:`Guard` checks every sample the runner steps: ``|e1|``,
 ``|qdot|`` and every ``|theta_hat|`` finite and within their bounds, the command
 finite, and the share of the last second's samples the device reports ``SATURATED``.
-The first limit crossed ends the run (:class:`~servolab.hardware.errors.RunawayTripped`,
+The first limit crossed ends the run (:class:`~servolab.hardware.lab_errors.RunawayTripped`,
 ``servolab run`` exit 6) through the safe stop.
 
 The bounds come from the scenario (:meth:`Limits.for_scenario`: a few times the
@@ -19,7 +19,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, replace
 
-from servolab.hardware.errors import RunawayTripped
+from servolab.hardware.lab_errors import RunawayTripped
 from servolab.params import Scenario
 
 #: Window of the saturation share [s].

@@ -3,7 +3,7 @@
 Every frame on the wire is ``COBS(payload + CRC16(payload)) + b"\\x00"``: the payload is a
 message-type byte and a fixed-length big-endian body; the CRC is CRC-16/CCITT-FALSE
 (poly 0x1021, init 0xFFFF, no reflection, no final XOR), sent big endian. The decoder
-raises only :class:`~servolab.hardware.errors.ProtocolError`, never accepts a frame
+raises only :class:`~servolab.hardware.lab_errors.ProtocolError`, never accepts a frame
 whose CRC, COBS structure, type or length is wrong, and :class:`FrameReader` counts and
 drops such frames.
 """
@@ -14,7 +14,7 @@ import struct
 from dataclasses import dataclass, fields
 from typing import ClassVar
 
-from servolab.hardware.errors import ProtocolError
+from servolab.hardware.lab_errors import ProtocolError
 
 #: Protocol version exchanged in HELLO / INFO.
 PROTOCOL_VERSION = 2

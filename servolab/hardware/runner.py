@@ -25,15 +25,15 @@ from typing import Any
 from servolab import digital, params, scenarios
 from servolab.hardware import checks
 from servolab.hardware.driver import Rig, Sample
-from servolab.hardware.errors import (
+from servolab.hardware.gaps import fill_gap
+from servolab.hardware.guard import Guard, Limits
+from servolab.hardware.lab_errors import (
     ControllerFailed,
     DeviceError,
     HardwareError,
     RunawayTripped,
     WatchdogTripped,
 )
-from servolab.hardware.gaps import fill_gap
-from servolab.hardware.guard import Guard, Limits
 from servolab.hardware.signals import SignalStop
 from servolab.params import Scenario
 

@@ -7,7 +7,7 @@ handler; SIGTERM and SIGHUP end a Python process at once by default, skipping ev
 whatever was inherited, so every start behaves alike:
 
 * outside the armed loop (compiling, connecting, arming) a signal raises
-  :class:`~servolab.hardware.errors.RunStopped` at once;
+  :class:`~servolab.hardware.lab_errors.RunStopped` at once;
 * inside it (:meth:`SignalStop.deferred`) the signal is only noted, and the loop stops
   at the next sample boundary (:meth:`SignalStop.check`): the sample in hand is
   logged whole, then the safe stop runs; a second signal during the stop is noted, not
@@ -25,7 +25,7 @@ import signal
 import threading
 from collections.abc import Iterator
 
-from servolab.hardware.errors import RunStopped
+from servolab.hardware.lab_errors import RunStopped
 
 #: The signals that stop a run through the safe stop (exit status 128 + the number).
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
