@@ -23,7 +23,7 @@ from servolab import hardware
 from servolab.hardware import Emulator, Rig, commands, read_log, run
 from servolab.hardware import protocol as pr
 from servolab.hardware.lab_errors import DeviceError, LinkLost, RunStopped
-from servolab.hardware.signals import SignalStop
+from servolab.hardware.signal_stop import SignalStop
 
 ROOT = Path(__file__).resolve().parent.parent
 HANDSHAKE, ARMED = pr.FLAG_HANDSHAKE, pr.FLAG_ARMED

@@ -36,7 +36,7 @@ from servolab.hardware.lab_errors import (
     RunStopped,
     WatchdogTripped,
 )
-from servolab.hardware.signals import STOP_SIGNALS, SignalStop
+from servolab.hardware.signal_stop import STOP_SIGNALS, SignalStop
 from servolab.params import LAW_CHOICES
 
 #: The laws ``run`` takes, ``pid`` included: servolab's one list (``params.LAW_CHOICES``).

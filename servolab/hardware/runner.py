@@ -34,7 +34,7 @@ from servolab.hardware.lab_errors import (
     RunawayTripped,
     WatchdogTripped,
 )
-from servolab.hardware.signals import SignalStop
+from servolab.hardware.signal_stop import SignalStop
 from servolab.params import Scenario
 
 #: Fixed leading columns of the run log (then ``theta_hat[<name>]`` per parameter).
