@@ -20,7 +20,7 @@ import serial
 
 from servolab import digital
 from servolab.hardware import protocol as pr
-from servolab.hardware.gaps import fill_gap
+from servolab.hardware.gap_fill import fill_gap
 from servolab.hardware.lab_errors import (
     DeviceError,
     DeviceRestarted,

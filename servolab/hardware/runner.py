@@ -3,7 +3,7 @@
 :func:`run` is what ``servolab run`` and the notebooks call. It reads as the loop; its
 pieces are :class:`RunLog` (the CSV, flushed per row, so a Ctrl-C, a crash or a dead
 link loses nothing that happened before it), :class:`LoopStats` (what the run did),
-:func:`safe_stop` and :func:`servolab.hardware.gaps.fill_gap` (samples that never
+:func:`safe_stop` and :func:`servolab.hardware.gap_fill.fill_gap` (samples that never
 arrived). The order of a safe first run (``docs/protocol.md`` section 7.2): compile
 before connecting, arm, answer the newest armed sample first, keep the garbage
 collector out of the armed loop.
@@ -25,7 +25,7 @@ from typing import Any
 from servolab import digital, params, scenarios
 from servolab.hardware import checks
 from servolab.hardware.driver import Rig, Sample
-from servolab.hardware.gaps import fill_gap
+from servolab.hardware.gap_fill import fill_gap
 from servolab.hardware.guard import Guard, Limits
 from servolab.hardware.lab_errors import (
     ControllerFailed,
