@@ -11,7 +11,8 @@ import sys
 import pytest
 
 from servolab import cli
-from servolab.hardware import checks, commands, run
+from servolab.hardware import arg_checks as checks
+from servolab.hardware import commands, run
 
 
 @pytest.fixture

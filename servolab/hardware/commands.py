@@ -25,7 +25,7 @@ import sys
 from collections.abc import Sequence
 
 from servolab.errors import ScenarioError
-from servolab.hardware import checks
+from servolab.hardware import arg_checks
 from servolab.hardware.lab_errors import (
     ControllerFailed,
     DeviceRestarted,
@@ -172,7 +172,7 @@ def _run(args: argparse.Namespace, stop: SignalStop) -> int:
 
     code = 0
     try:
-        checks.log_path(args.json)
+        arg_checks.log_path(args.json)
         sc = runner.resolve_scenario(args.name, args.law)
         runner.check_lab_scenario(sc, args.allow_simulation_scenario)
         limits = guard.Limits.for_scenario(sc).override(
@@ -242,7 +242,7 @@ def _monitor_argv(args: argparse.Namespace) -> list[str]:
     argv = [sys.executable, monitor.__file__, str(args.log)]
     argv += ["--pid", str(os.getpid()), "--until-eof"]
     if args.plot:
-        checks.log_path(args.plot)
+        arg_checks.log_path(args.plot)
         if not args.plot.endswith(".png"):
             raise ValueError(f"--plot {args.plot!r}: a .png file (or --plot alone: a window)")
         return argv + ["--png", args.plot]
@@ -310,7 +310,7 @@ def _limit(name: str):
 
 
 def _arg(check):
-    """An argparse ``type`` from a check of :mod:`servolab.hardware.checks`."""
+    """An argparse ``type`` from a check of :mod:`servolab.hardware.arg_checks`."""
 
     def convert(text: str):
         try:
@@ -354,25 +354,25 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--watchdog-ms",
-        type=_arg(checks.watchdog_ms),
+        type=_arg(arg_checks.watchdog_ms),
         help="default watchdog time [ms], 20..10000 and at least two periods (default 50, "
         "or two periods rounded up where longer: 67 at 30 Hz)",
     )
     p.add_argument(
-        "--rate-hz", type=_arg(checks.rate_hz), default=100.0, help="sampling rate, 1..1000 Hz"
+        "--rate-hz", type=_arg(arg_checks.rate_hz), default=100.0, help="sampling rate, 1..1000 Hz"
     )
     p.add_argument(
         "--seq-start",
-        type=_arg(checks.seq_start),
+        type=_arg(arg_checks.seq_start),
         default=0,
         help="seq of the first sample of each connection, 0..4294967295 (try the wrap)",
     )
     p.add_argument(
-        "--scenario", type=_arg(checks.scenario), default="exp-1", help="plant preset (exp-1)"
+        "--scenario", type=_arg(arg_checks.scenario), default="exp-1", help="plant preset (exp-1)"
     )
     p.add_argument(
         "--boot-s",
-        type=_arg(checks.boot_wait),
+        type=_arg(arg_checks.boot_wait),
         default=0.0,
         metavar="S",
         help="model a board that resets on open: silent for S seconds after each connection "
@@ -391,41 +391,45 @@ def register(subparsers) -> None:
         "another process), 129 SIGHUP, 130 SIGINT, 143 SIGTERM.",
     )
     _one_line_errors(p)
-    p.add_argument("name", type=_arg(checks.scenario), help="scenario, e.g. exp-1")
-    p.add_argument("--law", type=_arg(checks.law), help=f"one of {', '.join(LAWS)}")
+    p.add_argument("name", type=_arg(arg_checks.scenario), help="scenario, e.g. exp-1")
+    p.add_argument("--law", type=_arg(arg_checks.law), help=f"one of {', '.join(LAWS)}")
     p.add_argument(
         "--device",
         required=True,
-        type=_arg(checks.device_url),
+        type=_arg(arg_checks.device_url),
         help="pyserial URL: /dev/ttyUSB0, socket://HOST:PORT, a pty path",
     )
     p.add_argument(
-        "--duration", type=_arg(checks.duration), help="seconds (default: the scenario's t_final)"
+        "--duration",
+        type=_arg(arg_checks.duration),
+        help="seconds (default: the scenario's t_final)",
     )
     p.add_argument(
-        "--log", type=_arg(checks.log_path), help="CSV log, one row a sample (flushed as it goes)"
+        "--log",
+        type=_arg(arg_checks.log_path),
+        help="CSV log, one row a sample (flushed as it goes)",
     )
     p.add_argument("--json", help="write the loop statistics to this JSON file")
     p.add_argument(
         "--watchdog-ms",
-        type=_arg(checks.watchdog_ms),
-        help=f"arm the device with this watchdog, 20..{checks.WATCHDOG_CAP_MS} ms (default: "
+        type=_arg(arg_checks.watchdog_ms),
+        help=f"arm the device with this watchdog, 20..{arg_checks.WATCHDOG_CAP_MS} ms (default: "
         f"the device's; up to 10000 with --allow-long-watchdog)",
     )
     p.add_argument(
         "--allow-long-watchdog",
         action="store_true",
-        help=f"allow a watchdog over {checks.WATCHDOG_CAP_MS} ms (also the device's "
-        f"default); the risk: {checks.WATCHDOG_RISK}",
+        help=f"allow a watchdog over {arg_checks.WATCHDOG_CAP_MS} ms (also the device's "
+        f"default); the risk: {arg_checks.WATCHDOG_RISK}",
     )
     p.add_argument(
         "--baud",
-        type=_arg(checks.baud),
+        type=_arg(arg_checks.baud),
         help="baud rate of a serial port (default 1000000, the firmware's SL_BAUD)",
     )
     p.add_argument(
         "--boot-wait",
-        type=_arg(checks.boot_wait),
+        type=_arg(arg_checks.boot_wait),
         metavar="S",
         help="seconds to wait, sending nothing, for a board that resets when its port is "
         "opened (an Arduino's DTR) until its first frame (default 3 for a serial port, 0 "
@@ -433,7 +437,7 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--link-timeout",
-        type=_arg(checks.link_timeout),
+        type=_arg(arg_checks.link_timeout),
         help="seconds without telemetry before giving up (default 20 periods)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines")

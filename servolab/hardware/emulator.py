@@ -31,7 +31,7 @@ import numpy as np
 
 from servolab import model as md
 from servolab import scenarios
-from servolab.hardware import checks
+from servolab.hardware import arg_checks
 from servolab.hardware import protocol as pr
 from servolab.kernels import controllers, rk4
 from servolab.kernels import plant as pkern
@@ -394,7 +394,7 @@ class Emulator:
         boot_s: float = 0.0,
     ):
         sc = scenarios.get(scenario) if isinstance(scenario, str) else scenario
-        rate_hz = checks.rate_hz(rate_hz)
+        rate_hz = arg_checks.rate_hz(rate_hz)
         self.scenario = sc
         self.period = 1.0 / rate_hz
         self.firmware = Firmware(

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from servolab import digital, params, scenarios
-from servolab.hardware import checks
+from servolab.hardware import arg_checks
 from servolab.hardware.driver import Rig, Sample
 from servolab.hardware.gap_fill import fill_gap
 from servolab.hardware.guard import Guard, Limits
@@ -215,7 +215,7 @@ def resolve_scenario(scenario: str | Scenario, law: str | None) -> Scenario:
     sc = scenarios.get(scenario) if isinstance(scenario, str) else scenario
     if not isinstance(sc, Scenario):
         raise TypeError(f"scenario must be a name or a Scenario, not {type(sc).__name__}")
-    return sc.replace(**params.law_overrides(checks.law(law))) if law else sc
+    return sc.replace(**params.law_overrides(arg_checks.law(law))) if law else sc
 
 
 def _fmt(v: float | int | None) -> str:
@@ -232,7 +232,7 @@ class RunLog:
     Parameters
     ----------
     path : path
-        The file (checked by :func:`servolab.hardware.checks.log_path`).
+        The file (checked by :func:`servolab.hardware.arg_checks.log_path`).
     param_names : list of str
         Names of the estimates (``theta_hat[<name>]`` columns).
     """
@@ -375,11 +375,11 @@ def run(
         A line on stderr every second.
     watchdog_ms : int, optional
         Watchdog time to arm the device with, 20..10000 ms (default: the device's); at
-        most ``checks.WATCHDOG_CAP_MS`` (also the device's default) unless
+        most ``arg_checks.WATCHDOG_CAP_MS`` (also the device's default) unless
         ``allow_long_watchdog``.
     link_timeout : float, optional
         Seconds without telemetry before :class:`LinkLost` (URL devices only); at least
-        ``checks.MIN_LINK_TIMEOUT_S`` and two of the device's periods.
+        ``arg_checks.MIN_LINK_TIMEOUT_S`` and two of the device's periods.
     diff_gain : float
         L of the speed differentiator (URL devices only).
     limits : Limits, optional
@@ -392,7 +392,7 @@ def run(
         Signal handlers in force (``servolab run``): a signal in the armed loop stops it
         at the next sample, or within a period when no new sample comes.
     allow_long_watchdog : bool
-        Arm with a watchdog over the cap (``checks.WATCHDOG_RISK``).
+        Arm with a watchdog over the cap (``arg_checks.WATCHDOG_RISK``).
     baudrate : int, optional
         Of a serial port (URL devices only; default the driver's 1 000 000).
     boot_wait : float, optional
@@ -414,16 +414,16 @@ def run(
     """
     sc = resolve_scenario(scenario, law)
     check_lab_scenario(sc, allow_simulation_scenario)
-    duration = checks.duration(sc.t_final if duration is None else duration)
+    duration = arg_checks.duration(sc.t_final if duration is None else duration)
     if watchdog_ms is not None:
-        watchdog_ms = checks.watchdog_ms(watchdog_ms, allow_long=allow_long_watchdog)
-    baudrate = None if baudrate is None else checks.baud(baudrate)
-    boot_wait = None if boot_wait is None else checks.boot_wait(boot_wait)
-    link_timeout = None if link_timeout is None else checks.link_timeout(link_timeout)
-    log = checks.log_path(log)
+        watchdog_ms = arg_checks.watchdog_ms(watchdog_ms, allow_long=allow_long_watchdog)
+    baudrate = None if baudrate is None else arg_checks.baud(baudrate)
+    boot_wait = None if boot_wait is None else arg_checks.boot_wait(boot_wait)
+    link_timeout = None if link_timeout is None else arg_checks.link_timeout(link_timeout)
+    log = arg_checks.log_path(log)
     own = isinstance(device, str)
     if own:
-        checks.device_url(device)
+        arg_checks.device_url(device)
     elif not isinstance(device, Rig):
         raise TypeError(f"device must be a URL or a Rig, not {type(device).__name__}")
     limits = Limits.for_scenario(sc) if limits is None else limits
@@ -459,7 +459,7 @@ def run(
                 f"device ({rig.period * 1e3:g} ms); give at least {2 * rig.period:g} s"
             )
         if watchdog_ms is None and not allow_long_watchdog:
-            checks.watchdog_cap(rig.watchdog_ms, rig.info.period_us, "device default watchdog")
+            arg_checks.watchdog_cap(rig.watchdog_ms, rig.info.period_us, "device default watchdog")
         out = RunLog(log, sc.param_names) if log is not None else None
         if stop is not None:
             rig.interrupt = stop.check  # a signal is seen within a period, link or not
