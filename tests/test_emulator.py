@@ -16,7 +16,8 @@ from scipy.optimize import brentq
 import servolab as sl
 from servolab.hardware import Emulator, Rig
 from servolab.hardware import protocol as pr
-from servolab.hardware.emulator import EmulatedPlant, Firmware
+from servolab.hardware.emulator import EmulatedPlant
+from servolab.hardware.firmware import Firmware
 
 T = 0.01
 

@@ -11,7 +11,8 @@ import pytest
 
 from servolab.hardware import DeviceError, Emulator, Rig, WatchdogTripped, read_log, run
 from servolab.hardware import protocol as pr
-from servolab.hardware.emulator import Firmware, VirtualPort
+from servolab.hardware.emulator import VirtualPort
+from servolab.hardware.firmware import Firmware
 
 T = 0.01
 
