@@ -16,7 +16,7 @@ from scipy.optimize import brentq
 import servolab as sl
 from servolab.hardware import Emulator, Rig
 from servolab.hardware import protocol as pr
-from servolab.hardware.emulator import EmulatedPlant
+from servolab.hardware.emulated_plant import EmulatedPlant
 from servolab.hardware.firmware import Firmware
 
 T = 0.01

@@ -19,7 +19,7 @@ from hardware_timing import CALM_WATCHDOG_MS
 
 from servolab import model, scenarios
 from servolab.hardware import protocol as pr
-from servolab.hardware.emulator import EmulatedPlant
+from servolab.hardware.emulated_plant import EmulatedPlant
 
 FLASH_BYTES, BOOTLOADER_BYTES, RAM_BYTES = 262144, 8192, 8192
 

@@ -4,10 +4,8 @@ Three layers, each usable alone:
 
 * :class:`~servolab.hardware.firmware.Firmware`, the device's protocol state machine
   with explicit times (no clock, no I/O).
-* :class:`EmulatedPlant`, the section V servo with Stribeck friction, a position
-  ripple, the voltage limit and an incremental encoder (a scenario's plant, by default
-  exp-1's), integrated over each sample with the command held
-  (:func:`servolab.kernels.plant.zoh_step`).
+* :class:`~servolab.hardware.emulated_plant.EmulatedPlant`, a scenario's plant behind
+  the output stage and the encoder.
 * :class:`Emulator`, both in real time over a TCP socket (one host at a time; it
   outlives hosts that disconnect) or a pseudo-terminal, with fault injection for tests.
 
@@ -29,13 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servolab import model as md
 from servolab import scenarios
 from servolab.hardware import arg_checks
 from servolab.hardware import protocol as pr
+from servolab.hardware.emulated_plant import EmulatedPlant
 from servolab.hardware.firmware import Firmware
-from servolab.kernels import controllers, rk4
-from servolab.kernels import plant as pkern
 from servolab.params import Scenario
 
 #: Samples an emulator that fell behind its clock sends late rather than skips.
@@ -63,50 +59,6 @@ def _alive(sock: socket.socket) -> bool:
         return True
     except OSError:
         return False
-
-
-# -- plant ----------------------------------------------------------------------------
-class EmulatedPlant:
-    """A scenario's plant behind the device's output stage and encoder.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        Plant (section V values, ``friction``, ``ripple_*``, ``u_limit``, ``La``),
-        ``encoder_resolution`` [rad/count] (0: 2^20 counts/rev) and ``q0``, ``qdot0``.
-    substeps : int
-        RK4 sub-steps per sample.
-    """
-
-    def __init__(self, scenario: Scenario, substeps: int = 10):
-        self.scenario = scenario
-        res = scenario.encoder_resolution or 2 * math.pi / 2**20
-        self.counts_per_rev = int(round(2 * math.pi / res))
-        self.resolution = 2 * math.pi / self.counts_per_rev
-        m = md.pack(scenario)
-        self._pp, self._fp, self._fcode = m.pp0, m.fp0, int(m.ints[md.I_FRICTION])
-        self.substeps = int(substeps)
-        n = md.n_plant(scenario)
-        self._work = rk4.Stages(np.empty((4, n)), np.empty(n))
-        self.x = np.zeros(n)
-        self.step(0.0, 1e-3)  # compile (or load) the kernels now, not in the first tick
-        self.reset()
-        self.count()
-
-    def reset(self) -> None:
-        """Home the table: back to the scenario's initial state."""
-        self.x[:] = md.initial_plant_state(self.scenario)
-
-    def count(self) -> int:
-        """The encoder count now (nearest count, :func:`servolab.kernels.plant.encoder_count`)."""
-        return int(pkern.encoder_count(float(self.x[0]), self.resolution))
-
-    def step(self, volts: float, period: float) -> None:
-        """Integrate over ``period`` with ``volts`` held (the plant sees at most u_limit)."""
-        u = controllers.saturate(float(volts), float(self.scenario.u_limit))
-        pkern.zoh_step(
-            self.x, u, period, self.substeps, self._pp, self._fcode, self._fp, self._work
-        )
 
 
 # -- the real-time emulator -----------------------------------------------------------
