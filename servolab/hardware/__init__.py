@@ -14,7 +14,8 @@ See ``docs/protocol.md`` (the wire protocol, enough to write the firmware) and
 from __future__ import annotations
 
 from servolab.hardware.driver import Rig, Sample
-from servolab.hardware.emulator import Emulator, Faults, VirtualPort, check_speedup
+from servolab.hardware.emulator import Emulator, VirtualPort, check_speedup
+from servolab.hardware.fault_injection import Faults
 from servolab.hardware.lab_errors import (
     ControllerFailed,
     DeviceError,

@@ -7,7 +7,8 @@ Three layers, each usable alone:
 * :class:`~servolab.hardware.emulated_plant.EmulatedPlant`, a scenario's plant behind
   the output stage and the encoder.
 * :class:`Emulator`, both in real time over a TCP socket (one host at a time; it
-  outlives hosts that disconnect) or a pseudo-terminal, with fault injection for tests.
+  outlives hosts that disconnect) or a pseudo-terminal, with fault injection for tests
+  (:mod:`servolab.hardware.fault_injection`).
 
 ``servolab emulate --listen HOST:PORT`` and ``--pty`` run :class:`Emulator`.
 """
@@ -17,20 +18,18 @@ from __future__ import annotations
 import errno
 import math
 import os
-import random
 import select
 import socket
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 
 from servolab import scenarios
 from servolab.hardware import arg_checks
-from servolab.hardware import protocol as pr
 from servolab.hardware.emulated_plant import EmulatedPlant
+from servolab.hardware.fault_injection import FaultInjector, Faults
 from servolab.hardware.firmware import Firmware
 from servolab.params import Scenario
 
@@ -62,23 +61,6 @@ def _alive(sock: socket.socket) -> bool:
 
 
 # -- the real-time emulator -----------------------------------------------------------
-@dataclass
-class Faults:
-    """Fault injection on the emulator's side of the link (all off by default).
-
-    ``mute``: stop sending telemetry (the link stays open). ``corrupt``, ``truncate``,
-    ``garbage``: probability per TELEMETRY frame of flipping one bit of it, cutting it
-    short, or sending random bytes before it. ``deaf``: ignore every received byte.
-    """
-
-    mute: bool = False
-    deaf: bool = False
-    corrupt: float = 0.0
-    truncate: float = 0.0
-    garbage: float = 0.0
-    seed: int = 0
-
-
 class Emulator:
     """The firmware and plant in real time over TCP (``listen``) or a pseudo-terminal.
 
@@ -143,12 +125,12 @@ class Emulator:
         self.firmware.counts_per_rev = self.plant.counts_per_rev
         self.firmware.on_hello = self._on_hello
         self._hold = True
-        self.faults = faults or Faults()
-        self._rng = random.Random(self.faults.seed)
+        self.injector = FaultInjector(faults, record)
+        self.faults = self.injector.faults  # the same objects: tests change and read them
         self.record = record
-        self.sent: deque[pr.Telemetry] = deque(maxlen=100_000)  # telemetry as meant
+        self.sent = self.injector.sent  # telemetry as meant
         self.lateness: deque[float] = deque(maxlen=100_000)  # tick run time - schedule [s]
-        self.injected = {"corrupt": 0, "truncate": 0, "garbage": 0}
+        self.injected = self.injector.injected
         if not (isinstance(boot_s, (int, float)) and 0.0 <= boot_s <= 60.0):
             raise ValueError(f"boot_s={boot_s!r}: seconds in 0..60")
         self.boot_s = float(boot_s)
@@ -301,28 +283,8 @@ class Emulator:
                     pass
 
     def _outgoing(self, frame: bytes) -> bytes:
-        """The bytes that go on the wire for a TELEMETRY frame, after fault injection.
-
-        With ``record``, ``sent`` keeps every TELEMETRY as the firmware meant it (for
-        tests: whatever the host accepts must be one of these); ``injected`` counts the
-        faults by kind.
-        """
-        f, rng = self.faults, self._rng
-        if self.record:
-            self.sent.append(pr.decode(frame[:-1]))
-        out = frame
-        if f.corrupt and rng.random() < f.corrupt:
-            b = bytearray(frame)
-            b[rng.randrange(len(b) - 1)] ^= 1 << rng.randrange(8)
-            out = bytes(b)
-            self.injected["corrupt"] += 1
-        if f.truncate and rng.random() < f.truncate:
-            out = out[: rng.randrange(1, len(out) - 1)] + b"\x00"
-            self.injected["truncate"] += 1
-        if f.garbage and rng.random() < f.garbage:
-            out = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 12))) + out
-            self.injected["garbage"] += 1
-        return out
+        """The bytes that go on the wire for a TELEMETRY frame (:class:`FaultInjector`)."""
+        return self.injector.outgoing(frame)
 
     def _tick(self, now: float) -> bytes:
         """The sample due at ``now`` [s since the session's start], judged by the watchdog
