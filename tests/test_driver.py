@@ -16,7 +16,7 @@ from hardware_timing import CALM_WATCHDOG_MS, MARGIN
 from servolab import hardware
 from servolab.hardware import DeviceError, Emulator, Faults, LinkLost, Rig, WatchdogTripped
 from servolab.hardware import protocol as pr
-from servolab.hardware.emulator import VirtualPort
+from servolab.hardware.virtual_port import VirtualPort
 
 
 def _wait_for(condition, timeout: float = 2.0) -> None:

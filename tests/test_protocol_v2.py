@@ -11,8 +11,8 @@ import pytest
 
 from servolab.hardware import DeviceError, Emulator, Rig, WatchdogTripped, read_log, run
 from servolab.hardware import protocol as pr
-from servolab.hardware.emulator import VirtualPort
 from servolab.hardware.firmware import Firmware
+from servolab.hardware.virtual_port import VirtualPort
 
 T = 0.01
 

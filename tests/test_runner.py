@@ -38,10 +38,10 @@ from servolab.hardware import (
     run,
 )
 from servolab.hardware import protocol as pr
-from servolab.hardware.emulator import VirtualPort
 from servolab.hardware.guard import Guard, Limits
 from servolab.hardware.lab_errors import ControllerFailed, RunawayTripped, RunStopped
 from servolab.hardware.runner import LOG_COLUMNS, resolve_scenario
+from servolab.hardware.virtual_port import VirtualPort
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 

@@ -14,7 +14,7 @@ See ``docs/protocol.md`` (the wire protocol, enough to write the firmware) and
 from __future__ import annotations
 
 from servolab.hardware.driver import Rig, Sample
-from servolab.hardware.emulator import Emulator, VirtualPort, check_speedup
+from servolab.hardware.emulator import Emulator
 from servolab.hardware.fault_injection import Faults
 from servolab.hardware.lab_errors import (
     ControllerFailed,
@@ -27,6 +27,7 @@ from servolab.hardware.lab_errors import (
     WatchdogTripped,
 )
 from servolab.hardware.runner import LoopStats, read_log, run
+from servolab.hardware.virtual_port import VirtualPort, check_speedup
 
 __all__ = [
     "ControllerFailed",
@@ -52,7 +53,7 @@ __all__ = [
 class EmulatedRig(Rig):
     """A :class:`Rig` connected to an :class:`Emulator` it owns (stopped on close).
 
-    With a :class:`~servolab.hardware.emulator.VirtualPort` (``setup(speedup=N)``) the
+    With a :class:`~servolab.hardware.virtual_port.VirtualPort` (``setup(speedup=N)``) the
     emulator does not serve: the port steps it in device time, in this thread.
     """
 

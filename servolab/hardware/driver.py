@@ -160,7 +160,7 @@ class Rig:
         L of the speed differentiator [rad/s^2].
     port : object, optional
         An already made pyserial-like port to use instead of opening ``url`` (e.g.
-        :class:`servolab.hardware.emulator.VirtualPort`).
+        :class:`servolab.hardware.virtual_port.VirtualPort`).
 
     Examples
     --------
