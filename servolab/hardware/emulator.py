@@ -1,14 +1,16 @@
-"""The emulated turntable: the firmware of ``docs/protocol.md`` over a realistic plant.
+"""The emulated turntable in real time: :class:`Emulator` serves a device over TCP or a pty.
 
-Three layers, each usable alone:
+The emulated turntable is built in layers, each usable alone:
 
 * :class:`~servolab.hardware.firmware.Firmware`, the device's protocol state machine
-  with explicit times (no clock, no I/O).
+  with explicit times (no clock, no I/O);
 * :class:`~servolab.hardware.emulated_plant.EmulatedPlant`, a scenario's plant behind
-  the output stage and the encoder.
-* :class:`Emulator`, both in real time over a TCP socket (one host at a time; it
-  outlives hosts that disconnect) or a pseudo-terminal, with fault injection for tests
-  (:mod:`servolab.hardware.fault_injection`).
+  the output stage and the encoder;
+* :class:`~servolab.hardware.fault_injection.FaultInjector`, faults on the telemetry;
+* :class:`~servolab.hardware.emulated_device.EmulatedDevice`, the three together;
+* :class:`Emulator` (this module) serves that device in real time over a TCP socket (one
+  host at a time; it outlives hosts that disconnect) or a pseudo-terminal, and
+  :class:`~servolab.hardware.virtual_port.VirtualPort` in device time, in-process.
 
 ``servolab emulate --listen HOST:PORT`` and ``--pty`` run :class:`Emulator`.
 """
@@ -28,8 +30,9 @@ import numpy as np
 
 from servolab import scenarios
 from servolab.hardware import arg_checks
+from servolab.hardware.emulated_device import EmulatedDevice
 from servolab.hardware.emulated_plant import EmulatedPlant
-from servolab.hardware.fault_injection import FaultInjector, Faults
+from servolab.hardware.fault_injection import Faults
 from servolab.hardware.firmware import Firmware
 from servolab.params import Scenario
 
@@ -118,19 +121,12 @@ class Emulator:
         rate_hz = arg_checks.rate_hz(rate_hz)
         self.scenario = sc
         self.period = 1.0 / rate_hz
-        self.firmware = Firmware(
-            self.period, 1, sc.u_limit, watchdog_ms, seq_start=seq_start
-        )  # checks the arguments before the plant compiles
-        self.plant = EmulatedPlant(sc, substeps)
-        self.firmware.counts_per_rev = self.plant.counts_per_rev
-        self.firmware.on_hello = self._on_hello
-        self._hold = True
-        self.injector = FaultInjector(faults, record)
-        self.faults = self.injector.faults  # the same objects: tests change and read them
+        self.device = EmulatedDevice(
+            sc, self.period, watchdog_ms, substeps=substeps, faults=faults,
+            record=record, seq_start=seq_start,
+        )  # fmt: skip
         self.record = record
-        self.sent = self.injector.sent  # telemetry as meant
         self.lateness: deque[float] = deque(maxlen=100_000)  # tick run time - schedule [s]
-        self.injected = self.injector.injected
         if not (isinstance(boot_s, (int, float)) and 0.0 <= boot_s <= 60.0):
             raise ValueError(f"boot_s={boot_s!r}: seconds in 0..60")
         self.boot_s = float(boot_s)
@@ -155,6 +151,31 @@ class Emulator:
         self._listener: socket.socket | None = None
 
     # -- public -------------------------------------------------------------------
+    @property
+    def firmware(self) -> Firmware:
+        """The device's firmware (:attr:`device`)."""
+        return self.device.firmware
+
+    @property
+    def plant(self) -> EmulatedPlant:
+        """The device's plant (:attr:`device`)."""
+        return self.device.plant
+
+    @property
+    def faults(self) -> Faults:
+        """The faults injected (change them on the fly)."""
+        return self.device.faults
+
+    @property
+    def sent(self) -> deque:
+        """Every TELEMETRY as the firmware meant it (with ``record``)."""
+        return self.device.injector.sent
+
+    @property
+    def injected(self) -> dict[str, int]:
+        """Faults injected so far, by kind."""
+        return self.device.injector.injected
+
     @property
     def url(self) -> str:
         """The pyserial URL a host opens (``socket://host:port`` or the pty path)."""
@@ -254,23 +275,6 @@ class Emulator:
             f"over {x.size} ticks; {self.stalls} stall(s) longer than a period"
         )
 
-    def _on_hello(self) -> None:
-        self.plant.reset()  # every session starts from the scenario's initial state ...
-        self._hold = True  # ... and stays there until armed (see _step_plant)
-
-    def _step_plant(self) -> None:
-        """One period of the plant with the device's output held.
-
-        After a HELLO the table is held at the scenario's initial state until the device
-        is first armed (a brake, as it were): with the load torque it would otherwise
-        creep by an amount that depends on how long the host took to arm, and every
-        run would start differently.
-        """
-        if self.firmware.armed:
-            self._hold = False
-        if not self._hold:
-            self.plant.step(self.firmware.output, self.period)
-
     def _close(self) -> None:
         if self._listener is not None:
             self._listener.close()
@@ -282,18 +286,12 @@ class Emulator:
                 except OSError:
                     pass
 
-    def _outgoing(self, frame: bytes) -> bytes:
-        """The bytes that go on the wire for a TELEMETRY frame (:class:`FaultInjector`)."""
-        return self.injector.outgoing(frame)
-
     def _tick(self, now: float) -> bytes:
         """The sample due at ``now`` [s since the session's start], judged by the watchdog
         at that time on its clock (:meth:`_watchdog_clock`), however late this process runs
         it: a device's tick runs on its timer, so a tick run late must not see the host's
         silence as longer than it was at the tick's time (a trip a sample early)."""
-        frame = self.firmware.tick(now, self.plant.count(), now - self._stalled_for)
-        self._step_plant()
-        return frame
+        return self.device.tick(now, now - self._stalled_for)
 
     def _watchdog_clock(self, t0: float) -> float:
         """The watchdog's clock [s]: wall time since ``t0`` less this process's stalls.
@@ -380,7 +378,7 @@ class Emulator:
         if n <= 0:
             return next_tick
         for _ in range(n):  # the physics goes on; these samples are lost
-            self._step_plant()
+            self.device.step_plant()
         self.firmware.seq = (self.firmware.seq + n) & 0xFFFFFFFF
         return next_tick + n * self.period
 
@@ -413,8 +411,7 @@ class Emulator:
                     conn.setblocking(False)
                     conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
                     client = conn
-                    self.firmware.power_on()
-                    self._on_hello()  # homed and held
+                    self.device.start_session()  # powered on, homed and held
                     self.sessions += 1
                     t0 = next_tick = time.perf_counter()
                     self._stalled_for = 0.0
@@ -433,7 +430,7 @@ class Emulator:
                 frame = self._tick(next_tick - t0)
                 next_tick += self.period
                 if client is not None and not self.faults.mute:
-                    client = self._send(client, self._outgoing(frame))
+                    client = self._send(client, self.device.outgoing(frame))
         if client is not None:
             client.close()
 
@@ -491,7 +488,7 @@ class Emulator:
                 frame = self._tick(next_tick - t0)
                 next_tick += self.period
                 if not self.faults.mute:
-                    self._write_pty(self._outgoing(frame))
+                    self._write_pty(self.device.outgoing(frame))
 
     def _write_pty(self, data: bytes) -> None:
         try:

@@ -41,8 +41,8 @@ class VirtualPort:
         self._k = 0  # ticks since power-on
         self._now = 0.0  # device time of the latest tick [s]
         self._wall0: float | None = None
-        emulator.firmware.power_on()
-        emulator._on_hello()  # homed and held
+        self.device = emulator.device
+        self.device.start_session()  # powered on, homed and held
         emulator.sessions = 1
 
     @property
@@ -59,12 +59,11 @@ class VirtualPort:
             ahead = now / self.speedup - (time.perf_counter() - self._wall0)
             if ahead > 0:
                 time.sleep(ahead)
-        frame = emu.firmware.tick(now, emu.plant.count())
-        emu._step_plant()
+        frame = self.device.tick(now)
         self._now = now
         self._k += 1
-        if not emu.faults.mute:
-            self._rx += emu._outgoing(frame)
+        if not self.device.faults.mute:
+            self._rx += self.device.outgoing(frame)
 
     # pyserial's interface, as far as Rig uses it
     def read(self, size: int = 1) -> bytes:
@@ -81,8 +80,8 @@ class VirtualPort:
         """Bytes to the firmware, at the device time of the latest tick."""
         if not self.is_open:
             raise OSError("virtual port is closed")
-        if not self.emulator.faults.deaf:
-            for reply in self.emulator.firmware.receive(bytes(data), self._now):
+        if not self.device.faults.deaf:
+            for reply in self.device.firmware.receive(bytes(data), self._now):
                 self._rx += reply
         return len(data)
 
@@ -97,7 +96,7 @@ class VirtualPort:
         """Close: the device disarms (as the emulator does when a host disconnects)."""
         if self.is_open:
             self.is_open = False
-            self.emulator.firmware.power_on()
+            self.device.firmware.power_on()
 
 
 def check_speedup(speedup: float) -> None:
