@@ -196,7 +196,7 @@ def test_a_board_that_resets_on_open_is_waited_for(tmp_path):
     silent for 1.8 s (longer while bytes arrive). Without a boot wait the HELLOs keep
     it in its bootloader ("no INFO answer", naming --boot-wait); with one the host
     listens quietly until the first frame, then handshakes and runs."""
-    from servolab.hardware.driver import SERIAL_BOOT_WAIT_S, default_boot_wait
+    from servolab.hardware.serial_link import SERIAL_BOOT_WAIT_S, default_boot_wait
 
     assert default_boot_wait("/dev/ttyACM0") == SERIAL_BOOT_WAIT_S >= 2.5
     assert default_boot_wait("/dev/pts/3") == default_boot_wait("socket://h:1") == 0.0

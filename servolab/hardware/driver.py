@@ -10,8 +10,6 @@ disarm, close) on exit, on an exception and on Ctrl-C.
 from __future__ import annotations
 
 import math
-import select
-import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,44 +23,15 @@ from servolab.hardware.lab_errors import (
     DeviceError,
     DeviceRestarted,
     LinkLost,
-    PortBusy,
     WatchdogTripped,
 )
+from servolab.hardware.serial_link import DEFAULT_BAUDRATE, SerialLink, default_boot_wait
 from servolab.kernels import controllers
 
 #: Default link timeout in sampling periods ("a few periods"; see ``docs/lab.md``).
 LINK_TIMEOUT_PERIODS = 20
-#: Baud rate for real serial ports (ignored by sockets and ptys); the firmware's SL_BAUD.
-DEFAULT_BAUDRATE = 1_000_000
-#: Boot wait of a board that resets when its port is opened [s] (an Arduino Mega: DTR
-#: resets it and its bootloader is silent for 1-2 s, longer while bytes arrive).
-SERIAL_BOOT_WAIT_S = 3.0
 #: HELLO is resent this often while no INFO came [s] (``docs/protocol.md`` section 7.1).
 HELLO_RETRY_S = 0.25
-
-
-def default_boot_wait(url: str) -> float:
-    """The boot wait of the device at ``url`` [s]: :data:`SERIAL_BOOT_WAIT_S` for a serial
-    port (a path such as ``/dev/ttyACM0``: the board may reset on open), 0 for a pty
-    (``/dev/pts/N``: the emulators) and every ``scheme://`` URL (TCP devices do not)."""
-    if "://" in url or url.startswith("/dev/pts/"):
-        return 0.0
-    return SERIAL_BOOT_WAIT_S
-
-
-def _no_delay(port) -> None:
-    """Switch Nagle's algorithm off on a ``socket://`` port.
-
-    pyserial leaves it on. With it, a command written while the previous one is not yet
-    acknowledged waits for the acknowledgement, which rides on the next telemetry frame:
-    after a single hiccup every command would then arrive one sample late.
-    """
-    sock = getattr(port, "_socket", None)  # pyserial's socket:// handler keeps it here
-    if sock is not None:
-        try:
-            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        except OSError:
-            pass
 
 
 @dataclass(frozen=True)
@@ -183,18 +152,15 @@ class Rig:
         port=None,
     ):
         self.url = url
-        self._given_port = port
-        self.baudrate = baudrate
+        self.link = SerialLink(url, baudrate, port)
         self.hello_timeout = float(hello_timeout)
         self.boot_wait = default_boot_wait(url) if boot_wait is None else float(boot_wait)
         #: Called (no argument) after every wait for telemetry that brought none, at
         #: least once a period: the runner's signal check (it raises to stop the read).
         self.interrupt: Callable[[], None] | None = None
-        self.rx_bytes = 0  # bytes received since the port was opened
         self.last_counters: dict[str, int] | None = None  # the last COUNTERS received
         self.diff_gain = float(diff_gain)
         self._link_timeout = link_timeout
-        self._port: serial.SerialBase | None = None
         self.info: pr.Info | None = None
         self.reader = pr.FrameReader(pr.DEVICE_TO_HOST)
         self._armed = False
@@ -224,24 +190,10 @@ class Rig:
     # -- connection ---------------------------------------------------------------
     def open(self) -> Rig:
         """Open the port, handshake (HELLO -> INFO, version check); returns ``self``."""
-        if self._port is not None:
+        if self.link.is_open:
             return self
         self.warm_up()
-        # a device path is locked (flock) against a second servolab on the same port
-        lock = {} if "://" in self.url else {"exclusive": True}
-        try:
-            port = self._given_port or serial.serial_for_url(
-                self.url, baudrate=self.baudrate, timeout=0, write_timeout=0.5, **lock
-            )
-        except (serial.SerialException, OSError, ValueError) as exc:
-            if lock and "exclusively lock" in str(exc):
-                raise PortBusy(
-                    f"{self.url} is in use: another process (another servolab run?) holds "
-                    "its lock; stop it first"
-                ) from exc
-            raise DeviceError(f"cannot open {self.url!r}: {exc}") from exc
-        self._port = port
-        _no_delay(port)
+        self.link.open()
         try:
             self.handshake()
         except BaseException:
@@ -262,15 +214,11 @@ class Rig:
         counters, the bad-frame counters and the speed differentiator start afresh.
         Telemetry and bad frames from before the INFO are not counted.
         """
-        port = self._port
-        if port is None:
+        if not self.link.is_open:
             raise DeviceError(f"{self.url!r} is not open: call open() or use `with Rig(...)`")
         self._armed = False
         self._watchdog_ms = None
-        try:
-            port.reset_input_buffer()
-        except (serial.SerialException, OSError):
-            pass
+        self.link.discard_input()
         self.reader.resync()
         self._reset_counters()
         self._queue.clear()
@@ -360,18 +308,28 @@ class Rig:
 
     def close(self) -> None:
         """Close the port (no safe stop: see :meth:`stop`)."""
-        port, self._port = self._port, None
         self._armed = False
-        if port is not None:
-            try:
-                port.close()
-            except (serial.SerialException, OSError):
-                pass
+        self.link.close()
 
     @property
     def is_open(self) -> bool:
         """The port is open."""
-        return self._port is not None
+        return self.link.is_open
+
+    @property
+    def _port(self):
+        """The open port (None: closed)."""
+        return self.link.port
+
+    @property
+    def baudrate(self) -> int:
+        """Of a real serial port."""
+        return self.link.baudrate
+
+    @property
+    def rx_bytes(self) -> int:
+        """Bytes received since the port was opened."""
+        return self.link.rx_bytes
 
     def __enter__(self) -> Rig:
         return self.open()
@@ -429,12 +387,7 @@ class Rig:
 
     # -- I/O ----------------------------------------------------------------------
     def _send(self, data: bytes) -> None:
-        if self._port is None:
-            raise LinkLost(f"link lost: {self.url} is closed")
-        try:
-            self._port.write(data)
-        except (serial.SerialException, OSError) as exc:
-            raise LinkLost(f"link lost: cannot write to {self.url}: {exc}") from exc
+        self.link.send(data)
 
     def _receive(self, timeout: float, drain: bool = False) -> list[pr.Message]:
         """Wait up to ``timeout`` for bytes; return the messages they complete.
@@ -442,31 +395,8 @@ class Rig:
         ``drain``: also read everything else already waiting (the newest sample is then
         among the messages).
         """
-        port = self._port
-        if port is None:
-            raise LinkLost(f"link lost: {self.url} is closed")
-        try:
-            data = port.read(4096)
-            if not data and timeout > 0:
-                try:
-                    fd = port.fileno()
-                except (AttributeError, OSError, serial.SerialException):
-                    fd = None  # URL handlers without a file descriptor: poll
-                if fd is None:
-                    time.sleep(min(timeout, 0.0005))
-                else:
-                    select.select([fd], [], [], timeout)
-                data = port.read(4096)
-            while drain and data and getattr(port, "in_waiting", 0):
-                data += port.read(65536)
-        except (serial.SerialException, OSError) as exc:
-            raise LinkLost(
-                f"link lost: the device at {self.url} closed the connection ({exc})"
-            ) from exc
-        if not data:
-            return []
-        self.rx_bytes += len(data)
-        return self.reader.feed(data)
+        data = self.link.receive(timeout, drain)
+        return self.reader.feed(data) if data else []
 
     def _sample(self, m: pr.Telemetry, received: float) -> Sample | None:
         """The sample of a TELEMETRY, unwrapped; None for a duplicate or an older one.
@@ -769,12 +699,12 @@ class Rig:
 
     def stop(self) -> None:
         """Safe stop: zero command, disarm, close. Never raises; safe to call twice."""
-        if self._port is not None and self.info is not None:
+        if self.link.is_open and self.info is not None:
             last = self._last_sample
             seq = 0 if last is None else last.seq % pr.SEQ_MOD  # answers the newest sample
             try:
                 self._send(b"\x00" + pr.Command(seq, 0).frame() + pr.Disarm().frame())
-                self._port.flush()
+                self.link.flush()
             except Exception:  # noqa: BLE001 - the link may be gone; closing is what matters
                 pass
         self.close()
@@ -785,7 +715,7 @@ class Rig:
         no answer came within ``timeout`` (default max(50 ms, 5 periods)): a device
         without STATUS (it is optional in version 2), or a lost link. Never raises.
         Telemetry read meanwhile is kept for :meth:`read`."""
-        if self._port is None or self.info is None:
+        if not self.link.is_open or self.info is None:
             return None
         wait = max(0.05, 5 * self.period) if timeout is None else float(timeout)
         deadline = time.perf_counter() + wait

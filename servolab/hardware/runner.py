@@ -397,7 +397,7 @@ def run(
         Of a serial port (URL devices only; default the driver's 1 000 000).
     boot_wait : float, optional
         Seconds to wait for a board that resets on open (URL devices only; default
-        ``driver.default_boot_wait``).
+        ``serial_link.default_boot_wait``).
 
     Returns
     -------
