@@ -13,7 +13,7 @@ See ``docs/protocol.md`` (the wire protocol, enough to write the firmware) and
 
 from __future__ import annotations
 
-from servolab.hardware.driver import Rig, Sample
+from servolab.hardware.driver import Rig
 from servolab.hardware.emulator import Emulator
 from servolab.hardware.fault_injection import Faults
 from servolab.hardware.lab_errors import (
@@ -27,6 +27,7 @@ from servolab.hardware.lab_errors import (
     WatchdogTripped,
 )
 from servolab.hardware.runner import LoopStats, read_log, run
+from servolab.hardware.telemetry import Sample
 from servolab.hardware.virtual_port import VirtualPort, check_speedup
 
 __all__ = [

@@ -12,13 +12,11 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import serial
 
 from servolab import digital
 from servolab.hardware import protocol as pr
-from servolab.hardware.gap_fill import fill_gap
 from servolab.hardware.lab_errors import (
     DeviceError,
     DeviceRestarted,
@@ -26,79 +24,13 @@ from servolab.hardware.lab_errors import (
     WatchdogTripped,
 )
 from servolab.hardware.serial_link import DEFAULT_BAUDRATE, SerialLink, default_boot_wait
+from servolab.hardware.telemetry import Sample, TelemetryStream
 from servolab.kernels import controllers
 
 #: Default link timeout in sampling periods ("a few periods"; see ``docs/lab.md``).
 LINK_TIMEOUT_PERIODS = 20
 #: HELLO is resent this often while no INFO came [s] (``docs/protocol.md`` section 7.1).
 HELLO_RETRY_S = 0.25
-
-
-@dataclass(frozen=True)
-class Sample:
-    """One telemetry sample in SI units.
-
-    Attributes
-    ----------
-    seq : int
-        The device's sample number, unwrapped (``seq mod 2^32`` is the wire value).
-    t : float
-        Device time [s] since the first sample this driver received (unwrapped).
-    q : float
-        Position [rad] (encoder count times rad/count).
-    qdot : float
-        Speed [rad/s], Levant's differentiator of ``q`` at the device's period.
-    u_applied : float
-        The voltage the device applies from this sample on [V].
-    cmd_seq : int or None
-        The sample the applied command answered, unwrapped like ``seq`` (None: the
-        ``COMMAND`` flag is clear, no command is applied).
-    flags : int
-        Status flags (``protocol.FLAG_*``).
-    count : int
-        Raw encoder count.
-    received : float
-        ``time.perf_counter()`` on the host when the frame was read.
-    device_errors : dict
-        The device's counts of bad frames it received: ``cobs``, ``crc``, ``type``.
-    t_us : int
-        ``t`` in microseconds, exact (differences of it are the device's own).
-    time_us : int
-        The raw ``time_us`` field of the frame (device clock, wraps at 2^32 us).
-    """
-
-    seq: int
-    t: float
-    q: float
-    qdot: float
-    u_applied: float
-    cmd_seq: int | None
-    flags: int
-    count: int
-    received: float
-    device_errors: dict[str, int]
-    t_us: int = 0
-    time_us: int = 0
-
-    @property
-    def armed(self) -> bool:
-        """The device is armed (it applies commands)."""
-        return bool(self.flags & pr.FLAG_ARMED)
-
-    @property
-    def tripped(self) -> bool:
-        """The device's watchdog tripped (zero output until re-armed)."""
-        return bool(self.flags & pr.FLAG_WATCHDOG_TRIPPED)
-
-    @property
-    def saturated(self) -> bool:
-        """The applied command was clamped to the device's limit."""
-        return bool(self.flags & pr.FLAG_SATURATED)
-
-    @property
-    def arm_rejected(self) -> bool:
-        """The device did not accept the last ARM."""
-        return bool(self.flags & pr.FLAG_ARM_REJECTED)
 
 
 def _is_tm(msg: pr.Message) -> bool:
@@ -172,20 +104,10 @@ class Rig:
 
     def _reset_counters(self) -> None:
         self.samples = 0  # telemetry frames received
-        self.missed = 0  # gaps in seq (samples the device sent that never arrived intact)
         self.skipped = 0  # samples not returned by read(latest=True): a newer one was there
-        self._last_seq: int | None = None
-        self._seq_full = 0
-        self._last_full: int | None = None
-        self._last_q = 0.0
-        self._last_time_us: int | None = None
-        self._t_us = 0  # device time since the first sample, unwrapped [us]
         self._last_rx = time.perf_counter()  # when the last NEW sample was accepted
         self._last_sample: Sample | None = None
-        self._diff: digital.Differentiator | None = None
-        self._older = 0  # samples in a row older than the last one (a restart: 2)
-        self._handshake_seen = False  # a sample of this session showed HANDSHAKE
-        self.duplicates = 0  # samples dropped as a duplicate or older
+        self._stream: TelemetryStream | None = None  # made when the INFO comes
 
     # -- connection ---------------------------------------------------------------
     def open(self) -> Rig:
@@ -300,9 +222,10 @@ class Rig:
                 f"{msg.counts_per_rev}; protocol 2 allows 1000..1000000 us and >= 1 count"
             )
         self.info = msg
-        self._diff = digital.Differentiator(self.period, self.diff_gain)
-        self._diff.update(0.0)  # compile (or load) it now, then start afresh
-        self._diff.reset()
+        diff = digital.Differentiator(self.period, self.diff_gain)
+        diff.update(0.0)  # compile (or load) it now, then start afresh
+        diff.reset()
+        self._stream = TelemetryStream(self.rad_per_count, diff, self.url)
         self.reader.errors = dict.fromkeys(self.reader.errors, 0)  # counted from here
         self._last_rx = time.perf_counter()
 
@@ -315,6 +238,16 @@ class Rig:
     def is_open(self) -> bool:
         """The port is open."""
         return self.link.is_open
+
+    @property
+    def missed(self) -> int:
+        """Gaps in ``seq`` this session: samples the device sent that never arrived intact."""
+        return 0 if self._stream is None else self._stream.missed
+
+    @property
+    def duplicates(self) -> int:
+        """Samples dropped this session as a duplicate or older than the last one."""
+        return 0 if self._stream is None else self._stream.duplicates
 
     @property
     def _port(self):
@@ -399,64 +332,13 @@ class Rig:
         return self.reader.feed(data) if data else []
 
     def _sample(self, m: pr.Telemetry, received: float) -> Sample | None:
-        """The sample of a TELEMETRY, unwrapped; None for a duplicate or an older one.
-
-        Raises :class:`DeviceRestarted` (section 10) for a sample without ``HANDSHAKE``
-        after this session's samples had it, or the second sample in a row older than
-        the last one (the link is in order: only a device whose ``seq`` started again
-        sends those).
-        """
-        if self._handshake_seen and not m.flags & pr.FLAG_HANDSHAKE:
-            raise self._restarted(m, "its sample has no HANDSHAKE flag")
-        if self._last_seq is None:
-            seq = m.seq
-        else:
-            step = pr.seq_diff(m.seq, self._last_seq)
-            if step <= 0:  # a duplicate or older than the last one: not a new sample
-                self.duplicates += 1
-                self._older = self._older + 1 if step < 0 else 0
-                if self._older >= 2:
-                    raise self._restarted(m, f"seq went back from {self._last_seq} to {m.seq}")
-                return None
-            seq = self._seq_full + step
-            self.missed += step - 1
-        self._older = 0
-        if m.flags & pr.FLAG_HANDSHAKE:
-            self._handshake_seen = True
-        if self._last_time_us is not None:
-            self._t_us += (m.time_us - self._last_time_us) % pr.SEQ_MOD
-        self._last_seq, self._seq_full, self._last_time_us = m.seq, seq, m.time_us
-        q = m.count * self.rad_per_count
-        if self._last_full is not None:  # missed samples: fill in for the differentiator
-            for (qj,) in fill_gap((self._last_q,), (q,), seq - self._last_full):
-                self._diff.update(qj)
-        self._last_full, self._last_q = seq, q
-        qdot = self._diff.update(q)
-        has_cmd = bool(m.flags & pr.FLAG_COMMAND)
-        return Sample(
-            seq=seq,
-            t=self._t_us * 1e-6,
-            t_us=self._t_us,
-            time_us=m.time_us,
-            q=q,
-            qdot=qdot,
-            u_applied=m.applied_mv / 1000.0,
-            # signed (section 10): a cmd_seq after seq (a host that sent a seq it never
-            # received) unwraps to after seq, not to 2^32 samples before it
-            cmd_seq=seq - pr.seq_diff(m.seq, m.cmd_seq) if has_cmd else None,
-            flags=m.flags,
-            count=m.count,
-            received=received,
-            device_errors={"cobs": m.bad_cobs, "crc": m.bad_crc, "type": m.bad_type},
-        )
-
-    def _restarted(self, m: pr.Telemetry, why: str) -> DeviceRestarted:
-        self._armed = False
-        return DeviceRestarted(
-            f"device restarted: {why} (sample seq {m.seq}, flags 0x{m.flags:02X}); the "
-            f"device at {self.url} is disarmed at 0 V (power, brown-out or reset: check "
-            "the supply and the wiring before running again)"
-        )
+        """The sample of a TELEMETRY (:meth:`TelemetryStream.sample`); a restart disarms
+        this host's view of the device."""
+        try:
+            return self._stream.sample(m, received)
+        except DeviceRestarted:
+            self._armed = False
+            raise
 
     def _wait_for_telemetry(self, drain: bool, since: float) -> None:
         """Fill the queue with at least one TELEMETRY (all that is waiting if ``drain``).

@@ -24,7 +24,7 @@ from typing import Any
 
 from servolab import digital, params, scenarios
 from servolab.hardware import arg_checks
-from servolab.hardware.driver import Rig, Sample
+from servolab.hardware.driver import Rig
 from servolab.hardware.gap_fill import fill_gap
 from servolab.hardware.guard import Guard, Limits
 from servolab.hardware.lab_errors import (
@@ -35,6 +35,7 @@ from servolab.hardware.lab_errors import (
     WatchdogTripped,
 )
 from servolab.hardware.signal_stop import SignalStop
+from servolab.hardware.telemetry import Sample
 from servolab.params import Scenario
 
 #: Fixed leading columns of the run log (then ``theta_hat[<name>]`` per parameter).
