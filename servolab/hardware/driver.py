@@ -17,6 +17,7 @@ import serial
 
 from servolab import digital
 from servolab.hardware import protocol as pr
+from servolab.hardware.handshake import check_info, exchange_hello
 from servolab.hardware.lab_errors import (
     DeviceError,
     DeviceRestarted,
@@ -29,8 +30,6 @@ from servolab.kernels import controllers
 
 #: Default link timeout in sampling periods ("a few periods"; see ``docs/lab.md``).
 LINK_TIMEOUT_PERIODS = 20
-#: HELLO is resent this often while no INFO came [s] (``docs/protocol.md`` section 7.1).
-HELLO_RETRY_S = 0.25
 
 
 def _is_tm(msg: pr.Message) -> bool:
@@ -148,79 +147,19 @@ class Rig:
         self._handshake_loop()
 
     def _handshake_loop(self) -> None:
-        """Boot wait (quiet until the first valid frame), then HELLO every
-        :data:`HELLO_RETRY_S` until an INFO or the hello timeout."""
-        start = time.perf_counter()
-        frames0, bytes0 = self.reader.frames, self.rx_bytes
-        quiet_until = start + self.boot_wait  # a bootloader: send nothing yet
-        deadline = quiet_until + self.hello_timeout
-        next_hello = quiet_until
-        hellos = 0
-        while True:
-            now = time.perf_counter()
-            if now >= next_hello and now < deadline:
-                # a leading 0x00 ends any partial frame the device may hold
-                self._send(b"\x00" + pr.Hello().frame())
-                hellos += 1
-                next_hello = now + HELLO_RETRY_S
-            if now >= deadline:
-                raise DeviceError(self._no_info(hellos, self.rx_bytes - bytes0))
-            try:
-                msgs = self._receive(min(deadline, next_hello) - time.perf_counter())
-            except LinkLost as exc:
-                raise DeviceError(
-                    f"{self.url!r} closed the connection during the handshake (is another "
-                    f"host connected to it?): {exc}"
-                ) from exc
-            if hellos == 0 and self.reader.frames > frames0:  # the firmware runs: HELLO now
-                next_hello = time.perf_counter()
-                deadline = next_hello + self.hello_timeout
-            for i, msg in enumerate(msgs):
-                if isinstance(msg, pr.Info) and hellos > 0:
-                    self._accept_info(msg)
-                    rest = msgs[i + 1 :]
-                    # the answers to the other HELLOs may follow (section 7.1): up to
-                    # hellos - 1 INFOs before the first ARMED sample are not a restart
-                    self._extra_infos = hellos - 1 - sum(isinstance(m, pr.Info) for m in rest)
-                    self._queue = [(m, self._last_rx) for m in rest if _is_tm(m)]
-                    return
-
-    def _no_info(self, hellos: int, got: int) -> str:
-        """The one line of a handshake that got no INFO, with what was heard."""
-        waited = self.boot_wait + self.hello_timeout
-        what = (
-            f"no INFO answer from {self.url!r} within {waited:g} s ({hellos} HELLO sent"
-            + (f" after a boot wait of {self.boot_wait:g} s" if self.boot_wait else "")
-            + ")"
+        """:func:`~servolab.hardware.handshake.exchange_hello`, then the INFO accepted and
+        the telemetry that came with it queued."""
+        info, rest, hellos = exchange_hello(
+            self.link, self.reader, boot_wait=self.boot_wait, hello_timeout=self.hello_timeout
         )
-        if got and not self.reader.frames:
-            return (
-                f"{what}: {got} bytes arrived but none parsed as a frame; wrong baud rate? "
-                f"(this host: {self.baudrate} baud, --baud; the firmware's SL_BAUD)"
-            )
-        if self.reader.frames:
-            return (
-                f"{what}, although it sends frames: is it a servolab turntable of protocol "
-                f"version {pr.PROTOCOL_VERSION}, still booting (--boot-wait), or deaf?"
-            )
-        return (
-            f"{what}: nothing arrived; is it a servolab turntable (protocol version "
-            f"{pr.PROTOCOL_VERSION}), powered, not in use by another host, and booted? "
-            "(a board that resets on open: --boot-wait SECONDS)"
-        )
+        self._accept_info(info)
+        # the answers to the other HELLOs may follow (section 7.1): up to hellos - 1
+        # INFOs before the first ARMED sample are not a restart
+        self._extra_infos = hellos - 1 - sum(isinstance(m, pr.Info) for m in rest)
+        self._queue = [(m, self._last_rx) for m in rest if _is_tm(m)]
 
     def _accept_info(self, msg: pr.Info) -> None:
-        if msg.version != pr.PROTOCOL_VERSION:
-            raise DeviceError(
-                f"{self.url!r}: device speaks protocol {msg.version}, this host speaks "
-                f"{pr.PROTOCOL_VERSION} (update the device's firmware or use a servolab "
-                "of its version)"
-            )
-        if not 1000 <= msg.period_us <= 1_000_000 or msg.counts_per_rev < 1:
-            raise DeviceError(
-                f"{self.url!r} reports period_us={msg.period_us}, counts_per_rev="
-                f"{msg.counts_per_rev}; protocol 2 allows 1000..1000000 us and >= 1 count"
-            )
+        check_info(msg, self.url)
         self.info = msg
         diff = digital.Differentiator(self.period, self.diff_gain)
         diff.update(0.0)  # compile (or load) it now, then start afresh
