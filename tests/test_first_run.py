@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from servolab.hardware import protocol as pr
-from servolab.hardware.runner import read_log
+from servolab.hardware.run_log import read_log
 
 SEQ_START = pr.SEQ_MOD - 150  # the wrap comes 1.5 s into the armed run
 

@@ -40,7 +40,8 @@ from servolab.hardware import (
 from servolab.hardware import protocol as pr
 from servolab.hardware.guard import Guard, Limits
 from servolab.hardware.lab_errors import ControllerFailed, RunawayTripped, RunStopped
-from servolab.hardware.runner import LOG_COLUMNS, resolve_scenario
+from servolab.hardware.lab_scenarios import resolve_scenario
+from servolab.hardware.run_log import LOG_COLUMNS
 from servolab.hardware.virtual_port import VirtualPort
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}

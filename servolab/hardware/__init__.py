@@ -26,7 +26,9 @@ from servolab.hardware.lab_errors import (
     RunStopped,
     WatchdogTripped,
 )
-from servolab.hardware.runner import LoopStats, read_log, run
+from servolab.hardware.loop_stats import LoopStats
+from servolab.hardware.run_log import read_log
+from servolab.hardware.runner import run
 from servolab.hardware.telemetry import Sample
 from servolab.hardware.virtual_port import VirtualPort, check_speedup
 

@@ -168,13 +168,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, stop: SignalStop) -> int:
-    from servolab.hardware import guard, runner
+    from servolab.hardware import guard, lab_scenarios, runner
 
     code = 0
     try:
         arg_checks.log_path(args.json)
-        sc = runner.resolve_scenario(args.name, args.law)
-        runner.check_lab_scenario(sc, args.allow_simulation_scenario)
+        sc = lab_scenarios.resolve_scenario(args.name, args.law)
+        lab_scenarios.check_lab_scenario(sc, args.allow_simulation_scenario)
         limits = guard.Limits.for_scenario(sc).override(
             e1=args.max_e1,
             qdot=args.max_qdot,

@@ -25,7 +25,7 @@ import numpy as np
 
 #: The signals drawn, by log column.
 PLOTTED = ("q", "q_ref", "e1", "u", "u_applied")
-#: The first columns of a run log (``servolab.hardware.runner.LOG_COLUMNS``).
+#: The first columns of a run log (``servolab.hardware.run_log.LOG_COLUMNS``).
 LOG_START = ("t", "seq")
 #: Without ``--pid`` (or ``--until-eof``) the monitor stops when the log has not grown
 #: for this long [s] (and gives up on a log that does not appear within it).

@@ -1,12 +1,14 @@
 """The real-time loop: a scenario's discrete controller on the rig, paced by its telemetry.
 
 :func:`run` is what ``servolab run`` and the notebooks call. It reads as the loop; its
-pieces are :class:`RunLog` (the CSV, flushed per row, so a Ctrl-C, a crash or a dead
-link loses nothing that happened before it), :class:`LoopStats` (what the run did),
-:func:`safe_stop` and :func:`servolab.hardware.gap_fill.fill_gap` (samples that never
-arrived). The order of a safe first run (``docs/protocol.md`` section 7.2): compile
-before connecting, arm, answer the newest armed sample first, keep the garbage
-collector out of the armed loop.
+pieces are :class:`~servolab.hardware.run_log.RunLog` (the CSV, flushed per row, so a
+Ctrl-C, a crash or a dead link loses nothing that happened before it),
+:class:`~servolab.hardware.loop_stats.LoopStats` (what the run did), :func:`safe_stop`,
+:func:`servolab.hardware.gap_fill.fill_gap` (samples that never arrived) and
+:mod:`servolab.hardware.lab_scenarios` (what runs on the rig). The order of a safe first
+run (``docs/protocol.md`` section 7.2): compile before connecting, arm, answer the newest
+armed sample first, keep the garbage collector out of the armed loop
+(:func:`servolab.hardware.gc_control.no_gc_pauses`).
 """
 
 from __future__ import annotations
@@ -14,18 +16,15 @@ from __future__ import annotations
 import contextlib
 import gc
 import math
-import statistics
 import sys
 import time
-from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-from servolab import digital, params, scenarios
+from servolab import digital
 from servolab.hardware import arg_checks
 from servolab.hardware.driver import Rig
 from servolab.hardware.gap_fill import fill_gap
+from servolab.hardware.gc_control import no_gc_pauses
 from servolab.hardware.guard import Guard, Limits
 from servolab.hardware.lab_errors import (
     ControllerFailed,
@@ -34,225 +33,12 @@ from servolab.hardware.lab_errors import (
     RunawayTripped,
     WatchdogTripped,
 )
+from servolab.hardware.lab_scenarios import check_lab_scenario, check_period, resolve_scenario
+from servolab.hardware.loop_stats import LoopStats
+from servolab.hardware.run_log import RunLog
 from servolab.hardware.signal_stop import SignalStop
 from servolab.hardware.telemetry import Sample
 from servolab.params import Scenario
-
-#: Fixed leading columns of the run log (then ``theta_hat[<name>]`` per parameter).
-LOG_COLUMNS = (
-    "t",
-    "seq",
-    "device_time",
-    "time_us",
-    "q",
-    "qdot",
-    "q_ref",
-    "e1",
-    "e2",
-    "s",
-    "u",
-    "u_applied",
-    "cmd_seq",
-    "late",
-    "latency_ms",
-    "flags",
-    "answered",
-)
-#: How the report names the device's counters (``protocol.Counters``).
-COUNTER_NAMES = {
-    "encoder_errors": "lost encoder steps",
-    "rx_dropped": "UART bytes dropped in",
-    "tx_dropped": "out",
-    "tick_overruns": "tick overruns",
-    "watchdog_trips": "watchdog trips",
-}
-#: Log columns that hold integers (written and read as integers; ``cmd_seq`` is empty
-#: when no command was applied, ``u`` and ``latency_ms`` when the sample was not answered).
-INT_COLUMNS = ("seq", "time_us", "cmd_seq", "late", "flags", "answered")
-
-
-@dataclass
-class LoopStats:
-    """What a run did: samples, late commands, host latency, link counters, the error.
-
-    ``latency`` is the host's time from a telemetry frame in to its command out [s].
-    A command is *late* when the device did not apply it at the next sample (it arrived
-    after that sample, or never: the telemetry's ``cmd_seq`` names another sample).
-    """
-
-    scenario: str
-    law: str
-    device: str
-    log: str | None = None
-    samples: int = 0
-    late_commands: int = 0
-    missed_samples: int = 0
-    skipped_samples: int = 0
-    duration: float = 0.0
-    wall_time: float = 0.0
-    latencies: list[float] = field(default_factory=list, repr=False)
-    host_bad_frames: dict[str, int] = field(default_factory=dict)
-    device_bad_frames: dict[str, int] = field(default_factory=dict)
-    device_counters: dict[str, int] | None = None
-    rms_e1_last_3s: float = math.nan
-    theta_hat_final: list[float] = field(default_factory=list)
-    error: str | None = None
-    unanswered: int = 0
-    compile_time: float = math.nan
-    received_at: list[float] = field(default_factory=list, repr=False)
-    _errors: list[tuple[float, float]] = field(default_factory=list, repr=False)
-
-    def record(
-        self, t: float, e1: float | None, latency: float | None, late: bool, received: float
-    ) -> None:
-        """One sample stepped at device time ``t``: its error (None: the controller
-        failed on it), whether it was answered (``latency`` None: it was stale, or the run
-        stopped on it), whether the previous answer was late, and when the host read it
-        (``time.perf_counter()``; ``received_at``, one per log row)."""
-        self.samples += 1
-        self.received_at.append(received)
-        self.late_commands += late
-        if latency is None:
-            self.unanswered += 1
-        else:
-            self.latencies.append(latency)
-        if e1 is not None:
-            self._errors.append((t, e1))
-
-    def finish(self, rig: Rig, base: dict[str, int], wall_time: float) -> None:
-        """Link counters since ``base`` (the armed start), the RMS error, the wall time."""
-        self.wall_time = wall_time
-        c = {k: v - base.get(k, 0) for k, v in rig.counters().items()}
-        self.missed_samples, self.skipped_samples = c["missed"], c["skipped"]
-        self.host_bad_frames = {k[4:]: v for k, v in c.items() if k.startswith("bad_")}
-        if rig.last is not None:
-            self.device_bad_frames = dict(rig.last.device_errors)
-        if self._errors:
-            self.duration = self._errors[-1][0]
-            tail = [e for tt, e in self._errors if tt >= self.duration - 3.0 - 1e-6]
-            self.rms_e1_last_3s = math.sqrt(sum(e * e for e in tail) / len(tail))
-
-    @property
-    def median_latency(self) -> float:
-        """Median host latency [s]."""
-        return statistics.median(self.latencies) if self.latencies else math.nan
-
-    @property
-    def worst_latency(self) -> float:
-        """Largest host latency [s]."""
-        return max(self.latencies) if self.latencies else math.nan
-
-    @property
-    def p99_latency(self) -> float:
-        """99th percentile of the host latency [s]."""
-        if not self.latencies:
-            return math.nan
-        xs = sorted(self.latencies)
-        return xs[min(len(xs) - 1, int(0.99 * len(xs)))]
-
-    def summary(self) -> dict[str, Any]:
-        """The statistics as a JSON-able dict (latencies in ms)."""
-        return {
-            "scenario": self.scenario,
-            "law": self.law,
-            "device": self.device,
-            "log": self.log,
-            "samples": self.samples,
-            "late_commands": self.late_commands,
-            "missed_samples": self.missed_samples,
-            "skipped_samples": self.skipped_samples,
-            "unanswered_samples": self.unanswered,
-            "duration_s": self.duration,
-            "wall_time_s": self.wall_time,
-            "compile_s": self.compile_time,
-            "median_latency_ms": self.median_latency * 1e3,
-            "p99_latency_ms": self.p99_latency * 1e3,
-            "worst_latency_ms": self.worst_latency * 1e3,
-            "host_bad_frames": self.host_bad_frames,
-            "device_bad_frames": self.device_bad_frames,
-            "device_counters": self.device_counters,
-            "rms_e1_last_3s": self.rms_e1_last_3s,
-            "theta_hat_final": self.theta_hat_final,
-            "error": self.error,
-        }
-
-    def report(self, error: bool = True) -> str:
-        """A few lines for the terminal (``error`` False: without the line naming what
-        stopped the run, which ``servolab run`` prints on stderr)."""
-
-        def fmt(d: dict[str, int]) -> str:
-            return " ".join(f"{k} {v}" for k, v in d.items()) or "-"
-
-        lines = [
-            f"servolab run: {self.scenario} law={self.law} on {self.device}",
-            f"  samples {self.samples} ({self.duration:.2f} s of device time, "
-            f"{self.wall_time:.2f} s wall from the armed start), "
-            f"late commands {self.late_commands}, "
-            f"missed samples {self.missed_samples}, stale (not answered) {self.unanswered}",
-            f"  host latency (telemetry in -> command out): median "
-            f"{self.median_latency * 1e3:.3f} ms, p99 {self.p99_latency * 1e3:.3f} ms, "
-            f"worst {self.worst_latency * 1e3:.3f} ms",
-            f"  bad frames: received by host {fmt(self.host_bad_frames)}; "
-            f"by device {fmt(self.device_bad_frames)}",
-            "  device counters (since the HELLO): "
-            + (
-                "not reported (the device does not answer STATUS)"
-                if self.device_counters is None
-                else ", ".join(
-                    f"{COUNTER_NAMES.get(k, k)} {v}" for k, v in self.device_counters.items()
-                )
-            ),
-            f"  RMS e1 over the last 3 s (measured position): {self.rms_e1_last_3s:.3e} rad",
-        ]
-        if self.log:
-            lines.append(f"  log: {self.log}")
-        if self.error and error:
-            lines.append(f"  stopped by: {self.error}")
-        return "\n".join(lines)
-
-
-def resolve_scenario(scenario: str | Scenario, law: str | None) -> Scenario:
-    """The scenario with ``law`` applied (``"pid"``: the PID controller)."""
-    sc = scenarios.get(scenario) if isinstance(scenario, str) else scenario
-    if not isinstance(sc, Scenario):
-        raise TypeError(f"scenario must be a name or a Scenario, not {type(sc).__name__}")
-    return sc.replace(**params.law_overrides(arg_checks.law(law))) if law else sc
-
-
-def _fmt(v: float | int | None) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, int):
-        return str(v)
-    return f"{v:.9g}"
-
-
-class RunLog:
-    """The CSV log of a run: a header, then one row a sample, flushed per row.
-
-    Parameters
-    ----------
-    path : path
-        The file (checked by :func:`servolab.hardware.arg_checks.log_path`).
-    param_names : list of str
-        Names of the estimates (``theta_hat[<name>]`` columns).
-    """
-
-    def __init__(self, path: str | Path, param_names: list[str]):
-        self.path = Path(path)
-        self._fh = open(self.path, "w", buffering=1, encoding="ascii")  # noqa: SIM115
-        self._fh.write(",".join(LOG_COLUMNS + tuple(f"theta_hat[{n}]" for n in param_names)))
-        self._fh.write("\n")
-        self._fh.flush()
-
-    def write(self, row: tuple, theta_hat) -> None:
-        """One sample: ``row`` in ``LOG_COLUMNS`` order (ints for ``INT_COLUMNS``)."""
-        self._fh.write(",".join(map(_fmt, row)) + "," + ",".join(map(_fmt, theta_hat)) + "\n")
-        self._fh.flush()
-
-    def close(self) -> None:
-        """Close the file (safe to call twice)."""
-        self._fh.close()
 
 
 def safe_stop(rig: Rig, own: bool, stats: LoopStats | None = None) -> None:
@@ -273,59 +59,6 @@ def safe_stop(rig: Rig, own: bool, stats: LoopStats | None = None) -> None:
             rig.disarm()
         except HardwareError:
             pass
-
-
-@contextlib.contextmanager
-def no_gc_pauses() -> Iterator[None]:
-    """Keep the cyclic garbage collector out of the armed loop.
-
-    Moves every object to the permanent generation (``gc.freeze``; :func:`run` collects
-    once before connecting, since that collection holds the interpreter for a quarter
-    of a second) and disables automatic collection; restores both on exit. A gen-2
-    collection of a process holding the compiled kernels took 262 ms here (224 000
-    tracked objects; 333 ms was seen at a stall, issue 13), 0.006 ms after the freeze.
-    The loop adds one tracked tuple per sample (the error history), so left on, the
-    collector would run a gen-0 pass every 7 s and, after some minutes, a gen-2 one; the
-    loop makes no reference cycles.
-    """
-    was_enabled = gc.isenabled()
-    gc.freeze()
-    gc.disable()
-    try:
-        yield
-    finally:
-        gc.unfreeze()
-        if was_enabled:
-            gc.enable()
-
-
-def check_period(rig: Rig, ctl: digital.DiscreteController, sc: Scenario) -> None:
-    """The device must sample at the period the controller was built for."""
-    if abs(rig.period - ctl.period) > 0.5e-6:
-        raise DeviceError(
-            f"device samples every {rig.period * 1e3:g} ms; scenario {sc.name} is built for "
-            f"{ctl.period * 1e3:g} ms (its gains and discretisation are for that period)"
-        )
-
-
-def is_lab_scenario(sc: Scenario) -> bool:
-    """A scenario built for the rig: a sampled-data controller (``sample_period > 0``)
-    and a finite voltage limit (section VI's exp-1..3; section V's sim-a and sim-b are
-    continuous-time simulations)."""
-    return sc.sample_period > 0 and math.isfinite(sc.u_limit)
-
-
-def check_lab_scenario(sc: Scenario, allow_simulation: bool) -> None:
-    """Refuse (``ValueError``, one line) a scenario that is not a lab scenario unless
-    ``allow_simulation``."""
-    if allow_simulation or is_lab_scenario(sc):
-        return
-    labs = [n for n in scenarios.names() if is_lab_scenario(scenarios.get(n))]
-    raise ValueError(
-        f"scenario {sc.name!r} is not a lab scenario (it has no sampled-data controller "
-        f"and voltage limit: a section V simulation); lab scenarios: {', '.join(labs)} "
-        "(--allow-simulation-scenario runs it anyway, under the runaway guard)"
-    )
 
 
 def run(
@@ -359,7 +92,8 @@ def run(
     scenario : str or Scenario
         E.g. ``"exp-1"``; its gains, law and Theta_hat(0) (the reference starts at the
         first armed sample, the position is measured from where the table is then).
-        It must be a lab scenario (:func:`is_lab_scenario`) unless
+        It must be a lab scenario
+        (:func:`~servolab.hardware.lab_scenarios.is_lab_scenario`) unless
         ``allow_simulation_scenario``.
     law : str or None
         One of ``commands.LAWS`` (``"proposed"``, ``"sigma"``, ... or ``"pid"``, the PID
@@ -595,15 +329,3 @@ class _Loop:
 
 class _NonFinite(ControllerFailed):
     """The controller returned a NaN or infinite command (``servolab run`` exit 7)."""
-
-
-def read_log(path: str | Path):
-    """A run log as a ``pandas.DataFrame`` indexed by ``t`` (integer columns as integers;
-    ``cmd_seq`` is a nullable integer, empty where no command was applied)."""
-    import pandas as pd
-
-    frame = pd.read_csv(path, index_col="t", dtype={c: "Int64" for c in INT_COLUMNS})
-    for c in INT_COLUMNS:
-        if c in frame and not frame[c].isna().any():
-            frame[c] = frame[c].astype("int64")
-    return frame
