@@ -686,7 +686,7 @@ def test_the_wheel_carries_the_release_and_no_answer_key(tmp_path):
             if hits:
                 found[name] = hits[:3]
         bank = (
-            zf.read("servolab/course/bank.py").decode()
+            zf.read("servolab/course/bank/nb08_turntable_lab.py").decode()
             + zf.read("servolab/course/core.py").decode()
         )
     assert not found, found

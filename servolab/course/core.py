@@ -140,7 +140,7 @@ def exercise(
 
 def exercises(notebook: str | None = None) -> list[Exercise]:
     """Every exercise, or those of one notebook (``"02"``), in order."""
-    from servolab.course import bank  # noqa: F401  (registers the exercises)
+    from servolab.course.bank import nb08_turntable_lab  # noqa: F401  (registers the exercises)
 
     found = sorted(_REGISTRY.values(), key=lambda e: tuple(int(x) for x in e.id.split(".")))
     if notebook is None:

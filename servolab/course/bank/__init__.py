@@ -1,0 +1,1 @@
+"""The exercise bank: the exercises of the eight notebooks, one module per notebook."""
