@@ -15,10 +15,9 @@ The practice checks hold no answer in clear (:mod:`servolab.course.bank`); what 
 decided by the hidden tests of the instructor's notebooks (:mod:`servolab.course.grading`).
 """
 
+from servolab.course.checkers import CourseError, Exercise
 from servolab.course.core import (
     STATUSES,
-    CourseError,
-    Exercise,
     Verdict,
     check,
     exercises,

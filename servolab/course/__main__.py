@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from servolab.course.core import CourseError
+from servolab.course.checkers import CourseError
 
 
 def main(argv: list[str] | None = None) -> int:

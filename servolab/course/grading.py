@@ -36,7 +36,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from servolab.course.core import CourseError
+from servolab.course.checkers import CourseError
 
 #: the repository's instructor notebooks, in a source checkout
 CHECKOUT_SOURCE = Path(__file__).resolve().parents[2] / "notebooks"

@@ -2,7 +2,7 @@
 
 A practice check never holds the answer in clear: a number, a letter, a count or a SymPy
 expression is compared with a salted digest of its value (:data:`KEYS`, made by
-:func:`servolab.course.core.make_key` from the instructor's values, which stay in the
+:func:`servolab.course.checkers.make_key` from the instructor's values, which stay in the
 instructor's notebooks and the tests); a function is called on inputs the notebook does not
 show and checked for properties that any right answer has (``plausible``), or against
 servolab's own implementation of the paper where the exercise is to use it. No check says
@@ -18,21 +18,21 @@ import math
 
 import numpy as np
 
-from servolab.course.core import (
+from servolab.course.checkers import (
     as_float,
     call,
     close,
-    exercise,
     keyed,
     plausible,
     right,
     same_arrays,
     wrong,
 )
+from servolab.course.core import exercise
 
 _RNG_SEED = 20200913  # practice inputs: fixed, so a verdict is reproducible
 
-#: the salted digests of the keyed answers (see :func:`servolab.course.core.keyed`)
+#: the salted digests of the keyed answers (see :func:`servolab.course.checkers.keyed`)
 KEYS = {
     "01.1": "e99fd2a103b2a26603e09e43",
     "01.2": "0c632b8cf5d69702248d7c9f",
