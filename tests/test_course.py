@@ -685,9 +685,11 @@ def test_the_wheel_carries_the_release_and_no_answer_key(tmp_path):
             hits = _answer_key_in(text, keys, markers=name != "servolab/course/grading.py")
             if hits:
                 found[name] = hits[:3]
-        bank = (
-            zf.read("servolab/course/bank/nb08_turntable_lab.py").decode()
-            + zf.read("servolab/course/core.py").decode()
+        bank = "".join(
+            zf.read(n).decode()
+            for n in names
+            if n.startswith("servolab/course/bank/")
+            or n in ("servolab/course/checkers.py", "servolab/course/core.py")
         )
     assert not found, found
     # the keyed answers' values, as a student would grep for them

@@ -19,6 +19,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 
 class CourseError(ValueError):
     """A course name that does not exist (an exercise id, a notebook number)."""
@@ -217,3 +219,40 @@ def same_arrays(got: object, want: Sequence[float], rtol: float, atol: float) ->
     g = np.asarray(got, dtype=float)
     w = np.asarray(want, dtype=float)
     return g.shape == w.shape and bool(np.allclose(g, w, rtol=rtol, atol=atol))
+
+
+def exercise(
+    id: str,
+    title: str,
+    kind: str,
+    goal: str,
+    paper: str,
+    name: str,
+    stub: str,
+    checker: Callable[[object], tuple[str, str]],
+) -> Exercise:
+    """An :class:`Exercise` (its ``stub`` stripped, ending with one newline)."""
+    return Exercise(id, title, kind, goal, paper, name, stub.strip() + "\n", checker)
+
+
+#: the seed of the practice inputs: fixed, so a verdict is reproducible
+PRACTICE_SEED = 20200913
+
+
+def practice_rng() -> np.random.Generator:
+    """A fresh generator of the practice inputs (:data:`PRACTICE_SEED`)."""
+    return np.random.default_rng(PRACTICE_SEED)
+
+
+def as_pair(answer: object, what: str) -> tuple[float, float]:
+    """``answer`` as a pair of finite floats; ``TypeError`` naming ``what`` otherwise."""
+    if not isinstance(answer, tuple | list) or len(answer) != 2:
+        raise TypeError(f"{what} should be a pair (a, b)")
+    return as_float(answer[0], "the first number"), as_float(answer[1], "the second number")
+
+
+def as_letter(answer: object, letters: str) -> str:
+    """``answer`` as one of ``letters`` (lower case); ``TypeError`` naming them otherwise."""
+    if not isinstance(answer, str) or answer.strip().lower() not in letters:
+        raise TypeError(f"the answer should be one of the letters {list(letters)}")
+    return answer.strip().lower()

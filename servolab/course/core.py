@@ -17,10 +17,10 @@ instructor's notebooks (:mod:`servolab.course.grading`), not by these checks.
 from __future__ import annotations
 
 import traceback
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from servolab.course.bank import EXERCISES
 from servolab.course.checkers import (
     CourseError,
     Exercise,
@@ -64,30 +64,13 @@ class Verdict:
         return f"{text}: {self.message}" if self.message else text + "."
 
 
-_REGISTRY: dict[str, Exercise] = {}
 #: the last verdict of each exercise in this kernel (for :func:`progress`)
 _LAST: dict[str, Verdict] = {}
 
 
-def exercise(
-    id: str, title: str, kind: str, goal: str, paper: str, name: str, stub: str
-) -> Callable:
-    """Register the decorated checker as exercise ``id``."""
-
-    def register(checker: Callable[[object], tuple[str, str]]) -> Callable:
-        if id in _REGISTRY:
-            raise CourseError(f"exercise {id!r} is registered twice")
-        _REGISTRY[id] = Exercise(id, title, kind, goal, paper, name, stub.strip() + "\n", checker)
-        return checker
-
-    return register
-
-
 def exercises(notebook: str | None = None) -> list[Exercise]:
     """Every exercise, or those of one notebook (``"02"``), in order."""
-    from servolab.course.bank import nb08_turntable_lab  # noqa: F401  (registers the exercises)
-
-    found = sorted(_REGISTRY.values(), key=lambda e: tuple(int(x) for x in e.id.split(".")))
+    found = list(EXERCISES)
     if notebook is None:
         return found
     chosen = [e for e in found if e.notebook == notebook]
