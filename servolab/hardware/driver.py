@@ -55,7 +55,8 @@ class Rig:
         For a board that resets when the port is opened: listen without sending for up
         to this long [s], until its first valid frame shows the firmware runs (bytes
         sent to a bootloader keep it waiting), then HELLO. Default
-        :func:`default_boot_wait` (3 s for a serial port, 0 for ptys and sockets).
+        :func:`~servolab.hardware.serial_link.default_boot_wait` (3 s for a serial port,
+        0 for ptys and sockets).
     diff_gain : float
         L of the speed differentiator [rad/s^2].
     port : object, optional
@@ -271,7 +272,8 @@ class Rig:
         return self.reader.feed(data) if data else []
 
     def _sample(self, m: pr.Telemetry, received: float) -> Sample | None:
-        """The sample of a TELEMETRY (:meth:`TelemetryStream.sample`); a restart disarms
+        """The sample of a TELEMETRY
+        (:meth:`~servolab.hardware.telemetry.TelemetryStream.sample`); a restart disarms
         this host's view of the device."""
         try:
             return self._stream.sample(m, received)

@@ -31,7 +31,7 @@ class EmulatedDevice:
     faults : Faults, optional
         Fault injection (tests).
     record : bool
-        Keep every TELEMETRY sent (:attr:`FaultInjector.sent`).
+        Keep every TELEMETRY sent (the injector's ``sent``).
     seq_start : int
         ``seq`` of the first sample of each power-on.
 

@@ -153,12 +153,12 @@ class Emulator:
     # -- public -------------------------------------------------------------------
     @property
     def firmware(self) -> Firmware:
-        """The device's firmware (:attr:`device`)."""
+        """The device's firmware (``device``)."""
         return self.device.firmware
 
     @property
     def plant(self) -> EmulatedPlant:
-        """The device's plant (:attr:`device`)."""
+        """The device's plant (``device``)."""
         return self.device.plant
 
     @property

@@ -39,7 +39,7 @@ class FaultInjector:
     faults : Faults, optional
         What to inject (default: nothing).
     record : bool
-        Keep every TELEMETRY as the firmware meant it in :attr:`sent`.
+        Keep every TELEMETRY as the firmware meant it in ``sent``.
 
     Attributes
     ----------
