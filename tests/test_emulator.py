@@ -16,8 +16,8 @@ from scipy.optimize import brentq
 import servolab as sl
 from servolab.hardware import Emulator, Rig
 from servolab.hardware import protocol as pr
+from servolab.hardware.emulated_firmware import Firmware
 from servolab.hardware.emulated_plant import EmulatedPlant
-from servolab.hardware.firmware import Firmware
 
 T = 0.01
 

@@ -11,7 +11,7 @@ import pytest
 
 from servolab.hardware import DeviceError, Emulator, Rig, WatchdogTripped, read_log, run
 from servolab.hardware import protocol as pr
-from servolab.hardware.firmware import Firmware
+from servolab.hardware.emulated_firmware import Firmware
 from servolab.hardware.virtual_port import VirtualPort
 
 T = 0.01

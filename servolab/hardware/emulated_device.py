@@ -7,14 +7,14 @@ in this process). Neither has a clock of its own here: each tick is given its ti
 
 from __future__ import annotations
 
+from servolab.hardware.emulated_firmware import Firmware
 from servolab.hardware.emulated_plant import EmulatedPlant
 from servolab.hardware.fault_injection import FaultInjector, Faults
-from servolab.hardware.firmware import Firmware
 from servolab.params import Scenario
 
 
 class EmulatedDevice:
-    """A :class:`~servolab.hardware.firmware.Firmware` driving an
+    """A :class:`~servolab.hardware.emulated_firmware.Firmware` driving an
     :class:`~servolab.hardware.emulated_plant.EmulatedPlant`, its telemetry through a
     :class:`~servolab.hardware.fault_injection.FaultInjector`.
 
@@ -25,7 +25,7 @@ class EmulatedDevice:
     period : float
         Sampling period [s].
     watchdog_ms : int, optional
-        Default watchdog time [ms] (:class:`~servolab.hardware.firmware.Firmware`).
+        Default watchdog time [ms] (:class:`~servolab.hardware.emulated_firmware.Firmware`).
     substeps : int
         RK4 sub-steps of the plant per sample.
     faults : Faults, optional
@@ -89,7 +89,7 @@ class EmulatedDevice:
 
     def tick(self, now: float, watchdog_now: float | None = None) -> bytes:
         """The sample at device time ``now`` (the watchdog judged at ``watchdog_now``,
-        :meth:`Firmware.tick <servolab.hardware.firmware.Firmware.tick>`), then one period
+        :meth:`Firmware.tick <servolab.hardware.emulated_firmware.Firmware.tick>`), then one period
         of the plant; returns the TELEMETRY frame as the firmware meant it."""
         frame = self.firmware.tick(now, self.plant.count(), watchdog_now)
         self.step_plant()

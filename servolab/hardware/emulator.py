@@ -2,7 +2,7 @@
 
 The emulated turntable is built in layers, each usable alone:
 
-* :class:`~servolab.hardware.firmware.Firmware`, the device's protocol state machine
+* :class:`~servolab.hardware.emulated_firmware.Firmware`, the device's protocol state machine
   with explicit times (no clock, no I/O);
 * :class:`~servolab.hardware.emulated_plant.EmulatedPlant`, a scenario's plant behind
   the output stage and the encoder;
@@ -31,9 +31,9 @@ import numpy as np
 from servolab import scenarios
 from servolab.hardware import arg_checks
 from servolab.hardware.emulated_device import EmulatedDevice
+from servolab.hardware.emulated_firmware import Firmware
 from servolab.hardware.emulated_plant import EmulatedPlant
 from servolab.hardware.fault_injection import Faults
-from servolab.hardware.firmware import Firmware
 from servolab.params import Scenario
 
 #: Samples an emulator that fell behind its clock sends late rather than skips.
