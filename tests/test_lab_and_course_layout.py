@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+#: the repository (found upwards: the file may move into a subfolder of tests/)
+ROOT = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").is_file())
 PACKAGE = ROOT / "servolab"
 OURS = ("servolab.hardware", "servolab.course")
 #: the longest module of the lab and the course [lines]
