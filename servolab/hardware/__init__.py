@@ -13,9 +13,10 @@ See ``docs/protocol.md`` (the wire protocol, enough to write the firmware) and
 
 from __future__ import annotations
 
-from servolab.hardware.driver import Rig, Sample
-from servolab.hardware.emulator import Emulator, Faults, VirtualPort, check_speedup
-from servolab.hardware.errors import (
+from servolab.hardware.driver import Rig
+from servolab.hardware.emulator import Emulator
+from servolab.hardware.fault_injection import Faults
+from servolab.hardware.lab_errors import (
     ControllerFailed,
     DeviceError,
     HardwareError,
@@ -25,7 +26,11 @@ from servolab.hardware.errors import (
     RunStopped,
     WatchdogTripped,
 )
-from servolab.hardware.runner import LoopStats, read_log, run
+from servolab.hardware.loop_stats import LoopStats
+from servolab.hardware.run_log import read_log
+from servolab.hardware.runner import run
+from servolab.hardware.telemetry import Sample
+from servolab.hardware.virtual_port import VirtualPort, check_speedup
 
 __all__ = [
     "ControllerFailed",
@@ -51,7 +56,7 @@ __all__ = [
 class EmulatedRig(Rig):
     """A :class:`Rig` connected to an :class:`Emulator` it owns (stopped on close).
 
-    With a :class:`~servolab.hardware.emulator.VirtualPort` (``setup(speedup=N)``) the
+    With a :class:`~servolab.hardware.virtual_port.VirtualPort` (``setup(speedup=N)``) the
     emulator does not serve: the port steps it in device time, in this thread.
     """
 

@@ -10,126 +10,26 @@ disarm, close) on exit, on an exception and on Ctrl-C.
 from __future__ import annotations
 
 import math
-import select
-import socket
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import serial
 
 from servolab import digital
 from servolab.hardware import protocol as pr
-from servolab.hardware.errors import (
+from servolab.hardware.handshake import check_info, exchange_hello
+from servolab.hardware.lab_errors import (
     DeviceError,
     DeviceRestarted,
     LinkLost,
-    PortBusy,
     WatchdogTripped,
 )
-from servolab.hardware.gaps import fill_gap
+from servolab.hardware.serial_link import DEFAULT_BAUDRATE, SerialLink, default_boot_wait
+from servolab.hardware.telemetry import Sample, TelemetryStream
 from servolab.kernels import controllers
 
 #: Default link timeout in sampling periods ("a few periods"; see ``docs/lab.md``).
 LINK_TIMEOUT_PERIODS = 20
-#: Baud rate for real serial ports (ignored by sockets and ptys); the firmware's SL_BAUD.
-DEFAULT_BAUDRATE = 1_000_000
-#: Boot wait of a board that resets when its port is opened [s] (an Arduino Mega: DTR
-#: resets it and its bootloader is silent for 1-2 s, longer while bytes arrive).
-SERIAL_BOOT_WAIT_S = 3.0
-#: HELLO is resent this often while no INFO came [s] (``docs/protocol.md`` section 7.1).
-HELLO_RETRY_S = 0.25
-
-
-def default_boot_wait(url: str) -> float:
-    """The boot wait of the device at ``url`` [s]: :data:`SERIAL_BOOT_WAIT_S` for a serial
-    port (a path such as ``/dev/ttyACM0``: the board may reset on open), 0 for a pty
-    (``/dev/pts/N``: the emulators) and every ``scheme://`` URL (TCP devices do not)."""
-    if "://" in url or url.startswith("/dev/pts/"):
-        return 0.0
-    return SERIAL_BOOT_WAIT_S
-
-
-def _no_delay(port) -> None:
-    """Switch Nagle's algorithm off on a ``socket://`` port.
-
-    pyserial leaves it on. With it, a command written while the previous one is not yet
-    acknowledged waits for the acknowledgement, which rides on the next telemetry frame:
-    after a single hiccup every command would then arrive one sample late.
-    """
-    sock = getattr(port, "_socket", None)  # pyserial's socket:// handler keeps it here
-    if sock is not None:
-        try:
-            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        except OSError:
-            pass
-
-
-@dataclass(frozen=True)
-class Sample:
-    """One telemetry sample in SI units.
-
-    Attributes
-    ----------
-    seq : int
-        The device's sample number, unwrapped (``seq mod 2^32`` is the wire value).
-    t : float
-        Device time [s] since the first sample this driver received (unwrapped).
-    q : float
-        Position [rad] (encoder count times rad/count).
-    qdot : float
-        Speed [rad/s], Levant's differentiator of ``q`` at the device's period.
-    u_applied : float
-        The voltage the device applies from this sample on [V].
-    cmd_seq : int or None
-        The sample the applied command answered, unwrapped like ``seq`` (None: the
-        ``COMMAND`` flag is clear, no command is applied).
-    flags : int
-        Status flags (``protocol.FLAG_*``).
-    count : int
-        Raw encoder count.
-    received : float
-        ``time.perf_counter()`` on the host when the frame was read.
-    device_errors : dict
-        The device's counts of bad frames it received: ``cobs``, ``crc``, ``type``.
-    t_us : int
-        ``t`` in microseconds, exact (differences of it are the device's own).
-    time_us : int
-        The raw ``time_us`` field of the frame (device clock, wraps at 2^32 us).
-    """
-
-    seq: int
-    t: float
-    q: float
-    qdot: float
-    u_applied: float
-    cmd_seq: int | None
-    flags: int
-    count: int
-    received: float
-    device_errors: dict[str, int]
-    t_us: int = 0
-    time_us: int = 0
-
-    @property
-    def armed(self) -> bool:
-        """The device is armed (it applies commands)."""
-        return bool(self.flags & pr.FLAG_ARMED)
-
-    @property
-    def tripped(self) -> bool:
-        """The device's watchdog tripped (zero output until re-armed)."""
-        return bool(self.flags & pr.FLAG_WATCHDOG_TRIPPED)
-
-    @property
-    def saturated(self) -> bool:
-        """The applied command was clamped to the device's limit."""
-        return bool(self.flags & pr.FLAG_SATURATED)
-
-    @property
-    def arm_rejected(self) -> bool:
-        """The device did not accept the last ARM."""
-        return bool(self.flags & pr.FLAG_ARM_REJECTED)
 
 
 def _is_tm(msg: pr.Message) -> bool:
@@ -155,12 +55,13 @@ class Rig:
         For a board that resets when the port is opened: listen without sending for up
         to this long [s], until its first valid frame shows the firmware runs (bytes
         sent to a bootloader keep it waiting), then HELLO. Default
-        :func:`default_boot_wait` (3 s for a serial port, 0 for ptys and sockets).
+        :func:`~servolab.hardware.serial_link.default_boot_wait` (3 s for a serial port,
+        0 for ptys and sockets).
     diff_gain : float
         L of the speed differentiator [rad/s^2].
     port : object, optional
         An already made pyserial-like port to use instead of opening ``url`` (e.g.
-        :class:`servolab.hardware.emulator.VirtualPort`).
+        :class:`servolab.hardware.virtual_port.VirtualPort`).
 
     Examples
     --------
@@ -183,18 +84,15 @@ class Rig:
         port=None,
     ):
         self.url = url
-        self._given_port = port
-        self.baudrate = baudrate
+        self.link = SerialLink(url, baudrate, port)
         self.hello_timeout = float(hello_timeout)
         self.boot_wait = default_boot_wait(url) if boot_wait is None else float(boot_wait)
         #: Called (no argument) after every wait for telemetry that brought none, at
         #: least once a period: the runner's signal check (it raises to stop the read).
         self.interrupt: Callable[[], None] | None = None
-        self.rx_bytes = 0  # bytes received since the port was opened
         self.last_counters: dict[str, int] | None = None  # the last COUNTERS received
         self.diff_gain = float(diff_gain)
         self._link_timeout = link_timeout
-        self._port: serial.SerialBase | None = None
         self.info: pr.Info | None = None
         self.reader = pr.FrameReader(pr.DEVICE_TO_HOST)
         self._armed = False
@@ -206,42 +104,18 @@ class Rig:
 
     def _reset_counters(self) -> None:
         self.samples = 0  # telemetry frames received
-        self.missed = 0  # gaps in seq (samples the device sent that never arrived intact)
         self.skipped = 0  # samples not returned by read(latest=True): a newer one was there
-        self._last_seq: int | None = None
-        self._seq_full = 0
-        self._last_full: int | None = None
-        self._last_q = 0.0
-        self._last_time_us: int | None = None
-        self._t_us = 0  # device time since the first sample, unwrapped [us]
         self._last_rx = time.perf_counter()  # when the last NEW sample was accepted
         self._last_sample: Sample | None = None
-        self._diff: digital.Differentiator | None = None
-        self._older = 0  # samples in a row older than the last one (a restart: 2)
-        self._handshake_seen = False  # a sample of this session showed HANDSHAKE
-        self.duplicates = 0  # samples dropped as a duplicate or older
+        self._stream: TelemetryStream | None = None  # made when the INFO comes
 
     # -- connection ---------------------------------------------------------------
     def open(self) -> Rig:
         """Open the port, handshake (HELLO -> INFO, version check); returns ``self``."""
-        if self._port is not None:
+        if self.link.is_open:
             return self
         self.warm_up()
-        # a device path is locked (flock) against a second servolab on the same port
-        lock = {} if "://" in self.url else {"exclusive": True}
-        try:
-            port = self._given_port or serial.serial_for_url(
-                self.url, baudrate=self.baudrate, timeout=0, write_timeout=0.5, **lock
-            )
-        except (serial.SerialException, OSError, ValueError) as exc:
-            if lock and "exclusively lock" in str(exc):
-                raise PortBusy(
-                    f"{self.url} is in use: another process (another servolab run?) holds "
-                    "its lock; stop it first"
-                ) from exc
-            raise DeviceError(f"cannot open {self.url!r}: {exc}") from exc
-        self._port = port
-        _no_delay(port)
+        self.link.open()
         try:
             self.handshake()
         except BaseException:
@@ -262,15 +136,11 @@ class Rig:
         counters, the bad-frame counters and the speed differentiator start afresh.
         Telemetry and bad frames from before the INFO are not counted.
         """
-        port = self._port
-        if port is None:
+        if not self.link.is_open:
             raise DeviceError(f"{self.url!r} is not open: call open() or use `with Rig(...)`")
         self._armed = False
         self._watchdog_ms = None
-        try:
-            port.reset_input_buffer()
-        except (serial.SerialException, OSError):
-            pass
+        self.link.discard_input()
         self.reader.resync()
         self._reset_counters()
         self._queue.clear()
@@ -278,100 +148,61 @@ class Rig:
         self._handshake_loop()
 
     def _handshake_loop(self) -> None:
-        """Boot wait (quiet until the first valid frame), then HELLO every
-        :data:`HELLO_RETRY_S` until an INFO or the hello timeout."""
-        start = time.perf_counter()
-        frames0, bytes0 = self.reader.frames, self.rx_bytes
-        quiet_until = start + self.boot_wait  # a bootloader: send nothing yet
-        deadline = quiet_until + self.hello_timeout
-        next_hello = quiet_until
-        hellos = 0
-        while True:
-            now = time.perf_counter()
-            if now >= next_hello and now < deadline:
-                # a leading 0x00 ends any partial frame the device may hold
-                self._send(b"\x00" + pr.Hello().frame())
-                hellos += 1
-                next_hello = now + HELLO_RETRY_S
-            if now >= deadline:
-                raise DeviceError(self._no_info(hellos, self.rx_bytes - bytes0))
-            try:
-                msgs = self._receive(min(deadline, next_hello) - time.perf_counter())
-            except LinkLost as exc:
-                raise DeviceError(
-                    f"{self.url!r} closed the connection during the handshake (is another "
-                    f"host connected to it?): {exc}"
-                ) from exc
-            if hellos == 0 and self.reader.frames > frames0:  # the firmware runs: HELLO now
-                next_hello = time.perf_counter()
-                deadline = next_hello + self.hello_timeout
-            for i, msg in enumerate(msgs):
-                if isinstance(msg, pr.Info) and hellos > 0:
-                    self._accept_info(msg)
-                    rest = msgs[i + 1 :]
-                    # the answers to the other HELLOs may follow (section 7.1): up to
-                    # hellos - 1 INFOs before the first ARMED sample are not a restart
-                    self._extra_infos = hellos - 1 - sum(isinstance(m, pr.Info) for m in rest)
-                    self._queue = [(m, self._last_rx) for m in rest if _is_tm(m)]
-                    return
-
-    def _no_info(self, hellos: int, got: int) -> str:
-        """The one line of a handshake that got no INFO, with what was heard."""
-        waited = self.boot_wait + self.hello_timeout
-        what = (
-            f"no INFO answer from {self.url!r} within {waited:g} s ({hellos} HELLO sent"
-            + (f" after a boot wait of {self.boot_wait:g} s" if self.boot_wait else "")
-            + ")"
+        """:func:`~servolab.hardware.handshake.exchange_hello`, then the INFO accepted and
+        the telemetry that came with it queued."""
+        info, rest, hellos = exchange_hello(
+            self.link, self.reader, boot_wait=self.boot_wait, hello_timeout=self.hello_timeout
         )
-        if got and not self.reader.frames:
-            return (
-                f"{what}: {got} bytes arrived but none parsed as a frame; wrong baud rate? "
-                f"(this host: {self.baudrate} baud, --baud; the firmware's SL_BAUD)"
-            )
-        if self.reader.frames:
-            return (
-                f"{what}, although it sends frames: is it a servolab turntable of protocol "
-                f"version {pr.PROTOCOL_VERSION}, still booting (--boot-wait), or deaf?"
-            )
-        return (
-            f"{what}: nothing arrived; is it a servolab turntable (protocol version "
-            f"{pr.PROTOCOL_VERSION}), powered, not in use by another host, and booted? "
-            "(a board that resets on open: --boot-wait SECONDS)"
-        )
+        self._accept_info(info)
+        # the answers to the other HELLOs may follow (section 7.1): up to hellos - 1
+        # INFOs before the first ARMED sample are not a restart
+        self._extra_infos = hellos - 1 - sum(isinstance(m, pr.Info) for m in rest)
+        self._queue = [(m, self._last_rx) for m in rest if _is_tm(m)]
 
     def _accept_info(self, msg: pr.Info) -> None:
-        if msg.version != pr.PROTOCOL_VERSION:
-            raise DeviceError(
-                f"{self.url!r}: device speaks protocol {msg.version}, this host speaks "
-                f"{pr.PROTOCOL_VERSION} (update the device's firmware or use a servolab "
-                "of its version)"
-            )
-        if not 1000 <= msg.period_us <= 1_000_000 or msg.counts_per_rev < 1:
-            raise DeviceError(
-                f"{self.url!r} reports period_us={msg.period_us}, counts_per_rev="
-                f"{msg.counts_per_rev}; protocol 2 allows 1000..1000000 us and >= 1 count"
-            )
+        check_info(msg, self.url)
         self.info = msg
-        self._diff = digital.Differentiator(self.period, self.diff_gain)
-        self._diff.update(0.0)  # compile (or load) it now, then start afresh
-        self._diff.reset()
+        diff = digital.Differentiator(self.period, self.diff_gain)
+        diff.update(0.0)  # compile (or load) it now, then start afresh
+        diff.reset()
+        self._stream = TelemetryStream(self.rad_per_count, diff, self.url)
         self.reader.errors = dict.fromkeys(self.reader.errors, 0)  # counted from here
         self._last_rx = time.perf_counter()
 
     def close(self) -> None:
         """Close the port (no safe stop: see :meth:`stop`)."""
-        port, self._port = self._port, None
         self._armed = False
-        if port is not None:
-            try:
-                port.close()
-            except (serial.SerialException, OSError):
-                pass
+        self.link.close()
 
     @property
     def is_open(self) -> bool:
         """The port is open."""
-        return self._port is not None
+        return self.link.is_open
+
+    @property
+    def missed(self) -> int:
+        """Gaps in ``seq`` this session: samples the device sent that never arrived intact."""
+        return 0 if self._stream is None else self._stream.missed
+
+    @property
+    def duplicates(self) -> int:
+        """Samples dropped this session as a duplicate or older than the last one."""
+        return 0 if self._stream is None else self._stream.duplicates
+
+    @property
+    def _port(self):
+        """The open port (None: closed)."""
+        return self.link.port
+
+    @property
+    def baudrate(self) -> int:
+        """Of a real serial port."""
+        return self.link.baudrate
+
+    @property
+    def rx_bytes(self) -> int:
+        """Bytes received since the port was opened."""
+        return self.link.rx_bytes
 
     def __enter__(self) -> Rig:
         return self.open()
@@ -429,12 +260,7 @@ class Rig:
 
     # -- I/O ----------------------------------------------------------------------
     def _send(self, data: bytes) -> None:
-        if self._port is None:
-            raise LinkLost(f"link lost: {self.url} is closed")
-        try:
-            self._port.write(data)
-        except (serial.SerialException, OSError) as exc:
-            raise LinkLost(f"link lost: cannot write to {self.url}: {exc}") from exc
+        self.link.send(data)
 
     def _receive(self, timeout: float, drain: bool = False) -> list[pr.Message]:
         """Wait up to ``timeout`` for bytes; return the messages they complete.
@@ -442,91 +268,18 @@ class Rig:
         ``drain``: also read everything else already waiting (the newest sample is then
         among the messages).
         """
-        port = self._port
-        if port is None:
-            raise LinkLost(f"link lost: {self.url} is closed")
-        try:
-            data = port.read(4096)
-            if not data and timeout > 0:
-                try:
-                    fd = port.fileno()
-                except (AttributeError, OSError, serial.SerialException):
-                    fd = None  # URL handlers without a file descriptor: poll
-                if fd is None:
-                    time.sleep(min(timeout, 0.0005))
-                else:
-                    select.select([fd], [], [], timeout)
-                data = port.read(4096)
-            while drain and data and getattr(port, "in_waiting", 0):
-                data += port.read(65536)
-        except (serial.SerialException, OSError) as exc:
-            raise LinkLost(
-                f"link lost: the device at {self.url} closed the connection ({exc})"
-            ) from exc
-        if not data:
-            return []
-        self.rx_bytes += len(data)
-        return self.reader.feed(data)
+        data = self.link.receive(timeout, drain)
+        return self.reader.feed(data) if data else []
 
     def _sample(self, m: pr.Telemetry, received: float) -> Sample | None:
-        """The sample of a TELEMETRY, unwrapped; None for a duplicate or an older one.
-
-        Raises :class:`DeviceRestarted` (section 10) for a sample without ``HANDSHAKE``
-        after this session's samples had it, or the second sample in a row older than
-        the last one (the link is in order: only a device whose ``seq`` started again
-        sends those).
-        """
-        if self._handshake_seen and not m.flags & pr.FLAG_HANDSHAKE:
-            raise self._restarted(m, "its sample has no HANDSHAKE flag")
-        if self._last_seq is None:
-            seq = m.seq
-        else:
-            step = pr.seq_diff(m.seq, self._last_seq)
-            if step <= 0:  # a duplicate or older than the last one: not a new sample
-                self.duplicates += 1
-                self._older = self._older + 1 if step < 0 else 0
-                if self._older >= 2:
-                    raise self._restarted(m, f"seq went back from {self._last_seq} to {m.seq}")
-                return None
-            seq = self._seq_full + step
-            self.missed += step - 1
-        self._older = 0
-        if m.flags & pr.FLAG_HANDSHAKE:
-            self._handshake_seen = True
-        if self._last_time_us is not None:
-            self._t_us += (m.time_us - self._last_time_us) % pr.SEQ_MOD
-        self._last_seq, self._seq_full, self._last_time_us = m.seq, seq, m.time_us
-        q = m.count * self.rad_per_count
-        if self._last_full is not None:  # missed samples: fill in for the differentiator
-            for (qj,) in fill_gap((self._last_q,), (q,), seq - self._last_full):
-                self._diff.update(qj)
-        self._last_full, self._last_q = seq, q
-        qdot = self._diff.update(q)
-        has_cmd = bool(m.flags & pr.FLAG_COMMAND)
-        return Sample(
-            seq=seq,
-            t=self._t_us * 1e-6,
-            t_us=self._t_us,
-            time_us=m.time_us,
-            q=q,
-            qdot=qdot,
-            u_applied=m.applied_mv / 1000.0,
-            # signed (section 10): a cmd_seq after seq (a host that sent a seq it never
-            # received) unwraps to after seq, not to 2^32 samples before it
-            cmd_seq=seq - pr.seq_diff(m.seq, m.cmd_seq) if has_cmd else None,
-            flags=m.flags,
-            count=m.count,
-            received=received,
-            device_errors={"cobs": m.bad_cobs, "crc": m.bad_crc, "type": m.bad_type},
-        )
-
-    def _restarted(self, m: pr.Telemetry, why: str) -> DeviceRestarted:
-        self._armed = False
-        return DeviceRestarted(
-            f"device restarted: {why} (sample seq {m.seq}, flags 0x{m.flags:02X}); the "
-            f"device at {self.url} is disarmed at 0 V (power, brown-out or reset: check "
-            "the supply and the wiring before running again)"
-        )
+        """The sample of a TELEMETRY
+        (:meth:`~servolab.hardware.telemetry.TelemetryStream.sample`); a restart disarms
+        this host's view of the device."""
+        try:
+            return self._stream.sample(m, received)
+        except DeviceRestarted:
+            self._armed = False
+            raise
 
     def _wait_for_telemetry(self, drain: bool, since: float) -> None:
         """Fill the queue with at least one TELEMETRY (all that is waiting if ``drain``).
@@ -769,12 +522,12 @@ class Rig:
 
     def stop(self) -> None:
         """Safe stop: zero command, disarm, close. Never raises; safe to call twice."""
-        if self._port is not None and self.info is not None:
+        if self.link.is_open and self.info is not None:
             last = self._last_sample
             seq = 0 if last is None else last.seq % pr.SEQ_MOD  # answers the newest sample
             try:
                 self._send(b"\x00" + pr.Command(seq, 0).frame() + pr.Disarm().frame())
-                self._port.flush()
+                self.link.flush()
             except Exception:  # noqa: BLE001 - the link may be gone; closing is what matters
                 pass
         self.close()
@@ -785,7 +538,7 @@ class Rig:
         no answer came within ``timeout`` (default max(50 ms, 5 periods)): a device
         without STATUS (it is optional in version 2), or a lost link. Never raises.
         Telemetry read meanwhile is kept for :meth:`read`."""
-        if self._port is None or self.info is None:
+        if not self.link.is_open or self.info is None:
             return None
         wait = max(0.05, 5 * self.period) if timeout is None else float(timeout)
         deadline = time.perf_counter() + wait

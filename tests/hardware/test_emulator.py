@@ -16,7 +16,8 @@ from tests.support.hardware_timing import CALM_WATCHDOG_MS
 import servolab as sl
 from servolab.hardware import Emulator, Rig
 from servolab.hardware import protocol as pr
-from servolab.hardware.emulator import EmulatedPlant, Firmware
+from servolab.hardware.emulated_firmware import Firmware
+from servolab.hardware.emulated_plant import EmulatedPlant
 
 T = 0.01
 
