@@ -29,31 +29,32 @@ __all__ = [
 
 #: Names of the package that are objects of a submodule: name -> (module, attribute).
 _OBJECTS = {
-    "Result": ("servolab.result", "Result"),
-    "Scenario": ("servolab.params", "Scenario"),
+    "Result": ("servolab.data.result", "Result"),
+    "Scenario": ("servolab.data.scenario", "Scenario"),
     "ScenarioError": ("servolab.errors", "ScenarioError"),
     "SimulationDiverged": ("servolab.errors", "SimulationDiverged"),
     "simulate": ("servolab.simulation", "simulate"),
     "sweep": ("servolab.sweeps", "sweep"),
 }
-#: Submodules loaded on first use: ``blocks`` imports python-control, which imports
-#: scipy.signal and matplotlib; ``kernels`` numba.
-_LAZY = (
-    "blocks",
-    "analysis",
-    "digital",
-    "engine",
-    "experiments",
-    "hardware",
-    "iosys",
-    "kernels",
-    "model",
-    "plots",
-    "reproduce",
-    "sampled",
-    "sampled_blocks",
-    "scenarios",
-)
+#: Submodules loaded on first use, name -> module: ``blocks`` imports python-control,
+#: which imports scipy.signal and matplotlib; ``kernels`` numba. The short names of the
+#: modules that moved into the package's folders (``sl.engine``, ``sl.model``, ...) stay.
+_LAZY = {
+    "analysis": "servolab.analysis",
+    "blocks": "servolab.blocks",
+    "digital": "servolab.engines.digital",
+    "engine": "servolab.engines.fast",
+    "experiments": "servolab.reproduction.experiments",
+    "hardware": "servolab.hardware",
+    "iosys": "servolab.blocks.iosys",
+    "kernels": "servolab.kernels",
+    "model": "servolab.data.layout",
+    "plots": "servolab.reproduction.plots",
+    "reproduce": "servolab.reproduction.reproduce",
+    "sampled": "servolab.engines.sampled",
+    "sampled_blocks": "servolab.blocks.sampled_loop",
+    "scenarios": "servolab.scenarios",
+}
 
 
 def __getattr__(name: str):
@@ -63,7 +64,7 @@ def __getattr__(name: str):
         globals()[name] = value
         return value
     if name in _LAZY:
-        return importlib.import_module(f"servolab.{name}")
+        return importlib.import_module(_LAZY[name])
     raise AttributeError(f"module 'servolab' has no attribute {name!r}")
 
 

@@ -150,7 +150,7 @@ def _compile_notices(on: bool) -> Iterator[None]:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     check_output_dir("--out", args.out)
     with _compile_notices(not args.quiet):
-        from servolab.reproduce import reproduce
+        from servolab.reproduction.reproduce import reproduce
 
         reproduce(
             args.out,
@@ -170,7 +170,7 @@ def simulate_overrides(args: argparse.Namespace) -> dict[str, Any]:
     a :class:`UsageError` naming both (no precedence applies), and so is an adaptive law
     (``--law``, ``--set law=``) beside the PID controller, which runs none.
     """
-    from servolab.params import law_overrides
+    from servolab.data.scenario import law_overrides
 
     overrides = parse_set(args.set)
     given = {item.partition("=")[0].strip(): f"--set {item}" for item in args.set}
@@ -216,8 +216,8 @@ def write_csv(res, path: str | Path) -> None:
     :func:`servolab.provenance.param_unit`); numbers with :data:`CSV_DIGITS` significant
     digits.
     """
-    from servolab.provenance import param_unit
-    from servolab.signals import SIGNALS
+    from servolab.data.signal_names import SIGNALS
+    from servolab.reproduction.provenance import param_unit
 
     frame = res.to_pandas()
     units = {name: unit for name, (unit, _) in SIGNALS.items()} | {"pe_margin": "1"}
@@ -241,7 +241,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     sc = scenarios.get(args.name, **simulate_overrides(args))
 
-    from servolab import provenance
+    from servolab.reproduction import provenance
     from servolab.simulation import simulate
 
     compile_s = provenance.warm_up(
@@ -282,7 +282,7 @@ def _version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``servolab`` command."""
     from servolab import scenarios
-    from servolab.params import CONTROLLERS, LAW_CHOICES
+    from servolab.data.scenario import CONTROLLERS, LAW_CHOICES
 
     parser = Parser(
         prog="servolab",

@@ -7,8 +7,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+from servolab.data.scenario import Scenario
 from servolab.errors import ScenarioError
-from servolab.params import Scenario
 
 #: Section V-B parameter jump at t = 3 s, read physically: the inertia grows from 0.1 to
 #: 0.125 kg m^2 (a load is added; the paper says the change includes the inertia), the

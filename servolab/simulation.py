@@ -10,11 +10,11 @@ import warnings
 
 import numpy as np
 
-from servolab import model as md
 from servolab._jit import NOTICE_VARIABLE, announce_first_use
+from servolab.data import layout as md
+from servolab.data.result import Result
+from servolab.data.scenario import Scenario
 from servolab.errors import ScenarioError, SimulationDiverged, divergence_reason
-from servolab.params import Scenario
-from servolab.result import Result
 
 ENGINES = ("fast", "blocks", "sampled")
 #: What a diverging sampled-data run says to do.
@@ -64,7 +64,7 @@ def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
     if engine not in ENGINES:
         raise ScenarioError(f"engine={engine!r} is not known; choose one of {list(ENGINES)}")
     if engine == "sampled":
-        from servolab.sampled import simulate_sampled  # announces its compiles itself
+        from servolab.engines.sampled import simulate_sampled  # announces its compiles itself
 
         try:
             return simulate_sampled(scenario, **options)
@@ -92,7 +92,7 @@ def _raise_diverged(sc: Scenario, time: float, index: int, value: float, reason:
 
 
 def _simulate_fast(sc: Scenario, loop: str = "shared") -> Result:
-    from servolab import engine as fast
+    from servolab.engines import fast
 
     model = md.pack(sc)
     compiled = fast.compiled(md.config_of(model), loop)  # checks loop

@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from servolab.data.scenario import Scenario
 from servolab.errors import SimulationDiverged
 from servolab.kernels.excitation import pe_margin
-from servolab.params import Scenario
 
 #: Engines whose compiled loop releases the GIL (tested): the default executor uses threads.
 THREADED_ENGINES = frozenset({"fast"})

@@ -22,13 +22,6 @@ from servolab.analysis.describing import (
     limit_cycles,
     negative_real_crossings,
 )
-from servolab.analysis.excitation import (
-    PETest,
-    excitation_study,
-    merged_matrix,
-    parameter_excitation,
-    pe_test,
-)
 from servolab.analysis.identifiability import Identifiability, identifiability, identifiability_of
 from servolab.analysis.linear import (
     Linearization,
@@ -41,6 +34,13 @@ from servolab.analysis.linear import (
     regulation_scenario,
 )
 from servolab.analysis.margins import loop_components, loop_transfer, margin_table, margins
+from servolab.analysis.persistent_excitation import (
+    PETest,
+    excitation_study,
+    merged_matrix,
+    parameter_excitation,
+    pe_test,
+)
 
 __all__ = [
     "CoulombFriction",

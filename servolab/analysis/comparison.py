@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from servolab.params import Scenario
-from servolab.result import Result
+from servolab.data.result import Result
+from servolab.data.scenario import Scenario
 
 #: Relative band of the settling time (absolute ``ABS_BAND`` for a true value 0).
 REL_BAND = 0.02

@@ -30,8 +30,8 @@ import control as ct
 import numpy as np
 
 from servolab.analysis.margins import loop_components, loop_transfer
+from servolab.data.scenario import Scenario
 from servolab.kernels import friction as frk
-from servolab.params import Scenario
 
 
 class CoulombFriction(ct.DescribingFunctionNonlinearity):

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from servolab.analysis.excitation import parameter_excitation
-from servolab.result import Result
+from servolab.analysis.persistent_excitation import parameter_excitation
+from servolab.data.result import Result
 
 #: |cos| at or above which two columns are "the same signal" (exact up to round-off).
 SAME_SIGNAL = 1.0 - 1e-9

@@ -41,9 +41,9 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from servolab import blocks
-from servolab import model as md
+from servolab.data import layout as md
+from servolab.data.scenario import Scenario
 from servolab.kernels import regressor as xk
-from servolab.params import Scenario
 
 #: Inputs of the linearised loop: the set point [rad] and a disturbance torque [N m].
 LOOP_INPUTS = ("q_ref", "Td")

@@ -29,7 +29,7 @@ import control as ct
 import numpy as np
 
 from servolab import blocks
-from servolab.params import Scenario
+from servolab.data.scenario import Scenario
 
 
 def _frozen(sc: Scenario) -> Scenario:

@@ -13,8 +13,8 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 from servolab import scenarios
+from servolab.data.scenario import LAW_CHOICES
 from servolab.hardware import protocol as pr
-from servolab.params import LAW_CHOICES
 
 #: Sampling rates the emulator runs at [Hz] (``period_us`` 1000..1000000).
 MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 1000.0

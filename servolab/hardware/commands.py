@@ -24,6 +24,7 @@ import subprocess
 import sys
 from collections.abc import Sequence
 
+from servolab.data.scenario import LAW_CHOICES
 from servolab.errors import ScenarioError
 from servolab.hardware import checks
 from servolab.hardware.errors import (
@@ -37,7 +38,6 @@ from servolab.hardware.errors import (
     WatchdogTripped,
 )
 from servolab.hardware.signals import STOP_SIGNALS, SignalStop
-from servolab.params import LAW_CHOICES
 
 #: The laws ``run`` takes, ``pid`` included: servolab's one list (``params.LAW_CHOICES``).
 LAWS = LAW_CHOICES

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import serial
 
-from servolab import digital
+from servolab.engines import digital
 from servolab.hardware import protocol as pr
 from servolab.hardware.errors import (
     DeviceError,

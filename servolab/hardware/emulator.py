@@ -29,13 +29,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servolab import model as md
 from servolab import scenarios
+from servolab.data import layout as md
+from servolab.data.scenario import Scenario
 from servolab.hardware import checks
 from servolab.hardware import protocol as pr
 from servolab.kernels import controllers, rk4
 from servolab.kernels import plant as pkern
-from servolab.params import Scenario
 
 #: Name the emulator reports in INFO.
 DEVICE_NAME = "servolab-emu"

@@ -19,8 +19,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, replace
 
+from servolab.data.scenario import Scenario
 from servolab.hardware.errors import RunawayTripped
-from servolab.params import Scenario
 
 #: Window of the saturation share [s].
 SATURATION_WINDOW_S = 1.0

@@ -22,7 +22,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from servolab import digital, params, scenarios
+from servolab import scenarios
+from servolab.data import scenario as params
+from servolab.data.scenario import Scenario
+from servolab.engines import digital
 from servolab.hardware import checks
 from servolab.hardware.driver import Rig, Sample
 from servolab.hardware.errors import (
@@ -35,7 +38,6 @@ from servolab.hardware.errors import (
 from servolab.hardware.gaps import fill_gap
 from servolab.hardware.guard import Guard, Limits
 from servolab.hardware.signals import SignalStop
-from servolab.params import Scenario
 
 #: Fixed leading columns of the run log (then ``theta_hat[<name>]`` per parameter).
 LOG_COLUMNS = (

@@ -37,9 +37,9 @@ from typing import Any, NamedTuple
 import control as ct
 import numpy as np
 
-from servolab import model as md
+from servolab.data import layout as md
+from servolab.data.scenario import Scenario
 from servolab.errors import ScenarioError
-from servolab.params import Scenario
 
 #: Below this |qdot| [rad/s] a linearisation of the exact sgn(qdot) differences across it.
 SGN_BAND = 1e-3

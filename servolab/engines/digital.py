@@ -50,8 +50,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from servolab import model as md
 from servolab._jit import kernel
+from servolab.data import layout as md
+from servolab.data.scenario import Scenario
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import filters as fk
@@ -59,7 +60,6 @@ from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import reference as rk
 from servolab.kernels import regressor as xk
-from servolab.params import Scenario
 
 #: Default sampling period of the controller [s] (section VI: 0.01 s).
 DEFAULT_PERIOD = 0.01

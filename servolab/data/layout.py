@@ -31,13 +31,13 @@ from typing import NamedTuple
 import numpy as np
 
 from servolab._jit import kernel, plain
+from servolab.data.scenario import Scenario
+from servolab.data.signal_names import matrix, vector
 from servolab.kernels import controllers as ck
 from servolab.kernels import friction as frk
 from servolab.kernels import laws as lk
 from servolab.kernels import loop as lp
 from servolab.kernels import regressor as xk
-from servolab.params import Scenario
-from servolab.signals import matrix, vector
 
 #: Indices of ``Model.ints`` (integer settings).
 I_LAW, I_CTRL, I_BASIS, I_FRICTION, I_PROJECTION, I_NPLANT, I_P = range(7)

@@ -16,9 +16,9 @@ from collections.abc import Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 
-from servolab.params import Scenario
-from servolab.provenance import PARAM_UNITS
-from servolab.result import Result
+from servolab.data.result import Result
+from servolab.data.scenario import Scenario
+from servolab.reproduction.provenance import PARAM_UNITS
 
 #: Display names of the laws and controllers, the same in every figure and legend.
 LAW_LABELS = {

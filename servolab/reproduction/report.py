@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from servolab import scenarios
+from servolab.data.result import Result
 from servolab.errors import SimulationDiverged
-from servolab.result import Result
 from servolab.simulation import simulate
 from servolab.sweeps import settling_time
 
@@ -282,7 +282,7 @@ def theorem2(v: dict[str, Any]) -> None:
 
 def section_vi(v: dict[str, Any]) -> None:
     """The sampled-data experiments: the RMS table, the estimates, the band on u."""
-    from servolab import experiments as ex
+    from servolab.reproduction import experiments as ex
 
     rows, ratios, thetas, margins = [], [], [], []
     labels = {"exp-1": "0.4 sin(0.5πt) (Fig. 4)", "exp-2": "0.6 sin(0.4πt) (Fig. 5)"}

@@ -47,10 +47,8 @@ import control as ct
 import numpy as np
 from scipy.optimize import least_squares
 
-from servolab import model as md
 from servolab._jit import kernel
-from servolab.errors import ScenarioError
-from servolab.iosys import (
+from servolab.blocks.iosys import (
     SGN_BAND,
     BlockData,
     Packed,
@@ -63,6 +61,11 @@ from servolab.iosys import (
     one_pass,
     unknown_params_message,
 )
+from servolab.data import layout as md
+from servolab.data.scenario import Scenario
+from servolab.data.signal_names import matrix as _mat
+from servolab.data.signal_names import vector as _vec
+from servolab.errors import ScenarioError
 from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
@@ -70,10 +73,7 @@ from servolab.kernels import loop as lp
 from servolab.kernels import plant as pk
 from servolab.kernels import reference as rk
 from servolab.kernels import regressor as xk
-from servolab.params import Scenario
 from servolab.scenarios import get as _get
-from servolab.signals import matrix as _mat
-from servolab.signals import vector as _vec
 
 SUBSYSTEMS = ("reference", "plant", "filters", "estimator", "controller")
 #: The scenario fields each block takes as ``params``.

@@ -28,8 +28,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from servolab import model as md
 from servolab._jit import borrow, engine_function, kernel, mark_compiled
+from servolab.data import layout as md
 from servolab.errors import ScenarioError
 from servolab.kernels import controllers as ck
 from servolab.kernels import filters as fk

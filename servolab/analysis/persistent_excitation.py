@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from servolab.data.result import Result
+from servolab.data.scenario import Scenario
 from servolab.kernels import excitation as ek
 from servolab.kernels import laws as lk
-from servolab.params import Scenario
-from servolab.result import Result
 
 #: Relative size below which an eigenvalue of the correlation matrix counts as zero.
 RANK_RTOL = 1e-12

@@ -17,7 +17,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from servolab import plots, provenance, scenarios  # noqa: E402
+from servolab import scenarios  # noqa: E402
+from servolab.reproduction import plots, provenance
 from servolab.simulation import simulate  # noqa: E402
 
 #: (figure, scenario, laws drawn, law of panel (a), panel (a) shows the error)
@@ -167,7 +168,7 @@ def reproduce(
             summary["captions"][path.stem] = captions[panel]
         _say(progress, f"{figure}: wrote {figure}*.png")
     if experiments:
-        from servolab import experiments as exp  # section VI, sampled-data
+        from servolab.reproduction import experiments as exp  # section VI, sampled-data
 
         # the sampled-data engine announces each configuration it compiles
         _say(progress, "fig4-6: section VI, sampled-data experiments exp-1..3")

@@ -16,17 +16,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-from servolab import digital
-from servolab import model as md
 from servolab._jit import announce_first_use, kernel, mark_compiled
+from servolab.data import layout as md
+from servolab.data.result import Result
+from servolab.data.scenario import Scenario
+from servolab.engines import digital
 from servolab.errors import ScenarioError, SimulationDiverged, divergence_reason
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import loop as lp
 from servolab.kernels import plant as pk
 from servolab.kernels import rk4
-from servolab.params import Scenario
-from servolab.result import Result
 
 #: Speed sources of the sampled loop.
 VELOCITY = {"levant": 0, "exact": 1, "difference": 2}

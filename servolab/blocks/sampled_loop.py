@@ -16,17 +16,17 @@ from functools import partial
 import control as ct
 import numpy as np
 
-from servolab import digital
-from servolab import model as md
 from servolab.blocks import PARAMS
+from servolab.blocks.iosys import BlockData, ServoBlock
+from servolab.data import layout as md
+from servolab.data.scenario import Scenario
+from servolab.engines import digital
 from servolab.errors import SimulationDiverged
-from servolab.iosys import BlockData, ServoBlock
 from servolab.kernels import controllers as ck
 from servolab.kernels import differentiator as dk
 from servolab.kernels import loop as lp
 from servolab.kernels import plant as pk
 from servolab.kernels import rk4
-from servolab.params import Scenario
 
 #: The scenario fields the sampled controller and plant take as ``params``.
 CONTROLLER_PARAMS = PARAMS["reference"] + PARAMS["estimator"] + PARAMS["controller"]

@@ -9,11 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from servolab import model as md
+from servolab.data import layout as md
+from servolab.data.scenario import Scenario
+from servolab.data.signal_names import matrix, vector
 from servolab.errors import ScenarioError
 from servolab.kernels import excitation, filters
-from servolab.params import Scenario
-from servolab.signals import matrix, vector
 
 #: What :meth:`Result.to_timeresponse` carries as outputs by default (a readable plot).
 PLOT_OUTPUTS = ("q", "q_ref", "e1", "u")
@@ -157,7 +157,12 @@ class Result:
         +-1e-16 when P1 is singular). A PID run has no estimates to report. Estimates are
         rounded to 6 significant digits, metrics to 4, true values to 12.
         """
-        from servolab.provenance import ESTIMATE_DIGITS, METRIC_DIGITS, TRUE_DIGITS, sig
+        from servolab.reproduction.provenance import (
+            ESTIMATE_DIGITS,
+            METRIC_DIGITS,
+            TRUE_DIGITS,
+            sig,
+        )
 
         sc = self.scenario
         late = self.t >= 1.0

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from servolab._jit import package_sources
-from servolab.params import Scenario
+from servolab.data.scenario import Scenario
 
 #: The dependencies whose versions can change a result.
 DEPENDENCIES = ("numpy", "numba", "scipy", "control", "matplotlib", "pandas")

@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from servolab import digital, scenarios
-from servolab.result import Result
-from servolab.sampled import simulate_sampled
+from servolab import scenarios
+from servolab.data.result import Result
+from servolab.engines import digital
+from servolab.engines.sampled import simulate_sampled
 
 #: The experiments of section VI and the figure each one reproduces.
 EXPERIMENTS = (("exp-1", "fig4"), ("exp-2", "fig5"), ("exp-3", "fig6"))
@@ -39,7 +40,7 @@ def rms_last(res: Result, window: float = RMS_WINDOW) -> float:
 
 def _summary(res: Result) -> dict[str, Any]:
     """One run of section VI in a few rounded numbers; a PID run has no estimates."""
-    from servolab.provenance import ESTIMATE_DIGITS, METRIC_DIGITS, TRUE_DIGITS, sig
+    from servolab.reproduction.provenance import ESTIMATE_DIGITS, METRIC_DIGITS, TRUE_DIGITS, sig
 
     e1, late = res.e1, res.t >= 1.0
     out: dict[str, Any] = {
@@ -89,7 +90,7 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
 
     matplotlib.use("Agg")
 
-    from servolab import plots, provenance
+    from servolab.reproduction import plots, provenance
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
