@@ -18,7 +18,7 @@ import numpy as np
 
 from servolab import scenarios
 from servolab.analysis import comparison as cmp
-from servolab.analysis.excitation import merged_matrix
+from servolab.analysis.persistent_excitation import merged_matrix
 from servolab.kernels import laws as lk
 
 LAWS = ("gradient", "sigma", "emod", "proposed", "finite-time", "composite", "drem", "drem-ft")

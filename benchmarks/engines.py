@@ -130,7 +130,9 @@ import json, time
 import numpy as np
 t0 = time.perf_counter()
 import servolab as sl
-from servolab import model as md, engine as fast, digital
+from servolab.data import layout as md
+from servolab.engines import fast
+from servolab.engines import digital
 times = {"import servolab": time.perf_counter() - t0}
 sc = sl.scenarios.get("sim-a", t_final=0.01)
 t = time.perf_counter(); sl.simulate(sc); times["first simulate (fast): the engine's compile"] = (

@@ -200,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     import contextlib
     import gc
 
-    from servolab.digital import DiscreteController
+    from servolab.engines.digital import DiscreteController
     from servolab.hardware import HardwareError, read_log, run
     from servolab.hardware import runner as runner_mod
 

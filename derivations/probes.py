@@ -33,10 +33,10 @@ LOOPS: tuple[tuple[str, dict, str], ...] = (("sim-a", {}, "shared"),)
 
 
 def _loop_of(scenario, loop: str):
-    """The fast engine's loop (``servolab.engine.compiled``, made, not compiled) that runs
+    """The fast engine's loop (``servolab.engines.fast.compiled``, made, not compiled) that runs
     ``scenario`` on ``loop``."""
-    from servolab import engine
-    from servolab import model as md
+    from servolab.data import layout as md
+    from servolab.engines import fast as engine
 
     return engine.compiled(md.config_of(md.pack(scenario)), loop)
 
@@ -54,12 +54,12 @@ def resolved(loop: str, scenario) -> str:
 
 def compile_loop(index: int) -> None:
     """Compile (or load from numba's cache) the loop of ``LOOPS[index]``, with a run of a
-    few samples (``servolab.provenance.short``, as ``reproduce`` warms up).
+    few samples (``servolab.reproduction.provenance.short``, as ``reproduce`` warms up).
 
     ``derivations.report`` runs these first, side by side with the symbolic checks, so
     that no probe waits in the middle of its check for a compile in another process."""
     import servolab as sl
-    from servolab import provenance
+    from servolab.reproduction import provenance
 
     name, overrides, loop = LOOPS[index]
     sc = provenance.short(sl.scenarios.get(name, **overrides))
@@ -70,7 +70,7 @@ def compile_loop(index: int) -> None:
 def run(name: str, loop: str = "shared", **overrides):
     """One cached fast-engine run of preset ``name`` on the fast engine's ``loop``
     (``"shared"``, ``"own"`` or :data:`READY`): one compiled loop serves every run
-    (:mod:`servolab.engine`), which the pool compiles first (:data:`LOOPS`).
+    (:mod:`servolab.engines.fast`), which the pool compiles first (:data:`LOOPS`).
     """
     import servolab as sl
 

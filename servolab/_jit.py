@@ -1,7 +1,7 @@
 """The one place where kernels are compiled: numba's public API only.
 
 Every kernel is a plain function of floats, integers, 1-D/2-D float64 arrays and
-NamedTuples of them (named bundles, such as :class:`servolab.model.Model`), compiled
+NamedTuples of them (named bundles, such as :class:`servolab.data.layout.Model`), compiled
 with :func:`numba.njit` in ``nopython`` mode and cached on disk by numba itself
 (``cache=True``), so that a second process loads the machine code instead of compiling
 again. The engines are module-level functions too: what a scenario chooses (law,
@@ -126,7 +126,7 @@ def hash_sources(package: Path) -> tuple[str, int]:
 def package_sources() -> tuple[str, int]:
     """:func:`hash_sources` of this servolab, computed once per process: it names the
     cache folder and, in every summary, the sources that ran
-    (:func:`servolab.provenance.run_info`)."""
+    (:func:`servolab.reproduction.provenance.run_info`)."""
     return hash_sources(_PACKAGE)
 
 

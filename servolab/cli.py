@@ -211,10 +211,10 @@ CSV_DIGITS = 12
 def write_csv(res, path: str | Path) -> None:
     """Every sample of ``res`` as CSV: a header with each column's unit, ``t [s]`` first.
 
-    Columns: :meth:`~servolab.result.Result.to_pandas`'s, each named ``NAME [UNIT]``
-    (units of :data:`servolab.signals.SIGNALS` and, for the estimates,
-    :func:`servolab.provenance.param_unit`); numbers with :data:`CSV_DIGITS` significant
-    digits.
+    Columns: :meth:`~servolab.data.result.Result.to_pandas`'s, each named ``NAME [UNIT]``
+    (units of :data:`servolab.data.signal_names.SIGNALS` and, for the estimates,
+    :func:`servolab.reproduction.provenance.param_unit`); numbers with :data:`CSV_DIGITS`
+    significant digits.
     """
     from servolab.data.signal_names import SIGNALS
     from servolab.reproduction.provenance import param_unit

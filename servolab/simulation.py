@@ -29,7 +29,7 @@ PROGRESS_EVERY = 1.0
 
 
 def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
-    """Simulate ``scenario`` and return its :class:`~servolab.result.Result`.
+    """Simulate ``scenario`` and return its :class:`~servolab.data.result.Result`.
 
     Parameters
     ----------
@@ -37,13 +37,13 @@ def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
         From :func:`servolab.scenarios.get` (or built directly).
     engine : {"fast", "blocks", "sampled"}
         ``"fast"``: the compiled fused right-hand side with fixed-step RK4
-        (:mod:`servolab.engine`). ``"blocks"``: the python-control blocks joined by
+        (:mod:`servolab.engines.fast`). ``"blocks"``: the python-control blocks joined by
         ``interconnect`` and ``ct.input_output_response`` (RK45 at the scenario's
         ``rtol``, ``atol``, ``max_step``); slow, for teaching and cross-checks (option
         ``progress``: a line on stderr per simulated second once a run takes longer
         than :data:`PROGRESS_AFTER` seconds; default True).
         ``"sampled"``: the digital controller at its period driving the continuous
-        plant through a ZOH, as on the rig (:func:`servolab.sampled.simulate_sampled`,
+        plant through a ZOH, as on the rig (:func:`servolab.engines.sampled.simulate_sampled`,
         which takes the ``options``: ``period``, ``substeps``, ``velocity``, ...).
     **options
         Of the engine (above). The fast engine's: ``loop``, ``"shared"`` (default: one
@@ -51,7 +51,7 @@ def simulate(scenario: Scenario, engine: str = "fast", **options) -> Result:
         on the scenario's basis) or ``"own"`` (a loop of the scenario's law and
         controller alone: about two thirds of the first compile, but the other laws
         compile again; for a process that runs one law). Their results are the same to
-        the bit (:func:`servolab.engine.compiled`).
+        the bit (:func:`servolab.engines.fast.compiled`).
 
     Raises
     ------

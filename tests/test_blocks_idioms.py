@@ -13,6 +13,7 @@ import pytest
 
 import servolab as sl
 from servolab import blocks
+from servolab.blocks import subsystems
 from servolab.errors import ScenarioError
 
 T = np.linspace(0.0, 0.5, 501)
@@ -223,7 +224,7 @@ def test_case2_a_users_set_point_loop_around_a_scenarios_plant_finishes():
 
 
 def test_case3_one_naming_for_blocks_loop_result_and_timeresponse(cached_run):
-    from servolab.signals import SIGNALS
+    from servolab.data.signal_names import SIGNALS
 
     def base(name):
         return name.split("[")[0] + ("[i,j]" if "," in name else "[i]" if "[" in name else "")
@@ -279,7 +280,7 @@ def test_case7_update_and_output_functions_take_the_public_params():
 
 
 def test_case8_a_diverging_sampled_loop_says_why():
-    from servolab import sampled_blocks as sb
+    from servolab.blocks import sampled_loop as sb
     from servolab.errors import SimulationDiverged
 
     sc = sl.scenarios.get("sim-a")
@@ -331,12 +332,12 @@ def test_case11_one_pass_asks_each_output_once_per_right_hand_side():
 
                 setattr(b, kind, counted)
     regressors = []
-    real = blocks._regressor_kernel
-    blocks._regressor_kernel = lambda *a: regressors.append(1) or real(*a)
+    real = subsystems._regressor_kernel
+    subsystems._regressor_kernel = lambda *a: regressors.append(1) or real(*a)
     try:
         blocks.one_pass(loop).dynamics(0.01, blocks.initial_state(sc), np.zeros(0))
     finally:
-        blocks._regressor_kernel = real
+        subsystems._regressor_kernel = real
     assert {k: v for k, v in calls.items() if k[1] == "outfcn"} == {
         (n, "outfcn"): 1 for n in ("reference", "plant", "filters", "controller")
     }
@@ -380,7 +381,7 @@ def test_one_pass_gives_python_controls_values_bit_for_bit(replace):
     """one_pass evaluates each block once, in an order where its inputs are known: bit
     for bit what python-control's repeated passes settle to (with the reference block
     replaced by a user's own ``ct.nlsys`` too, which is taken to read its inputs)."""
-    from servolab.iosys import evaluation_order
+    from servolab.blocks.iosys import evaluation_order
 
     sc = sl.scenarios.get("sim-b")
     refs = ["q_ref", "qd_ref", "qdd_ref"]

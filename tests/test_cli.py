@@ -17,8 +17,8 @@ import pytest
 
 import servolab as sl
 from servolab import cli
+from servolab.data.scenario import LAW_CHOICES, LAWS, law_overrides
 from servolab.errors import ScenarioError
-from servolab.params import LAW_CHOICES, LAWS, law_overrides
 
 
 def test_simulate_json_has_the_documented_keys(tmp_path, capsys):
@@ -176,7 +176,10 @@ def test_bad_input_exits_2_with_one_line_naming_it(tmp_path, capsys, monkeypatch
     def no_run(*args, **kwargs):
         raise AssertionError("a simulation started before the input was checked")
 
-    for module, name in (("servolab.simulation", "simulate"), ("servolab.reproduce", "reproduce")):
+    for module, name in (
+        ("servolab.simulation", "simulate"),
+        ("servolab.reproduction.reproduce", "reproduce"),
+    ):
         monkeypatch.setattr(importlib.import_module(module), name, no_run)
     cases = _bad_inputs(tmp_path)
     assert len(cases) >= 25
@@ -206,12 +209,12 @@ def test_options_that_agree_run_and_say_what_ran(capsys, monkeypatch):
 def test_reproduce_quiet_silences_the_compile_notices(tmp_path, monkeypatch, capsys):
     """Issue 43: --quiet sets the variable servolab reads before each compile notice, for
     the command only; without --quiet it is left as it was."""
-    import servolab.reproduce
+    import servolab.reproduction.reproduce
     from servolab._jit import NOTICE_VARIABLE
 
     seen = []
     monkeypatch.setattr(
-        servolab.reproduce,
+        servolab.reproduction.reproduce,
         "reproduce",
         lambda *a, **k: seen.append(os.environ.get(NOTICE_VARIABLE)),
     )
@@ -310,7 +313,7 @@ def test_simulate_summary_says_units_and_who_made_it(capsys):
     assert run["timestamp"].endswith("+00:00") and run["timestamp"][:2] == "20"
     assert run["commit"] is None or len(run["commit"]) == 40
     # issue 43: the code is named without git too (tests/test_provenance.py installs a copy)
-    from servolab import provenance
+    from servolab.reproduction import provenance
 
     assert run["version"] == sl.__version__
     assert (run["source_sha256"], run["source_files"]) == provenance.source_hash()

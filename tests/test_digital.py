@@ -11,10 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import servolab as sl
-from servolab import digital, sampled_blocks
+from servolab.blocks import sampled_loop as sampled_blocks
+from servolab.engines import digital
+from servolab.engines.sampled import simulate_sampled
 from servolab.kernels import differentiator as dk
 from servolab.kernels import filters as fk
-from servolab.sampled import simulate_sampled
 
 T = 0.01
 
@@ -146,7 +147,7 @@ def test_step_function_reproduces_the_sampled_loop():
 PLAIN_STEPS = """
 import json, math
 import servolab as sl
-from servolab import digital
+from servolab.engines import digital
 ctl = digital.DiscreteController(sl.scenarios.get("exp-1"))
 print(json.dumps([ctl.step(0.01 * k, 0.2 * math.sin(k / 7), 0.3 * math.cos(k / 7))
                   for k in range(40)] + ctl.P1.ravel().tolist()))

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import servolab as sl
-from servolab import experiments as ex
 from servolab.errors import SimulationDiverged
+from servolab.reproduction import experiments as ex
 
 
 @functools.cache

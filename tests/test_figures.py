@@ -17,8 +17,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import servolab as sl  # noqa: E402
-from servolab import plots  # noqa: E402
-from servolab.reproduce import reproduce  # noqa: E402
+from servolab.reproduction import plots  # noqa: E402
+from servolab.reproduction.reproduce import reproduce  # noqa: E402
 
 TRUE_LABELS = ("true value", "nominal value", "reference $x_d$")
 
@@ -217,7 +217,7 @@ def test_summary_json_stands_alone(reproduced):
     data = json.loads(text)
     assert data == json.loads(json.dumps(summary))
     assert data["units"]["e1_rms_after_1s"] == "rad" and "infinite" in data["null_means"]
-    assert data["run"]["command"].startswith("servolab.reproduce.reproduce(")
+    assert data["run"]["command"].startswith("servolab.reproduction.reproduce.reproduce(")
     assert data["run"]["timestamp"].endswith("+00:00")
     assert len(data["run"]["source_sha256"]) == 64 and data["run"]["version"] == sl.__version__
     assert data["versions"]["servolab"] == sl.__version__ and "numba" in data["versions"]

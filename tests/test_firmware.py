@@ -17,7 +17,8 @@ import pytest
 from firmware_devices import DEVICE, ENV, ROOT, make, start
 from hardware_timing import CALM_WATCHDOG_MS
 
-from servolab import model, scenarios
+from servolab import scenarios
+from servolab.data import layout as model
 from servolab.hardware import protocol as pr
 from servolab.hardware.emulator import EmulatedPlant
 

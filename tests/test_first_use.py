@@ -18,7 +18,9 @@ import sys
 RUN = """
 import hashlib, json
 import servolab as sl
-from servolab import digital, engine, sampled
+from servolab.engines import digital
+from servolab.engines import fast as engine
+from servolab.engines import sampled
 sc = sl.scenarios.get("sim-a", t_final=0.01)
 runs = [sl.simulate(sc), sl.simulate(sc)]
 runs += [sl.simulate(sc.replace(law=law)) for law in ("gradient", "finite-time", "drem")]

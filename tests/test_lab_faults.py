@@ -322,7 +322,7 @@ def test_a_png_is_replaced_atomically(tmp_path):
 def test_a_non_finite_command_without_the_guard_is_exit_7_with_statistics(
     tmp_path, monkeypatch, capsys
 ):
-    from servolab.digital import DiscreteController
+    from servolab.engines.digital import DiscreteController
 
     calls, real = [], DiscreteController.step
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import servolab as sl
+from servolab.data.scenario import LAWS
 from servolab.kernels import filters as fk
 from servolab.kernels import laws as lk
-from servolab.params import LAWS
 
 NEW_LAWS = ("drem", "drem-ft", "composite")
 

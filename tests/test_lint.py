@@ -33,7 +33,7 @@ def test_ruff_format_is_clean():
 
 
 #: The most positional parameters a function of servolab may take (issue 26): more
-#: belong together as one named bundle (a NamedTuple, as ``servolab.model.Model``).
+#: belong together as one named bundle (a NamedTuple, as ``servolab.data.layout.Model``).
 MAX_POSITIONAL = 8
 
 

@@ -44,7 +44,8 @@ steps = [
     lambda: sl.simulate(sl.scenarios.get("sim-a", t_final=0.002), engine="blocks"),
 ]
 try:
-    from servolab import experiments, hardware
+    from servolab import hardware
+    from servolab.reproduction import experiments
     steps.append(lambda: experiments.simulate_sampled(sl.scenarios.get("exp-1", t_final=0.05)))
 
     def rig_run():

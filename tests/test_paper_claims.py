@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import servolab as sl
-from servolab import report
+from servolab.reproduction import report
 
 THETA, TL = 5, 1  # columns of theta = K1/J and Tl/J
 
@@ -115,7 +115,8 @@ def test_only_the_sum_of_the_two_x2_weights_is_learnt(cached_run):
 
 
 def test_reproduction_page_is_what_the_code_gives(cached_run):
-    """docs/reproduction.md is written by servolab.report; the committed page must match."""
+    """docs/reproduction.md is written by servolab.reproduction.report; the committed page
+    must match."""
     committed = (Path(__file__).resolve().parents[1] / "docs" / "reproduction.md").read_text()
     computed = report.page(report.compute(run=cached_run))
     if committed != computed:
@@ -126,7 +127,7 @@ def test_reproduction_page_is_what_the_code_gives(cached_run):
         )
         pytest.fail(
             "docs/reproduction.md differs from what the code gives; run "
-            f"`python -m servolab.report --write docs/reproduction.md`:\n{diff}"
+            f"`python -m servolab.reproduction.report --write docs/reproduction.md`:\n{diff}"
         )
 
 
@@ -173,7 +174,7 @@ def test_readme_fast_engine_within_1_8e_5_of_blocks_at_15_s(cached_run):
 def test_fig2a_the_jump_shows_without_noise_and_hides_under_it(cached_run):
     """Caption of Fig. 2(a): the jump raises the noise-free error more than a hundredfold,
     and that rise stays below the noise's own level."""
-    from servolab.plots import moving_rms
+    from servolab.reproduction.plots import moving_rms
 
     clean = cached_run("sim-b", law="proposed", noise_amplitude=0.0)
     noisy = cached_run("sim-b", law="proposed")
@@ -186,7 +187,7 @@ def test_fig2a_the_jump_shows_without_noise_and_hides_under_it(cached_run):
 def test_fig5b_band_on_u_comes_from_the_speed_estimate():
     """Caption of Fig. 5(b)/6(b): with the true speed instead of Levant's differentiator of
     the quantised encoder, u is smooth (its band a tenth or less)."""
-    from servolab import experiments as ex
+    from servolab.reproduction import experiments as ex
 
     sc = sl.scenarios.get("exp-2", law="proposed", controller="adaptive")
     default, exact = ex.simulate_sampled(sc), ex.simulate_sampled(sc, velocity="exact")
@@ -218,7 +219,7 @@ def test_readme_example_runs_and_prints_what_it_says():
 
 def test_figure_captions_say_what_the_runs_show(cached_run):
     """The "Observe" parts of plots.CAPTIONS, at the strength they are worded."""
-    from servolab import experiments as ex
+    from servolab.reproduction import experiments as ex
     from servolab.sweeps import settling_time
 
     for law in ("proposed", "finite-time"):  # fig1b: theta within 50 ms, Tl/J within 1 s
@@ -242,7 +243,7 @@ def test_figure_captions_say_what_the_runs_show(cached_run):
 def test_fig2a_caption_states_what_the_noise_free_run_shows(cached_run):
     """Issue 22: the caption's numbers are the runs' (it said "a hundredfold for a second or
     two"; the error rises from about 1e-6 to 6e-4 rad and takes seconds to come back)."""
-    from servolab import plots
+    from servolab.reproduction import plots
 
     quiet, noisy = cached_run("sim-b", noise_amplitude=0.0), cached_run("sim-b")
     text = plots.fig2a_caption(quiet, noisy)

@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 
 import servolab as sl
-from servolab import _jit, provenance
+from servolab import _jit
+from servolab.reproduction import provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_INFO = (

@@ -26,7 +26,7 @@ from hardware_timing import CALM_WATCHDOG_MS, MARGIN
 
 from servolab import hardware
 from servolab.cli import main as cli_main
-from servolab.digital import DiscreteController
+from servolab.engines.digital import DiscreteController
 from servolab.hardware import (
     DeviceError,
     Emulator,

@@ -136,7 +136,7 @@ def test_one_fast_loop_serves_the_projection_on_and_off():
     import numpy as np
 
     import servolab as sl
-    from servolab import engine
+    from servolab.engines import fast as engine
 
     on = sl.scenarios.get("sim-b", law="gradient", theta_min=2.0, t_final=0.3)
     off = on.replace(projection=False)
@@ -155,7 +155,7 @@ def test_one_fast_loop_serves_every_law_and_controller():
     import numpy as np
 
     import servolab as sl
-    from servolab import engine
+    from servolab.engines import fast as engine
     from servolab.kernels import laws as lk
 
     base = sl.scenarios.get("sim-a", t_final=0.05)
@@ -194,7 +194,7 @@ def test_a_loop_of_its_own_gives_the_shared_loops_numbers_to_the_bit():
 
 def test_reproduce_draws_with_agg_whatever_the_environment_says():
     env = dict(os.environ, MPLBACKEND="TkAgg", DISPLAY=":99")
-    code = "import servolab.reproduce, matplotlib; print(matplotlib.get_backend())"
+    code = "import servolab.reproduction.reproduce, matplotlib; print(matplotlib.get_backend())"
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().lower() == "agg"

@@ -1,6 +1,6 @@
 """The plumbing of servolab's python-control blocks, on python-control's public API only.
 
-Every block of :mod:`servolab.blocks` and :mod:`servolab.sampled_blocks` is a
+Every block of :mod:`servolab.blocks` and :mod:`servolab.blocks.sampled_loop` is a
 :class:`ServoBlock`, a ``ct.NonlinearIOSystem`` built with python-control's public
 constructor: its ``updfcn`` and ``outfcn`` are ``functools.partial`` objects of
 module-level functions with a :class:`BlockData` (the block's scenario, the fields it
@@ -12,8 +12,8 @@ knows (its ``fields``) and ignores the rest: an interconnected system hands ever
 subsystem the merged params of all of them. A misspelt key is caught where servolab is
 called: :func:`check_params` (also called by ``blocks.closed_loop(..., params=)``).
 
-**Speed.** Packing the scenario (:func:`servolab.model.pack`, with the validation of the
-new values by :meth:`Scenario.replace <servolab.params.Scenario.replace>`) takes about
+**Speed.** Packing the scenario (:func:`servolab.data.layout.pack`, with the validation of the
+new values by :meth:`Scenario.replace <servolab.data.scenario.Scenario.replace>`) takes about
 0.2 ms; a block's function runs several times per right-hand side. python-control hands
 a block the same params dict for a whole simulation (linearisation, operating point), and
 its copies of a dict hold the same objects, so :meth:`BlockData.packed` remembers the

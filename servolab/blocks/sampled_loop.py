@@ -3,7 +3,7 @@ differentiator and the plant behind a ZOH, a command delay, a voltage limit and 
 
 Discrete-time ``ct.NonlinearIOSystem`` blocks (``dt`` = the period) whose update and
 output functions call the same kernels as the sampled-data engine
-(:mod:`servolab.sampled`): :func:`servolab.digital.controller_step`,
+(:mod:`servolab.engines.sampled`): :func:`servolab.engines.digital.controller_step`,
 :func:`servolab.kernels.differentiator.differentiator_update` and
 :func:`servolab.kernels.plant.zoh_step`.
 """
@@ -44,7 +44,7 @@ def _ctrl_eval(data: BlockData, t, x, u, params):
 
 
 def controller_update(data: BlockData, t, x, u, params) -> np.ndarray:
-    """The digital controller's next state (:func:`servolab.digital.controller_step`)."""
+    """The digital controller's next state (:func:`servolab.engines.digital.controller_step`)."""
     return _ctrl_eval(data, t, x, u, params)[1]
 
 
@@ -63,8 +63,8 @@ def controller_block(
 
     Inputs ``q_meas`` (measured position [rad]) and ``qdot_hat`` (speed estimate [rad/s]);
     outputs ``u`` [V], ``s``, ``q_ref`` and ``theta_hat[i]``; states as
-    :func:`servolab.model.controller_state_names`. Its update and output call
-    :func:`servolab.digital.controller_step`. Params: those of the continuous
+    :func:`servolab.data.layout.controller_state_names`. Its update and output call
+    :func:`servolab.engines.digital.controller_step`. Params: those of the continuous
     reference, estimator and controller blocks (``CONTROLLER_PARAMS``).
     """
     T = digital.period_of(sc, period)
@@ -201,7 +201,7 @@ def sampled_closed_loop(
 
     Subsystems ``plant``, ``differentiator``, ``controller``; outputs ``q_meas``
     (encoder), ``q``, ``qdot`` (true), ``qdot_hat`` (estimate), ``u``, ``s``, ``q_ref``,
-    ``theta_hat[i]`` (the names of :mod:`servolab.signals`). Simulate it with
+    ``theta_hat[i]`` (the names of :mod:`servolab.data.signal_names`). Simulate it with
     ``ct.input_output_response(sys, np.arange(n) * T, 0, x0)`` where ``x0`` is
     :func:`sampled_initial_state`. A loop that diverges (gains that do not suit the
     period, such as sim-a's at 100 Hz) stops with

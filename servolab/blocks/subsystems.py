@@ -2,7 +2,7 @@
 
 Each function returns a ``ct.NonlinearIOSystem`` whose update and output functions read
 the block's ``params`` and call the kernels; none restates the maths. Signals (SI
-units; every name as in :data:`servolab.signals.SIGNALS`, shared with the closed loop,
+units; every name as in :data:`servolab.data.signal_names.SIGNALS`, shared with the closed loop,
 ``Result`` and ``Result.to_timeresponse``)::
 
     reference  -> q_ref, qd_ref, qdd_ref
@@ -24,11 +24,11 @@ params=...)``); python-control merges the params of every block and hands the me
 dict to each of them: as python-control's own blocks, a servolab block takes the keys it
 knows (a key means the same in every block that has it) and ignores the rest, so the
 blocks and loops compose inside any interconnect of yours. A new value is validated as a
-:class:`~servolab.params.Scenario` field would be (a bad one raises
+:class:`~servolab.data.scenario.Scenario` field would be (a bad one raises
 :class:`~servolab.errors.ScenarioError`), and the scenario is packed once per simulation
-(:mod:`servolab.model`; :class:`servolab.iosys.BlockData`), not at every call of the
+(:mod:`servolab.data.layout`; :class:`servolab.blocks.iosys.BlockData`), not at every call of the
 right-hand side. A misspelt key is caught where servolab is called:
-:func:`~servolab.iosys.check_params` (and ``closed_loop(sc, params=...)``) raises
+:func:`~servolab.blocks.iosys.check_params` (and ``closed_loop(sc, params=...)``) raises
 :class:`~servolab.errors.ScenarioError` naming it and the nearest known key.
 Blocks and loops pickle (their functions are module-level, with frozen data), so they go
 to a process pool.
@@ -110,7 +110,7 @@ def _packed(data: BlockData, params: dict | None, t) -> Packed:
 
 
 def _bundle(packed: Packed, make):
-    """``make(model)`` (:func:`servolab.model.law_gains`, ``control_settings``) of the
+    """``make(model)`` (:func:`servolab.data.layout.law_gains`, ``control_settings``) of the
     packed scenario as a plain tuple (see :func:`_filter_bank_rates`), made once per
     packing."""
     last = packed.bundles.get(make.__name__)
@@ -470,7 +470,7 @@ def estimator_update(data: BlockData, t, x, u, params) -> np.ndarray:
 def estimator(sc: Scenario | None = None, name: str = "estimator") -> ServoBlock:
     """The adaptive law ``law``: states and outputs ``theta_hat[i]``.
 
-    Params ``law`` (``servolab.params.LAWS``), ``gamma`` (Gamma: p diagonal entries or a
+    Params ``law`` (``servolab.data.scenario.LAWS``), ``gamma`` (Gamma: p diagonal entries or a
     p x p matrix), ``kappa`` (21), (27), (31), ``theta0`` and ``sigma_target`` (the
     leakage target), ``ft_delta`` (31), ``projection`` and ``theta_min``.
     """
@@ -532,7 +532,7 @@ def controller(sc: Scenario | None = None, name: str = "controller") -> ServoBlo
 def state_permutation(sc: Scenario) -> np.ndarray:
     """Indices into the closed-loop layout in :func:`closed_loop`'s state order.
 
-    ``x_blocks = x[state_permutation(sc)]`` (:func:`servolab.model.block_order`).
+    ``x_blocks = x[state_permutation(sc)]`` (:func:`servolab.data.layout.block_order`).
     """
     return md.block_order(sc)
 
@@ -584,7 +584,7 @@ def closed_loop(
     (true), ``q_meas``, ``q_ref``, ``u``, ``s``, ``theta_hat[i]``; states under the same
     names as the blocks' (``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[k]``, ``Q1[i]``,
     ``theta_hat[i]``[, ``e_int``]), the names of ``Result.to_timeresponse``
-    (:mod:`servolab.signals`). For an equilibrium (to linearise), :func:`operating_point`.
+    (:mod:`servolab.data.signal_names`). For an equilibrium (to linearise), :func:`operating_point`.
 
     Parameters
     ----------
@@ -603,7 +603,7 @@ def closed_loop(
         ``"reference"`` stands for all three reference signals.
     params : dict, optional
         Named values for the blocks (``ct.interconnect``'s ``params``), checked by
-        :func:`~servolab.iosys.check_params` first: a key no block knows raises
+        :func:`~servolab.blocks.iosys.check_params` first: a key no block knows raises
         :class:`~servolab.errors.ScenarioError` naming it and the nearest known one.
 
     Notes
@@ -611,7 +611,7 @@ def closed_loop(
     A key of ``params`` given later, to ``ct.input_output_response(loop, ...,
     params=...)``, goes to python-control, which hands it to every block; each block
     takes the keys it knows and ignores the rest (so the loop composes inside any
-    interconnect of yours): check such a dict with :func:`~servolab.iosys.check_params`.
+    interconnect of yours): check such a dict with :func:`~servolab.blocks.iosys.check_params`.
     """
     sc = _default(sc)
     unknown = sorted(set(replacements) - set(SUBSYSTEMS))

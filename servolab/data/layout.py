@@ -1,9 +1,9 @@
 """The closed loop's data model: state layouts, the packed scenario, initial states, noise.
 
 This is the one module that knows how a scenario is laid out for compiled code. The fast
-engine (:mod:`servolab.engine`), the python-control blocks (:mod:`servolab.blocks`), the
-sampled-data engine (:mod:`servolab.sampled`), the digital controller
-(:mod:`servolab.digital`) and the hardware emulator take layouts, packing and initial
+engine (:mod:`servolab.engines.fast`), the python-control blocks (:mod:`servolab.blocks`), the
+sampled-data engine (:mod:`servolab.engines.sampled`), the digital controller
+(:mod:`servolab.engines.digital`) and the hardware emulator take layouts, packing and initial
 states from here; none of them derives them again, and no engine imports another.
 
 The closed-loop state (``n_plant`` plant states, ``p`` parameters)::
@@ -126,12 +126,12 @@ def config_text(config: Config) -> str:
 
 
 class FastSettings(NamedTuple):
-    """The fast engine's own settings (:mod:`servolab.engine`), as one argument.
+    """The fast engine's own settings (:mod:`servolab.engines.fast`), as one argument.
 
     The RK4 step ``h`` [s], one stored sample every ``every`` steps, the divergence
     ``bound``; a step is redone in ``n_sub`` sub-steps where |q_dot| < ``band`` [rad/s]
     at its start or end (or q_dot changes sign), and in enough sub-steps where its error
-    estimate is above ``tol`` (:func:`servolab.engine.integrate`).
+    estimate is above ``tol`` (:func:`servolab.engines.fast.integrate`).
     """
 
     h: float
@@ -155,11 +155,11 @@ def fast_settings(sc: Scenario) -> FastSettings:
 
 
 class SampledSettings(NamedTuple):
-    """The sampled-data loop's own settings (:mod:`servolab.sampled`), as one argument.
+    """The sampled-data loop's own settings (:mod:`servolab.engines.sampled`), as one argument.
 
     Period ``T`` [s], RK4 sub-steps ``n_sub`` of the plant per sample, command
     ``delay`` [samples], encoder ``resolution`` [rad], the speed source ``velocity``
-    (a code of ``servolab.sampled.VELOCITY``), the differentiator's ``diff_gain``,
+    (a code of ``servolab.engines.sampled.VELOCITY``), the differentiator's ``diff_gain``,
     ``lam`` and ``implicit``, and the divergence ``bound``.
     """
 

@@ -69,7 +69,7 @@ class Result:
         signals: dict[str, np.ndarray],
         psi: np.ndarray,
     ) -> Result:
-        """The Result of a run from its closed-loop states in :mod:`servolab.model`'s layout.
+        """The Result of a run from its closed-loop states in :mod:`servolab.data.layout`'s layout.
 
         ``X`` is (n, state size) with rows at ``t``; ``signals`` holds ``q_ref``,
         ``q_meas``, ``u`` and ``s``; ``psi`` the regressor (n, p). Every engine builds its
@@ -186,7 +186,7 @@ class Result:
         return out
 
     def signals(self) -> dict[str, np.ndarray]:
-        """Every signal of the run under its name of :mod:`servolab.signals` (1-D arrays).
+        """Every signal of the run under its name of :mod:`servolab.data.signal_names` (1-D arrays).
 
         The outputs of ``blocks.closed_loop`` (``q``, ``qdot``, ``q_meas``, ``q_ref``,
         ``u``, ``s``, ``theta_hat[i]``), ``e1``, ``psi[i]`` and the states (``x2f``,
@@ -210,7 +210,7 @@ class Result:
         Parameters
         ----------
         outputs : sequence of str or ``"all"``
-            The signals to carry as outputs, by their names of :mod:`servolab.signals`
+            The signals to carry as outputs, by their names of :mod:`servolab.data.signal_names`
             (:meth:`signals`; ``"theta_hat"`` stands for every ``theta_hat[i]``). The
             default, ``q``, ``q_ref``, ``e1``, ``u``, is what ``ct.time_response_plot``
             shows readably; ``"all"`` takes the outputs of ``blocks.closed_loop`` and

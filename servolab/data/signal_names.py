@@ -1,15 +1,15 @@
 """The one table of signal and state names: blocks, closed loops, Result, TimeResponseData.
 
-Every python-control block of :mod:`servolab.blocks` and :mod:`servolab.sampled_blocks`,
-every closed loop, :class:`~servolab.result.Result` (its attributes) and
-:meth:`Result.to_timeresponse <servolab.result.Result.to_timeresponse>` use these names
+Every python-control block of :mod:`servolab.blocks` and :mod:`servolab.blocks.sampled_loop`,
+every closed loop, :class:`~servolab.data.result.Result` (its attributes) and
+:meth:`Result.to_timeresponse <servolab.data.result.Result.to_timeresponse>` use these names
 with these meanings and SI units; ``book/api.md`` shows the table. A vector signal is
 ``name[i]`` (``i`` from 0, in the paper's order of the scenario's ``param_names``); P1's
 entries are ``P1[k]``, row major (``k = i p + j`` for the entry P1[i, j]), as python-control
 names the entries of any vector signal, so that ``"estimator.P1"`` connects all of them by
 their base name. The states of a closed loop carry the same names as the signals
 (``q``, ``qdot``, ``x2f``, ``psi_f[i]``, ``P1[k]``, ``Q1[i]``, ``theta_hat[i]``,
-``e_int``: :func:`servolab.model.state_names`).
+``e_int``: :func:`servolab.data.layout.state_names`).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 (the paper's rig runs it at 0.01 s), and Levant's differentiator that gives it the speed.
 
 :class:`DiscreteController` and :class:`Differentiator` are what the hardware runner
-steps; the sampled-data engine (:mod:`servolab.sampled`) calls the same
+steps; the sampled-data engine (:mod:`servolab.engines.sampled`) calls the same
 :func:`controller_step`.
 
 Nothing here restates the paper's maths: one sample of the controller calls the
@@ -38,7 +38,7 @@ q[k] is sampled at t_k; the command u[k] computed from it is applied from t_{k+1
 u[k - d]. The regressor Psi that feeds the filters and the law holds that applied
 command, since (12) relates x2' to the input the plant actually sees.
 
-The controller's state is laid out by :func:`servolab.model.controller_layout`::
+The controller's state is laid out by :func:`servolab.data.layout.controller_layout`::
 
     [x2f | Psi_f (p) | P1 (p*p) | Q1 (p) | Theta_hat (p) | e_int | u[k-1] ... u[k-d]]
 """
@@ -117,7 +117,7 @@ def controller_step(t, q, qdot, u_applied, x, T, model, work) -> float:
     T : float
         Sampling period [s].
     model : Model
-        The scenario packed by :func:`servolab.model.pack`.
+        The scenario packed by :func:`servolab.data.layout.pack`.
     work : tuple
         Work arrays (:func:`work_arrays`); its last, ``sig``, receives
         ``STEP_SIGNALS`` of this sample.
@@ -146,7 +146,7 @@ def sample_step(t, q, qdot, u_applied, x, T, model, work):
 def configured_step(inp, x, model, work):
     """:func:`controller_step` of the sample ``inp`` (a :class:`StepInput`), for the
     controller, law, basis and projection of ``model.ints``. The sampled-data engine
-    calls it too (:mod:`servolab.sampled`).
+    calls it too (:mod:`servolab.engines.sampled`).
     """
     t, q, qdot, u_applied, T = inp
     epar, ints = model.epar, model.ints

@@ -1,7 +1,7 @@
 """The fast engine: the kernels composed into one compiled closed loop, per configuration.
 
-The closed-loop state and the packed scenario (one :class:`~servolab.model.Model`) are
-laid out by :mod:`servolab.model`. The loop is integrated with the classical fourth-
+The closed-loop state and the packed scenario (one :class:`~servolab.data.layout.Model`) are
+laid out by :mod:`servolab.data.layout`. The loop is integrated with the classical fourth-
 order Runge-Kutta method (:mod:`servolab.kernels.rk4`) on a fixed grid (step
 ``Scenario.rk4_step``, chosen by refinement: see ``benchmarks/convergence.py``), aligned
 with the 1 ms hold of the measurement noise. A fixed grid suits this problem: the
@@ -169,7 +169,7 @@ def borrowed_work(work):
 def march(n_steps, settings, model_in, stores, work_in, bufs_in):
     """The loop of :func:`integrate`.
 
-    ``settings`` is a :class:`~servolab.model.FastSettings`, ``stores`` the
+    ``settings`` is a :class:`~servolab.data.layout.FastSettings`, ``stores`` the
     :class:`Stores` of the samples, ``work`` the :class:`Work`. ``bufs`` is (4, n): the
     state (row 0, holding x0) and three work states. Returns ``(samples stored, status,
     time, index, value, n_redone)``.
@@ -319,13 +319,13 @@ def integrate(
     Parameters
     ----------
     x0 : ndarray
-        The closed-loop state at t = 0 (:func:`servolab.model.initial_state`).
+        The closed-loop state at t = 0 (:func:`servolab.data.layout.initial_state`).
     t_final : float
         Duration [s].
     settings : FastSettings
-        The run's settings (:func:`servolab.model.fast_settings`).
+        The run's settings (:func:`servolab.data.layout.fast_settings`).
     model : Model
-        The packed scenario (:func:`servolab.model.pack`).
+        The packed scenario (:func:`servolab.data.layout.pack`).
     loop : {"shared", "own"}
         The compiled loop that runs it (:func:`compiled`).
 

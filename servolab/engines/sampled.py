@@ -2,10 +2,10 @@
 
 ``simulate(sc, engine="sampled")`` runs a scenario the way the rig runs it: continuous
 plant, zero-order hold, quantised encoder, the command delay, the voltage limit, the speed
-from Levant's differentiator and the controller of :mod:`servolab.digital` at its period.
+from Levant's differentiator and the controller of :mod:`servolab.engines.digital` at its period.
 The plant between samples is :func:`servolab.kernels.plant.zoh_step`; one sample of the
-controller is :func:`servolab.digital.controller_step`. Layouts and packing come from
-:mod:`servolab.model`. The loop is one compiled function for every configuration
+controller is :func:`servolab.engines.digital.controller_step`. Layouts and packing come from
+:mod:`servolab.data.layout`. The loop is one compiled function for every configuration
 (``servolab._jit``), compiled on its first use or loaded from numba's disk cache.
 """
 
@@ -66,11 +66,11 @@ def run(n_samples, settings, model, bufs):
 
     At each sample t_k: the encoder reads the plant (plus held noise), the speed source
     gives q_dot (``settings.velocity``, see ``VELOCITY``), the controller computes u[k]
-    (:func:`servolab.digital.configured_step`), the plant integrates over
+    (:func:`servolab.engines.digital.configured_step`), the plant integrates over
     [t_k, t_{k+1}) with u[k - delay] held (limited to ``u_limit``) and the
     differentiator takes the sample. ``settings`` is the loop's
-    :class:`~servolab.model.SampledSettings`, ``model`` the packed scenario
-    (:func:`servolab.model.pack`, its configuration ``model.ints``), ``bufs`` the run's
+    :class:`~servolab.data.layout.SampledSettings`, ``model`` the packed scenario
+    (:func:`servolab.data.layout.pack`, its configuration ``model.ints``), ``bufs`` the run's
     :class:`Buffers` (:func:`buffers`: the stores, and the plant and controller states
     from t = 0). Fills ``XP`` (plant states at t_k), ``XC`` (controller states at t_k
     before the update), ``S`` (``LOOP_SIGNALS``) and ``PSI`` (regressors) and returns
@@ -123,7 +123,7 @@ class Buffers(NamedTuple):
     the plant states ``XP`` (n, n_plant), controller states ``XC`` (n, n_c), signals
     ``S`` (n, 6) and regressors ``PSI`` (n, p); the plant and controller states ``xp``,
     ``xc`` (from their values at t = 0); the controller's ``work``
-    (:func:`servolab.digital.work_arrays`), the plant step's ``stages``, the
+    (:func:`servolab.engines.digital.work_arrays`), the plant step's ``stages``, the
     differentiator's state ``z`` and ``rate``, the delay line ``pipe`` (delay + 1)."""
 
     XP: np.ndarray
@@ -162,7 +162,7 @@ def settings_of(
     diff_order: int = digital.DEFAULT_DIFF_ORDER,
     diff_implicit: bool = True,
 ) -> md.SampledSettings:
-    """The :class:`~servolab.model.SampledSettings` of a run of ``sc`` (validated)."""
+    """The :class:`~servolab.data.layout.SampledSettings` of a run of ``sc`` (validated)."""
     if velocity not in VELOCITY:
         raise ScenarioError(f"velocity={velocity!r} is not known; choose one of {list(VELOCITY)}")
     if not (isinstance(substeps, int) and substeps >= 1):
@@ -211,7 +211,7 @@ def simulate_sampled(
         the true speed (for convergence checks), or the backward difference.
     diff_gain, diff_order, diff_implicit : float, int, bool
         L, order and discretisation of the differentiator
-        (:class:`servolab.digital.Differentiator`).
+        (:class:`servolab.engines.digital.Differentiator`).
 
     Returns
     -------

@@ -13,7 +13,7 @@ class Filters(NamedTuple):
     """The filter bank's array states of (13)-(14), or their rates: as one argument.
 
     ``psif`` is Psi_f (p,), ``P1`` the (p, p) matrix and ``Q1`` the (p,) vector of (14):
-    views of the loop state (:mod:`servolab.model` lays them out) or work arrays of the
+    views of the loop state (:mod:`servolab.data.layout` lays them out) or work arrays of the
     same shapes. The filtered speed x2f is a scalar and is passed on its own.
     """
 

@@ -1,6 +1,6 @@
 """Section VI as sampled-data simulations: the turntable experiments exp-1, exp-2, exp-3.
 
-:func:`servolab.sampled.simulate_sampled` (``simulate(sc, engine="sampled")``) runs one
+:func:`servolab.engines.sampled.simulate_sampled` (``simulate(sc, engine="sampled")``) runs one
 scenario the way the rig runs it (continuous plant, zero-order hold, quantised encoder, a
 sample of command delay, the voltage limit, the speed from Levant's differentiator, the
 controller at 100 Hz). :func:`reproduce_experiments` runs the three
@@ -73,7 +73,7 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
     Fig. 4: (a) tracking of (10)+(21), (b) tracking errors of PID, sigma-mod and
     proposed, (c) estimates with (21) and (27). Fig. 5 and 6: (a) tracking errors,
     (b) the control signal of (10)+(21). Each figure carries its caption
-    (:data:`servolab.plots.CAPTIONS`; fig4c's computed from its runs).
+    (:data:`servolab.reproduction.plots.CAPTIONS`; fig4c's computed from its runs).
 
     Returns
     -------
@@ -84,7 +84,7 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
         plus ``"settings"`` (period, differentiator gain, what the plant includes,
         ``compile_seconds``), ``"scenarios"`` (every field of each preset) and
         ``"captions"`` (figure name -> caption, fig4c's with the runs' numbers:
-        :func:`servolab.plots.fig4c_caption`).
+        :func:`servolab.reproduction.plots.fig4c_caption`).
     """
     import matplotlib
 

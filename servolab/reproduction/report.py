@@ -1,7 +1,7 @@
 """docs/reproduction.md, computed: every table and number of that page from servolab runs.
 
-``python -m servolab.report --write docs/reproduction.md`` runs the simulations (about a
-minute on two cores after the first compile), fills the page's template and writes it;
+``python -m servolab.reproduction.report --write docs/reproduction.md`` runs the simulations
+(about a minute on two cores after the first compile), fills the page's template and writes it;
 ``--check`` compares the committed page with what the code gives now (the test suite does
 the same, tests/test_paper_claims.py). Nothing on the page is typed in: a number that
 changes with the code changes on the page.
@@ -340,8 +340,10 @@ def page(values: dict[str, Any] | None = None) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m servolab.report [--write PATH | --check PATH]``."""
-    parser = argparse.ArgumentParser(prog="python -m servolab.report", description=__doc__)
+    """``python -m servolab.reproduction.report [--write PATH | --check PATH]``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m servolab.reproduction.report", description=__doc__
+    )
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--write", metavar="PATH", help="write the page (docs/reproduction.md)")
     group.add_argument("--check", metavar="PATH", help="exit 1 if PATH differs from the page")
@@ -351,7 +353,10 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.write).write_text(text)
     elif args.check:
         if Path(args.check).read_text() != text:
-            print(f"{args.check} is out of date: run python -m servolab.report --write it")
+            print(
+                f"{args.check} is out of date: "
+                "run python -m servolab.reproduction.report --write it"
+            )
             return 1
     else:
         sys.stdout.write(text)
@@ -361,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
 TEMPLATE = """\
 # What the reproduction shows
 
-Every number on this page is computed by `python -m servolab.report --write
+Every number on this page is computed by `python -m servolab.reproduction.report --write
 docs/reproduction.md` from servolab runs with the preset scenarios and the default settings
 (fast engine, RK4 step 2e-4 s, finite-time regularisation δ = 0.05, leak of the σ-modification
 towards Θ̂(0), projection θ̂ ≥ 0.1), and the test suite checks that the page is what the code
@@ -467,10 +472,10 @@ converges slowly. "Finite time" is a property of the continuous-time law.
 
 ## Section VI: the turntable experiments (Fig. 4–6 analogues)
 
-Sampled-data simulation (`servolab.experiments`): continuous plant with the section V values,
-Stribeck friction and a position ripple; zero-order hold at 100 Hz; 10 000-count encoder; one
-sample of command delay; 10 V limit; speed from Levant's differentiator; 20 s. The table gives the
-RMS of e1 over the last 3 s, in rad:
+Sampled-data simulation (`servolab.reproduction.experiments`): continuous plant with the
+section V values, Stribeck friction and a position ripple; zero-order hold at 100 Hz; 10 000-count
+encoder; one sample of command delay; 10 V limit; speed from Levant's differentiator; 20 s. The
+table gives the RMS of e1 over the last 3 s, in rad:
 
 | experiment | PID | (10) + σ-modification (27) | (10) + proposed (21) |
 |---|---:|---:|---:|

@@ -89,18 +89,18 @@ def reproduce(
     dict
         What ``summary.json`` holds: ``run`` (command, UTC timestamp, servolab's version
         and the hash of its sources, the git commit in a checkout:
-        :func:`servolab.provenance.run_info`),
+        :func:`servolab.reproduction.provenance.run_info`),
         ``versions``, ``units``, ``null_means`` (JSON has no infinity: null), ``engine``,
         ``compile_seconds`` (per engine: the first short calls of each configuration it
         compiled or loaded), ``scenarios`` (every field of each preset used), ``runs``
-        (one entry per run: :meth:`~servolab.result.Result.summary` plus ``figure``,
+        (one entry per run: :meth:`~servolab.data.result.Result.summary` plus ``figure``,
         ``overrides``, ``run_seconds`` and ``role``; fig2's noise-free run of panel (a)
         included), ``figures`` and ``captions``, and ``experiments`` (section VI).
     """
     out = output_dir(out)
     if command is None:
         command = (
-            f"servolab.reproduce.reproduce({str(out)!r}, engine={engine!r}, "
+            f"servolab.reproduction.reproduce.reproduce({str(out)!r}, engine={engine!r}, "
             f"experiments={experiments!r})"
         )
     summary: dict[str, Any] = {
