@@ -13,32 +13,32 @@ The names below are the public ones (``sl.blocks.closed_loop(sc)``, ``sl.blocks.
 each is documented in the module that defines it.
 """
 
-from servolab.blocks.iosys import (
-    BlockData,
-    ServoBlock,
-    ServoLoop,
-    check_params,
-    known_params,
-    one_pass,
-    unknown_params_message,
-)
-from servolab.blocks.subsystems import (
-    BLOCK_FRICTION_WIDTH,
+from servolab.blocks.interconnection import (
     EQUILIBRIUM_TOL,
-    LOOP_INPUTS,
-    PARAMS,
-    SUBSYSTEMS,
     closed_loop,
-    controller,
-    estimator,
-    filters,
     initial_state,
     loop_scenario,
     operating_point,
+    state_permutation,
+)
+from servolab.blocks.iosys import (
+    SGN_BAND,
+    ServoBlock,
+    ServoLoop,
+    check_params,
+    one_pass,
+)
+from servolab.blocks.subsystems import (
+    BLOCK_FRICTION_WIDTH,
+    LOOP_INPUTS,
+    PARAMS,
+    SUBSYSTEMS,
+    controller,
+    estimator,
+    filters,
     plant,
     reference,
     regressor_of,
-    state_permutation,
     sticking_band,
 )
 
@@ -47,8 +47,8 @@ __all__ = [
     "EQUILIBRIUM_TOL",
     "LOOP_INPUTS",
     "PARAMS",
+    "SGN_BAND",
     "SUBSYSTEMS",
-    "BlockData",
     "ServoBlock",
     "ServoLoop",
     "check_params",
@@ -57,7 +57,6 @@ __all__ = [
     "estimator",
     "filters",
     "initial_state",
-    "known_params",
     "loop_scenario",
     "one_pass",
     "operating_point",
@@ -66,5 +65,4 @@ __all__ = [
     "regressor_of",
     "state_permutation",
     "sticking_band",
-    "unknown_params_message",
 ]
