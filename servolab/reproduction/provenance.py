@@ -81,7 +81,7 @@ def source_hash() -> tuple[str, int]:
 
     To print it::
 
-        python -c "from servolab import provenance; print(provenance.source_hash())"
+        python -c "from servolab.reproduction import provenance; print(provenance.source_hash())"
     """
     return package_sources()
 
