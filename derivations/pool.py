@@ -10,7 +10,8 @@ import multiprocessing
 from multiprocessing.context import BaseContext
 
 #: what the server process imports once, before it forks the workers
-PRELOAD = ["derivations.report"]
+#: (this package's own name: ``derivations`` in a checkout, ``servolab_derivations`` installed)
+PRELOAD = [f"{__package__}.report"]
 
 
 def context() -> BaseContext:

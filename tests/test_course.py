@@ -679,6 +679,12 @@ def test_the_wheel_carries_the_release_and_no_answer_key(tmp_path):
         released = sorted(n for n in names if n.startswith("servolab/course/released/"))
         assert [n.rsplit("/", 1)[1] for n in released] == [p.name for p in NOTEBOOKS]
         assert not [n for n in names if n.startswith("notebooks/")]
+        # derivations/ goes in as servolab_derivations: no top-level package of that name
+        assert not [n for n in names if n.startswith("derivations/")]
+        assert "servolab_derivations/__main__.py" in names
+        packaged = {n for n in names if n.startswith("servolab/") and n.endswith(".py")}
+        tree_files = {p.relative_to(ROOT).as_posix() for p in (ROOT / "servolab").rglob("*.py")}
+        assert packaged == tree_files, sorted(packaged ^ tree_files)
         found = {}
         for name in names:
             text = zf.read(name).decode("utf-8", errors="replace")

@@ -11,6 +11,7 @@ table (``servolab/__init__.py``: ``_OBJECTS`` and ``_LAZY``) to the module that 
 from __future__ import annotations
 
 import ast
+import tomllib
 from collections import defaultdict
 from functools import cache
 from pathlib import Path
@@ -215,3 +216,18 @@ def test_no_module_over_the_line_limit():
     assert not long, f"modules over {MAX_LINES} lines:\n" + "\n".join(
         f"{path}: {lines}" for path, lines in sorted(long.items())
     )
+
+
+def test_pyproject_installs_every_package_folder_and_derivations_under_its_own_name():
+    """setuptools lists the packages it installs by name (pyproject.toml): every folder of
+    servolab/ with an ``__init__.py``, and derivations/ as ``servolab_derivations`` (not
+    as a top-level ``derivations``, a name another distribution could take)."""
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    folders = {module_name(p) for p in PACKAGE.rglob("__init__.py")}
+    listed = set(config["packages"])
+    assert listed - {"servolab_derivations"} == folders, (
+        f"pyproject.toml [tool.setuptools] packages: add {sorted(folders - listed)}, "
+        f"remove {sorted(listed - folders - {'servolab_derivations'})}"
+    )
+    assert config["package-dir"] == {"servolab_derivations": "derivations"}
+    assert not any(name == "derivations" or name.startswith("derivations.") for name in listed)

@@ -18,7 +18,7 @@ from servolab.reproduction import provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_INFO = (
-    "import json, servolab; from servolab import provenance; "
+    "import json, servolab; from servolab.reproduction import provenance; "
     "print(json.dumps(provenance.run_info('x') | {'file': servolab.__file__}))"
 )
 
@@ -59,9 +59,8 @@ def test_an_installed_copy_names_its_sources_and_no_commit(tmp_path):
     src.mkdir()
     for name in ("pyproject.toml", "README.md"):
         shutil.copy(ROOT / name, src / name)
-    shutil.copytree(
-        ROOT / "servolab", src / "servolab", ignore=shutil.ignore_patterns("__pycache__")
-    )
+    for name in ("servolab", "derivations"):
+        shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__"))
     repo = tmp_path / "other-checkout"
     site = repo / "site-packages"
     if shutil.which("git"):
@@ -84,3 +83,14 @@ def test_an_installed_copy_names_its_sources_and_no_commit(tmp_path):
     init = site / "servolab" / "errors.py"
     init.write_text(init.read_text() + "# edited after the install\n")
     assert _run_info(site, cwd=tmp_path)["source_sha256"] != info["source_sha256"]
+    # derivations/ is installed as servolab_derivations, no top-level derivations package
+    # (docs/derivations.md: python -m servolab_derivations from an install)
+    assert not (site / "derivations").exists()
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    proc = subprocess.run(
+        [sys.executable, "-m", "servolab_derivations", "--help"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 0 and "usage: python -m servolab_derivations" in proc.stdout, (
+        proc.stdout + proc.stderr
+    )
