@@ -3,9 +3,9 @@
  * sim-a (section V-A), the proposed law (21) with the adaptive control (10), written
  * straight in C: plant (3) with Tc sgn(q_dot) + B q_dot friction, regressor (12) with
  * the linear basis, filters (13), P1 and Q1 (14), leakage (15), the projection of
- * theta_hat[5] >= theta_min. The same closed-loop state as servolab.model (58 entries:
+ * theta_hat[5] >= theta_min. The same closed-loop state as servolab.data.layout (58 entries:
  * q, q_dot, x2f, Psi_f (6), P1 (36), Q1 (6), Theta_hat (6), e_int) and the same
- * integrator as servolab.engine.integrate: classical RK4 at h = 2e-4 on the grid, with
+ * integrator as servolab.engines.fast.integrate: classical RK4 at h = 2e-4 on the grid, with
  *   - 20 sub-steps where |q_dot| < 5e-3 at either end or q_dot changes sign,
  *   - the embedded error estimate and ceil((err/tol)^(1/3)) sub-steps above tol = 1e-4,
  *   - a step that crosses the projection bound split where it crosses,
