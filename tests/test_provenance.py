@@ -52,6 +52,27 @@ def test_a_checkout_names_its_commit_and_its_sources():
     assert len(info["commit"]) == 40 and isinstance(info["dirty"], bool)
 
 
+def test_an_edit_anywhere_in_the_package_makes_the_checkout_dirty(tmp_path):
+    """``dirty`` covers every file of servolab, not only provenance's own folder
+    (servolab/reproduction/ since issue 44): an edit of the fast engine counts."""
+    if shutil.which("git") is None:
+        pytest.skip("no git: the checkout's commit cannot be read")
+    shutil.copytree(ROOT / "servolab", tmp_path / "servolab",
+                    ignore=shutil.ignore_patterns("__pycache__", "released"))  # fmt: skip
+    git = ["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    subprocess.run([*git, "add", "servolab"], check=True)
+    subprocess.run([*git, "commit", "-q", "-m", "copy"], check=True)
+    engine = tmp_path / "servolab" / "engines" / "fast.py"
+    engine.write_text(engine.read_text() + "# edited\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GIT_")}
+    env["PYTHONPATH"] = str(tmp_path)
+    code = "from servolab.reproduction import provenance; print(provenance.git_commit()[1])"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.stdout.strip() == "True", proc.stdout + proc.stderr
+
+
 def test_an_installed_copy_names_its_sources_and_no_commit(tmp_path):
     """``pip install`` into a folder inside an unrelated git repository (a virtual
     environment inside some checkout): no commit, and the checkout's version and hash."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -19,6 +20,24 @@ from servolab.kernels import excitation, filters
 PLOT_OUTPUTS = ("q", "q_ref", "e1", "u")
 #: The outputs of ``blocks.closed_loop`` (the vector ``theta_hat[i]`` last).
 LOOP_OUTPUTS = ["q", "qdot", "q_meas", "q_ref", "u", "s", "theta_hat"]
+#: Significant digits of reported estimates and of metrics (errors, norms, voltages).
+ESTIMATE_DIGITS = 6
+METRIC_DIGITS = 4
+#: Significant digits of true values: enough for every value, none of the float noise
+#: (0.07 / 0.1 = 0.7000000000000001).
+TRUE_DIGITS = 12
+
+
+def sig(value: float | None, digits: int) -> float | None:
+    """``value`` rounded to ``digits`` significant digits; None for None or NaN."""
+    if value is None:
+        return None
+    x = float(value)
+    if math.isnan(x):
+        return None
+    if math.isinf(x) or x == 0.0:
+        return x
+    return float(f"{x:.{digits}g}")
 
 
 @dataclass(eq=False)
@@ -157,13 +176,6 @@ class Result:
         +-1e-16 when P1 is singular). A PID run has no estimates to report. Estimates are
         rounded to 6 significant digits, metrics to 4, true values to 12.
         """
-        from servolab.reproduction.provenance import (
-            ESTIMATE_DIGITS,
-            METRIC_DIGITS,
-            TRUE_DIGITS,
-            sig,
-        )
-
         sc = self.scenario
         late = self.t >= 1.0
         out: dict[str, Any] = {

@@ -40,7 +40,7 @@ def rms_last(res: Result, window: float = RMS_WINDOW) -> float:
 
 def _summary(res: Result) -> dict[str, Any]:
     """One run of section VI in a few rounded numbers; a PID run has no estimates."""
-    from servolab.reproduction.provenance import ESTIMATE_DIGITS, METRIC_DIGITS, TRUE_DIGITS, sig
+    from servolab.data.result import ESTIMATE_DIGITS, METRIC_DIGITS, TRUE_DIGITS, sig
 
     e1, late = res.e1, res.t >= 1.0
     out: dict[str, Any] = {

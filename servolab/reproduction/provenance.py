@@ -1,4 +1,4 @@
-"""What a summary needs to stand alone: versions, the full scenario, timing, rounding.
+"""What a summary needs to stand alone: versions, the full scenario, timing.
 
 ``servolab simulate --json`` and ``servolab reproduce``'s ``summary.json`` use these, so
 that a summary read months later says which code, which dependencies and which settings
@@ -25,12 +25,6 @@ from servolab.data.scenario import Scenario
 
 #: The dependencies whose versions can change a result.
 DEPENDENCIES = ("numpy", "numba", "scipy", "control", "matplotlib", "pandas")
-#: Significant digits of reported estimates and of metrics (errors, norms, voltages).
-ESTIMATE_DIGITS = 6
-METRIC_DIGITS = 4
-#: Significant digits of true values: enough for every value, none of the float noise
-#: (0.07 / 0.1 = 0.7000000000000001).
-TRUE_DIGITS = 12
 
 #: What ``null`` means in a summary (JSON has no infinity, and servolab writes no strings
 #: for numbers).
@@ -64,8 +58,9 @@ PARAM_UNITS = {
 }
 
 _warmed: set[str] = set()
-#: The package folder whose sources :func:`source_hash` hashes.
-PACKAGE_DIR = Path(__file__).resolve().parent
+#: servolab's package folder (this module's grandparent): whose files :func:`git_commit`
+#: asks git about.
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
 
 def param_unit(name: str) -> str:
@@ -153,18 +148,6 @@ def versions() -> dict[str, str]:
         except importlib.metadata.PackageNotFoundError:
             out[name] = "not installed"
     return out
-
-
-def sig(value: float | None, digits: int) -> float | None:
-    """``value`` rounded to ``digits`` significant digits; None for None or NaN."""
-    if value is None:
-        return None
-    x = float(value)
-    if math.isnan(x):
-        return None
-    if math.isinf(x) or x == 0.0:
-        return x
-    return float(f"{x:.{digits}g}")
 
 
 def _plain(value: Any) -> Any:
