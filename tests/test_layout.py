@@ -231,3 +231,24 @@ def test_pyproject_installs_every_package_folder_and_derivations_under_its_own_n
     )
     assert config["package-dir"] == {"servolab_derivations": "derivations"}
     assert not any(name == "derivations" or name.startswith("derivations.") for name in listed)
+
+
+def test_the_lazy_table_names_modules_that_define_its_names():
+    """Every short name of ``servolab`` (``sl.engine``, ``sl.model``, ``sl.Scenario``, ...)
+    leads to a module of the tree, and an object's module defines it (read with ast)."""
+    tree = ast.parse((PACKAGE / "__init__.py").read_text())
+    tables = {
+        node.targets[0].id: ast.literal_eval(node.value)
+        for node in tree.body
+        if isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Name)
+    }
+    missing = {n: m for n, m in tables["_LAZY"].items() if m not in modules()}
+    assert not missing, f"servolab's lazy table names no module for {missing}"
+    for name, (module, attribute) in tables["_OBJECTS"].items():
+        assert module in modules(), (name, module)
+        body = ast.parse(modules()[module].read_text()).body
+        defined = {n.name for n in body if isinstance(n, ast.FunctionDef | ast.ClassDef)}
+        defined |= {
+            a.asname or a.name for n in body if isinstance(n, ast.ImportFrom) for a in n.names
+        }
+        assert attribute in defined, f"{module} defines no {attribute} (servolab.{name})"
