@@ -58,7 +58,8 @@ def test_the_blocks_loop_through_python_control():
 
 
 def test_one_derivations_section():
-    from derivations import report
+    # this set runs against the installed copy, where derivations/ is servolab_derivations
+    from servolab_derivations import report
 
     rows = report.run_all(only=["Lemma 1 (18)"], workers=1)
     assert rows and all(r.status != "error" for r in rows), rows

@@ -278,6 +278,21 @@ def test_api_page_covers_every_module():
     assert modules <= documented, f"add to book/api.md: {sorted(modules - documented)}"
 
 
+def test_the_book_imports_the_checkout_it_belongs_to(monkeypatch):
+    """servolab_docs puts the repository first on sys.path and PYTHONPATH: the API page's
+    autodoc and the notebooks' kernels import this checkout's servolab and derivations (an
+    installed servolab names derivations servolab_derivations, issue 44)."""
+    path = BOOK / "_ext" / "servolab_docs.py"
+    spec = importlib.util.spec_from_file_location("_servolab_book_ext", path)
+    ext = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ext)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p != str(ROOT)])
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(["/elsewhere", str(ROOT)]))
+    ext.checkout_first()
+    assert sys.path[0] == str(ROOT)
+    assert os.environ["PYTHONPATH"].split(os.pathsep) == [str(ROOT), "/elsewhere"]
+
+
 def test_book_sources_are_single_copies():
     """book/notebooks and book/docs point at the repository's folders (no copies)."""
     for name in ("notebooks", "docs"):

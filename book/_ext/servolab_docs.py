@@ -11,6 +11,11 @@
   ``add_js_file`` at each ``env-before-read-docs``, and this book's pages came out with two
   copies: the second is a SyntaxError in every page's console. ``drop_duplicate_scripts``
   keeps each script once.
+* The book documents and runs the checkout it belongs to: ``checkout_first`` puts the
+  repository's root first on ``sys.path`` (autodoc) and ``PYTHONPATH`` (the notebooks'
+  kernels), so that ``derivations`` imports from the repository's folder (``pip install .``
+  installs it as ``servolab_derivations``) and servolab is this checkout's, not an older
+  installed copy.
 """
 
 from __future__ import annotations
@@ -18,7 +23,11 @@ from __future__ import annotations
 import importlib
 import os
 import re
+import sys
+from pathlib import Path
 
+#: The repository this book is part of (book/_ext/ is two levels below it).
+ROOT = Path(__file__).resolve().parents[2]
 _LITERAL = re.compile(r"(``.*?``)")
 #: a line block or table row ("| text") or a table border ("+---", "+===")
 _TABLE = re.compile(r"^\s*(\|(\s|$)|\+[-=])")
@@ -90,7 +99,17 @@ def drop_duplicate_scripts(app, pagename, templatename, context, doctree):
         context["script_files"][:] = kept
 
 
+def checkout_first() -> None:
+    """The repository's root first on ``sys.path`` and ``PYTHONPATH`` (kernels inherit it)."""
+    root = str(ROOT)
+    if root not in sys.path:
+        sys.path.insert(0, root)
+    paths = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and p != root]
+    os.environ["PYTHONPATH"] = os.pathsep.join([root, *paths])
+
+
 def setup(app):
+    checkout_first()
     # The notebooks' kernels inherit this: a page does not show the compile notices of the
     # machine that built it (servolab._jit.announce_first_use).
     os.environ.setdefault("SERVOLAB_COMPILE_NOTICE", "0")
