@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import serial
 
-from servolab import digital
+from servolab.engines import digital
 from servolab.hardware import protocol as pr
 from servolab.hardware.handshake import check_info, exchange_hello
 from servolab.hardware.lab_errors import (

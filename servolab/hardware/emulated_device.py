@@ -7,10 +7,10 @@ in this process). Neither has a clock of its own here: each tick is given its ti
 
 from __future__ import annotations
 
+from servolab.data.scenario import Scenario
 from servolab.hardware.emulated_firmware import Firmware
 from servolab.hardware.emulated_plant import EmulatedPlant
 from servolab.hardware.fault_injection import FaultInjector, Faults
-from servolab.params import Scenario
 
 
 class EmulatedDevice:

@@ -11,10 +11,10 @@ import math
 
 import numpy as np
 
-from servolab import model as md
+from servolab.data import layout as md
+from servolab.data.scenario import Scenario
 from servolab.kernels import controllers, rk4
 from servolab.kernels import plant as pkern
-from servolab.params import Scenario
 
 
 class EmulatedPlant:

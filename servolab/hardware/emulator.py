@@ -29,12 +29,12 @@ from collections import deque
 import numpy as np
 
 from servolab import scenarios
+from servolab.data.scenario import Scenario
 from servolab.hardware import arg_checks
 from servolab.hardware.emulated_device import EmulatedDevice
 from servolab.hardware.emulated_firmware import Firmware
 from servolab.hardware.emulated_plant import EmulatedPlant
 from servolab.hardware.fault_injection import Faults
-from servolab.params import Scenario
 
 #: Samples an emulator that fell behind its clock sends late rather than skips.
 MAX_CATCH_UP = 50

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import math
 
-from servolab import digital, params, scenarios
+from servolab import scenarios
+from servolab.data import scenario as params
+from servolab.data.scenario import Scenario
+from servolab.engines import digital
 from servolab.hardware import arg_checks
 from servolab.hardware.driver import Rig
 from servolab.hardware.lab_errors import DeviceError
-from servolab.params import Scenario
 
 
 def resolve_scenario(scenario: str | Scenario, law: str | None) -> Scenario:

@@ -20,7 +20,8 @@ import sys
 import time
 from pathlib import Path
 
-from servolab import digital
+from servolab.data.scenario import Scenario
+from servolab.engines import digital
 from servolab.hardware import arg_checks
 from servolab.hardware.driver import Rig
 from servolab.hardware.gap_fill import fill_gap
@@ -38,7 +39,6 @@ from servolab.hardware.loop_stats import LoopStats
 from servolab.hardware.run_log import RunLog
 from servolab.hardware.signal_stop import SignalStop
 from servolab.hardware.telemetry import Sample
-from servolab.params import Scenario
 
 
 def safe_stop(rig: Rig, own: bool, stats: LoopStats | None = None) -> None:

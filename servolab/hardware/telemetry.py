@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from servolab import digital
+from servolab.engines import digital
 from servolab.hardware import protocol as pr
 from servolab.hardware.gap_fill import fill_gap
 from servolab.hardware.lab_errors import DeviceRestarted

@@ -13,11 +13,12 @@ from pathlib import Path
 import pytest
 
 import servolab as sl
-from servolab import _jit, provenance
+from servolab import _jit
+from servolab.reproduction import provenance
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN_INFO = (
-    "import json, servolab; from servolab import provenance; "
+    "import json, servolab; from servolab.reproduction import provenance; "
     "print(json.dumps(provenance.run_info('x') | {'file': servolab.__file__}))"
 )
 
@@ -51,6 +52,27 @@ def test_a_checkout_names_its_commit_and_its_sources():
     assert len(info["commit"]) == 40 and isinstance(info["dirty"], bool)
 
 
+def test_an_edit_anywhere_in_the_package_makes_the_checkout_dirty(tmp_path):
+    """``dirty`` covers every file of servolab, not only provenance's own folder
+    (servolab/reproduction/ since issue 44): an edit of the fast engine counts."""
+    if shutil.which("git") is None:
+        pytest.skip("no git: the checkout's commit cannot be read")
+    shutil.copytree(ROOT / "servolab", tmp_path / "servolab",
+                    ignore=shutil.ignore_patterns("__pycache__", "released"))  # fmt: skip
+    git = ["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    subprocess.run([*git, "add", "servolab"], check=True)
+    subprocess.run([*git, "commit", "-q", "-m", "copy"], check=True)
+    engine = tmp_path / "servolab" / "engines" / "fast.py"
+    engine.write_text(engine.read_text() + "# edited\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GIT_")}
+    env["PYTHONPATH"] = str(tmp_path)
+    code = "from servolab.reproduction import provenance; print(provenance.git_commit()[1])"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.stdout.strip() == "True", proc.stdout + proc.stderr
+
+
 def test_an_installed_copy_names_its_sources_and_no_commit(tmp_path):
     """``pip install`` into a folder inside an unrelated git repository (a virtual
     environment inside some checkout): no commit, and the checkout's version and hash."""
@@ -58,9 +80,8 @@ def test_an_installed_copy_names_its_sources_and_no_commit(tmp_path):
     src.mkdir()
     for name in ("pyproject.toml", "README.md"):
         shutil.copy(ROOT / name, src / name)
-    shutil.copytree(
-        ROOT / "servolab", src / "servolab", ignore=shutil.ignore_patterns("__pycache__")
-    )
+    for name in ("servolab", "derivations"):
+        shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__"))
     repo = tmp_path / "other-checkout"
     site = repo / "site-packages"
     if shutil.which("git"):
@@ -83,3 +104,14 @@ def test_an_installed_copy_names_its_sources_and_no_commit(tmp_path):
     init = site / "servolab" / "errors.py"
     init.write_text(init.read_text() + "# edited after the install\n")
     assert _run_info(site, cwd=tmp_path)["source_sha256"] != info["source_sha256"]
+    # derivations/ is installed as servolab_derivations, no top-level derivations package
+    # (docs/derivations.md: python -m servolab_derivations from an install)
+    assert not (site / "derivations").exists()
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    proc = subprocess.run(
+        [sys.executable, "-m", "servolab_derivations", "--help"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 0 and "usage: python -m servolab_derivations" in proc.stdout, (
+        proc.stdout + proc.stderr
+    )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -9,16 +10,34 @@ from typing import Any
 
 import numpy as np
 
-from servolab import model as md
+from servolab.data import layout as md
+from servolab.data.scenario import Scenario
+from servolab.data.signal_names import matrix, vector
 from servolab.errors import ScenarioError
 from servolab.kernels import excitation, filters
-from servolab.params import Scenario
-from servolab.signals import matrix, vector
 
 #: What :meth:`Result.to_timeresponse` carries as outputs by default (a readable plot).
 PLOT_OUTPUTS = ("q", "q_ref", "e1", "u")
 #: The outputs of ``blocks.closed_loop`` (the vector ``theta_hat[i]`` last).
 LOOP_OUTPUTS = ["q", "qdot", "q_meas", "q_ref", "u", "s", "theta_hat"]
+#: Significant digits of reported estimates and of metrics (errors, norms, voltages).
+ESTIMATE_DIGITS = 6
+METRIC_DIGITS = 4
+#: Significant digits of true values: enough for every value, none of the float noise
+#: (0.07 / 0.1 = 0.7000000000000001).
+TRUE_DIGITS = 12
+
+
+def sig(value: float | None, digits: int) -> float | None:
+    """``value`` rounded to ``digits`` significant digits; None for None or NaN."""
+    if value is None:
+        return None
+    x = float(value)
+    if math.isnan(x):
+        return None
+    if math.isinf(x) or x == 0.0:
+        return x
+    return float(f"{x:.{digits}g}")
 
 
 @dataclass(eq=False)
@@ -69,7 +88,7 @@ class Result:
         signals: dict[str, np.ndarray],
         psi: np.ndarray,
     ) -> Result:
-        """The Result of a run from its closed-loop states in :mod:`servolab.model`'s layout.
+        """The Result of a run from its closed-loop states in :mod:`servolab.data.layout`'s layout.
 
         ``X`` is (n, state size) with rows at ``t``; ``signals`` holds ``q_ref``,
         ``q_meas``, ``u`` and ``s``; ``psi`` the regressor (n, p). Every engine builds its
@@ -157,8 +176,6 @@ class Result:
         +-1e-16 when P1 is singular). A PID run has no estimates to report. Estimates are
         rounded to 6 significant digits, metrics to 4, true values to 12.
         """
-        from servolab.provenance import ESTIMATE_DIGITS, METRIC_DIGITS, TRUE_DIGITS, sig
-
         sc = self.scenario
         late = self.t >= 1.0
         out: dict[str, Any] = {
@@ -181,7 +198,7 @@ class Result:
         return out
 
     def signals(self) -> dict[str, np.ndarray]:
-        """Every signal of the run under its name of :mod:`servolab.signals` (1-D arrays).
+        """Every signal of the run under its name of :mod:`servolab.data.signal_names` (1-D arrays).
 
         The outputs of ``blocks.closed_loop`` (``q``, ``qdot``, ``q_meas``, ``q_ref``,
         ``u``, ``s``, ``theta_hat[i]``), ``e1``, ``psi[i]`` and the states (``x2f``,
@@ -205,7 +222,7 @@ class Result:
         Parameters
         ----------
         outputs : sequence of str or ``"all"``
-            The signals to carry as outputs, by their names of :mod:`servolab.signals`
+            The signals to carry as outputs, by their names of :mod:`servolab.data.signal_names`
             (:meth:`signals`; ``"theta_hat"`` stands for every ``theta_hat[i]``). The
             default, ``q``, ``q_ref``, ``e1``, ``u``, is what ``ct.time_response_plot``
             shows readably; ``"all"`` takes the outputs of ``blocks.closed_loop`` and

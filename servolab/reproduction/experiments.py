@@ -1,6 +1,6 @@
 """Section VI as sampled-data simulations: the turntable experiments exp-1, exp-2, exp-3.
 
-:func:`servolab.sampled.simulate_sampled` (``simulate(sc, engine="sampled")``) runs one
+:func:`servolab.engines.sampled.simulate_sampled` (``simulate(sc, engine="sampled")``) runs one
 scenario the way the rig runs it (continuous plant, zero-order hold, quantised encoder, a
 sample of command delay, the voltage limit, the speed from Levant's differentiator, the
 controller at 100 Hz). :func:`reproduce_experiments` runs the three
@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from servolab import digital, scenarios
-from servolab.result import Result
-from servolab.sampled import simulate_sampled
+from servolab import scenarios
+from servolab.data.result import Result
+from servolab.engines import digital
+from servolab.engines.sampled import simulate_sampled
 
 #: The experiments of section VI and the figure each one reproduces.
 EXPERIMENTS = (("exp-1", "fig4"), ("exp-2", "fig5"), ("exp-3", "fig6"))
@@ -39,7 +40,7 @@ def rms_last(res: Result, window: float = RMS_WINDOW) -> float:
 
 def _summary(res: Result) -> dict[str, Any]:
     """One run of section VI in a few rounded numbers; a PID run has no estimates."""
-    from servolab.provenance import ESTIMATE_DIGITS, METRIC_DIGITS, TRUE_DIGITS, sig
+    from servolab.data.result import ESTIMATE_DIGITS, METRIC_DIGITS, TRUE_DIGITS, sig
 
     e1, late = res.e1, res.t >= 1.0
     out: dict[str, Any] = {
@@ -72,7 +73,7 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
     Fig. 4: (a) tracking of (10)+(21), (b) tracking errors of PID, sigma-mod and
     proposed, (c) estimates with (21) and (27). Fig. 5 and 6: (a) tracking errors,
     (b) the control signal of (10)+(21). Each figure carries its caption
-    (:data:`servolab.plots.CAPTIONS`; fig4c's computed from its runs).
+    (:data:`servolab.reproduction.plots.CAPTIONS`; fig4c's computed from its runs).
 
     Returns
     -------
@@ -83,13 +84,13 @@ def reproduce_experiments(out_dir: Path, progress: bool = True) -> dict[str, Any
         plus ``"settings"`` (period, differentiator gain, what the plant includes,
         ``compile_seconds``), ``"scenarios"`` (every field of each preset) and
         ``"captions"`` (figure name -> caption, fig4c's with the runs' numbers:
-        :func:`servolab.plots.fig4c_caption`).
+        :func:`servolab.reproduction.plots.fig4c_caption`).
     """
     import matplotlib
 
     matplotlib.use("Agg")
 
-    from servolab import plots, provenance
+    from servolab.reproduction import plots, provenance
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

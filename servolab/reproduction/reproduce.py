@@ -17,7 +17,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from servolab import plots, provenance, scenarios  # noqa: E402
+from servolab import scenarios  # noqa: E402
+from servolab.reproduction import plots, provenance
 from servolab.simulation import simulate  # noqa: E402
 
 #: (figure, scenario, laws drawn, law of panel (a), panel (a) shows the error)
@@ -88,18 +89,18 @@ def reproduce(
     dict
         What ``summary.json`` holds: ``run`` (command, UTC timestamp, servolab's version
         and the hash of its sources, the git commit in a checkout:
-        :func:`servolab.provenance.run_info`),
+        :func:`servolab.reproduction.provenance.run_info`),
         ``versions``, ``units``, ``null_means`` (JSON has no infinity: null), ``engine``,
         ``compile_seconds`` (per engine: the first short calls of each configuration it
         compiled or loaded), ``scenarios`` (every field of each preset used), ``runs``
-        (one entry per run: :meth:`~servolab.result.Result.summary` plus ``figure``,
+        (one entry per run: :meth:`~servolab.data.result.Result.summary` plus ``figure``,
         ``overrides``, ``run_seconds`` and ``role``; fig2's noise-free run of panel (a)
         included), ``figures`` and ``captions``, and ``experiments`` (section VI).
     """
     out = output_dir(out)
     if command is None:
         command = (
-            f"servolab.reproduce.reproduce({str(out)!r}, engine={engine!r}, "
+            f"servolab.reproduction.reproduce.reproduce({str(out)!r}, engine={engine!r}, "
             f"experiments={experiments!r})"
         )
     summary: dict[str, Any] = {
@@ -167,7 +168,7 @@ def reproduce(
             summary["captions"][path.stem] = captions[panel]
         _say(progress, f"{figure}: wrote {figure}*.png")
     if experiments:
-        from servolab import experiments as exp  # section VI, sampled-data
+        from servolab.reproduction import experiments as exp  # section VI, sampled-data
 
         # the sampled-data engine announces each configuration it compiles
         _say(progress, "fig4-6: section VI, sampled-data experiments exp-1..3")
