@@ -1,11 +1,9 @@
-"""The layout of ``servolab.hardware`` and ``servolab.course`` (issue 44): small modules
-with one job, names that collide with no other module of servolab, no import circle (at
-module or function level), and the course's exercises gathered explicitly, one module per
-notebook."""
+"""The course's exercises gathered explicitly, one module per notebook, and the lab's
+public names (issue 44). Circles, clashing names and module lengths of the whole package,
+the lab and the course included, are ``test_layout.py``'s."""
 
 from __future__ import annotations
 
-import ast
 import importlib
 from pathlib import Path
 
@@ -13,91 +11,6 @@ import pytest
 
 #: the repository (found upwards: the file may move into a subfolder of tests/)
 ROOT = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").is_file())
-PACKAGE = ROOT / "servolab"
-OURS = ("servolab.hardware", "servolab.course")
-#: the longest module of the lab and the course [lines]
-MAX_LINES = 600
-
-
-def _modules() -> dict[str, Path]:
-    """Every module of servolab by dotted name (a package by its ``__init__``)."""
-    found = {}
-    for path in PACKAGE.rglob("*.py"):
-        if "released" in path.parts:
-            continue
-        parts = path.relative_to(ROOT).with_suffix("").parts
-        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-        found[name] = path
-    return found
-
-
-def _ours(name: str) -> bool:
-    return any(name == p or name.startswith(p + ".") for p in OURS)
-
-
-def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
-    """The servolab modules ``name`` imports anywhere in its code (module or function
-    level; ``from a import b`` counts as ``a.b`` when that is a module, else ``a``)."""
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    out = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            targets = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                up = package.split(".")[: len(package.split(".")) - node.level + 1]
-                base = ".".join(up + ([base] if base else []))
-            targets = [
-                f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names
-            ]
-        else:
-            continue
-        out |= {t for t in targets if t in modules and t != name}
-    return out
-
-
-def _cycle_through(start: str, graph: dict[str, set[str]]) -> list[str] | None:
-    """A shortest import path from ``start`` back to itself, or None."""
-    frontier, seen = [[start]], {start}
-    while frontier:
-        nxt = []
-        for route in frontier:
-            for m in sorted(graph.get(route[-1], ())):
-                if m == start:
-                    return route + [m]
-                if m not in seen:
-                    seen.add(m)
-                    nxt.append(route + [m])
-        frontier = nxt
-    return None
-
-
-def test_no_import_circle_through_the_lab_or_the_course():
-    """Neither at module level nor inside a function (an import of a package counts as
-    an import of its ``__init__``)."""
-    modules = _modules()
-    graph = {n: _imports(n, p, modules) for n, p in modules.items()}
-    circles = [c for n in sorted(modules) if _ours(n) and (c := _cycle_through(n, graph))]
-    assert not circles, " ; ".join(" -> ".join(c) for c in circles)
-
-
-def test_module_names_do_not_collide_with_another_servolab_module():
-    by_file: dict[str, list[str]] = {}
-    for name, path in _modules().items():
-        if not path.name.startswith("__"):  # __init__, __main__: a package's, by role
-            by_file.setdefault(path.name, []).append(name)
-    clashes = {f: ns for f, ns in by_file.items() if len(ns) > 1 and any(map(_ours, ns))}
-    assert not clashes, clashes
-
-
-def test_lab_and_course_modules_are_short():
-    long = {
-        n: k
-        for n, p in _modules().items()
-        if _ours(n) and (k := len(p.read_text().splitlines())) > MAX_LINES
-    }
-    assert not long, long
 
 
 def test_the_exercises_are_gathered_explicitly_one_module_per_notebook():
