@@ -157,7 +157,9 @@ CACHE_VARIABLE = "SERVOLAB_DERIVATIONS_CACHE"
 
 def _sources_hash() -> str:
     """A hash of every source file of ``derivations`` and ``servolab`` (the numeric checks
-    run servolab)."""
+    run servolab): the same for a checkout's ``derivations`` and the installed
+    ``servolab_derivations`` of the same files, so that either reads the sections the
+    other wrote (notebook 07 imports the installed name)."""
     import hashlib
     import importlib.util
 
@@ -166,9 +168,9 @@ def _sources_hash() -> str:
     roots = [Path(__file__).resolve().parent]
     if servolab is not None and servolab.origin:
         roots.append(Path(servolab.origin).resolve().parent)
-    for root in roots:
-        for path in sorted(root.rglob("*.py")):
-            digest.update(path.relative_to(root.parent).as_posix().encode())
+    for i, root in enumerate(roots):  # by path within each package: a checkout's
+        for path in sorted(root.rglob("*.py")):  # derivations/ and an installed copy agree
+            digest.update(f"{i}/{path.relative_to(root).as_posix()}".encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 

@@ -30,7 +30,7 @@ zero-order hold the position is C^1 with a bounded but jumping q'', exactly the 
 of signals of the first-order differentiator (L >= |q''|). The second-order one needs
 |q'''| <= L, which every voltage step violates; in the sampled loop its acceleration
 estimate then lags the jumps and the controller goes unstable (shown in
-``tests/test_discrete.py``).
+``tests/engines/test_digital.py``).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 ``python -m servolab.reproduction.report --write docs/reproduction.md`` runs the simulations
 (about a minute on two cores after the first compile), fills the page's template and writes it;
 ``--check`` compares the committed page with what the code gives now (the test suite does
-the same, tests/test_paper_claims.py). Nothing on the page is typed in: a number that
+the same, tests/reproduction/test_paper_claims.py). Nothing on the page is typed in: a number that
 changes with the code changes on the page.
 """
 
