@@ -18,38 +18,11 @@ EPS_N_SIM_A = 0.07 / 0.1
 REDUCED = {"basis": "reduced", "theta0": (0.0, 0.0, 0.0, 0.0, 5.0), "gamma": (25, 5, 5, 5, 5)}
 
 
-#: The loop of the reduced-basis probes, which run one law, (31) with (30)
-#: (:func:`resolved`): the one shared by the laws on that basis where it is compiled or in
-#: numba's cache already (the book's notebooks 04 and 05 compile it), else a loop of its
-#: own (``simulate(..., loop="own")``), which compiles in about two thirds of the time.
-#: The numbers are the same to the bit on either.
-READY = "ready"
-
-#: The fast engine's loops that the probes run, as (preset, overrides, loop): since issue
-#: 38 one compiled function serves every law, controller and basis, the reduced basis's
-#: runs too, so one entry, compiled by one process of the pool while the other checks
-#: symbols (two entries had both processes compile the same function at once).
-LOOPS: tuple[tuple[str, dict, str], ...] = (("sim-a", {}, "shared"),)
-
-
-def _loop_of(scenario, loop: str):
-    """The fast engine's loop (``servolab.engines.fast.compiled``, made, not compiled) that runs
-    ``scenario`` on ``loop``."""
-    from servolab.data import layout as md
-    from servolab.engines import fast as engine
-
-    return engine.compiled(md.config_of(md.pack(scenario)), loop)
-
-
-def resolved(loop: str, scenario) -> str:
-    """The fast engine's ``loop`` for a run of ``scenario``: ``loop`` itself, or for
-    :data:`READY` ``"shared"`` where that loop is in this process or numba's disk cache
-    and ``"own"`` where it is not."""
-    if loop != READY:
-        return loop
-    from servolab._jit import in_disk_cache
-
-    return "shared" if in_disk_cache("fast") else "own"
+#: The fast engine's runs the pool compiles first, as (preset, overrides): since issue 38
+#: one compiled function serves every law, controller and basis, the reduced basis's runs
+#: too, so one entry, compiled by one process of the pool while the other checks symbols
+#: (two entries had both processes compile the same function at once).
+LOOPS: tuple[tuple[str, dict], ...] = (("sim-a", {}),)
 
 
 def compile_loop(index: int) -> None:
@@ -61,22 +34,18 @@ def compile_loop(index: int) -> None:
     import servolab as sl
     from servolab.reproduction import provenance
 
-    name, overrides, loop = LOOPS[index]
-    sc = provenance.short(sl.scenarios.get(name, **overrides))
-    sl.simulate(sc, engine="fast", loop=resolved(loop, sc))
+    name, overrides = LOOPS[index]
+    sl.simulate(provenance.short(sl.scenarios.get(name, **overrides)), engine="fast")
 
 
 @functools.lru_cache(maxsize=32)
-def run(name: str, loop: str = "shared", **overrides):
-    """One cached fast-engine run of preset ``name`` on the fast engine's ``loop``
-    (``"shared"``, ``"own"`` or :data:`READY`): one compiled loop serves every run
-    (:mod:`servolab.engines.fast`), which the pool compiles first (:data:`LOOPS`).
-    """
+def run(name: str, **overrides):
+    """One cached fast-engine run of preset ``name`` with ``overrides``: one compiled loop
+    serves every run (:mod:`servolab.engines.fast`), which the pool compiles first
+    (:data:`LOOPS`)."""
     import servolab as sl
 
-    sc = sl.scenarios.get(name, **overrides)
-    loop = resolved(loop, sc)
-    return sl.simulate(sc, engine="fast", loop=loop)
+    return sl.simulate(sl.scenarios.get(name, **overrides), engine="fast")
 
 
 def paper_runs() -> dict[str, dict[str, float]]:
@@ -148,7 +117,7 @@ def gain_thresholds(t0: float = 0.5, **overrides) -> dict[str, float]:
     with eps_f = (x2 - x2f)/k - Theta'Psi_f (17), P1' = -l P1 + Psi_f Psi_f' (14).
     """
     settings = {**REDUCED, "law": "finite-time", "t_final": 5.0, **overrides}
-    r = run("sim-a", READY, **settings)
+    r = run("sim-a", **settings)
     sc = r.scenario
     th = r.theta_true[0]
     Delta = r.H1 + np.einsum("nij,nj->ni", r.P1, th - r.theta_hat)
@@ -186,7 +155,7 @@ def p1_singularity_probe() -> dict[str, float]:
     r = run("sim-a")
     lam = np.array([np.linalg.eigvalsh(P) for P in r.P1[1:]])
     out = {"max_ratio_sim_a": float(np.max(lam[:, 0] / lam[:, -1]))}
-    red = run("sim-a", READY, **REDUCED, law="finite-time", t_final=5.0)
+    red = run("sim-a", **REDUCED, law="finite-time", t_final=5.0)
     for t in (0.01, 0.1, 0.5, 1.0):
         out[f"lambda_min_reduced_t={t:g}"] = float(np.linalg.eigvalsh(red.P1[red.at(t)])[0])
     return out
@@ -236,6 +205,4 @@ __all__ = [
     "null_direction_probe",
     "EPS_N_SIM_A",
     "REDUCED",
-    "READY",
-    "resolved",
 ]

@@ -366,23 +366,6 @@ def test_the_pool_compiles_the_probes_loops_first_and_runs_the_probes_last():
     assert "compiled_loop@gaps" not in [report._key(p) for p in gaps_pieces]
 
 
-def test_the_reduced_basis_probes_take_the_shared_loop_when_ready_and_else_their_own(monkeypatch):
-    """The reduced-basis probes run on the shared loop where it is compiled or cached (no
-    compile of another), on a loop of their own where it is not (since issue 38 both
-    are the one compiled loop)."""
-    import servolab as sl
-    from servolab import _jit
-
-    probes = report.probes
-    sc = sl.scenarios.get("sim-a", **probes.REDUCED, law="finite-time")
-    monkeypatch.setattr(_jit, "in_disk_cache", lambda fn: False)
-    assert probes.resolved(probes.READY, sc) == "own"
-    assert probes.resolved("shared", sc) == "shared"
-    monkeypatch.setattr(_jit, "in_disk_cache", lambda fn: True)
-    assert probes.resolved(probes.READY, sc) == "shared"
-    assert [loop for _, _, loop in probes.LOOPS] == ["shared"]  # one loop serves them all
-
-
 def test_readings_of_the_text_are_counted_apart(rows):
     assert _row(rows, "Lemma 2, first part").status == CORRECTED  # computed since issue 42
     assert _row(rows, "Lemma 2, second part").status == CORRECTED
