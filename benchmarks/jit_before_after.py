@@ -67,8 +67,7 @@ RUN = """
 import json, math, sys, time
 import numpy as np
 import servolab as sl
-from servolab.engines import fast as engine
-from servolab.data import layout as md
+from servolab import engine, model as md  # the short names both trees resolve
 sc = sl.scenarios.get("sim-a")
 m, x0, st = md.pack(sc), md.initial_state(sc), md.fast_settings(sc)
 engine.integrate(x0, sc.t_final, st, m)

@@ -50,10 +50,10 @@ def kernel(fn: F | None = None, **options) -> F:
 
     - ``@kernel``: LLVM inlines it into every compiled caller (numba's ``forceinline``).
       numba types and optimises it once, on its own, and caches it; its caller gets a
-      copy of its machine code and no call. Calls between kernels cost the fast
-      engine's loop about as much as the arithmetic without this (two struct-passing
-      calls per kernel and stage): sim-a ran in 3.4-3.8 times the C reference's time
-      called, 1.9-2.1 times inlined (``benchmarks/jit_before_after.py``).
+      copy of its machine code and no call. Called, the kernels' bundles are passed
+      through memory at every call and stage: sim-a's 15 s took 0.114 s called and
+      0.074 s inlined, for 8 % more compile CPU time (``benchmarks/jit_before_after.py``
+      in one run, on a loaded machine).
     - ``@kernel(inline="always")``: numba inlines its IR into the caller's before
       typing (for the small kernels of the inner loops whose array arguments would
       otherwise be reference counted at every call).
@@ -158,15 +158,15 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 # -- the first-use notice --------------------------------------------------------------
 #: First-use time [s] of each engine on the reference machine (the 2-core machine of
-#: ``benchmarks/jit_before_after.py``, quiet: its C reference loop took 0.026-0.030 s,
-#: its :func:`machine_speed` loop :data:`REFERENCE_LOOP_SECONDS`), over alternating fresh
+#: ``benchmarks/jit_before_after.py``, quiet: its C reference loop took 0.032-0.051 s, its
+#: :func:`machine_speed` loop :data:`REFERENCE_LOOP_SECONDS`), over alternating fresh
 #: processes on empty caches: the fast engine's first ``simulate(sim-a)``, import
-#: included (12.2-15.3 s; one compile for every configuration), the sampled engine's
-#: first use as a process's first compile (13.1-14.5 s). The notice scales the range by
+#: included (18.2-20.5 s; one compile for every configuration), the sampled engine's
+#: first use as a process's first compile (20.1-21.3 s). The notice scales the range by
 #: the speed of the machine it runs on (:func:`scaled_range`).
-COMPILE_SECONDS = {"fast": (12, 16), "sampled": (13, 15)}
+COMPILE_SECONDS = {"fast": (18, 21), "sampled": (20, 22)}
 #: Seconds of :func:`machine_speed`'s loop on the reference machine of COMPILE_SECONDS.
-REFERENCE_LOOP_SECONDS = 0.0053
+REFERENCE_LOOP_SECONDS = 0.0056
 #: The environment variable that silences the first-use line when it is ``0``.
 NOTICE_VARIABLE = "SERVOLAB_COMPILE_NOTICE"
 _announced: set[str] = set()
